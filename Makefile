@@ -1,0 +1,46 @@
+# Targets a newcomer can guess: `make demo`, `make test`. Everything installs into .venv from this repo's files.
+PY      ?= python3
+VENV    := .venv
+BIN     := $(VENV)/bin
+STAMP   := $(VENV)/.installed
+TORCH   := torch==2.13.0
+
+.PHONY: setup test test-all demo lint format bench clean
+
+setup: $(STAMP)
+
+# torch first, from the pinned CPU wheel, so that pip never resolves a CUDA build for stable-baselines3
+$(STAMP): pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q $(TORCH)
+	$(BIN)/pip install -q -e ".[plot,sb3,dev]"
+	touch $(STAMP)
+
+test: setup
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/mypy lathe_env agents bench
+	$(BIN)/pytest -q -n 2 -m "not slow"
+
+# includes the slow oracle checks (bisection of the chatter onset)
+test-all: setup
+	$(BIN)/pytest -q -n 2
+
+demo: setup
+	$(BIN)/python -m lathe_env.demo --out results
+
+lint: setup
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/mypy lathe_env agents bench
+
+format: setup
+	$(BIN)/ruff format .
+	$(BIN)/ruff check --fix .
+
+bench: setup
+	$(BIN)/python bench/throughput.py
+
+clean:
+	rm -rf $(VENV) build *.egg-info .pytest_cache .mypy_cache .ruff_cache
