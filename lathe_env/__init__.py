@@ -1,0 +1,59 @@
+"""lathe_env: chatter in turning a slender workpiece with a hydraulic active holder, as Gymnasium environments.
+
+>>> import gymnasium as gym, lathe_env
+>>> env = gym.make("lathe_env/Turning-v0")
+>>> obs, info = env.reset(seed=0)
+"""
+
+from __future__ import annotations
+
+from gymnasium.envs.registration import register, registry
+
+from lathe_env.env import RandomConditions, TurningEnv
+from lathe_env.params import (
+    CutParams,
+    HydraulicParams,
+    MechParams,
+    SensorParams,
+    SimParams,
+    TurningParams,
+    ValveParams,
+    default_params,
+)
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "CutParams",
+    "HydraulicParams",
+    "MechParams",
+    "RandomConditions",
+    "SensorParams",
+    "SimParams",
+    "TurningEnv",
+    "TurningParams",
+    "ValveParams",
+    "default_params",
+    "register_envs",
+]
+
+
+def register_envs() -> None:
+    """Register ``lathe_env/Turning-v0`` and ``lathe_env/TurningRandom-v0`` (idempotent).
+
+    ``Turning-v0``: the default cutting condition, 1500 rpm and b0 = 0.2447 mm = 1.3 x the passive limit there
+    (the passive system chatters). ``TurningRandom-v0``: each reset draws rpm in 1200-2000, the modal parameters
+    within +-10 % and b0 from 0.5 to 2 x the passive limit of the drawn machine (:class:`RandomConditions`).
+    Episodes end themselves (truncation after ``params.sim.episode_s``), so no ``TimeLimit`` is added.
+    """
+    if "lathe_env/Turning-v0" not in registry:
+        register(id="lathe_env/Turning-v0", entry_point="lathe_env.env:TurningEnv")
+    if "lathe_env/TurningRandom-v0" not in registry:
+        register(
+            id="lathe_env/TurningRandom-v0",
+            entry_point="lathe_env.env:TurningEnv",
+            kwargs={"randomize": RandomConditions()},
+        )
+
+
+register_envs()

@@ -1,0 +1,512 @@
+r"""The physics core: the 12-state turning model, batch-first, and the only place where time advances.
+
+Model (SI units; paper eqs. 2-14, with the stiffness matrix made symmetric, see below)
+-------------------------------------------------------------------------------------
+Mechanical degrees of freedom ``q = (x_ct, x_w, x_b, x_e)`` [m]: cutting tool, workpiece at the cutting point,
+holder body, eliminator mass::
+
+    m_ct x_ct'' + h_ct x_ct' + k_ct x_ct                                            = -F_mp
+    m_w  x_w''  + h_w (x_w' - x_b') + h_ws x_w' + k_ws x_w + k_w (x_w - x_b)        = +F_mp
+    m_b  x_b''  + h_b x_b' + h_w (x_b' - x_w') + h_e (x_b' - x_e') + k_b x_b
+                + k_w (x_b - x_w)                                                   = -F_ext
+    m_e  x_e''  + h_e (x_e' - x_b')                                                 = +F_ext
+
+i.e. ``M q'' + H q' + K q = f``. The paper's printed workpiece equation lacks ``k_w (x_w - x_b)`` while the
+holder equation has ``k_w (x_b - x_w)``; that breaks Newton's third law (``K`` would not be symmetric). We use the
+symmetric form above: ``M``, ``H``, ``K`` are symmetric positive (semi)definite (tested).
+
+Actuator: coil ``L i' + R i = u`` (eq. 3), spool ``x_v'' + 2 zeta omega_n x_v' + omega_n^2 x_v =
+omega_n^2 i / i_max`` (eq. 4, ``x_v`` normalised to [-1, 1]), load pressure
+``P_L' = (4 beta / V0) (K_q x_v - A_p (x_e' - x_b'))`` (eq. 12) and ``F_ext = A_p P_L`` (eq. 13).
+
+Cutting (eq. 14, with the tool allowed to leave the cut): ``d = x_w - x_ct``,
+``h = a0 - d(t) + s(t - tau)``, ``F_mp = b0 k_s max(h, 0)``; the surface left behind is ``s = d`` while cutting
+and ``s(t) = s(t - tau) + a0`` out of cut (multiple regeneration), i.e. ``s = min(d, s(t - tau) + a0)``.
+
+State vector (``N_STATES = 12``, float64)::
+
+    0 x_ct  1 x_w  2 x_b  3 x_e        [m]
+    4 v_ct  5 v_w  6 v_b  7 v_e        [m/s]
+    8 P_L [Pa]   9 i [A]   10 x_v [1]   11 x_v' [1/s]
+
+Numerics
+--------
+The linear part ``x' = A x + b_u u + b_f F_mp`` is integrated exactly over a sub-step ``h`` by the matrix
+exponential (computed once per parameter set, :func:`discretise`): the voltage is held (zero-order hold, as a DAC
+does) and the cutting force is taken linear in time across the sub-step (first-order hold)::
+
+    x[k+1] = Phi x[k] + g_u u + g_0 F[k] + g_1 (F[k+1] - F[k]),
+    Phi = e^{A h},  g_0 = int_0^h e^{A(h-t)} dt b_f,  g_1 = int_0^h e^{A(h-t)} (t/h) dt b_f.
+
+Since ``F[k+1] = b0 k_s max(0, a0 - c x[k+1] + s(t[k+1] - tau))`` is affine in ``x[k+1]`` while in cut, the
+implicit first-order-hold step is solved in closed form (one division): the method is second-order in ``h`` and
+unconditionally stable for the stiff coil and oil-column modes. The delayed surface is linearly interpolated
+between stored sub-steps of a ring buffer (``tau`` is generally not a whole number of sub-steps). The rig's hard
+limits act after each sub-step: the spool stops at ``|x_v| = 1`` (its velocity into the stop is removed) and the
+relief valve holds ``|P_L| <= P_s``; the amplifier limit ``|u| <= u_max`` is applied to the input.
+
+The batch object :class:`TurningCore` holds ``n_envs`` independent machines, each with its own parameters, and
+advances all of them with one numba-compiled call per control step.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from dataclasses import dataclass
+from typing import Literal
+
+import numba
+import numpy as np
+import scipy.linalg
+from numpy.typing import NDArray
+
+from lathe_env.params import TurningParams
+
+__all__ = [
+    "N_STATES",
+    "OUT",
+    "STATE_NAMES",
+    "Discretisation",
+    "LinearModel",
+    "TurningCore",
+    "discretise",
+    "energy",
+    "linear_model",
+    "mechanical_matrices",
+    "static_equilibrium",
+]
+
+FloatArray = NDArray[np.float64]
+
+N_STATES = 12
+STATE_NAMES = ("x_ct", "x_w", "x_b", "x_e", "v_ct", "v_w", "v_b", "v_e", "P_L", "i", "x_v", "xdot_v")
+X_CT, X_W, X_B, X_E, V_CT, V_W, V_B, V_E, P_L, I_COIL, X_V, XD_V = range(N_STATES)
+
+
+# Output columns as plain module constants (numba reads globals as compile-time constants).
+_O_D = 0
+_O_F_MP = 1
+_O_F_EXT = 2
+_O_MSV = 3
+_O_IN_CUT = 4
+_O_CUT_FRACTION = 5
+_O_SPOOL_SAT = 6
+_O_PRESSURE_SAT = 7
+_O_ACC_W = 8
+_O_MAX_ABS_V = 9
+_O_S = 10
+
+
+class OUT:
+    """Columns of the per-control-step output of :meth:`TurningCore.step` (values at the end of the step,
+    unless said otherwise)."""
+
+    D = 0  #: relative displacement d = x_w - x_ct [m]
+    F_MP = 1  #: cutting force [N]
+    F_EXT = 2  #: actuator force A_p P_L [N]
+    MSV = 3  #: mean over the sub-steps of (d - d_eq)^2 [m^2]
+    IN_CUT = 4  #: 1.0 if the tool is in the cut
+    CUT_FRACTION = 5  #: fraction of the sub-steps in cut
+    SPOOL_SAT = 6  #: 1.0 if the spool hit its stop in any sub-step
+    PRESSURE_SAT = 7  #: 1.0 if the relief valve limited P_L in any sub-step
+    ACC_W = 8  #: workpiece acceleration x_w'' [m/s^2]
+    MAX_ABS_V = 9  #: max over the sub-steps of |d - d_eq| [m]
+    S = 10  #: surface just cut s(t) [m]
+    N = 11
+
+
+# Columns of the per-env scalar parameter array used by the kernel.
+_KC, _A0, _DELAY_N, _DELAY_F, _CG1, _PS, _DT, _DEQ, _INV_MW, _NSUB = range(10)
+_NPAR = 10
+# Rows of the per-env vector array: g_u, g_0 - g_1, g_1, row of A for x_w''.
+_GU, _G01, _G1, _AROW = range(4)
+
+
+def mechanical_matrices(p: TurningParams) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Mass, damping and stiffness matrices ``M, H, K`` (4 x 4) of ``q = (x_ct, x_w, x_b, x_e)``.
+
+    ``K`` is the symmetric form (the holder-jaw spring ``k_w`` acts on both workpiece and holder); the oil column
+    is not in ``K``: it is the state ``P_L`` (with the valve closed it is the spring ``4 beta A_p^2 / V0``).
+    """
+    m = p.mech
+    M = np.diag([m.m_ct, m.m_w, m.m_b, m.m_e])
+    H = np.array(
+        [
+            [m.h_ct, 0.0, 0.0, 0.0],
+            [0.0, m.h_w + m.h_ws, -m.h_w, 0.0],
+            [0.0, -m.h_w, m.h_b + m.h_w + m.h_e, -m.h_e],
+            [0.0, 0.0, -m.h_e, m.h_e],
+        ]
+    )
+    K = np.array(
+        [
+            [m.k_ct, 0.0, 0.0, 0.0],
+            [0.0, m.k_ws + m.k_w, -m.k_w, 0.0],
+            [0.0, -m.k_w, m.k_b + m.k_w, 0.0],
+            [0.0, 0.0, 0.0, 0.0],
+        ]
+    )
+    return M, H, K
+
+
+@dataclass(frozen=True)
+class LinearModel:
+    """Continuous-time linear part ``x' = A x + b_u u + b_f F_mp``, output ``d = c x``.
+
+    Shapes: ``A`` (12, 12), ``b_u``, ``b_f``, ``c`` (12,). ``u`` in V, ``F_mp`` in N, ``d`` in m.
+    """
+
+    A: FloatArray
+    b_u: FloatArray
+    b_f: FloatArray
+    c: FloatArray
+
+
+def linear_model(p: TurningParams) -> LinearModel:
+    """Assemble the state-space matrices of the 12-state model (see the module docstring)."""
+    M, H, K = mechanical_matrices(p)
+    Minv = np.diag(1.0 / np.diag(M))
+    v, hy = p.valve, p.hydraulic
+    A = np.zeros((N_STATES, N_STATES))
+    A[0:4, 4:8] = np.eye(4)
+    A[4:8, 0:4] = -Minv @ K
+    A[4:8, 4:8] = -Minv @ H
+    # F_ext = A_p P_L acts -F_ext on the holder and +F_ext on the eliminator (eq. 2).
+    A[V_B, P_L] = -hy.A_p / p.mech.m_b
+    A[V_E, P_L] = +hy.A_p / p.mech.m_e
+    c_mb = 4.0 * hy.beta / hy.V0  # eq. 12
+    A[P_L, X_V] = c_mb * hy.K_q
+    A[P_L, V_E] = -c_mb * hy.A_p
+    A[P_L, V_B] = +c_mb * hy.A_p
+    A[I_COIL, I_COIL] = -v.R / v.L  # eq. 3
+    A[X_V, XD_V] = 1.0  # eq. 4
+    A[XD_V, X_V] = -(v.omega_n**2)
+    A[XD_V, XD_V] = -2.0 * v.zeta * v.omega_n
+    A[XD_V, I_COIL] = v.omega_n**2 / v.i_max
+    b_u = np.zeros(N_STATES)
+    b_u[I_COIL] = 1.0 / v.L
+    b_f = np.zeros(N_STATES)
+    b_f[V_CT] = -1.0 / p.mech.m_ct
+    b_f[V_W] = +1.0 / p.mech.m_w
+    c = np.zeros(N_STATES)
+    c[X_W], c[X_CT] = 1.0, -1.0
+    return LinearModel(A=A, b_u=b_u, b_f=b_f, c=c)
+
+
+@dataclass(frozen=True)
+class Discretisation:
+    """Exact sub-step map of the linear part (see the module docstring) plus the kernel's scalars."""
+
+    Phi: FloatArray  #: (12, 12) e^{A h}
+    g_u: FloatArray  #: (12,) zero-order-hold voltage input [state/V]
+    g_0: FloatArray  #: (12,) zero-order-hold force input [state/N]
+    g_1: FloatArray  #: (12,) ramp force input [state/N]
+    a_row: FloatArray  #: (12,) row of A giving x_w'' (plus F_mp / m_w)
+    x_eq: FloatArray  #: (12,) static equilibrium of steady cutting
+    d_eq: float  #: static relative displacement G(0) b0 k_s a0 [m]
+    pars: FloatArray  #: (_NPAR,) kernel scalars
+
+
+def static_equilibrium(p: TurningParams) -> tuple[FloatArray, float]:
+    """Static equilibrium under the steady cutting force ``F0 = b0 k_s a0`` (valve closed, ``P_L = 0``).
+
+    The eliminator has no spring to ground, so its position is fixed by the hydraulic spring being unloaded:
+    ``x_e = x_b``. Returns the state (12,) and ``d_eq = x_w - x_ct`` [m].
+    """
+    _, _, K = mechanical_matrices(p)
+    F0 = p.cut.b0 * p.cut.k_s * p.cut.a0
+    q = np.linalg.solve(K[:3, :3], np.array([-F0, F0, 0.0]))
+    x = np.zeros(N_STATES)
+    x[X_CT], x[X_W], x[X_B], x[X_E] = q[0], q[1], q[2], q[2]
+    return x, float(q[1] - q[0])
+
+
+def energy(p: TurningParams, x: FloatArray) -> FloatArray:
+    """Stored energy [J] of states ``x`` (..., 12): kinetic + elastic + oil column ``V0 P_L^2 / (8 beta)``.
+
+    With no cutting and no valve flow this never grows: the dampers only dissipate, and the oil column exchanges
+    ``A_p P_L (x_e' - x_b')`` with the masses without loss (eq. 12).
+    """
+    M, _, K = mechanical_matrices(p)
+    q, v = x[..., 0:4], x[..., 4:8]
+    kin = 0.5 * np.einsum("...i,ij,...j->...", v, M, v)
+    pot = 0.5 * np.einsum("...i,ij,...j->...", q, K, q)
+    oil = p.hydraulic.V0 * x[..., P_L] ** 2 / (8.0 * p.hydraulic.beta)
+    return np.asarray(kin + pot + oil)
+
+
+def discretise(p: TurningParams) -> Discretisation:
+    """Sub-step maps by one matrix exponential of the augmented system (Van Loan).
+
+    ``expm([[A, B, 0], [0, 0, I/h], [0, 0, 0]] h)`` has ``Phi`` in its top-left block, the zero-order-hold input
+    integral of ``B = [b_u, b_f]`` next to it and the ramp integral of ``b_f`` in the last column.
+    """
+    lm = linear_model(p)
+    h = p.sim.dt
+    n = N_STATES
+    aug = np.zeros((n + 3, n + 3))
+    aug[:n, :n] = lm.A
+    aug[:n, n] = lm.b_u
+    aug[:n, n + 1] = lm.b_f
+    aug[n + 1, n + 2] = 1.0 / h
+    E = scipy.linalg.expm(aug * h)
+    Phi, g_u, g_0, g_1 = E[:n, :n], E[:n, n], E[:n, n + 1], E[:n, n + 2]
+    x_eq, d_eq = static_equilibrium(p)
+    delay = p.cut.tau / h
+    delay_n = math.floor(delay)
+    pars = np.zeros(_NPAR)
+    pars[_KC] = p.cut.b0 * p.cut.k_s
+    pars[_A0] = p.cut.a0
+    pars[_DELAY_N] = delay_n
+    pars[_DELAY_F] = delay - delay_n
+    pars[_CG1] = float(lm.c @ g_1)
+    pars[_PS] = p.hydraulic.P_s
+    pars[_DT] = h
+    pars[_DEQ] = d_eq
+    pars[_INV_MW] = 1.0 / p.mech.m_w
+    pars[_NSUB] = p.sim.substeps
+    return Discretisation(
+        Phi=np.ascontiguousarray(Phi),
+        g_u=g_u.copy(),
+        g_0=g_0.copy(),
+        g_1=g_1.copy(),
+        a_row=lm.A[V_W].copy(),
+        x_eq=x_eq,
+        d_eq=d_eq,
+        pars=pars,
+    )
+
+
+@numba.njit(cache=True)
+def _delayed(buf: FloatArray, e: int, j: int, n: int, f: float) -> float:
+    """s at fractional index ``j - n - f`` (linear interpolation between stored past sub-steps)."""
+    L = buf.shape[1]
+    return (1.0 - f) * buf[e, (j - n) % L] + f * buf[e, (j - n - 1) % L]
+
+
+@numba.njit(cache=True)
+def _step_kernel(
+    x: FloatArray,
+    F: FloatArray,
+    buf: FloatArray,
+    k: NDArray[np.int64],
+    t: FloatArray,
+    Phi: FloatArray,
+    G: FloatArray,
+    pars: FloatArray,
+    u: FloatArray,
+    out: FloatArray,
+) -> None:
+    """Advance every env by one control step (``pars[e, _NSUB]`` sub-steps) with voltage ``u[e]`` [V] held."""
+    n_envs = x.shape[0]
+    L = buf.shape[1]
+    y = np.empty(N_STATES)
+    for e in range(n_envs):
+        kc = pars[e, _KC]
+        a0 = pars[e, _A0]
+        dn = int(pars[e, _DELAY_N])
+        df = pars[e, _DELAY_F]
+        cg1 = pars[e, _CG1]
+        ps = pars[e, _PS]
+        deq = pars[e, _DEQ]
+        nsub = int(pars[e, _NSUB])
+        ue = u[e]
+        msv = 0.0
+        maxv = 0.0
+        n_cut = 0
+        spool_sat = 0.0
+        p_sat = 0.0
+        Fk = F[e]
+        d = 0.0
+        s = 0.0
+        for _ in range(nsub):
+            # y = Phi x + g_u u + (g_0 - g_1) F[k]: the state at k+1 without the (implicit) force ramp term
+            for r in range(N_STATES):
+                acc = G[e, _GU, r] * ue + G[e, _G01, r] * Fk
+                for c in range(N_STATES):
+                    acc += Phi[e, r, c] * x[e, c]
+                y[r] = acc
+            j = k[e] + 1
+            s_del = _delayed(buf, e, j, dn, df)
+            dy = y[X_W] - y[X_CT]
+            num = a0 - dy + s_del
+            if num > 0.0 and kc > 0.0:
+                Fn = kc * num / (1.0 + kc * cg1)
+                n_cut += 1
+            else:
+                Fn = 0.0
+            for r in range(N_STATES):
+                x[e, r] = y[r] + G[e, _G1, r] * Fn
+            # Hard limits of the rig: spool end stops and the relief valve.
+            if x[e, X_V] > 1.0:
+                x[e, X_V] = 1.0
+                if x[e, XD_V] > 0.0:
+                    x[e, XD_V] = 0.0
+                spool_sat = 1.0
+            elif x[e, X_V] < -1.0:
+                x[e, X_V] = -1.0
+                if x[e, XD_V] < 0.0:
+                    x[e, XD_V] = 0.0
+                spool_sat = 1.0
+            if x[e, P_L] > ps:
+                x[e, P_L] = ps
+                p_sat = 1.0
+            elif x[e, P_L] < -ps:
+                x[e, P_L] = -ps
+                p_sat = 1.0
+            d = x[e, X_W] - x[e, X_CT]
+            # Surface left behind: the cut one, or (out of cut) the old one a feed deeper in the next pass.
+            s = min(d, s_del + a0)
+            buf[e, j % L] = s
+            k[e] = j
+            Fk = Fn
+            v = d - deq
+            msv += v * v
+            if abs(v) > maxv:
+                maxv = abs(v)
+        F[e] = Fk
+        t[e] += nsub * pars[e, _DT]
+        acc_w = Fk * pars[e, _INV_MW]
+        for c in range(N_STATES):
+            acc_w += G[e, _AROW, c] * x[e, c]
+        out[e, _O_D] = d
+        out[e, _O_F_MP] = Fk
+        out[e, _O_F_EXT] = 0.0  # filled in by the caller (needs A_p)
+        out[e, _O_MSV] = msv / nsub
+        out[e, _O_IN_CUT] = 1.0 if Fk > 0.0 else 0.0
+        out[e, _O_CUT_FRACTION] = n_cut / nsub
+        out[e, _O_SPOOL_SAT] = spool_sat
+        out[e, _O_PRESSURE_SAT] = p_sat
+        out[e, _O_ACC_W] = acc_w
+        out[e, _O_MAX_ABS_V] = maxv
+        out[e, _O_S] = s
+
+
+StartMode = Literal["entry", "steady"]
+
+
+class TurningCore:
+    """``n_envs`` independent turning machines advanced together (batch-first state ``(n_envs, 12)``).
+
+    Each env has its own :class:`TurningParams` (set with :meth:`set_params`); discretisations are cached per
+    parameter set, so switching between a few conditions costs one matrix exponential each, once.
+
+    Attributes (all arrays have ``n_envs`` rows): ``x`` (n, 12) state, ``F`` (n,) cutting force at the current
+    time [N], ``buf`` (n, L) ring buffer of the surface ``s`` [m] at past sub-steps, ``k`` (n,) sub-step index
+    of the current time, ``t`` (n,) time since reset [s].
+    """
+
+    _CACHE_SIZE = 256
+
+    def __init__(self, n_envs: int, params: TurningParams | list[TurningParams]) -> None:
+        if n_envs < 1:
+            raise ValueError(f"n_envs must be >= 1, got {n_envs}")
+        self.n_envs = n_envs
+        self._cache: OrderedDict[TurningParams, Discretisation] = OrderedDict()
+        self.x = np.zeros((n_envs, N_STATES))
+        self.F = np.zeros(n_envs)
+        self.k = np.zeros(n_envs, dtype=np.int64)
+        self.t = np.zeros(n_envs)
+        self.buf = np.zeros((n_envs, 4))
+        self.Phi = np.zeros((n_envs, N_STATES, N_STATES))
+        self.G = np.zeros((n_envs, 4, N_STATES))
+        self.pars = np.zeros((n_envs, _NPAR))
+        self.x_eq = np.zeros((n_envs, N_STATES))
+        self.A_p = np.zeros(n_envs)
+        self.u_max = np.zeros(n_envs)
+        self.out = np.zeros((n_envs, OUT.N))
+        self.params: list[TurningParams] = []
+        plist = params if isinstance(params, list) else [params] * n_envs
+        if len(plist) != n_envs:
+            raise ValueError(f"got {len(plist)} parameter sets for {n_envs} envs")
+        for e, pe in enumerate(plist):
+            self.params.append(pe)
+            self.set_params(e, pe)
+
+    def discretisation(self, p: TurningParams) -> Discretisation:
+        """The (cached) discretisation of ``p``."""
+        disc = self._cache.get(p)
+        if disc is None:
+            disc = discretise(p)
+            self._cache[p] = disc
+            if len(self._cache) > self._CACHE_SIZE:
+                self._cache.popitem(last=False)
+        else:
+            self._cache.move_to_end(p)
+        return disc
+
+    def set_params(self, e: int, p: TurningParams) -> None:
+        """Give env ``e`` the parameters ``p`` (takes effect now; call :meth:`reset` after)."""
+        if not isinstance(p, TurningParams):
+            raise ValueError(f"params must be a TurningParams, got {type(p).__name__}")
+        disc = self.discretisation(p)
+        self.params[e] = p
+        self.Phi[e] = disc.Phi
+        self.G[e, _GU] = disc.g_u
+        self.G[e, _G01] = disc.g_0 - disc.g_1
+        self.G[e, _G1] = disc.g_1
+        self.G[e, _AROW] = disc.a_row
+        self.pars[e] = disc.pars
+        self.x_eq[e] = disc.x_eq
+        self.A_p[e] = p.hydraulic.A_p
+        self.u_max[e] = p.valve.u_max
+        need = int(disc.pars[_DELAY_N]) + 3
+        if need > self.buf.shape[1]:
+            # Grow the ring buffer for everybody (rare: a slower spindle than seen so far); keep each env's history.
+            new = np.zeros((self.n_envs, need))
+            for i in range(self.n_envs):
+                new[i] = self._unrolled_history(i, need)
+            self.buf = new
+            self.k[:] = need - 1
+
+    def _unrolled_history(self, e: int, length: int) -> FloatArray:
+        """The last ``length`` stored surface values of env ``e``, oldest first (zero-padded)."""
+        L = self.buf.shape[1]
+        m = min(L, length)
+        idx = (self.k[e] - np.arange(m)[::-1]) % L
+        hist = np.zeros(length)
+        hist[length - m :] = self.buf[e, idx]
+        return hist
+
+    def d_eq(self, e: int | slice = slice(None)) -> FloatArray | float:
+        """Static relative displacement of steady cutting [m]."""
+        return self.pars[e, _DEQ]  # type: ignore[no-any-return]
+
+    def reset(self, e: int, start: StartMode = "entry", perturbation: float = 0.0) -> None:
+        """Start env ``e`` afresh at ``t = 0``.
+
+        ``"entry"``: everything at rest and undeflected, the uncut surface ahead (``s = 0`` for the past
+        revolution), and the tool enters the cut at ``t = 0`` with the full chip ``a0`` (the paper's Fig. 8).
+        ``"steady"``: the static equilibrium of steady cutting with a consistent surface history ``s = d_eq``,
+        plus an initial workpiece displacement ``perturbation`` [m] (``x_w`` only).
+        """
+        if not math.isfinite(perturbation):
+            raise ValueError(f"perturbation must be finite, got {perturbation!r}")
+        self.t[e] = 0.0
+        L = self.buf.shape[1]
+        self.k[e] = L - 1
+        if start == "entry":
+            self.x[e] = 0.0
+            self.buf[e] = 0.0
+        elif start == "steady":
+            self.x[e] = self.x_eq[e]
+            self.x[e, X_W] += perturbation
+            self.buf[e] = self.pars[e, _DEQ]
+        else:
+            raise ValueError(f"start must be 'entry' or 'steady', got {start!r}")
+        pe = self.pars[e]
+        s_del = float(_delayed(self.buf, e, int(self.k[e]), int(pe[_DELAY_N]), float(pe[_DELAY_F])))
+        d = self.x[e, X_W] - self.x[e, X_CT]
+        self.F[e] = pe[_KC] * max(0.0, pe[_A0] - d + s_del)
+        self.buf[e, self.k[e] % L] = min(d, s_del + pe[_A0])
+
+    def step(self, u: FloatArray) -> FloatArray:
+        """Advance all envs one control step with voltages ``u`` (n,) [V], clipped to ``+-u_max``.
+
+        Returns the output array (n, ``OUT.N``) (a view reused by the next call; copy to keep).
+        """
+        uc = np.clip(u, -self.u_max, self.u_max)
+        _step_kernel(self.x, self.F, self.buf, self.k, self.t, self.Phi, self.G, self.pars, uc, self.out)
+        self.out[:, OUT.F_EXT] = self.A_p * self.x[:, P_L]
+        return self.out

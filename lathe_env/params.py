@@ -1,0 +1,246 @@
+"""Typed, frozen, unit-carrying parameters of the turning model.
+
+Every field is in SI units and carries its unit, its source and its admissible range in the dataclass field
+metadata (``dataclasses.fields(MechParams)[0].metadata``). Validation happens at construction and raises
+``ValueError`` naming the offending field, e.g. ``ValueError: mech.m_w must be > 0, got -1.0``.
+
+The defaults describe a steel bar of 40 mm diameter and 1000 mm length turned between chuck and tailstock,
+supported by the hydraulic active holder, with a Moog 760-class flow servovalve. "computed" means derived from the
+physics, "estimate" a typical value a user with a real rig replaces (see ``shared/PARAMETERS.md``).
+
+Examples
+--------
+>>> import lathe_env
+>>> p = lathe_env.default_params()
+>>> p2 = p.replace(cut=p.cut.replace(b0=1.5e-4, rpm=1800.0))
+>>> p2.cut.tau
+0.03333333333333333
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any, Self
+
+__all__ = [
+    "CutParams",
+    "HydraulicParams",
+    "MechParams",
+    "SensorParams",
+    "SimParams",
+    "TurningParams",
+    "ValveParams",
+    "default_params",
+]
+
+#: Largest delay buffer (in physics sub-steps) a parameter set may ask for: 2e7 samples are 160 MB per env.
+MAX_DELAY_SUBSTEPS = 20_000_000
+
+
+def _p(default: float, unit: str, source: str, check: str = ">0") -> Any:
+    """A dataclass field with unit, source and range check (``>0``, ``>=0`` or ``finite``)."""
+    return field(default=default, metadata={"unit": unit, "source": source, "check": check})
+
+
+class _Group:
+    """Mixin: validation at construction and ``replace``."""
+
+    _group: str = ""
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):  # type: ignore[arg-type]
+            value = getattr(self, f.name)
+            name = f"{self._group}.{f.name}"
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ValueError(f"{name} must be a real number, got {value!r}")
+            if not math.isfinite(value):
+                raise ValueError(f"{name} must be finite, got {value!r}")
+            check = f.metadata.get("check", "finite")
+            if check == ">0" and not value > 0:
+                raise ValueError(f"{name} must be > 0, got {value!r}")
+            if check == ">=0" and not value >= 0:
+                raise ValueError(f"{name} must be >= 0, got {value!r}")
+            if check == "int>=1" and (int(value) != value or value < 1):
+                raise ValueError(f"{name} must be a whole number >= 1, got {value!r}")
+        self._check()
+
+    def _check(self) -> None:
+        """Cross-field checks of one group (overridden where needed)."""
+
+    def replace(self, **changes: Any) -> Self:
+        """A copy with ``changes`` applied (validated again), like :func:`dataclasses.replace`."""
+        return dataclasses.replace(self, **changes)  # type: ignore[type-var]
+
+
+@dataclass(frozen=True)
+class MechParams(_Group):
+    """Masses, dampings and stiffnesses of the four-mass system (paper eq. 2, Fig. 2).
+
+    Coordinates: cutting tool ``x_ct``, workpiece at the cutting point ``x_w``, holder body ``x_b``, eliminator
+    mass ``x_e`` [m]. Dampings ``h_*`` in N s/m, stiffnesses ``k_*`` in N/m, masses ``m_*`` in kg.
+    """
+
+    _group = "mech"
+    m_ct: float = _p(0.8, "kg", "estimate: tool in turret, about 1.1 kHz")
+    h_ct: float = _p(339.0, "N s/m", "estimate: zeta = 3 % of the tool mode", ">=0")
+    k_ct: float = _p(4.0e7, "N/m", "estimate: tool in turret")
+    m_w: float = _p(4.73, "kg", "computed: modal mass at the cut, clamped-pinned bar 40 x 1000 mm, 126.9 Hz")
+    h_w: float = _p(150.0, "N s/m", "estimate: holder jaws to workpiece", ">=0")
+    h_ws: float = _p(113.0, "N s/m", "computed: zeta = 1.5 % of the bar mode (bars: 0.5-3 %)", ">=0")
+    k_ws: float = _p(3.0e6, "N/m", "computed: bar to spindle/ground, Euler-Bernoulli (static 2.90e6)")
+    k_w: float = _p(1.5e6, "N/m", "estimate: holder jaws to workpiece, effective at the cut", ">=0")
+    m_b: float = _p(12.0, "kg", "estimate: holder body, about 178 Hz")
+    h_b: float = _p(805.0, "N s/m", "estimate: zeta = 3 % of the holder mode", ">=0")
+    k_b: float = _p(1.5e7, "N/m", "estimate: holder body to machine bed")
+    m_e: float = _p(3.0, "kg", "estimate: eliminator mass")
+    h_e: float = _p(60.0, "N s/m", "estimate: cylinder friction, viscous", ">=0")
+
+
+@dataclass(frozen=True)
+class ValveParams(_Group):
+    """Servovalve coil, spool and amplifier (paper eqs. 3-4).
+
+    ``L di/dt + R i = u``; ``x_v'' + 2 zeta omega_n x_v' + omega_n^2 x_v = omega_n^2 i / i_max`` with the spool
+    position ``x_v`` normalised to [-1, 1] of full stroke.
+    """
+
+    _group = "valve"
+    L: float = _p(0.22, "H", "estimate: 760-class coil")
+    R: float = _p(200.0, "ohm", "estimate: 760-class coil, rated 15 mA / 200 ohm")
+    i_max: float = _p(0.015, "A", "estimate: rated current of a 760-class valve")
+    omega_n: float = _p(2 * math.pi * 150.0, "rad/s", "estimate: -90 deg phase at 100-200 Hz for this class")
+    zeta: float = _p(0.6, "1", "estimate: spool damping ratio")
+    u_max: float = _p(10.0, "V", "servo amplifier range")
+
+
+@dataclass(frozen=True)
+class HydraulicParams(_Group):
+    """Flow gain, cylinder and oil (paper eqs. 5-13).
+
+    ``P_L' = (4 beta / V0) (K_q x_v - A_p (x_e' - x_b'))`` and ``F_ext = A_p P_L``.
+    """
+
+    _group = "hydraulic"
+    K_q: float = _p(5.5e-4, "m^3/s", "rated 19 L/min at 70 bar drop scaled by sqrt(210/70), full spool")
+    A_p: float = _p(5.5e-4, "m^2", "computed: 32 mm bore, 18 mm rod")
+    V0: float = _p(2.0e-5, "m^3", "estimate: both chambers together, V_A = V_B = V0/2")
+    beta: float = _p(1.4e9, "Pa", "mineral oil, effective bulk modulus (1.2-2 GPa)")
+    P_s: float = _p(21.0e6, "Pa", "supply pressure, 210 bar")
+
+    @property
+    def k_h(self) -> float:
+        """Hydraulic stiffness of the closed cylinder ``4 beta A_p^2 / V0`` [N/m]."""
+        return 4.0 * self.beta * self.A_p**2 / self.V0
+
+
+#: Spindle speed of the default cutting condition [1/min]; see :func:`default_params`.
+DEFAULT_RPM = 1500.0
+#: Width of cut of the default condition [m]: 1.3 x the analytic passive limit at DEFAULT_RPM (0.18818 mm).
+DEFAULT_B0 = 2.447e-4
+
+
+@dataclass(frozen=True)
+class CutParams(_Group):
+    """Regenerative cutting force (paper eq. 14): ``F_mp = b0 k_s h``, ``h = a0 - d(t) + s(t - tau)``."""
+
+    _group = "cut"
+    k_s: float = _p(2.0e9, "N/m^2", "2000 N/mm^2: C45 steel, kc1 = 1500 N/mm^2, mc = 0.22 at h = 0.1-0.2 mm")
+    b0: float = _p(DEFAULT_B0, "m", "1.3 x passive b_lim at the default rpm (chatters without control)", ">=0")
+    a0: float = _p(1.0e-4, "m", "finishing feed 0.1 mm/rev (chip thickness)")
+    rpm: float = _p(DEFAULT_RPM, "1/min", "150-250 m/min at D = 40 mm, carbide on steel")
+
+    @property
+    def tau(self) -> float:
+        """Spindle period ``60 / rpm`` [s], the regenerative delay."""
+        return 60.0 / self.rpm
+
+
+@dataclass(frozen=True)
+class SensorParams(_Group):
+    """Measurement noise (1 sigma, white at the control rate) added to observations, never to ``info``."""
+
+    _group = "sensor"
+    acc_noise: float = _p(0.05, "m/s^2", "estimate: accelerometer plus cutting noise", ">=0")
+    current_noise: float = _p(1e-5, "A", "estimate: coil current sense", ">=0")
+
+
+@dataclass(frozen=True)
+class SimParams(_Group):
+    """Rates and episode length. The physics sub-step is ``1 / (control_hz * substeps)``."""
+
+    _group = "sim"
+    control_hz: float = _p(2000.0, "Hz", "control rate of the paper's digital controller (estimate)")
+    substeps: int = _p(10, "1", "physics sub-steps per control step; halving changes d(t) < 1e-3", "int>=1")
+    episode_s: float = _p(0.5, "s", "episode length (1000 control steps at the default rate)")
+
+    @property
+    def dt_control(self) -> float:
+        """Control period [s]."""
+        return 1.0 / self.control_hz
+
+    @property
+    def dt(self) -> float:
+        """Physics sub-step [s]."""
+        return 1.0 / (self.control_hz * self.substeps)
+
+    @property
+    def max_steps(self) -> int:
+        """Control steps per episode (truncation)."""
+        return max(1, round(self.episode_s * self.control_hz))
+
+
+@dataclass(frozen=True)
+class TurningParams:
+    """All parameters of the model, in groups ``mech``, ``valve``, ``hydraulic``, ``cut``, ``sensor``, ``sim``.
+
+    Frozen; change with :meth:`replace` (or :func:`dataclasses.replace`), which validates again.
+    """
+
+    mech: MechParams = field(default_factory=MechParams)
+    valve: ValveParams = field(default_factory=ValveParams)
+    hydraulic: HydraulicParams = field(default_factory=HydraulicParams)
+    cut: CutParams = field(default_factory=CutParams)
+    sensor: SensorParams = field(default_factory=SensorParams)
+    sim: SimParams = field(default_factory=SimParams)
+
+    def __post_init__(self) -> None:
+        types = {
+            "mech": MechParams,
+            "valve": ValveParams,
+            "hydraulic": HydraulicParams,
+            "cut": CutParams,
+            "sensor": SensorParams,
+            "sim": SimParams,
+        }
+        for name, cls in types.items():
+            if not isinstance(getattr(self, name), cls):
+                raise ValueError(f"{name} must be a {cls.__name__}, got {type(getattr(self, name)).__name__}")
+        # The delayed surface s(t - tau) is interpolated between stored sub-steps strictly in the past, so the
+        # delay must span at least two sub-steps; and the ring buffer must stay a sensible size.
+        delay_steps = self.cut.tau / self.sim.dt
+        if delay_steps < 2.0:
+            raise ValueError(
+                f"sim.substeps/sim.control_hz: the sub-step {self.sim.dt:.3g} s is too coarse for the delay "
+                f"tau = 60/cut.rpm = {self.cut.tau:.3g} s (needs tau >= 2 sub-steps)"
+            )
+        if delay_steps > MAX_DELAY_SUBSTEPS:
+            raise ValueError(
+                f"cut.rpm = {self.cut.rpm!r} gives a delay of {delay_steps:.3g} sub-steps, more than the "
+                f"{MAX_DELAY_SUBSTEPS} the delay buffer allows"
+            )
+
+    def replace(self, **changes: Any) -> TurningParams:
+        """A copy with whole groups replaced, e.g. ``p.replace(cut=p.cut.replace(b0=1e-4))``."""
+        return dataclasses.replace(self, **changes)
+
+
+def default_params() -> TurningParams:
+    """The default parameter set: the paper's rig with the default cutting condition of ``Turning-v0``.
+
+    Default condition: 1500 rpm (cutting speed 188 m/min at D = 40 mm) and a width of cut of 0.2447 mm, which is
+    1.3 x the analytic passive stability limit b_lim(1500 rpm) = 0.1882 mm, so the passive system chatters and a
+    good controller has room to stabilise it (``lathe_env.stability.b_lim``).
+    """
+    return TurningParams()

@@ -1,0 +1,159 @@
+r"""Analytic stability of regenerative turning: relative compliance and stability lobes.
+
+Linearised about steady cutting (tool always in cut), the cutting force perturbation is
+``F = -b0 k_s (d(t) - d(t - tau))`` and acts ``+F`` on the workpiece and ``-F`` on the tool. With the relative
+compliance ``G(s) = D(s) / F(s)`` of the structure (``d = x_w - x_ct``), the characteristic equation is::
+
+    1 + b0 k_s (1 - e^{-s tau}) G(s) = 0.
+
+On the boundary ``s = j omega`` it splits into a magnitude and a phase condition:
+
+* ``b_lim(omega) = -1 / (2 k_s Re G(j omega))``, defined where ``Re G < 0``;
+* ``omega tau = eps + 2 pi K``, ``K = 0, 1, 2, ...`` (the lobe number) with ``eps = (2 psi + pi) mod 2 pi`` and
+  ``psi = atan2(Im G, Re G)``; for ``psi`` in ``(-pi, -pi/2]`` this is the textbook ``eps = 3 pi + 2 psi``.
+
+The boundary at a spindle speed is the smallest ``b_lim(omega)`` over all chatter frequencies ``omega`` that
+satisfy the phase condition at that speed, on any lobe. This module evaluates ``G`` on a dense frequency grid from
+the eigen-decomposition of the same state-space model the simulator integrates (:func:`lathe_env.dynamics.
+linear_model`), so the oracle and the simulator share one set of equations.
+
+References
+----------
+Altintas, Y., *Manufacturing Automation*, 2nd ed., Cambridge University Press, 2012, ch. 3.
+Tlusty, J., Polacek, M., The stability of machine tools against self-excited vibrations in machining, 1963.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from lathe_env.dynamics import linear_model
+from lathe_env.params import TurningParams
+
+__all__ = ["Lobes", "b_lim", "frf", "lobes"]
+
+FloatArray = NDArray[np.float64]
+ComplexArray = NDArray[np.complex128]
+
+
+def _modal(p: TurningParams) -> tuple[ComplexArray, ComplexArray, float]:
+    """Poles and residues of the passive force-to-``d`` transfer function, and the static compliance.
+
+    ``G(s) = sum_i r_i / (s - lambda_i)`` (strictly proper: the force acts through the masses). Modes with zero
+    residue (the coil and spool, and the free drift of the eliminator on the closed oil column) drop out.
+    """
+    lm = linear_model(p)
+    lam, V = np.linalg.eig(lm.A)
+    W = np.linalg.solve(V, lm.b_f.astype(complex))
+    r = (lm.c @ V) * W
+    # static compliance from the least-squares solution of A x = -b_f (A has the drift pole at 0, unobservable)
+    x0 = np.linalg.lstsq(lm.A, -lm.b_f, rcond=None)[0]
+    return lam, r, float(lm.c @ x0)
+
+
+def frf(params: TurningParams, omega: ArrayLike) -> ComplexArray:
+    """Relative compliance ``G(j omega) = D / F`` [m/N] of the passive system (valve voltage 0).
+
+    ``omega`` [rad/s], scalar or array; force ``+F`` on the workpiece and ``-F`` on the tool, ``d = x_w - x_ct``.
+    At ``omega = 0`` this is the static compliance, so the static deflection of steady cutting is
+    ``G(0) b0 k_s a0``.
+    """
+    w = np.asarray(omega, dtype=float)
+    lam, r, g0 = _modal(params)
+    keep = np.abs(r) > 1e-300
+    lam, r = lam[keep], r[keep]
+    s = 1j * w[..., None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        G = np.sum(r / (s - lam), axis=-1)
+    G = np.where(w == 0.0, g0 + 0j, G)
+    return np.asarray(G, dtype=complex)
+
+
+@dataclass(frozen=True)
+class Lobes:
+    """Stability boundary per spindle speed.
+
+    ``rpm`` [1/min], ``b_lim`` [m] (``inf`` where no chatter frequency exists), ``f_chatter`` [Hz] and ``lobe``
+    (the number ``K`` of whole waves per revolution, -1 where none) of the critical mode.
+    """
+
+    rpm: FloatArray
+    b_lim: FloatArray
+    f_chatter: FloatArray
+    lobe: NDArray[np.int64]
+
+
+def _freq_grid(p: TurningParams, lam: ComplexArray, df_hz: float, f_max_hz: float | None) -> FloatArray:
+    """Uniform frequency grid [rad/s] up to 1.5 x the highest structural mode (or ``f_max_hz``)."""
+    if f_max_hz is None:
+        f_max_hz = 1.5 * float(np.max(np.abs(lam.imag))) / (2 * np.pi) + 50.0
+    n = int(np.ceil(f_max_hz / df_hz))
+    return 2 * np.pi * np.linspace(df_hz, n * df_hz, n)
+
+
+def lobes(
+    params: TurningParams,
+    rpm: ArrayLike,
+    *,
+    df_hz: float = 0.02,
+    f_max_hz: float | None = None,
+) -> Lobes:
+    """Stability lobes of the passive system at the spindle speeds ``rpm`` (see the module docstring).
+
+    The phase condition is solved on a uniform grid of spacing ``df_hz`` [Hz] (linear interpolation between grid
+    points, then ``G`` evaluated exactly at the interpolated frequency).
+    """
+    rpm_arr = np.atleast_1d(np.asarray(rpm, dtype=float))
+    if np.any(~np.isfinite(rpm_arr)) or np.any(rpm_arr <= 0):
+        raise ValueError(f"rpm must be finite and > 0, got {rpm_arr[(~np.isfinite(rpm_arr)) | (rpm_arr <= 0)]}")
+    if not df_hz > 0:
+        raise ValueError(f"df_hz must be > 0, got {df_hz}")
+    lam, r, _ = _modal(params)
+    keep = np.abs(r) > 1e-300
+    lam, r = lam[keep], r[keep]
+    w = _freq_grid(params, lam, df_hz, f_max_hz)
+    G = np.sum(r / (1j * w[:, None] - lam), axis=1)
+    neg = G.real < 0
+    eps = np.mod(2 * np.angle(G) + np.pi, 2 * np.pi)
+    # consecutive grid pairs inside one Re G < 0 band: eps is continuous there
+    seg = neg[:-1] & neg[1:]
+    w0, w1 = w[:-1][seg], w[1:][seg]
+    e0, e1 = eps[:-1][seg], eps[1:][seg]
+
+    k_s = params.cut.k_s
+    out_b = np.full(rpm_arr.shape, np.inf)
+    out_f = np.full(rpm_arr.shape, np.nan)
+    out_k = np.full(rpm_arr.shape, -1, dtype=np.int64)
+    for q, n_rpm in enumerate(rpm_arr):
+        tau = 60.0 / n_rpm
+        # phi = omega tau - eps must equal 2 pi K at a chatter frequency
+        p0 = (w0 * tau - e0) / (2 * np.pi)
+        p1 = (w1 * tau - e1) / (2 * np.pi)
+        K = np.floor(np.maximum(p0, p1))
+        hit = (np.minimum(p0, p1) < K) & (K <= np.maximum(p0, p1)) & (K >= 0)
+        if not np.any(hit):
+            continue
+        a = (K[hit] - p0[hit]) / (p1[hit] - p0[hit])
+        wc = w0[hit] + a * (w1[hit] - w0[hit])
+        Gc = np.sum(r / (1j * wc[:, None] - lam), axis=1)
+        ok = Gc.real < 0
+        if not np.any(ok):
+            continue
+        b = np.where(ok, -1.0 / (2 * k_s * np.where(ok, Gc.real, -1.0)), np.inf)
+        i = int(np.argmin(b))
+        out_b[q], out_f[q], out_k[q] = b[i], wc[i] / (2 * np.pi), int(K[hit][i])
+    return Lobes(rpm=rpm_arr, b_lim=out_b, f_chatter=out_f, lobe=out_k)
+
+
+def b_lim(params: TurningParams, rpm: ArrayLike, **kwargs: float) -> FloatArray | float:
+    """Passive stability limit: the largest stable width of cut ``b0`` [m] at spindle speed ``rpm`` [1/min].
+
+    Scalar in, scalar out; array in, array out. Keyword arguments go to :func:`lobes`.
+    """
+    res = lobes(params, rpm, **kwargs)  # type: ignore[arg-type]
+    if np.ndim(rpm) == 0:
+        return float(res.b_lim[0])
+    return res.b_lim
