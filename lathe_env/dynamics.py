@@ -31,19 +31,24 @@ State vector (``N_STATES = 12``, float64)::
 
 Numerics
 --------
-The linear part ``x' = A x + b_u u + b_f F_mp`` is integrated exactly over a sub-step ``h`` by the matrix
-exponential (computed once per parameter set, :func:`discretise`): the voltage is held (zero-order hold, as a DAC
-does) and the cutting force is taken linear in time across the sub-step (first-order hold)::
+The linear part is integrated exactly over a sub-step ``h`` by matrix exponentials computed once per parameter
+set (:func:`discretise`); the voltage is held over the control period (zero-order hold, as a DAC does). While
+the tool is in the cut, the cutting force ``F_mp = k_c (a0 + s(t - tau)) - k_c c x`` (``k_c = b0 k_s``) is
+affine in the state, so its stiffness ``k_c`` goes *into* the exponential and only the delayed surface, a smooth
+known signal, is an input, taken linear in time across the sub-step (first-order hold)::
 
-    x[k+1] = Phi x[k] + g_u u + g_0 F[k] + g_1 (F[k+1] - F[k]),
-    Phi = e^{A h},  g_0 = int_0^h e^{A(h-t)} dt b_f,  g_1 = int_0^h e^{A(h-t)} (t/h) dt b_f.
+    in cut:   x[k+1] = Phi_c x[k] + g_uc u + g_c0 w[k] + g_c1 (w[k+1] - w[k]),  w = k_c (a0 + s(t - tau)),
+              Phi_c = e^{(A - k_c b_f c) h},  g_c0 = int_0^h e^{A_c (h-t)} dt b_f,
+              g_c1 = int_0^h e^{A_c (h-t)} (t/h) dt b_f;
+    out of cut (the in-cut step would end with h <= 0): the force ramps from F[k] to 0 on the passive map,
+              x[k+1] = Phi x[k] + g_u u + (g_0 - g_1) F[k].
 
-Since ``F[k+1] = b0 k_s max(0, a0 - c x[k+1] + s(t[k+1] - tau))`` is affine in ``x[k+1]`` while in cut, the
-implicit first-order-hold step is solved in closed form (one division): the method is second-order in ``h`` and
-unconditionally stable for the stiff coil and oil-column modes. The delayed surface is linearly interpolated
-between stored sub-steps of a ring buffer (``tau`` is generally not a whole number of sub-steps). The rig's hard
-limits act after each sub-step: the spool stops at ``|x_v| = 1`` (its velocity into the stop is removed) and the
-relief valve holds ``|P_L| <= P_s``; the amplifier limit ``|u| <= u_max`` is applied to the input.
+So the in-cut dynamics are exact up to the hold of ``s(t - tau)`` (second order in ``h``), the stiff coil and
+oil-column modes cost nothing in accuracy or stability, and the loss of contact is resolved to the sub-step. The
+delayed surface is interpolated (cubic) between stored sub-steps of a ring buffer (``tau`` is generally not a
+whole number of sub-steps). The rig's hard limits act after each sub-step: the spool stops at ``|x_v| = 1`` (its
+velocity into the stop is removed) and the relief valve holds ``|P_L| <= P_s``; the amplifier limit
+``|u| <= u_max`` is applied to the input.
 
 The batch object :class:`TurningCore` holds ``n_envs`` independent machines, each with its own parameters, and
 advances all of them with one numba-compiled call per control step.
@@ -74,6 +79,7 @@ __all__ = [
     "energy",
     "linear_model",
     "mechanical_matrices",
+    "simulate",
     "static_equilibrium",
 ]
 
@@ -117,10 +123,11 @@ class OUT:
 
 
 # Columns of the per-env scalar parameter array used by the kernel.
-_KC, _A0, _DELAY_N, _DELAY_F, _CG1, _PS, _DT, _DEQ, _INV_MW, _NSUB = range(10)
-_NPAR = 10
-# Rows of the per-env vector array: g_u, g_0 - g_1, g_1, row of A for x_w''.
-_GU, _G01, _G1, _AROW = range(4)
+_KC, _A0, _DELAY_N, _DELAY_F, _PS, _DT, _DEQ, _INV_MW, _NSUB = range(9)
+_NPAR = 9
+# Rows of the per-env vector array: out of cut g_u, g_0 - g_1; in cut g_uc, g_c0 - g_c1, g_c1; row of A for x_w''.
+_GU, _G01, _GUC, _GC01, _GC1, _AROW = range(6)
+_NG = 6
 
 
 def mechanical_matrices(p: TurningParams) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -196,12 +203,16 @@ def linear_model(p: TurningParams) -> LinearModel:
 
 @dataclass(frozen=True)
 class Discretisation:
-    """Exact sub-step map of the linear part (see the module docstring) plus the kernel's scalars."""
+    """Exact sub-step maps of the linear part (see the module docstring) plus the kernel's scalars."""
 
-    Phi: FloatArray  #: (12, 12) e^{A h}
+    Phi: FloatArray  #: (12, 12) e^{A h}, tool out of cut
     g_u: FloatArray  #: (12,) zero-order-hold voltage input [state/V]
     g_0: FloatArray  #: (12,) zero-order-hold force input [state/N]
     g_1: FloatArray  #: (12,) ramp force input [state/N]
+    Phi_c: FloatArray  #: (12, 12) e^{(A - k_c b_f c) h}, tool in cut
+    g_uc: FloatArray  #: (12,) in cut: voltage input
+    g_c0: FloatArray  #: (12,) in cut: held input w = k_c (a0 + s(t - tau))
+    g_c1: FloatArray  #: (12,) in cut: ramp of w
     a_row: FloatArray  #: (12,) row of A giving x_w'' (plus F_mp / m_w)
     x_eq: FloatArray  #: (12,) static equilibrium of steady cutting
     d_eq: float  #: static relative displacement G(0) b0 k_s a0 [m]
@@ -236,41 +247,52 @@ def energy(p: TurningParams, x: FloatArray) -> FloatArray:
     return np.asarray(kin + pot + oil)
 
 
-def discretise(p: TurningParams) -> Discretisation:
-    """Sub-step maps by one matrix exponential of the augmented system (Van Loan).
+def _hold_maps(A: FloatArray, b_u: FloatArray, b_f: FloatArray, h: float) -> tuple[FloatArray, ...]:
+    """``Phi, g_u, g_0, g_1`` of ``x' = A x + b_u u + b_f w`` over ``h`` (``u`` held, ``w`` linear in time).
 
-    ``expm([[A, B, 0], [0, 0, I/h], [0, 0, 0]] h)`` has ``Phi`` in its top-left block, the zero-order-hold input
-    integral of ``B = [b_u, b_f]`` next to it and the ramp integral of ``b_f`` in the last column.
+    One matrix exponential of the augmented system (Van Loan): ``expm([[A, B, 0], [0, 0, I/h], [0, 0, 0]] h)``
+    has ``Phi`` in its top-left block, the hold integrals of ``B = [b_u, b_f]`` beside it and the ramp integral
+    of ``b_f`` in the last column.
     """
-    lm = linear_model(p)
-    h = p.sim.dt
-    n = N_STATES
+    n = A.shape[0]
     aug = np.zeros((n + 3, n + 3))
-    aug[:n, :n] = lm.A
-    aug[:n, n] = lm.b_u
-    aug[:n, n + 1] = lm.b_f
+    aug[:n, :n] = A
+    aug[:n, n] = b_u
+    aug[:n, n + 1] = b_f
     aug[n + 1, n + 2] = 1.0 / h
     E = scipy.linalg.expm(aug * h)
-    Phi, g_u, g_0, g_1 = E[:n, :n], E[:n, n], E[:n, n + 1], E[:n, n + 2]
+    return (np.ascontiguousarray(E[:n, :n]), E[:n, n].copy(), E[:n, n + 1].copy(), E[:n, n + 2].copy())
+
+
+def discretise(p: TurningParams) -> Discretisation:
+    """Sub-step maps out of cut and in cut (module docstring), and the kernel's scalars."""
+    lm = linear_model(p)
+    h = p.sim.dt
+    kc = p.cut.b0 * p.cut.k_s
+    Phi, g_u, g_0, g_1 = _hold_maps(lm.A, lm.b_u, lm.b_f, h)
+    Phi_c, g_uc, g_c0, g_c1 = _hold_maps(lm.A - kc * np.outer(lm.b_f, lm.c), lm.b_u, lm.b_f, h)
     x_eq, d_eq = static_equilibrium(p)
     delay = p.cut.tau / h
     delay_n = math.floor(delay)
     pars = np.zeros(_NPAR)
-    pars[_KC] = p.cut.b0 * p.cut.k_s
+    pars[_KC] = kc
     pars[_A0] = p.cut.a0
     pars[_DELAY_N] = delay_n
     pars[_DELAY_F] = delay - delay_n
-    pars[_CG1] = float(lm.c @ g_1)
     pars[_PS] = p.hydraulic.P_s
     pars[_DT] = h
     pars[_DEQ] = d_eq
     pars[_INV_MW] = 1.0 / p.mech.m_w
     pars[_NSUB] = p.sim.substeps
     return Discretisation(
-        Phi=np.ascontiguousarray(Phi),
-        g_u=g_u.copy(),
-        g_0=g_0.copy(),
-        g_1=g_1.copy(),
+        Phi=Phi,
+        g_u=g_u,
+        g_0=g_0,
+        g_1=g_1,
+        Phi_c=Phi_c,
+        g_uc=g_uc,
+        g_c0=g_c0,
+        g_c1=g_c1,
         a_row=lm.A[V_W].copy(),
         x_eq=x_eq,
         d_eq=d_eq,
@@ -280,15 +302,30 @@ def discretise(p: TurningParams) -> Discretisation:
 
 @numba.njit(cache=True)
 def _delayed(buf: FloatArray, e: int, j: int, n: int, f: float) -> float:
-    """s at fractional index ``j - n - f`` (linear interpolation between stored past sub-steps)."""
+    """s at the fractional index ``j - n - f`` by cubic Lagrange interpolation of four stored sub-steps.
+
+    The nodes are ``m - 1 .. m + 2`` with ``m = j - n - 1``; the newest, ``j - n + 1``, is in the past because
+    the delay spans at least two sub-steps (``n >= 2``, checked by :class:`TurningParams`). Cubic rather than
+    linear so that the delay term is not what limits the accuracy: its error is O(h^4) against the O(h^2) of
+    the force hold.
+    """
     L = buf.shape[1]
-    return (1.0 - f) * buf[e, (j - n) % L] + f * buf[e, (j - n - 1) % L]
+    m = j - n - 1
+    th = 1.0 - f
+    wm1 = -th * (th - 1.0) * (th - 2.0) / 6.0
+    w0 = (th + 1.0) * (th - 1.0) * (th - 2.0) / 2.0
+    w1 = -(th + 1.0) * th * (th - 2.0) / 2.0
+    w2 = (th + 1.0) * th * (th - 1.0) / 6.0
+    return (
+        wm1 * buf[e, (m - 1) % L] + w0 * buf[e, m % L] + w1 * buf[e, (m + 1) % L] + w2 * buf[e, (m + 2) % L]
+    )
 
 
 @numba.njit(cache=True)
 def _step_kernel(
     x: FloatArray,
     F: FloatArray,
+    W: FloatArray,
     buf: FloatArray,
     k: NDArray[np.int64],
     t: FloatArray,
@@ -307,7 +344,6 @@ def _step_kernel(
         a0 = pars[e, _A0]
         dn = int(pars[e, _DELAY_N])
         df = pars[e, _DELAY_F]
-        cg1 = pars[e, _CG1]
         ps = pars[e, _PS]
         deq = pars[e, _DEQ]
         nsub = int(pars[e, _NSUB])
@@ -318,26 +354,34 @@ def _step_kernel(
         spool_sat = 0.0
         p_sat = 0.0
         Fk = F[e]
+        wk = W[e]
         d = 0.0
         s = 0.0
         for _ in range(nsub):
-            # y = Phi x + g_u u + (g_0 - g_1) F[k]: the state at k+1 without the (implicit) force ramp term
-            for r in range(N_STATES):
-                acc = G[e, _GU, r] * ue + G[e, _G01, r] * Fk
-                for c in range(N_STATES):
-                    acc += Phi[e, r, c] * x[e, c]
-                y[r] = acc
             j = k[e] + 1
             s_del = _delayed(buf, e, j, dn, df)
-            dy = y[X_W] - y[X_CT]
-            num = a0 - dy + s_del
-            if num > 0.0 and kc > 0.0:
-                Fn = kc * num / (1.0 + kc * cg1)
+            w1 = kc * (a0 + s_del)
+            # in-cut trial: exact map with the cutting stiffness inside, w held linear across the sub-step
+            for r in range(N_STATES):
+                acc = G[e, _GUC, r] * ue + G[e, _GC01, r] * wk + G[e, _GC1, r] * w1
+                for c in range(N_STATES):
+                    acc += Phi[e, 1, r, c] * x[e, c]
+                y[r] = acc
+            chip = a0 - (y[X_W] - y[X_CT]) + s_del
+            if chip > 0.0 and kc > 0.0:
+                Fn = kc * chip
                 n_cut += 1
             else:
+                # the tool left the cut within the sub-step: the force ramps down to 0 on the passive map
                 Fn = 0.0
+                for r in range(N_STATES):
+                    acc = G[e, _GU, r] * ue + G[e, _G01, r] * Fk
+                    for c in range(N_STATES):
+                        acc += Phi[e, 0, r, c] * x[e, c]
+                    y[r] = acc
             for r in range(N_STATES):
-                x[e, r] = y[r] + G[e, _G1, r] * Fn
+                x[e, r] = y[r]
+            wk = w1
             # Hard limits of the rig: spool end stops and the relief valve.
             if x[e, X_V] > 1.0:
                 x[e, X_V] = 1.0
@@ -366,6 +410,7 @@ def _step_kernel(
             if abs(v) > maxv:
                 maxv = abs(v)
         F[e] = Fk
+        W[e] = wk
         t[e] += nsub * pars[e, _DT]
         acc_w = Fk * pars[e, _INV_MW]
         for c in range(N_STATES):
@@ -393,7 +438,7 @@ class TurningCore:
     parameter set, so switching between a few conditions costs one matrix exponential each, once.
 
     Attributes (all arrays have ``n_envs`` rows): ``x`` (n, 12) state, ``F`` (n,) cutting force at the current
-    time [N], ``buf`` (n, L) ring buffer of the surface ``s`` [m] at past sub-steps, ``k`` (n,) sub-step index
+    time [N], ``W`` (n,) the in-cut input ``k_c (a0 + s(t - tau))`` now [N], ``buf`` (n, L) ring buffer of the surface ``s`` [m] at past sub-steps, ``k`` (n,) sub-step index
     of the current time, ``t`` (n,) time since reset [s].
     """
 
@@ -406,11 +451,12 @@ class TurningCore:
         self._cache: OrderedDict[TurningParams, Discretisation] = OrderedDict()
         self.x = np.zeros((n_envs, N_STATES))
         self.F = np.zeros(n_envs)
+        self.W = np.zeros(n_envs)
         self.k = np.zeros(n_envs, dtype=np.int64)
         self.t = np.zeros(n_envs)
         self.buf = np.zeros((n_envs, 4))
-        self.Phi = np.zeros((n_envs, N_STATES, N_STATES))
-        self.G = np.zeros((n_envs, 4, N_STATES))
+        self.Phi = np.zeros((n_envs, 2, N_STATES, N_STATES))
+        self.G = np.zeros((n_envs, _NG, N_STATES))
         self.pars = np.zeros((n_envs, _NPAR))
         self.x_eq = np.zeros((n_envs, N_STATES))
         self.A_p = np.zeros(n_envs)
@@ -442,16 +488,19 @@ class TurningCore:
             raise ValueError(f"params must be a TurningParams, got {type(p).__name__}")
         disc = self.discretisation(p)
         self.params[e] = p
-        self.Phi[e] = disc.Phi
+        self.Phi[e, 0] = disc.Phi
+        self.Phi[e, 1] = disc.Phi_c
         self.G[e, _GU] = disc.g_u
         self.G[e, _G01] = disc.g_0 - disc.g_1
-        self.G[e, _G1] = disc.g_1
+        self.G[e, _GUC] = disc.g_uc
+        self.G[e, _GC01] = disc.g_c0 - disc.g_c1
+        self.G[e, _GC1] = disc.g_c1
         self.G[e, _AROW] = disc.a_row
         self.pars[e] = disc.pars
         self.x_eq[e] = disc.x_eq
         self.A_p[e] = p.hydraulic.A_p
         self.u_max[e] = p.valve.u_max
-        need = int(disc.pars[_DELAY_N]) + 3
+        need = int(disc.pars[_DELAY_N]) + 4
         if need > self.buf.shape[1]:
             # Grow the ring buffer for everybody (rare: a slower spindle than seen so far); keep each env's history.
             new = np.zeros((self.n_envs, need))
@@ -499,7 +548,21 @@ class TurningCore:
         s_del = float(_delayed(self.buf, e, int(self.k[e]), int(pe[_DELAY_N]), float(pe[_DELAY_F])))
         d = self.x[e, X_W] - self.x[e, X_CT]
         self.F[e] = pe[_KC] * max(0.0, pe[_A0] - d + s_del)
+        self.W[e] = pe[_KC] * (pe[_A0] + s_del)
         self.buf[e, self.k[e] % L] = min(d, s_del + pe[_A0])
+
+    def workpiece_acceleration(self) -> FloatArray:
+        """x_w'' [m/s^2] of every env at the current time (what the accelerometer measures), shape (n,)."""
+        return np.einsum("ij,ij->i", self.G[:, _AROW], self.x) + self.F * self.pars[:, _INV_MW]
+
+    def delayed_surface(self) -> FloatArray:
+        """s(t - tau) [m] of every env at the current time, shape (n,)."""
+        return np.array(
+            [
+                _delayed(self.buf, e, int(self.k[e]), int(self.pars[e, _DELAY_N]), float(self.pars[e, _DELAY_F]))
+                for e in range(self.n_envs)
+            ]
+        )
 
     def step(self, u: FloatArray) -> FloatArray:
         """Advance all envs one control step with voltages ``u`` (n,) [V], clipped to ``+-u_max``.
@@ -507,6 +570,41 @@ class TurningCore:
         Returns the output array (n, ``OUT.N``) (a view reused by the next call; copy to keep).
         """
         uc = np.clip(u, -self.u_max, self.u_max)
-        _step_kernel(self.x, self.F, self.buf, self.k, self.t, self.Phi, self.G, self.pars, uc, self.out)
+        _step_kernel(self.x, self.F, self.W, self.buf, self.k, self.t, self.Phi, self.G, self.pars, uc, self.out)
         self.out[:, OUT.F_EXT] = self.A_p * self.x[:, P_L]
         return self.out
+
+
+def simulate(
+    params: TurningParams | list[TurningParams],
+    duration: float,
+    *,
+    start: StartMode = "steady",
+    perturbation: float = 1e-6,
+    u: FloatArray | None = None,
+) -> FloatArray:
+    """Open-loop run of one or many machines; returns the per-control-step outputs ``(n_steps, n_envs, OUT.N)``.
+
+    ``u`` [V] is ``(n_steps,)`` or ``(n_steps, n_envs)`` (default: 0, the passive system). All parameter sets
+    must share the control rate. A convenience for oracles and scripts; environments call :class:`TurningCore`.
+    """
+    plist = params if isinstance(params, list) else [params]
+    rates = {q.sim.control_hz for q in plist}
+    if len(rates) != 1:
+        raise ValueError(f"all parameter sets must share sim.control_hz, got {sorted(rates)}")
+    if not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration must be finite and > 0, got {duration!r}")
+    n_steps = max(1, round(duration * plist[0].sim.control_hz))
+    core = TurningCore(len(plist), plist)
+    for e in range(len(plist)):
+        core.reset(e, start, perturbation)
+    volts = np.zeros((n_steps, len(plist)))
+    if u is not None:
+        ua = np.asarray(u, dtype=float)
+        volts[:] = ua[:n_steps, None] if ua.ndim == 1 else ua[:n_steps]
+        if not np.all(np.isfinite(volts)):
+            raise ValueError("u must be finite")
+    out = np.empty((n_steps, len(plist), OUT.N))
+    for j in range(n_steps):
+        out[j] = core.step(volts[j])
+    return out

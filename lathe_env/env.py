@@ -236,16 +236,9 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             o = self._obs
             o[:N_STATES] = x - self._x_eq
             o[X_E] = x[X_E] - x[X_B]
-            o[N_STATES] = self._surface_delayed() - self._d_eq
+            o[N_STATES] = self.core.delayed_surface()[0] - self._d_eq
             o /= self._full_scale
         return np.clip(o, -OBS_BOUND, OBS_BOUND).astype(np.float32)
-
-    def _surface_delayed(self) -> float:
-        """s(t - tau) at the current time, from the core's ring buffer."""
-        from lathe_env.dynamics import _DELAY_F, _DELAY_N, _delayed
-
-        pe = self.core.pars[0]
-        return float(_delayed(self.core.buf, 0, int(self.core.k[0]), int(pe[_DELAY_N]), float(pe[_DELAY_F])))
 
     def _info(self, out: NDArray[np.float64], u: float, clipped: bool) -> dict[str, Any]:
         x = self.core.x[0]
@@ -298,7 +291,7 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._obs[:] = 0.0
         x = self.core.x[0]
         # acceleration at t = 0 from the model (the cutting force of the entry acts at once)
-        acc_w = float(self.core.G[0, 3] @ x + self.core.F[0] / self.params.mech.m_w)
+        acc_w = float(self.core.workpiece_acceleration()[0])
         if self.obs_mode == "measured":
             for _ in range(self.history):  # fill the history with the initial measurement
                 obs = self._observe(acc_w)
