@@ -247,21 +247,29 @@ def energy(p: TurningParams, x: FloatArray) -> FloatArray:
     return np.asarray(kin + pot + oil)
 
 
+#: Typical size of each state (10 um, 1 cm/s, 1 MPa, 10 mA, full spool, its rate): the similarity scaling that
+#: makes the matrix exponential well conditioned (P_L in Pa and x in m are 11 orders of magnitude apart).
+_STATE_SCALE = np.array([1e-5] * 4 + [1e-2] * 4 + [1e6, 1e-2, 1.0, 1e3])
+
+
 def _hold_maps(A: FloatArray, b_u: FloatArray, b_f: FloatArray, h: float) -> tuple[FloatArray, ...]:
     """``Phi, g_u, g_0, g_1`` of ``x' = A x + b_u u + b_f w`` over ``h`` (``u`` held, ``w`` linear in time).
 
     One matrix exponential of the augmented system (Van Loan): ``expm([[A, B, 0], [0, 0, I/h], [0, 0, 0]] h)``
     has ``Phi`` in its top-left block, the hold integrals of ``B = [b_u, b_f]`` beside it and the ramp integral
-    of ``b_f`` in the last column.
+    of ``b_f`` in the last column. It is evaluated on the states scaled by ``_STATE_SCALE`` (``A -> D^-1 A D``),
+    which leaves the result exact and keeps scipy's scaling-and-squaring accurate.
     """
     n = A.shape[0]
+    D = _STATE_SCALE
     aug = np.zeros((n + 3, n + 3))
-    aug[:n, :n] = A
-    aug[:n, n] = b_u
-    aug[:n, n + 1] = b_f
+    aug[:n, :n] = A * D[None, :] / D[:, None]
+    aug[:n, n] = b_u / D
+    aug[:n, n + 1] = b_f / D
     aug[n + 1, n + 2] = 1.0 / h
     E = scipy.linalg.expm(aug * h)
-    return (np.ascontiguousarray(E[:n, :n]), E[:n, n].copy(), E[:n, n + 1].copy(), E[:n, n + 2].copy())
+    Phi = E[:n, :n] * D[:, None] / D[None, :]
+    return (np.ascontiguousarray(Phi), E[:n, n] * D, E[:n, n + 1] * D, E[:n, n + 2] * D)
 
 
 def discretise(p: TurningParams) -> Discretisation:
@@ -316,9 +324,7 @@ def _delayed(buf: FloatArray, e: int, j: int, n: int, f: float) -> float:
     w0 = (th + 1.0) * (th - 1.0) * (th - 2.0) / 2.0
     w1 = -(th + 1.0) * th * (th - 2.0) / 2.0
     w2 = (th + 1.0) * th * (th - 1.0) / 6.0
-    return (
-        wm1 * buf[e, (m - 1) % L] + w0 * buf[e, m % L] + w1 * buf[e, (m + 1) % L] + w2 * buf[e, (m + 2) % L]
-    )
+    return wm1 * buf[e, (m - 1) % L] + w0 * buf[e, m % L] + w1 * buf[e, (m + 1) % L] + w2 * buf[e, (m + 2) % L]
 
 
 @numba.njit(cache=True)
@@ -438,8 +444,9 @@ class TurningCore:
     parameter set, so switching between a few conditions costs one matrix exponential each, once.
 
     Attributes (all arrays have ``n_envs`` rows): ``x`` (n, 12) state, ``F`` (n,) cutting force at the current
-    time [N], ``W`` (n,) the in-cut input ``k_c (a0 + s(t - tau))`` now [N], ``buf`` (n, L) ring buffer of the surface ``s`` [m] at past sub-steps, ``k`` (n,) sub-step index
-    of the current time, ``t`` (n,) time since reset [s].
+    time [N], ``W`` (n,) the in-cut input ``k_c (a0 + s(t - tau))`` now [N], ``buf`` (n, L) ring buffer of the
+    surface ``s`` [m] at past sub-steps, ``k`` (n,) sub-step index of the current time, ``t`` (n,) time since
+    reset [s].
     """
 
     _CACHE_SIZE = 256
@@ -520,7 +527,7 @@ class TurningCore:
 
     def d_eq(self, e: int | slice = slice(None)) -> FloatArray | float:
         """Static relative displacement of steady cutting [m]."""
-        return self.pars[e, _DEQ]  # type: ignore[no-any-return]
+        return self.pars[e, _DEQ]
 
     def reset(self, e: int, start: StartMode = "entry", perturbation: float = 0.0) -> None:
         """Start env ``e`` afresh at ``t = 0``.

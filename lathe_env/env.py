@@ -12,7 +12,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from lathe_env.dynamics import I_COIL, OUT, P_L, X_B, X_CT, X_E, X_V, X_W, N_STATES, TurningCore
+from lathe_env.dynamics import I_COIL, N_STATES, OUT, P_L, X_B, X_CT, X_E, X_V, X_W, TurningCore
 from lathe_env.params import TurningParams, default_params
 
 __all__ = ["RandomConditions", "TurningEnv"]
@@ -21,8 +21,9 @@ __all__ = ["RandomConditions", "TurningEnv"]
 ACC_SCALE = 100.0  # m/s^2
 POS_SCALE = 1e-5  # m (10 um)
 VEL_SCALE = 1e-2  # m/s (10 um at about 160 Hz)
-#: Scaled observations are clipped to +-OBS_BOUND so the Box is finite; at the default scales that is 1 mm or
-#: 1e4 m/s^2, beyond the damage limit, so the clip is never active in an episode that has not terminated.
+STROKE_SCALE = 1e-3  # m: the eliminator drifts on the oil column whenever the valve is open
+#: Scaled observations are clipped to +-OBS_BOUND so the Box is finite; for the vibration signals that is 1 mm or
+#: 1e4 m/s^2, beyond the damage limit.
 OBS_BOUND = 100.0
 
 ObsMode = Literal["measured", "full"]
@@ -62,7 +63,7 @@ class RandomConditions:
         for f in dataclasses.fields(mech):
             changes[f.name] = getattr(mech, f.name) * float(rng.uniform(1 - self.modal_spread, 1 + self.modal_spread))
         p = base.replace(mech=mech.replace(**changes), cut=base.cut.replace(rpm=rpm))
-        limit = float(b_lim(p, rpm, df_hz=0.05))
+        limit = float(b_lim(p, rpm, df_hz=0.1))  # 2e-4 relative, 3 ms
         ratio = float(rng.uniform(*self.b_ratio_range))
         p = p.replace(cut=p.cut.replace(b0=ratio * limit))
         return p, {"rpm": rpm, "b0": ratio * limit, "b_lim": limit, "b_ratio": ratio}
@@ -100,15 +101,17 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     | Num | Observation                        | Min  | Max | Unit        |
     |-----|------------------------------------|------|-----|-------------|
     | 0-2 | x_ct, x_w, x_b - equilibrium       | -100 | 100 | 10 um       |
-    | 3   | x_e - x_b (cylinder stroke)        | -100 | 100 | 10 um       |
-    | 4-7 | v_ct, v_w, v_b, v_e                | -100 | 100 | 1 cm/s      |
+    | 3   | x_e - x_b (cylinder stroke)        | -100 | 100 | 1 mm        |
+    | 4-6 | v_ct, v_w, v_b                     | -100 | 100 | 1 cm/s      |
+    | 7   | v_e - v_b (piston speed)           | -100 | 100 | K_q / A_p   |
     | 8   | load pressure P_L                  | -100 | 100 | P_s         |
     | 9   | coil current i                     | -100 | 100 | u_max / R   |
     | 10  | spool position x_v                 | -100 | 100 | full stroke |
     | 11  | spool velocity x_v'                | -100 | 100 | omega_n     |
     | 12  | surface of the last pass s(t - tau) - d_eq | -100 | 100 | 10 um |
 
-    Values are clipped to the bounds (at the default scales only after the damage limit).
+    Values are clipped to the bounds. The eliminator has no spring to ground, so an open valve moves it at up to
+    ``K_q / A_p`` (1 m/s): its stroke and speed are scaled by 1 mm and that speed.
 
     ## Rewards
     Per control step, with ``e = d - d_eq`` the relative vibration about the static equilibrium
@@ -127,7 +130,7 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     ## Episode End
     Terminated when ``|e|`` exceeds ``damage_limit`` (default 0.25 mm, 2.5 chip thicknesses) in any sub-step.
-    Truncated after ``params.sim.episode_s`` (0.5 s, 1000 steps at 2 kHz). The voltage, spool and pressure
+    Truncated after ``params.sim.episode_s`` (1 s, 2000 steps at 2 kHz). The voltage, spool and pressure
     limits saturate as on a real rig and never end an episode; ``info`` reports them.
 
     ## Info
@@ -143,13 +146,14 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     (revolutions shown, 3).
 
     ## Vectorized environment
-    ``lathe_env.vector_env`` runs many of these over the same batch physics core (:class:`TurningCore`).
+    The physics is batch-first (:class:`lathe_env.dynamics.TurningCore`, state ``(n_envs, 12)``); this env is the
+    batch of one.
 
     ## Version History
     * v0: initial release.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}  # noqa: RUF012 (Gymnasium convention)
 
     def __init__(
         self,
@@ -169,7 +173,7 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             raise ValueError(f"params must be a TurningParams, got {type(self.base_params).__name__}")
         if obs not in ("measured", "full"):
             raise ValueError(f"obs must be 'measured' or 'full', got {obs!r}")
-        if int(history) != history or history < 1:
+        if isinstance(history, bool) or not isinstance(history, int | np.integer) or history < 1:
             raise ValueError(f"history must be a whole number >= 1, got {history!r}")
         for name, val in (("d_ref", d_ref), ("damage_limit", damage_limit), ("render_revs", render_revs)):
             if not (math.isfinite(val) and val > 0):
@@ -208,7 +212,9 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._x_eq = self.core.x_eq[0].copy()
         s = np.empty(N_STATES + 1)
         s[0:4] = POS_SCALE
+        s[3] = STROKE_SCALE
         s[4:8] = VEL_SCALE
+        s[7] = p.hydraulic.K_q / p.hydraulic.A_p
         s[8] = p.hydraulic.P_s
         s[9] = self._i_scale
         s[10] = 1.0
@@ -229,13 +235,14 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if self.obs_mode == "measured":
             o = self._obs
             o[2:] = o[:-2]  # shift the history by one step (numpy handles the overlap)
-            nz = self._noise[self._steps]
+            nz = self._noise[min(self._steps, self._max_steps)]
             o[0] = (acc_w + nz[0]) / ACC_SCALE
             o[1] = (x[I_COIL] + nz[1]) / self._i_scale
         else:
             o = self._obs
             o[:N_STATES] = x - self._x_eq
             o[X_E] = x[X_E] - x[X_B]
+            o[X_E + 4] = x[X_E + 4] - x[X_B + 4]
             o[N_STATES] = self.core.delayed_surface()[0] - self._d_eq
             o /= self._full_scale
         return np.clip(o, -OBS_BOUND, OBS_BOUND).astype(np.float32)
@@ -304,9 +311,7 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         info = {"d_eq": self._d_eq, "d": d, "vibration": d - self._d_eq, "t": 0.0, **self._condition}
         return obs, info
 
-    def step(
-        self, action: Any
-    ) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
+    def step(self, action: Any) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
         a = np.asarray(action, dtype=np.float64)
         if a.size != 1:
             raise ValueError(f"action must have exactly one element (shape (1,)), got shape {a.shape}")

@@ -21,8 +21,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass, field
 from typing import Any, Self
+
+import numpy as np
 
 __all__ = [
     "CutParams",
@@ -53,17 +56,20 @@ class _Group:
         for f in dataclasses.fields(self):  # type: ignore[arg-type]
             value = getattr(self, f.name)
             name = f"{self._group}.{f.name}"
-            if isinstance(value, bool) or not isinstance(value, int | float):
+            if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
                 raise ValueError(f"{name} must be a real number, got {value!r}")
-            if not math.isfinite(value):
-                raise ValueError(f"{name} must be finite, got {value!r}")
             check = f.metadata.get("check", "finite")
-            if check == ">0" and not value > 0:
+            fv = float(value)
+            if not math.isfinite(fv):
+                raise ValueError(f"{name} must be finite, got {value!r}")
+            if check == ">0" and not fv > 0:
                 raise ValueError(f"{name} must be > 0, got {value!r}")
-            if check == ">=0" and not value >= 0:
+            if check == ">=0" and not fv >= 0:
                 raise ValueError(f"{name} must be >= 0, got {value!r}")
-            if check == "int>=1" and (int(value) != value or value < 1):
+            if check == "int>=1" and (not fv.is_integer() or fv < 1):
                 raise ValueError(f"{name} must be a whole number >= 1, got {value!r}")
+            # numpy scalars are welcome; store plain Python numbers so that hashing and equality are exact
+            object.__setattr__(self, f.name, int(fv) if check == "int>=1" else fv)
         self._check()
 
     def _check(self) -> None:
@@ -173,7 +179,9 @@ class SimParams(_Group):
     _group = "sim"
     control_hz: float = _p(2000.0, "Hz", "control rate of the paper's digital controller (estimate)")
     substeps: int = _p(10, "1", "physics sub-steps per control step; halving changes d(t) < 1e-3", "int>=1")
-    episode_s: float = _p(0.5, "s", "episode length (1000 control steps at the default rate)")
+    episode_s: float = _p(
+        1.0, "s", "episode length: 2000 control steps, about 1.75 e-foldings of the default passive chatter"
+    )
 
     @property
     def dt_control(self) -> float:
@@ -227,7 +235,8 @@ class TurningParams:
             )
         if delay_steps > MAX_DELAY_SUBSTEPS:
             raise ValueError(
-                f"cut.rpm = {self.cut.rpm!r} gives a delay of {delay_steps:.3g} sub-steps, more than the "
+                f"cut.rpm = {self.cut.rpm!r} with sim.control_hz = {self.sim.control_hz!r} and sim.substeps = "
+                f"{self.sim.substeps!r} gives a delay of {delay_steps:.3g} sub-steps, more than the "
                 f"{MAX_DELAY_SUBSTEPS} the delay buffer allows"
             )
 

@@ -30,10 +30,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from lathe_env.dynamics import linear_model
+from lathe_env.dynamics import OUT, linear_model, simulate
 from lathe_env.params import TurningParams
 
-__all__ = ["Lobes", "b_lim", "frf", "lobes"]
+__all__ = ["Lobes", "b_lim", "frf", "growth_rate", "lobes", "simulated_growth_rate"]
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
@@ -86,10 +86,16 @@ class Lobes:
     lobe: NDArray[np.int64]
 
 
-def _freq_grid(p: TurningParams, lam: ComplexArray, df_hz: float, f_max_hz: float | None) -> FloatArray:
-    """Uniform frequency grid [rad/s] up to 1.5 x the highest structural mode (or ``f_max_hz``)."""
+def _freq_grid(lam: ComplexArray, r: ComplexArray, df_hz: float, f_max_hz: float | None) -> FloatArray:
+    """Uniform frequency grid [rad/s] up to 1.5 x the highest mode that matters (or ``f_max_hz``).
+
+    A mode matters when its peak compliance ``|r| / |Re lambda|`` is at least 1 % of the largest one: a rigid
+    tool (k_ct = 1e12) must not stretch the grid to 180 kHz.
+    """
     if f_max_hz is None:
-        f_max_hz = 1.5 * float(np.max(np.abs(lam.imag))) / (2 * np.pi) + 50.0
+        peak = np.abs(r) / np.maximum(np.abs(lam.real), 1e-12)
+        big = peak >= 1e-2 * peak.max()
+        f_max_hz = 1.5 * float(np.max(np.abs(lam.imag[big]))) / (2 * np.pi) + 50.0
     n = int(np.ceil(f_max_hz / df_hz))
     return 2 * np.pi * np.linspace(df_hz, n * df_hz, n)
 
@@ -114,7 +120,7 @@ def lobes(
     lam, r, _ = _modal(params)
     keep = np.abs(r) > 1e-300
     lam, r = lam[keep], r[keep]
-    w = _freq_grid(params, lam, df_hz, f_max_hz)
+    w = _freq_grid(lam, r, df_hz, f_max_hz)
     G = np.sum(r / (1j * w[:, None] - lam), axis=1)
     neg = G.real < 0
     eps = np.mod(2 * np.angle(G) + np.pi, 2 * np.pi)
@@ -153,7 +159,39 @@ def b_lim(params: TurningParams, rpm: ArrayLike, **kwargs: float) -> FloatArray 
 
     Scalar in, scalar out; array in, array out. Keyword arguments go to :func:`lobes`.
     """
-    res = lobes(params, rpm, **kwargs)  # type: ignore[arg-type]
+    res = lobes(params, rpm, **kwargs)
     if np.ndim(rpm) == 0:
         return float(res.b_lim[0])
     return res.b_lim
+
+
+def growth_rate(msv: ArrayLike, dt: float, *, window: float = 0.02, skip: float = 0.5) -> FloatArray:
+    """Exponential growth rate [1/s] of a vibration from its mean-square samples ``msv`` (n_steps, ...).
+
+    The RMS over windows of ``window`` seconds (longer than a chatter period) is fitted by ``exp(sigma t)`` by
+    least squares on its logarithm, after the first ``skip`` seconds (the entry transient of the non-critical
+    modes). ``sigma > 0``: chatter grows; ``sigma < 0``: it decays. Works on trailing batch axes.
+    """
+    m = np.asarray(msv, dtype=float)
+    w = max(1, round(window / dt))
+    n = (m.shape[0] // w) * w
+    if n < 3 * w:
+        raise ValueError(f"need at least 3 windows of {window} s, got {m.shape[0] * dt:.3g} s")
+    rms = np.sqrt(m[:n].reshape(n // w, w, *m.shape[1:]).mean(axis=1))
+    t = (np.arange(n // w) + 0.5) * w * dt
+    sel = t > skip
+    if sel.sum() < 3:
+        raise ValueError(f"skip = {skip} s leaves fewer than 3 windows")
+    logr = np.log(np.maximum(rms[sel], 1e-300)).reshape(int(sel.sum()), -1)
+    slope = np.polyfit(t[sel], logr, 1)[0]
+    return np.asarray(slope.reshape(m.shape[1:]))
+
+
+def simulated_growth_rate(params: list[TurningParams], duration: float = 4.0, perturbation: float = 1e-6) -> FloatArray:
+    """Growth rate [1/s] of the passive vibration of each parameter set, from the simulator (one batch run).
+
+    Each machine starts in the steady cutting equilibrium with the workpiece displaced by ``perturbation`` [m],
+    small against the chip so that the tool stays in the cut and the linear theory applies.
+    """
+    out = simulate(params, duration, start="steady", perturbation=perturbation)
+    return growth_rate(out[:, :, OUT.MSV], params[0].sim.dt_control)

@@ -1,0 +1,29 @@
+"""Shared fixtures: parameter sets used as oracles."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+import lathe_env
+from lathe_env.params import TurningParams
+
+
+def one_dof(params: TurningParams, k: float = 1e7, zeta: float = 0.02, fn: float = 200.0) -> TurningParams:
+    """The 1-DOF reference of PARAMETERS.md: holder decoupled (k_w = h_w = 0), tool rigid (k_ct = 1e12)."""
+    wn = 2 * math.pi * fn
+    m = k / wn**2
+    return params.replace(
+        mech=params.mech.replace(m_w=m, k_ws=k, h_ws=2 * zeta * math.sqrt(k * m), k_w=0.0, h_w=0.0, k_ct=1e12)
+    )
+
+
+@pytest.fixture
+def p() -> TurningParams:
+    return lathe_env.default_params()
+
+
+@pytest.fixture
+def p1() -> TurningParams:
+    return one_dof(lathe_env.default_params())
