@@ -37,13 +37,15 @@ the tool is in the cut, the cutting force ``F_mp = k_c (a0 + s(t - tau)) - k_c c
 affine in the state, so its stiffness ``k_c`` goes *into* the exponential and only the delayed surface, a smooth
 known signal, is an input, taken linear in time across the sub-step (first-order hold)::
 
-    in cut:   x[k+1] = Phi_c x[k] + g_uc u + g_c0 w[k] + g_c1 (w[k+1] - w[k]),  w = k_c (a0 + s(t - tau)),
-              Phi_c = e^{(A - k_c b_f c) h},  g_c0 = int_0^h e^{A_c (h-t)} dt b_f,
-              g_c1 = int_0^h e^{A_c (h-t)} (t/h) dt b_f;
+    in cut:   x[k+1] = Phi_c x[k] + g_uc u + int_0^h e^{A_c (h-t)} b_f w(t) dt,   w = k_c (a0 + s(t - tau)),
+              Phi_c = e^{A_c h},  A_c = A - k_c b_f c,
+              w(t) quadratic through w at t[k], t[k] + h/2 and t[k+1] (all three are in the stored past),
+              so the integral is g_c0 w_0 + g_c1 (-3 w_0 + 4 w_m - w_1) + g_c2 (2 w_0 - 4 w_m + 2 w_1) with
+              g_cj = int_0^h e^{A_c (h-t)} (t/h)^j dt b_f;
     out of cut (the in-cut step would end with h <= 0): the force ramps from F[k] to 0 on the passive map,
               x[k+1] = Phi x[k] + g_u u + (g_0 - g_1) F[k].
 
-So the in-cut dynamics are exact up to the hold of ``s(t - tau)`` (second order in ``h``), the stiff coil and
+So the in-cut dynamics are exact up to the interpolation of ``s(t - tau)`` (third order in ``h``), the stiff coil and
 oil-column modes cost nothing in accuracy or stability, and the loss of contact is resolved to the sub-step. The
 delayed surface is interpolated (cubic) between stored sub-steps of a ring buffer (``tau`` is generally not a
 whole number of sub-steps). The rig's hard limits act after each sub-step: the spool stops at ``|x_v| = 1`` (its
@@ -123,11 +125,12 @@ class OUT:
 
 
 # Columns of the per-env scalar parameter array used by the kernel.
-_KC, _A0, _DELAY_N, _DELAY_F, _PS, _DT, _DEQ, _INV_MW, _NSUB = range(9)
-_NPAR = 9
-# Rows of the per-env vector array: out of cut g_u, g_0 - g_1; in cut g_uc, g_c0 - g_c1, g_c1; row of A for x_w''.
-_GU, _G01, _GUC, _GC01, _GC1, _AROW = range(6)
-_NG = 6
+_KC, _A0, _DELAY_N, _DELAY_F, _PS, _DT, _DEQ, _INV_MW, _NSUB, _DELAY_NM, _DELAY_FM = range(11)
+_NPAR = 11
+# Rows of the per-env vector array: out of cut g_u, g_0 - g_1; in cut g_uc and the weights of w_0, w_m, w_1;
+# row of A for x_w''.
+_GU, _G01, _GUC, _GW0, _GWM, _GW1, _AROW = range(7)
+_NG = 7
 
 
 def mechanical_matrices(p: TurningParams) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -212,7 +215,8 @@ class Discretisation:
     Phi_c: FloatArray  #: (12, 12) e^{(A - k_c b_f c) h}, tool in cut
     g_uc: FloatArray  #: (12,) in cut: voltage input
     g_c0: FloatArray  #: (12,) in cut: held input w = k_c (a0 + s(t - tau))
-    g_c1: FloatArray  #: (12,) in cut: ramp of w
+    g_c1: FloatArray  #: (12,) in cut: ramp (t/h) of w
+    g_c2: FloatArray  #: (12,) in cut: (t/h)^2 of w
     a_row: FloatArray  #: (12,) row of A giving x_w'' (plus F_mp / m_w)
     x_eq: FloatArray  #: (12,) static equilibrium of steady cutting
     d_eq: float  #: static relative displacement G(0) b0 k_s a0 [m]
@@ -253,23 +257,25 @@ _STATE_SCALE = np.array([1e-5] * 4 + [1e-2] * 4 + [1e6, 1e-2, 1.0, 1e3])
 
 
 def _hold_maps(A: FloatArray, b_u: FloatArray, b_f: FloatArray, h: float) -> tuple[FloatArray, ...]:
-    """``Phi, g_u, g_0, g_1`` of ``x' = A x + b_u u + b_f w`` over ``h`` (``u`` held, ``w`` linear in time).
+    """``Phi, g_u, g_0, g_1, g_2`` of ``x' = A x + b_u u + b_f w`` over ``h``: ``u`` held, and the responses to
+    ``w = (t/h)^j``, ``j = 0, 1, 2``.
 
-    One matrix exponential of the augmented system (Van Loan): ``expm([[A, B, 0], [0, 0, I/h], [0, 0, 0]] h)``
-    has ``Phi`` in its top-left block, the hold integrals of ``B = [b_u, b_f]`` beside it and the ramp integral
-    of ``b_f`` in the last column. It is evaluated on the states scaled by ``_STATE_SCALE`` (``A -> D^-1 A D``),
-    which leaves the result exact and keeps scipy's scaling-and-squaring accurate.
+    One matrix exponential of the augmented system (Van Loan): the inputs are the states of a chain
+    ``z1' = (2/h) z2, z2' = z3 / h, z3' = 0`` started at ``z = e_1, e_2, e_3`` (giving ``w = 1, 2 t/h, (t/h)^2``).
+    It is evaluated on the states scaled by ``_STATE_SCALE`` (``A -> D^-1 A D``), which leaves the result exact
+    and keeps scipy's scaling-and-squaring accurate.
     """
     n = A.shape[0]
     D = _STATE_SCALE
-    aug = np.zeros((n + 3, n + 3))
+    aug = np.zeros((n + 4, n + 4))
     aug[:n, :n] = A * D[None, :] / D[:, None]
     aug[:n, n] = b_u / D
     aug[:n, n + 1] = b_f / D
-    aug[n + 1, n + 2] = 1.0 / h
+    aug[n + 1, n + 2] = 2.0 / h
+    aug[n + 2, n + 3] = 1.0 / h
     E = scipy.linalg.expm(aug * h)
     Phi = E[:n, :n] * D[:, None] / D[None, :]
-    return (np.ascontiguousarray(Phi), E[:n, n] * D, E[:n, n + 1] * D, E[:n, n + 2] * D)
+    return (np.ascontiguousarray(Phi), E[:n, n] * D, E[:n, n + 1] * D, 0.5 * E[:n, n + 2] * D, E[:n, n + 3] * D)
 
 
 def discretise(p: TurningParams) -> Discretisation:
@@ -277,8 +283,8 @@ def discretise(p: TurningParams) -> Discretisation:
     lm = linear_model(p)
     h = p.sim.dt
     kc = p.cut.b0 * p.cut.k_s
-    Phi, g_u, g_0, g_1 = _hold_maps(lm.A, lm.b_u, lm.b_f, h)
-    Phi_c, g_uc, g_c0, g_c1 = _hold_maps(lm.A - kc * np.outer(lm.b_f, lm.c), lm.b_u, lm.b_f, h)
+    Phi, g_u, g_0, g_1, _ = _hold_maps(lm.A, lm.b_u, lm.b_f, h)
+    Phi_c, g_uc, g_c0, g_c1, g_c2 = _hold_maps(lm.A - kc * np.outer(lm.b_f, lm.c), lm.b_u, lm.b_f, h)
     x_eq, d_eq = static_equilibrium(p)
     delay = p.cut.tau / h
     delay_n = math.floor(delay)
@@ -292,6 +298,10 @@ def discretise(p: TurningParams) -> Discretisation:
     pars[_DEQ] = d_eq
     pars[_INV_MW] = 1.0 / p.mech.m_w
     pars[_NSUB] = p.sim.substeps
+    # the delayed surface half a sub-step earlier, for the midpoint of the quadratic hold
+    delay_m = delay + 0.5
+    pars[_DELAY_NM] = math.floor(delay_m)
+    pars[_DELAY_FM] = delay_m - math.floor(delay_m)
     return Discretisation(
         Phi=Phi,
         g_u=g_u,
@@ -301,6 +311,7 @@ def discretise(p: TurningParams) -> Discretisation:
         g_uc=g_uc,
         g_c0=g_c0,
         g_c1=g_c1,
+        g_c2=g_c2,
         a_row=lm.A[V_W].copy(),
         x_eq=x_eq,
         d_eq=d_eq,
@@ -350,6 +361,8 @@ def _step_kernel(
         a0 = pars[e, _A0]
         dn = int(pars[e, _DELAY_N])
         df = pars[e, _DELAY_F]
+        dnm = int(pars[e, _DELAY_NM])
+        dfm = pars[e, _DELAY_FM]
         ps = pars[e, _PS]
         deq = pars[e, _DEQ]
         nsub = int(pars[e, _NSUB])
@@ -367,9 +380,10 @@ def _step_kernel(
             j = k[e] + 1
             s_del = _delayed(buf, e, j, dn, df)
             w1 = kc * (a0 + s_del)
-            # in-cut trial: exact map with the cutting stiffness inside, w held linear across the sub-step
+            wm = kc * (a0 + _delayed(buf, e, j, dnm, dfm))
+            # in-cut trial: exact map with the cutting stiffness inside, w quadratic across the sub-step
             for r in range(N_STATES):
-                acc = G[e, _GUC, r] * ue + G[e, _GC01, r] * wk + G[e, _GC1, r] * w1
+                acc = G[e, _GUC, r] * ue + G[e, _GW0, r] * wk + G[e, _GWM, r] * wm + G[e, _GW1, r] * w1
                 for c in range(N_STATES):
                     acc += Phi[e, 1, r, c] * x[e, c]
                 y[r] = acc
@@ -500,8 +514,9 @@ class TurningCore:
         self.G[e, _GU] = disc.g_u
         self.G[e, _G01] = disc.g_0 - disc.g_1
         self.G[e, _GUC] = disc.g_uc
-        self.G[e, _GC01] = disc.g_c0 - disc.g_c1
-        self.G[e, _GC1] = disc.g_c1
+        self.G[e, _GW0] = disc.g_c0 - 3.0 * disc.g_c1 + 2.0 * disc.g_c2
+        self.G[e, _GWM] = 4.0 * disc.g_c1 - 4.0 * disc.g_c2
+        self.G[e, _GW1] = -disc.g_c1 + 2.0 * disc.g_c2
         self.G[e, _AROW] = disc.a_row
         self.pars[e] = disc.pars
         self.x_eq[e] = disc.x_eq
@@ -534,8 +549,11 @@ class TurningCore:
 
         ``"entry"``: everything at rest and undeflected, the uncut surface ahead (``s = 0`` for the past
         revolution), and the tool enters the cut at ``t = 0`` with the full chip ``a0`` (the paper's Fig. 8).
-        ``"steady"``: the static equilibrium of steady cutting with a consistent surface history ``s = d_eq``,
-        plus an initial workpiece displacement ``perturbation`` [m] (``x_w`` only).
+        ``"steady"``: the static equilibrium of steady cutting, with the workpiece displaced by ``perturbation``
+        [m] (``x_w`` only) and the surface history consistent with it: the last revolution was cut at
+        ``s = d_eq + perturbation``, so the chip is ``a0`` at ``t = 0`` and the history has no jump. (A jump at
+        ``t = 0`` would come back one revolution later as a step in the force that a fixed-step method resolves
+        only to first order.)
         """
         if not math.isfinite(perturbation):
             raise ValueError(f"perturbation must be finite, got {perturbation!r}")
@@ -548,7 +566,7 @@ class TurningCore:
         elif start == "steady":
             self.x[e] = self.x_eq[e]
             self.x[e, X_W] += perturbation
-            self.buf[e] = self.pars[e, _DEQ]
+            self.buf[e] = self.pars[e, _DEQ] + perturbation
         else:
             raise ValueError(f"start must be 'entry' or 'steady', got {start!r}")
         pe = self.pars[e]

@@ -125,8 +125,9 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     ## Starting State
     ``reset(options={"start": "entry" | "steady", "perturbation": metres})``. ``"entry"`` (default): at rest,
     undeflected, the tool enters the cut at ``t = 0`` with the full chip ``a0`` (the paper's Fig. 8).
-    ``"steady"``: the static equilibrium of steady cutting with a consistent surface history, plus an initial
-    workpiece displacement ``perturbation`` (default 1 um).
+    ``"steady"``: the static equilibrium of steady cutting with the workpiece displaced by ``perturbation``
+    (default 1 um) and a surface history consistent with it (the last revolution was cut there, so the chip is
+    ``a0`` at ``t = 0``); the structure then vibrates about the equilibrium.
 
     ## Episode End
     Terminated when ``|e|`` exceeds ``damage_limit`` (default 0.25 mm, 2.5 chip thicknesses) in any sub-step.

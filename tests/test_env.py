@@ -707,6 +707,7 @@ def test_full_observation_shows_perturbation() -> None:
     obs, _ = env.reset(seed=0, options={"start": "steady", "perturbation": 3e-6})
     expected = np.zeros(13, dtype=np.float32)
     expected[1] = 0.3  # x_w - x_w,eq in units of 10 um
+    expected[12] = 0.3  # the last revolution was cut with the workpiece displaced (a consistent history)
     np.testing.assert_allclose(obs, expected, atol=1e-6)
 
 
