@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 TORCH   := torch==2.13.0
 
-.PHONY: setup test test-all demo lint format bench clean
+.PHONY: setup test test-slow demo lint format bench clean
 
 setup: $(STAMP)
 
@@ -21,11 +21,11 @@ test: setup
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy lathe_env agents bench
-	$(BIN)/pytest -q -n 2 -m "not slow"
-
-# includes the slow oracle checks (bisection of the chatter onset)
-test-all: setup
 	$(BIN)/pytest -q -n 2
+
+# the slow oracle checks are cheap enough to run in `make test` too; this target runs them alone
+test-slow: setup
+	$(BIN)/pytest -q -m slow
 
 demo: setup
 	$(BIN)/python -m lathe_env.demo --out results
