@@ -189,7 +189,7 @@ def run_lockstep(
     obs = np.stack(obs_list)
     n_steps = max(env.params.sim.max_steps for env in envs)
     keys = ("vibration", "u", "F_mp", "F_ext", "t")
-    rec = {k: np.zeros((n_steps, n)) for k in keys}
+    rec: dict[str, NDArray[Any]] = {k: np.zeros((n_steps, n)) for k in keys}
     rec["sat"] = np.zeros((n_steps, n), dtype=bool)
     rec["in_cut"] = np.ones((n_steps, n), dtype=bool)
     done = np.zeros(n, dtype=bool)
