@@ -6,8 +6,12 @@ environment's contract, so anyone can score a policy without our agents.
 
 Protocol (:func:`default_protocol`)
 -----------------------------------
-* spindle speeds 1200, 1400, 1600, 1800, 2000 rpm x widths of cut 0.7, 1.2, 1.6, 2.0 x the analytic passive
-  limit at that speed (nominal machine) x seeds 0, 1, 2 (sensor noise): 60 runs;
+* spindle speeds 1200, 1400, 1600, 1800, 2000 rpm x widths of cut 0.7, 1.2, 1.6, 2.0 x the passive floor
+  ``b_floor`` x seeds 0, 1, 2 (sensor noise): 60 runs. ``b_floor`` = 0.1491 mm is the smallest analytic passive
+  limit over 1200-2000 rpm (nominal machine): below it the passive holder is stable at every speed, so 0.7 is
+  passive-stable everywhere and 2.0 is twice the passive limit, the same depths at every speed, as a machinist
+  chooses them (a depth relative to each speed's own limit would put the grid on the lobes' peaks at some speeds
+  and in their troughs at others);
 * each run is one episode of ``lathe_env/Turning-v0`` physics at that condition, started with ``"entry"`` (the
   tool enters the cut at ``t = 0``), 1 s long, deterministic actions.
 
@@ -19,7 +23,8 @@ Metrics per run (vibration ``v = d - d_eq``, the relative displacement about the
 * ``u_rms_V``: RMS servovalve voltage [V]; ``sat_frac``: fraction of control steps with the amplifier, the spool
   or the relief valve at its limit;
 * ``growth``: exponential growth rate of ``v`` over the second half [1/s] (:func:`lathe_env.stability.
-  growth_rate`); ``chatter``: ``growth > 0.1 /s``, or the tool left the cut, or the damage limit ended the run.
+  growth_rate`); ``chatter``: ``growth > 0.1 /s`` with an RMS above 1 um (below that it is the sensor-noise
+  floor of a closed loop), or the tool left the cut, or the damage limit ended the run.
 
 Per policy: the mean and standard deviation of each metric over the runs, and the fraction of runs without
 chatter.
@@ -52,6 +57,9 @@ __all__ = [
 
 #: Growth rate above which a run counts as chatter [1/s] (the default condition grows at about 1.75 /s).
 CHATTER_GROWTH = 0.1
+#: ... and whose RMS over the second half exceeds this [um]: below it the "growth" is the fit to the
+#: sensor-noise floor of a closed loop (about 0.1-0.3 um), not chatter.
+CHATTER_RMS_UM = 1.0
 #: Metrics of a run, in table order.
 METRICS = ("rms_um", "peak_um", "settling_s", "u_rms_V", "sat_frac", "growth")
 
@@ -85,7 +93,7 @@ class PassivePolicy:
 
 @dataclass(frozen=True)
 class EvalProtocol:
-    """A grid of cutting conditions and seeds; ``b_ratios`` are fractions of the passive limit at each speed."""
+    """A grid of cutting conditions and seeds; ``b_ratios`` are multiples of the passive floor (module doc)."""
 
     rpm_grid: tuple[float, ...] = (1200.0, 1400.0, 1600.0, 1800.0, 2000.0)
     b_ratios: tuple[float, ...] = (0.7, 1.2, 1.6, 2.0)
@@ -105,20 +113,28 @@ class EvalProtocol:
         if self.start not in ("entry", "steady"):
             raise ValueError(f"start must be 'entry' or 'steady', got {self.start!r}")
 
-    def conditions(self, params: TurningParams | None = None) -> list[dict[str, Any]]:
-        """Every run of the grid: ``rpm``, ``b_ratio``, ``b0`` [m], ``b_lim`` [m], ``seed`` and its params."""
+    def floor(self, params: TurningParams | None = None) -> float:
+        """``b_floor`` [m]: the smallest passive limit between the grid's lowest and highest speed."""
         base = default_params() if params is None else params
+        lo, hi = min(self.rpm_grid), max(self.rpm_grid)
+        return float(np.min(b_lim(base, np.linspace(lo, hi, 401)))) if hi > lo else float(b_lim(base, lo))
+
+    def conditions(self, params: TurningParams | None = None) -> list[dict[str, Any]]:
+        """Every run of the grid: ``rpm``, ``b_ratio``, ``b0 = b_ratio * b_floor`` [m], ``b_lim`` (the passive
+        limit at that speed) [m], ``seed`` and its ``params``."""
+        base = default_params() if params is None else params
+        floor = self.floor(base)
         runs = []
         for rpm in self.rpm_grid:
             limit = float(b_lim(base, rpm))
             for ratio in self.b_ratios:
                 p = base.replace(
-                    cut=base.cut.replace(rpm=rpm, b0=ratio * limit),
+                    cut=base.cut.replace(rpm=rpm, b0=ratio * floor),
                     sim=base.sim.replace(episode_s=self.episode_s),
                 )
                 for seed in self.seeds:
                     runs.append(
-                        {"rpm": rpm, "b_ratio": ratio, "b0": ratio * limit, "b_lim": limit, "seed": seed, "params": p}
+                        {"rpm": rpm, "b_ratio": ratio, "b0": ratio * floor, "b_lim": limit, "seed": seed, "params": p}
                     )
         return runs
 
@@ -253,7 +269,8 @@ def evaluate(
         m = _run_metrics(rec["vibration"][:, e], rec["u"][:, e], rec["sat"][:, e], dt)
         left_cut = not bool(rec["in_cut"][:, e].all())
         term = bool(rec["terminated"][e])
-        chatter = term or left_cut or (math.isfinite(m["growth"]) and m["growth"] > CHATTER_GROWTH)
+        growing = math.isfinite(m["growth"]) and m["growth"] > CHATTER_GROWTH and m["rms_um"] > CHATTER_RMS_UM
+        chatter = term or left_cut or growing
         result.runs.append(
             {
                 "policy": name,

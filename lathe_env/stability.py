@@ -26,6 +26,7 @@ Tlusty, J., Polacek, M., The stability of machine tools against self-excited vib
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -33,7 +34,17 @@ from numpy.typing import ArrayLike, NDArray
 from lathe_env.dynamics import OUT, linear_model, simulate
 from lathe_env.params import TurningParams
 
-__all__ = ["Lobes", "b_lim", "frf", "growth_rate", "lobes", "simulated_growth_rate"]
+__all__ = [
+    "LinearController",
+    "Lobes",
+    "b_lim",
+    "closed_loop_frf",
+    "closed_loop_poles",
+    "frf",
+    "growth_rate",
+    "lobes",
+    "simulated_growth_rate",
+]
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
@@ -54,13 +65,29 @@ def _modal(p: TurningParams) -> tuple[ComplexArray, ComplexArray, float]:
     return lam, r, float(lm.c @ x0)
 
 
-def frf(params: TurningParams, omega: ArrayLike) -> ComplexArray:
+class LinearController(Protocol):
+    """A sampled linear controller ``u = C_a a_w + C_i i`` (voltage from measured acceleration and current).
+
+    ``frequency_response(omega)`` returns ``(C_a(j omega), C_i(j omega))`` [V/(m/s^2)], [V/A] *including* the
+    sampling and the zero-order hold of its output, i.e. ``C(e^{j omega Ts}) (1 - e^{-j omega Ts}) / (j omega Ts)``;
+    ``discrete_state_space()`` returns ``(Ad, Bd, Cd, Dd, Ts)`` of the controller from ``[a_w, i]`` to ``u``.
+    ``agents.pid.CascadePID`` implements it.
+    """
+
+    def frequency_response(self, omega: FloatArray) -> tuple[ComplexArray, ComplexArray]: ...
+
+    def discrete_state_space(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, float]: ...
+
+
+def frf(params: TurningParams, omega: ArrayLike, controller: LinearController | None = None) -> ComplexArray:
     """Relative compliance ``G(j omega) = D / F`` [m/N] of the passive system (valve voltage 0).
 
     ``omega`` [rad/s], scalar or array; force ``+F`` on the workpiece and ``-F`` on the tool, ``d = x_w - x_ct``.
     At ``omega = 0`` this is the static compliance, so the static deflection of steady cutting is
     ``G(0) b0 k_s a0``.
     """
+    if controller is not None:
+        return closed_loop_frf(params, omega, controller)
     w = np.asarray(omega, dtype=float)
     lam, r, g0 = _modal(params)
     keep = np.abs(r) > 1e-300
@@ -70,6 +97,59 @@ def frf(params: TurningParams, omega: ArrayLike) -> ComplexArray:
         G = np.sum(r / (s - lam), axis=-1)
     G = np.where(w == 0.0, g0 + 0j, G)
     return np.asarray(G, dtype=complex)
+
+
+def closed_loop_frf(params: TurningParams, omega: ArrayLike, controller: LinearController) -> ComplexArray:
+    """Relative compliance ``D/F`` [m/N] with ``controller`` closing the valve loop.
+
+    The plant is the 12-state model with outputs ``a_w = A[v_w] x + F / m_w`` and ``i``; the controller acts as
+    ``u = C_a a_w + C_i i``. Its frequency response includes the sample-and-hold (emulation: the plant's
+    response above the Nyquist frequency is neglected, so aliasing is not modelled; the semi-discretisation of
+    issue "Stability lobe diagrams" treats the sampling exactly). ``omega`` > 0 [rad/s].
+    """
+    from lathe_env.dynamics import I_COIL, V_W
+
+    w = np.atleast_1d(np.asarray(omega, dtype=float))
+    lm = linear_model(params)
+    Ca, Ci = controller.frequency_response(w)
+    n = lm.A.shape[0]
+    c_a = lm.A[V_W]
+    inv_m = 1.0 / params.mech.m_w
+    # (j w I - A - b_u (C_a c_a + C_i e_i)) X = (b_f + b_u C_a / m_w) F
+    M = 1j * w[:, None, None] * np.eye(n) - lm.A
+    M = M - lm.b_u[None, :, None] * (Ca[:, None, None] * c_a[None, None, :])
+    M[:, :, I_COIL] -= lm.b_u[None, :] * Ci[:, None]
+    rhs = lm.b_f[None, :] + lm.b_u[None, :] * (Ca * inv_m)[:, None]
+    X = np.linalg.solve(M, rhs[..., None])[..., 0]
+    G = X @ lm.c
+    return np.asarray(G.reshape(np.shape(omega)) if np.ndim(omega) else G[0], dtype=complex)
+
+
+def closed_loop_poles(params: TurningParams, controller: LinearController) -> ComplexArray:
+    """Eigenvalues of the sampled closed loop without cutting (``b0 = 0``), exactly: the plant discretised with
+    the controller's zero-order hold and sample time, in feedback with its discrete state space. Stable when
+    all lie inside the unit circle, but for the eliminator's free drift at ``z = 1`` (the cylinder position is the
+    integral of the flow). Lobes of an unstable closed loop mean nothing."""
+    import scipy.linalg
+
+    from lathe_env.dynamics import I_COIL, V_W
+
+    Ad, Bd, Cd, Dd, Ts = controller.discrete_state_space()
+    lm = linear_model(params)
+    n = lm.A.shape[0]
+    aug = np.zeros((n + 1, n + 1))
+    aug[:n, :n] = lm.A
+    aug[:n, n] = lm.b_u
+    E = scipy.linalg.expm(aug * Ts)
+    Phi, Gam = E[:n, :n], E[:n, n]
+    # measured outputs y = [a_w, i] = Cy x (no cutting force)
+    Cy = np.zeros((2, n))
+    Cy[0] = lm.A[V_W]
+    Cy[1, I_COIL] = 1.0
+    # x+ = Phi x + Gam (Cd xc + Dd Cy x); xc+ = Ad xc + Bd Cy x
+    top = np.hstack([Phi + np.outer(Gam, Dd @ Cy), np.outer(Gam, Cd)])
+    bot = np.hstack([Bd @ Cy, Ad])
+    return np.asarray(np.linalg.eigvals(np.vstack([top, bot])), dtype=complex)
 
 
 @dataclass(frozen=True)
@@ -106,11 +186,13 @@ def lobes(
     *,
     df_hz: float = 0.02,
     f_max_hz: float | None = None,
+    controller: LinearController | None = None,
 ) -> Lobes:
-    """Stability lobes of the passive system at the spindle speeds ``rpm`` (see the module docstring).
+    """Stability lobes at the spindle speeds ``rpm`` (see the module docstring), passive or with ``controller``.
 
     The phase condition is solved on a uniform grid of spacing ``df_hz`` [Hz] (linear interpolation between grid
-    points, then ``G`` evaluated exactly at the interpolated frequency).
+    points, then ``G`` evaluated exactly at the interpolated frequency). With a controller the closed loop must
+    be stable without cutting (:func:`closed_loop_poles`); otherwise ``ValueError``.
     """
     rpm_arr = np.atleast_1d(np.asarray(rpm, dtype=float))
     if np.any(~np.isfinite(rpm_arr)) or np.any(rpm_arr <= 0):
@@ -121,7 +203,22 @@ def lobes(
     keep = np.abs(r) > 1e-300
     lam, r = lam[keep], r[keep]
     w = _freq_grid(lam, r, df_hz, f_max_hz)
-    G = np.sum(r / (1j * w[:, None] - lam), axis=1)
+    if controller is None:
+
+        def G_of(x: FloatArray) -> ComplexArray:
+            return np.asarray(np.sum(r / (1j * x[:, None] - lam), axis=1))
+
+    else:
+        rho = float(np.max(np.abs(closed_loop_poles(params, controller))))
+        # |z| = 1 within rounding is the eliminator's free drift on the oil column (and an unused integrator):
+        # marginal, unobservable in d, harmless for chatter
+        if rho > 1.0 + 1e-9:
+            raise ValueError(f"the closed loop is unstable without cutting (spectral radius {rho:.4f})")
+
+        def G_of(x: FloatArray) -> ComplexArray:
+            return closed_loop_frf(params, x, controller)
+
+    G = G_of(w)
     neg = G.real < 0
     eps = np.mod(2 * np.angle(G) + np.pi, 2 * np.pi)
     # consecutive grid pairs inside one Re G < 0 band: eps is continuous there
@@ -144,7 +241,7 @@ def lobes(
             continue
         a = (K[hit] - p0[hit]) / (p1[hit] - p0[hit])
         wc = w0[hit] + a * (w1[hit] - w0[hit])
-        Gc = np.sum(r / (1j * wc[:, None] - lam), axis=1)
+        Gc = G_of(wc)
         ok = Gc.real < 0
         if not np.any(ok):
             continue
@@ -154,12 +251,15 @@ def lobes(
     return Lobes(rpm=rpm_arr, b_lim=out_b, f_chatter=out_f, lobe=out_k)
 
 
-def b_lim(params: TurningParams, rpm: ArrayLike, **kwargs: float) -> FloatArray | float:
-    """Passive stability limit: the largest stable width of cut ``b0`` [m] at spindle speed ``rpm`` [1/min].
+def b_lim(
+    params: TurningParams, rpm: ArrayLike, controller: LinearController | None = None, **kwargs: float
+) -> FloatArray | float:
+    """Stability limit: the largest stable width of cut ``b0`` [m] at spindle speed ``rpm`` [1/min], passive or
+    with a linear ``controller``.
 
     Scalar in, scalar out; array in, array out. Keyword arguments go to :func:`lobes`.
     """
-    res = lobes(params, rpm, **kwargs)
+    res = lobes(params, rpm, controller=controller, **kwargs)
     if np.ndim(rpm) == 0:
         return float(res.b_lim[0])
     return res.b_lim

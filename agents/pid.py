@@ -1,0 +1,350 @@
+r"""The paper's cascade PID (Fig. 7): outer loop on workpiece acceleration, inner loop on coil current.
+
+Discrete at the env's control rate ``Ts = 1 / params.sim.control_hz``. With ``a`` the measured workpiece
+acceleration [m/s^2] and ``i`` the measured coil current [A]::
+
+    outer (set-point 0):   e_a = -a
+                           I_a[k+1] = I_a[k] + ki_a Ts e_a                          (clamped, see below)
+                           D_a[k]   = Tf/(Tf+Ts) D_a[k-1] - kd_a/(Tf+Ts) (a[k] - a[k-1])   (derivative on the
+                                                                                    measurement, filtered)
+                           i_ref    = sat(kp_a e_a + I_a + D_a, +-i_ref_max)
+    inner:                 e_i = i_ref - i
+                           u   = sat(kp_i e_i + I_i, +-u_max),   I_i[k+1] = I_i[k] + ki_i Ts e_i
+
+Anti-windup on both loops by conditional integration (clamping): an integrator does not move further in the
+direction that its saturated output already pushes. ``I_a`` is the integral of acceleration, i.e. a velocity
+estimate; through the flow valve (``P_L' ~ x_v ~ i``) the proportional acceleration term acts as velocity
+feedback of the actuator force, i.e. added damping of the workpiece mode.
+
+The controller implements Stable-Baselines3's ``predict``: observations are batched (``(n_envs, obs_dim)``, the
+env's default ``obs="measured"``: scaled acceleration and current first), each env's memory travels in
+``state`` (``(n_envs, 5)``: ``I_a, D_a, a_prev, I_i, started``), and ``episode_start`` clears one env's memory.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from lathe_env.env import ACC_SCALE
+from lathe_env.params import TurningParams, default_params
+
+__all__ = ["GAINS_FILE", "CascadePID", "PIDGains", "tune"]
+
+#: Where :func:`tune` writes the tuned gains and :class:`CascadePID` reads them.
+GAINS_FILE = Path(__file__).with_name("pid_gains.json")
+
+
+def _g(default: float, unit: str, doc: str) -> Any:
+    return field(default=default, metadata={"unit": unit, "doc": doc})
+
+
+@dataclass(frozen=True)
+class PIDGains:
+    """Gains of the cascade PID (SI units; see the module docstring for the law)."""
+
+    kp_a: float = _g(1e-5, "A/(m/s^2)", "outer proportional gain: current reference per acceleration")
+    ki_a: float = _g(0.0, "A/(m/s)", "outer integral gain (on the integral of acceleration, a velocity)")
+    kd_a: float = _g(0.0, "A/(m/s^3)", "outer derivative gain, on the measurement")
+    tf_a: float = _g(1e-3, "s", "time constant of the derivative filter")
+    i_ref_max: float = _g(0.05, "A", "saturation of the current reference (u_max / R by default)")
+    kp_i: float = _g(1000.0, "V/A", "inner proportional gain: voltage per current error")
+    ki_i: float = _g(0.0, "V/(A s)", "inner integral gain")
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if not isinstance(v, int | float) or not math.isfinite(v):
+                raise ValueError(f"gains.{f.name} must be a finite number, got {v!r}")
+        for name in ("tf_a", "i_ref_max"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"gains.{name} must be > 0, got {getattr(self, name)!r}")
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str] = GAINS_FILE) -> PIDGains:
+        """Gains from a JSON file written by :meth:`save` (a ``gains`` object of field values)."""
+        with open(path, encoding="utf-8") as fh:
+            data = json.load(fh)
+        return cls(**{k: float(v) for k, v in data["gains"].items()})
+
+    def save(self, path: str | os.PathLike[str], extra: dict[str, Any] | None = None) -> None:
+        """Write the gains (with units and ``extra`` information) atomically as JSON."""
+        data = {
+            "gains": dataclasses.asdict(self),
+            "units": {f.name: f.metadata["unit"] for f in dataclasses.fields(self)},
+            **(extra or {}),
+        }
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            json.dump(data, fh, indent=2)
+            fh.write("\n")
+        os.replace(tmp, path)
+
+
+def default_gains() -> PIDGains:
+    """The tuned gains shipped in :data:`GAINS_FILE` (the built-in defaults if the file is missing)."""
+    return PIDGains.load(GAINS_FILE) if GAINS_FILE.exists() else PIDGains()
+
+
+class CascadePID:
+    """The paper's cascade PID as an SB3-style policy on the env's ``"measured"`` observation.
+
+    Parameters
+    ----------
+    params:
+        The machine the env simulates (for the control rate, the amplifier range and the observation scales).
+    gains:
+        Controller gains; default: the tuned gains of :data:`GAINS_FILE`.
+    """
+
+    N_MEM = 5
+
+    def __init__(self, params: TurningParams | None = None, gains: PIDGains | None = None) -> None:
+        self.params = default_params() if params is None else params
+        self.gains = default_gains() if gains is None else gains
+        self.Ts = self.params.sim.dt_control
+        self.u_max = self.params.valve.u_max
+        self.i_scale = self.params.valve.u_max / self.params.valve.R
+
+    def initial_state(self, n_envs: int) -> NDArray[np.float64]:
+        """Zeroed controller memory for ``n_envs`` envs."""
+        return np.zeros((n_envs, self.N_MEM))
+
+    def control(self, a: NDArray[np.float64], i: NDArray[np.float64], mem: NDArray[np.float64]) -> NDArray[np.float64]:
+        """One controller step from measured acceleration ``a`` [m/s^2] and current ``i`` [A] (both (n,));
+        updates ``mem`` (n, 5) in place and returns the voltage [V]."""
+        g, Ts = self.gains, self.Ts
+        I_a, D_a, a_prev, I_i, started = mem[:, 0], mem[:, 1], mem[:, 2], mem[:, 3], mem[:, 4]
+        # no derivative kick at the first step of an episode
+        a_prev = np.where(started > 0, a_prev, a)
+        e_a = -a
+        D_a = (g.tf_a / (g.tf_a + Ts)) * D_a - (g.kd_a / (g.tf_a + Ts)) * (a - a_prev)
+        v_a = g.kp_a * e_a + I_a + D_a
+        i_ref = np.clip(v_a, -g.i_ref_max, g.i_ref_max)
+        # clamping anti-windup: integrate unless saturated and the error pushes further out
+        wind_a = (v_a != i_ref) & (np.sign(e_a * g.ki_a) == np.sign(v_a))
+        I_a = np.where(wind_a, I_a, I_a + g.ki_a * Ts * e_a)
+        e_i = i_ref - i
+        v_i = g.kp_i * e_i + I_i
+        u = np.clip(v_i, -self.u_max, self.u_max)
+        wind_i = (v_i != u) & (np.sign(e_i * g.ki_i) == np.sign(v_i))
+        I_i = np.where(wind_i, I_i, I_i + g.ki_i * Ts * e_i)
+        mem[:, 0], mem[:, 1], mem[:, 2], mem[:, 3], mem[:, 4] = I_a, D_a, a, I_i, 1.0
+        return u
+
+    def discrete_state_space(
+        self,
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], float]:
+        """The controller without saturation as ``xc+ = Ad xc + Bd y``, ``u = Cd xc + Dd y`` with ``y = [a, i]``
+        [m/s^2, A] and ``u`` [V]; the state is ``(I_a, D_a[k-1], a[k-1], I_i)``. Returns ``(Ad, Bd, Cd, Dd, Ts)``."""
+        g, Ts = self.gains, self.Ts
+        al = g.tf_a / (g.tf_a + Ts)
+        be = g.kd_a / (g.tf_a + Ts)
+        r = np.array([1.0, al, be, 0.0])  # i_ref = r . xc + (-kp_a - be) a
+        ka = -g.kp_a - be
+        Ad = np.zeros((4, 4))
+        Bd = np.zeros((4, 2))
+        Ad[0, 0], Bd[0, 0] = 1.0, -g.ki_a * Ts
+        Ad[1, 1], Ad[1, 2], Bd[1, 0] = al, be, -be
+        Bd[2, 0] = 1.0
+        Ad[3] = g.ki_i * Ts * r
+        Ad[3, 3] += 1.0
+        Bd[3] = [g.ki_i * Ts * ka, -g.ki_i * Ts]
+        Cd = g.kp_i * r + np.array([0.0, 0.0, 0.0, 1.0])
+        Dd = np.array([g.kp_i * ka, -g.kp_i])
+        return Ad, Bd, Cd, Dd, Ts
+
+    def frequency_response(self, omega: NDArray[np.float64]) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
+        """``(C_a, C_i)(j omega)`` [V/(m/s^2)], [V/A]: the discrete law at ``z = e^{j omega Ts}`` times the
+        zero-order hold ``(1 - e^{-j omega Ts}) / (j omega Ts)`` (see :class:`lathe_env.stability.LinearController`)."""
+        Ad, Bd, Cd, Dd, Ts = self.discrete_state_space()
+        w = np.atleast_1d(np.asarray(omega, dtype=float))
+        z = np.exp(1j * w * Ts)
+        X = np.linalg.solve(z[:, None, None] * np.eye(4) - Ad, np.broadcast_to(Bd, (w.size, 4, 2)).astype(complex))
+        C = np.einsum("j,wjk->wk", Cd, X) + Dd
+        zoh = np.where(w > 0, (1 - np.exp(-1j * w * Ts)) / (1j * np.where(w > 0, w, 1.0) * Ts), 1.0)
+        return C[:, 0] * zoh, C[:, 1] * zoh
+
+    def predict(
+        self,
+        observation: NDArray[Any],
+        state: NDArray[np.float64] | None = None,
+        episode_start: NDArray[np.bool_] | None = None,
+        deterministic: bool = True,
+    ) -> tuple[NDArray[np.float32], NDArray[np.float64]]:
+        """SB3's interface: actions ``(n, 1)`` in [-1, 1] (voltage / u_max) and the new controller memory."""
+        obs = np.asarray(observation, dtype=np.float64)
+        if obs.ndim == 1:
+            obs = obs[None, :]
+        if obs.ndim != 2 or obs.shape[1] < 2:
+            raise ValueError(f"observation must be (n_envs, obs_dim >= 2) of the 'measured' kind, got {obs.shape}")
+        n = obs.shape[0]
+        mem = self.initial_state(n) if state is None else np.array(state, dtype=np.float64, copy=True)
+        if mem.shape != (n, self.N_MEM):
+            raise ValueError(f"state must have shape ({n}, {self.N_MEM}), got {mem.shape}")
+        if episode_start is not None:
+            mem[np.asarray(episode_start, dtype=bool).reshape(n)] = 0.0
+        u = self.control(obs[:, 0] * ACC_SCALE, obs[:, 1] * self.i_scale, mem)
+        return (u / self.u_max).astype(np.float32)[:, None], mem
+
+
+def training_conditions(n: int, seed: int) -> list[TurningParams]:
+    """``n`` machines and cutting conditions drawn as ``TurningRandom-v0`` draws them (seeded)."""
+    from lathe_env.env import RandomConditions
+
+    rng = np.random.default_rng(seed)
+    rc = RandomConditions()
+    return [rc.draw(default_params(), rng)[0] for _ in range(n)]
+
+
+def score(gains: PIDGains, conditions: list[TurningParams], episode_s: float = 0.6, seed: int = 0) -> float:
+    """Tuning objective: mean RMS vibration [um] over the second half of an entry episode of each condition."""
+    from lathe_env.env import TurningEnv
+    from lathe_env.evaluation import run_lockstep
+
+    envs = [TurningEnv(c.replace(sim=c.sim.replace(episode_s=episode_s))) for c in conditions]
+    rec = run_lockstep(CascadePID(conditions[0], gains), envs, [seed + k for k in range(len(envs))])
+    v = rec["vibration"]
+    rms = np.sqrt(np.mean(v[v.shape[0] // 2 :] ** 2, axis=0)) * 1e6
+    rms = np.where(rec["terminated"], 1e4, rms)  # a run that hit the damage limit is as bad as it gets
+    return float(np.mean(rms))
+
+
+# Tuned in "signed log" coordinates z in [-1, 1]: gain = sign(z) 10^(lo + (hi - lo) |z|) (so z near 0 is a gain
+# of about 10^lo, effectively off). The signs are left to the tuner: which sign damps depends on the phase of the
+# valve at the chatter frequency. kp_i stays below the discrete stability limit of the current loop (about 900 V/A
+# at 2 kHz with R = 200 ohm, L = 0.22 H).
+_SPACE = (("kp_a", -8.0, -4.0), ("kd_a", -11.0, -7.0), ("ki_a", -5.0, 0.0))
+_KP_I = (1.0, 2.8)
+#: Stability ratios are capped here in the objective: beyond it the valve, not the gains, limits.
+CAP = 2.5
+
+
+def _signed(z: float, lo: float, hi: float) -> float:
+    return math.copysign(10.0 ** (lo + (hi - lo) * abs(z)), z)
+
+
+#: Spindle speeds over which the stability gain is measured [1/min] (the protocol's range).
+GAIN_RPM = tuple(float(x) for x in np.linspace(1200.0, 2000.0, 41))
+
+
+def stability_gain(gains: PIDGains, params: TurningParams | None = None, df_hz: float = 0.25) -> float:
+    """The stability gain: min over 1200-2000 rpm of ``b_lim`` with the PID over the same minimum passive.
+
+    0 when the closed loop is unstable without cutting. Analytic (:func:`lathe_env.stability.lobes`).
+    """
+    from lathe_env import stability
+
+    p = default_params() if params is None else params
+    rpm = np.array(GAIN_RPM)
+    try:
+        cl = stability.lobes(p, rpm, controller=CascadePID(p, gains), df_hz=df_hz).b_lim
+    except ValueError:
+        return 0.0
+    return float(np.min(cl) / np.min(stability.lobes(p, rpm, df_hz=df_hz).b_lim))
+
+
+def stability_ratios(
+    gains: PIDGains, conditions: list[TurningParams], floors: NDArray[np.float64], df_hz: float = 0.25
+) -> NDArray[np.float64]:
+    """``b_lim`` with the PID at each condition's speed over ``floors`` [m] (each machine's passive minimum over
+    1200-2000 rpm); 0 where the closed loop is unstable without cutting."""
+    from lathe_env import stability
+
+    out = np.zeros(len(conditions))
+    for k, c in enumerate(conditions):
+        try:
+            b_cl = float(stability.b_lim(c, c.cut.rpm, controller=CascadePID(c, gains), df_hz=df_hz))
+        except ValueError:
+            continue
+        out[k] = b_cl / floors[k]
+    return out
+
+
+def tune(
+    n_trials: int = 250,
+    seed: int = 0,
+    out: str | os.PathLike[str] = GAINS_FILE,
+    progress: bool = True,
+    n_conditions: int = 8,
+) -> PIDGains:
+    """Tune the gains on ``n_conditions`` training conditions of ``TurningRandom-v0`` and write them to ``out``.
+
+    The objective comes from the analytic closed-loop lobes (exact for the sampled linear loop up to aliasing):
+    maximise ``min(G, CAP) + 0.5 mean_k min(r_k, CAP)``, with ``G`` the stability gain of the nominal machine
+    (:func:`stability_gain`) and ``r_k`` the stable width of cut of drawn machine ``k`` at its drawn speed over
+    that machine's passive floor (:func:`stability_ratios`): a larger stable width of cut is what removes chatter,
+    and the drawn machines keep the gains robust to +-10 % modal errors. The simulated RMS vibration on the same
+    conditions (:func:`score`) is reported beside it.
+    Differential evolution (scipy, seeded, started from a hand-tuned point) over the signed log-magnitudes of
+    ``_SPACE`` and log ``kp_i``, about ``n_trials`` objective evaluations; writes the gains atomically.
+    """
+    import scipy.optimize
+    from tqdm.auto import tqdm
+
+    from lathe_env import stability
+
+    conds = training_conditions(n_conditions, seed)
+    rpm = np.array(GAIN_RPM)
+    floors = np.array([float(np.min(stability.lobes(c, rpm, df_hz=0.25).b_lim)) for c in conds])
+    bar = tqdm(total=n_trials, desc="tune-pid", disable=not progress)
+    best: dict[str, Any] = {"f": math.inf, "x": None}
+    count = {"n": 0}
+
+    def gains_of(x: NDArray[np.float64]) -> PIDGains:
+        vals = {name: _signed(float(x[j]), lo, hi) for j, (name, lo, hi) in enumerate(_SPACE)}
+        return PIDGains(**vals, kp_i=10.0 ** float(x[-1]))
+
+    def objective(x: NDArray[np.float64]) -> float:
+        g = gains_of(x)
+        gain = stability_gain(g, df_hz=0.5)
+        r = stability_ratios(g, conds, floors, df_hz=0.5) if gain > 0 else np.zeros(len(conds))
+        f = -(min(gain, CAP) + 0.5 * float(np.mean(np.minimum(r, CAP))))
+        count["n"] += 1
+        if f < best["f"]:
+            best.update(f=f, x=np.array(x), r=r, gain=gain)
+        bar.update(1)
+        bar.set_postfix(gain=f"{best['gain']:.3f}", train=f"{np.mean(best['r']):.3f}")
+        return f
+
+    def z_of(g: float, lo: float, hi: float) -> float:
+        return math.copysign((math.log10(abs(g)) - lo) / (hi - lo), g)
+
+    # start: velocity feedback (integral of acceleration) with a little lead, a soft current loop
+    x0 = np.array([z_of(-1e-5, -8.0, -4.0), z_of(3e-8, -11.0, -7.0), z_of(-1e-2, -5.0, 0.0), 2.0])
+    bounds = [(-1.0, 1.0)] * len(_SPACE) + [_KP_I]
+    popsize = 5
+    maxiter = max(1, n_trials // (popsize * len(bounds)) - 1)
+    scipy.optimize.differential_evolution(
+        objective, bounds, seed=seed, popsize=popsize, maxiter=maxiter, tol=1e-4, polish=False, init="sobol", x0=x0
+    )
+    bar.close()
+    gains = gains_of(best["x"])
+    r = best["r"]
+    gains.save(
+        out,
+        {
+            "objective": "max min(G, 2.5) + 0.5 mean_k min(r_k, 2.5) (see agents.pid.tune)",
+            "stability_gain": stability_gain(gains, df_hz=0.05),
+            "training_ratio_min": float(r.min()),
+            "training_ratio_mean": float(r.mean()),
+            "training_rms_um": score(gains, conds, seed=seed),
+            "training_rms_um_passive": score(PIDGains(kp_a=0.0, kp_i=0.0), conds, seed=seed),
+            "evaluations": count["n"],
+            "seed": seed,
+            "n_conditions": n_conditions,
+            "command": f"python train.py tune-pid --trials {n_trials} --seed {seed}",
+        },
+    )
+    return gains
