@@ -20,7 +20,7 @@ $(STAMP): pyproject.toml
 test: setup
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
-	$(BIN)/mypy lathe_env agents bench
+	$(BIN)/mypy lathe_env agents bench train.py
 	$(BIN)/pytest -q -n 2
 
 # the slow oracle checks are cheap enough to run in `make test` too; this target runs them alone
@@ -28,12 +28,13 @@ test-slow: setup
 	$(BIN)/pytest -q -m slow
 
 demo: setup
+	$(BIN)/python train.py benchmark --out results
 	$(BIN)/python -m lathe_env.demo --out results
 
 lint: setup
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
-	$(BIN)/mypy lathe_env agents bench
+	$(BIN)/mypy lathe_env agents bench train.py
 
 format: setup
 	$(BIN)/ruff format .

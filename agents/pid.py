@@ -57,7 +57,7 @@ class PIDGains:
     kd_a: float = _g(0.0, "A/(m/s^3)", "outer derivative gain, on the measurement")
     tf_a: float = _g(1e-3, "s", "time constant of the derivative filter")
     i_ref_max: float = _g(0.05, "A", "saturation of the current reference (u_max / R by default)")
-    kp_i: float = _g(1000.0, "V/A", "inner proportional gain: voltage per current error")
+    kp_i: float = _g(100.0, "V/A", "inner proportional gain: voltage per current error (< ~900: discrete limit)")
     ki_i: float = _g(0.0, "V/(A s)", "inner integral gain")
 
     def __post_init__(self) -> None:
@@ -89,6 +89,7 @@ class PIDGains:
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
             json.dump(data, fh, indent=2)
             fh.write("\n")
+        os.chmod(tmp, 0o644)  # mkstemp makes it private; a gains file is for everybody to read
         os.replace(tmp, path)
 
 

@@ -6,7 +6,7 @@ Run as ``python -m lathe_env.demo --out results`` (needs the ``plot`` extra, mat
 * computes the analytic passive lobes over 1000-2500 rpm and draws them to ``OUT/lobes_passive.png``;
 * runs ``gym.make("lathe_env/Turning-v0")`` with the valve voltage held at 0 (the passive holder, no
   controller) at the default condition (1.3 x ``b_lim``, chatters) and at 0.8 x ``b_lim`` (stable), for the
-  default episode of 0.5 s and for 2 s so that the growth of chatter is visible, and draws the 2 s runs in the
+  default episode of 1 s and for 2 s so that the growth of chatter is visible, and draws the 2 s runs in the
   style of the paper's Fig. 8 (displacement, actuator force, cutting force) to ``OUT/fig8_passive.png``;
 * writes a table of the runs and the analytic figures to ``OUT/summary.md`` and prints it.
 

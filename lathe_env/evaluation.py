@@ -195,8 +195,9 @@ def run_lockstep(
     """One episode of every env, stepped together so that ``policy.predict`` sees the batch of observations.
 
     Returns arrays ``(n_steps, n_envs)``: ``vibration`` [m], ``u`` [V], ``sat`` (any limit active), ``in_cut``,
-    ``F_mp`` and ``F_ext`` [N], ``t`` [s], and ``terminated`` (n_envs,). An env that terminates holds its last
-    values (and stops stepping) for the rest of the batch.
+    ``F_mp`` and ``F_ext`` [N], ``t`` [s], and ``terminated`` (n_envs,). ``n_steps`` is the longest episode of
+    the batch; an env that terminates early holds all its last values to the end, so a run's record does not
+    depend on which other runs share its batch.
     """
     n = len(envs)
     obs_list, _infos = zip(
@@ -218,14 +219,15 @@ def run_lockstep(
         episode_start[:] = False
         for e, env in enumerate(envs):
             if done[e]:
-                for key in keys:
+                for key in (*keys, "sat", "in_cut"):
                     rec[key][k, e] = rec[key][k - 1, e]
                 continue
             o, _, term, trunc, info = env.step(actions[e])
             obs[e] = o
             for key in keys:
                 rec[key][k, e] = info[key]
-            rec["sat"][k, e] = info["action_clipped"] or info["spool_saturated"] or info["pressure_saturated"]
+            at_limit = abs(info["u"]) >= env.params.valve.u_max * (1.0 - 1e-9)
+            rec["sat"][k, e] = at_limit or info["spool_saturated"] or info["pressure_saturated"]
             rec["in_cut"][k, e] = info["in_cut"]
             if term or trunc:
                 done[e] = True
@@ -234,7 +236,7 @@ def run_lockstep(
             on_step(k)
         if done.all():
             for key in rec:
-                rec[key] = rec[key][: k + 1]
+                rec[key][k + 1 :] = rec[key][k]
             break
     rec["terminated"] = terminated
     return rec

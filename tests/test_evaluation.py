@@ -1,0 +1,284 @@
+"""The evaluation protocol (lathe_env.evaluation): grid, policies, determinism, chatter verdicts, metric oracles."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+
+from lathe_env.evaluation import (
+    METRICS,
+    EvalProtocol,
+    EvalResult,
+    PassivePolicy,
+    _run_metrics,
+    default_protocol,
+    evaluate,
+    record_episode,
+)
+from lathe_env.params import TurningParams
+from lathe_env.stability import b_lim
+
+#: The reduced protocol of ``train.py --reduced`` (2 speeds x 2 widths x 1 seed, 0.3 s).
+REDUCED = EvalProtocol(rpm_grid=(1300.0, 1900.0), b_ratios=(0.7, 1.6), seeds=(0,), episode_s=0.3)
+DT = 5e-4  # control period of the defaults [s]
+
+
+class FeedbackPolicy:
+    """Voltage proportional to the measured acceleration: its actions depend on the (seeded) sensor noise. (The
+    gain is small and of the sign that damps, so no run ends at the damage limit.)"""
+
+    def predict(
+        self,
+        observation: NDArray[Any],
+        state: Any = None,
+        episode_start: NDArray[np.bool_] | None = None,
+        deterministic: bool = True,
+    ) -> tuple[NDArray[np.float32], Any]:
+        obs = np.asarray(observation, dtype=np.float64)
+        return (0.01 * obs[:, :1]).astype(np.float32), state
+
+
+# ----------------------------------------------------------------------------------------------- protocol grid
+def test_default_protocol_has_60_conditions(p: TurningParams) -> None:
+    proto = default_protocol()
+    assert proto == EvalProtocol()
+    runs = proto.conditions()
+    assert len(runs) == 5 * 4 * 3 == 60
+    assert {r["rpm"] for r in runs} == {1200.0, 1400.0, 1600.0, 1800.0, 2000.0}
+    assert {r["b_ratio"] for r in runs} == {0.7, 1.2, 1.6, 2.0}
+    assert {r["seed"] for r in runs} == {0, 1, 2}
+    # every (rpm, ratio, seed) exactly once
+    assert len({(r["rpm"], r["b_ratio"], r["seed"]) for r in runs}) == 60
+    limits = {rpm: float(b_lim(p, rpm)) for rpm in proto.rpm_grid}
+    floor = proto.floor(p)
+    for r in runs:
+        assert r["b_lim"] == pytest.approx(limits[r["rpm"]], rel=1e-12)  # the passive limit at the run's speed
+        assert r["b0"] == pytest.approx(r["b_ratio"] * floor, rel=1e-12)  # the same depths at every speed
+        q = r["params"]
+        assert isinstance(q, TurningParams)
+        assert q.cut.b0 == pytest.approx(r["b0"], rel=1e-12)
+        assert q.cut.rpm == r["rpm"]
+        assert q.sim.episode_s == proto.episode_s == 1.0
+        assert q.mech == p.mech and q.valve == p.valve and q.hydraulic == p.hydraulic
+
+
+def test_protocol_floor_is_the_smallest_passive_limit(p: TurningParams) -> None:
+    """``b_floor``: the smallest analytic passive limit over the grid's speeds (0.1491 mm for the defaults, README),
+    so every width of cut below it is passive-stable at every speed of the grid."""
+    proto = default_protocol()
+    floor = proto.floor(p)
+    assert floor * 1e3 == pytest.approx(0.1491, abs=5e-5)
+    dense = np.asarray(b_lim(p, np.linspace(1200.0, 2000.0, 801)))
+    assert floor == pytest.approx(float(np.min(dense)), rel=1e-3)
+    assert all(floor <= float(b_lim(p, rpm)) * (1 + 1e-9) for rpm in proto.rpm_grid)
+    single = EvalProtocol(rpm_grid=(1500.0,))
+    assert single.floor(p) == pytest.approx(float(b_lim(p, 1500.0)), rel=1e-12)
+
+
+def test_protocol_episode_length_and_custom_machine(p: TurningParams) -> None:
+    proto = EvalProtocol(rpm_grid=(1500.0,), b_ratios=(0.5, 1.0), seeds=(7,), episode_s=0.25)
+    stiff = p.replace(mech=p.mech.replace(k_ws=1.5 * p.mech.k_ws))
+    runs = proto.conditions(stiff)
+    assert len(runs) == 2
+    limit = float(b_lim(stiff, 1500.0))  # one speed: the floor is the limit there, of the given machine
+    assert limit != pytest.approx(float(b_lim(p, 1500.0)), rel=1e-3)
+    assert proto.floor(stiff) == pytest.approx(limit, rel=1e-12)
+    for r in runs:
+        assert r["params"].sim.episode_s == 0.25
+        assert r["params"].sim.max_steps == 500
+        assert r["params"].mech == stiff.mech
+        assert r["b0"] == pytest.approx(r["b_ratio"] * limit, rel=1e-12)
+        assert r["seed"] == 7
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"rpm_grid": ()},
+        {"rpm_grid": (1500.0, -1.0)},
+        {"rpm_grid": (0.0,)},
+        {"rpm_grid": (math.nan,)},
+        {"rpm_grid": (math.inf,)},
+        {"b_ratios": ()},
+        {"b_ratios": (-0.1,)},
+        {"b_ratios": (math.nan,)},
+        {"b_ratios": (math.inf,)},
+        {"seeds": ()},
+        {"episode_s": 0.0},
+        {"episode_s": -1.0},
+        {"episode_s": math.nan},
+        {"episode_s": math.inf},
+        {"start": "bogus"},
+    ],
+)
+def test_invalid_protocol_raises(kwargs: dict[str, Any]) -> None:
+    with pytest.raises(ValueError):
+        EvalProtocol(**kwargs)
+
+
+# ------------------------------------------------------------------------------------------------- policies
+def test_passive_policy_shapes() -> None:
+    pol = PassivePolicy()
+    for n in (1, 3, 60):
+        actions, state = pol.predict(np.ones((n, 8), dtype=np.float32), state="memory")
+        assert actions.shape == (n, 1)
+        assert actions.dtype == np.float32
+        assert not actions.any()
+        assert state == "memory"
+    actions, state = pol.predict(np.ones(8, dtype=np.float32))
+    assert actions.shape == (1, 1)
+    assert state is None
+
+
+# -------------------------------------------------------------------------------------------- evaluate runs
+def test_evaluate_runs_and_summary() -> None:
+    res = evaluate(PassivePolicy(), REDUCED, name="passive")
+    assert isinstance(res, EvalResult)
+    assert res.name == "passive"
+    assert len(res.runs) == 4
+    keys = {"policy", "rpm", "b_ratio", "b0", "b_lim", "seed", *METRICS, "left_cut", "terminated", "chatter"}
+    for run in res.runs:
+        assert set(run) == keys
+        assert run["policy"] == "passive"
+        assert run["u_rms_V"] == 0.0
+        assert run["sat_frac"] == 0.0
+        assert 0.0 < run["settling_s"] <= REDUCED.episode_s + 1e-12
+        assert run["peak_um"] >= run["rms_um"] > 0.0
+    s = res.summary()
+    assert s["n_runs"] == 4.0
+    rms = np.array([r["rms_um"] for r in res.runs])
+    assert s["rms_um_mean"] == pytest.approx(float(rms.mean()))
+    assert s["rms_um_std"] == pytest.approx(float(rms.std()))
+    assert s["no_chatter_frac"] == pytest.approx(np.mean([not r["chatter"] for r in res.runs]))
+    assert {f"{m}_{x}" for m in METRICS for x in ("mean", "std")} <= set(s)
+
+
+def _same_runs(a: list[dict[str, Any]], b: list[dict[str, Any]]) -> bool:
+    """Equal run dicts, with NaN equal to NaN (a growth rate may be NaN)."""
+
+    def norm(v: Any) -> Any:
+        return "nan" if isinstance(v, float) and math.isnan(v) else v
+
+    return [{k: norm(v) for k, v in r.items()} for r in a] == [{k: norm(v) for k, v in r.items()} for r in b]
+
+
+@pytest.mark.parametrize("policy_cls", [PassivePolicy, FeedbackPolicy])
+def test_evaluate_is_deterministic(policy_cls: type) -> None:
+    a = evaluate(policy_cls(), REDUCED)
+    b = evaluate(policy_cls(), REDUCED)
+    assert _same_runs(a.runs, b.runs)
+    assert not any(r["terminated"] for r in a.runs)
+
+
+def test_seeds_draw_the_sensor_noise() -> None:
+    """The seeds matter to a policy that reads the observation (so the determinism test is not vacuous) and
+    not to the passive holder, which ignores it."""
+    proto = EvalProtocol(rpm_grid=(1500.0,), b_ratios=(0.7,), seeds=(0, 1), episode_s=0.3)
+    fb = evaluate(FeedbackPolicy(), proto).runs
+    assert fb[0]["rms_um"] != fb[1]["rms_um"]
+    passive = evaluate(PassivePolicy(), proto).runs
+    assert passive[0]["rms_um"] == passive[1]["rms_um"]
+
+
+def test_passive_chatter_verdicts() -> None:
+    """At 0.7 x the passive floor the passive holder is stable; at 1.6 and 2 x it chatters."""
+    proto = EvalProtocol(rpm_grid=(1300.0, 1900.0), b_ratios=(0.7, 1.6, 2.0), seeds=(0,), episode_s=0.3)
+    res = evaluate(PassivePolicy(), proto)
+    for run in res.runs:
+        if run["b_ratio"] < 1.0:
+            assert not run["chatter"], run
+            assert run["growth"] < 0.0
+            assert not run["left_cut"] and not run["terminated"]
+        else:
+            assert run["chatter"], run
+    ratios = {r["b_ratio"]: r for r in res.runs if r["rpm"] == 1300.0}
+    assert ratios[2.0]["rms_um"] > ratios[1.6]["rms_um"] > ratios[0.7]["rms_um"]
+
+
+def test_record_episode_traces(p: TurningParams) -> None:
+    q = p.replace(sim=p.sim.replace(episode_s=0.1))
+    rec = record_episode(PassivePolicy(), q, seed=0, start="entry")
+    n = q.sim.max_steps
+    for key in ("t", "vibration", "u", "F_mp", "F_ext", "sat", "in_cut"):
+        assert rec[key].shape == (n,), key
+    assert np.all(np.diff(rec["t"]) > 0)
+    assert rec["t"][-1] == pytest.approx(0.1)
+    assert not rec["u"].any()
+    assert not bool(rec["terminated"].any())
+
+
+# ------------------------------------------------------------------------------------ metrics on known signals
+def _metrics(v: NDArray[np.float64], u: NDArray[np.float64] | None = None, sat: Any = None) -> dict[str, Any]:
+    n = v.shape[0]
+    u = np.zeros(n) if u is None else u
+    sat = np.zeros(n, dtype=bool) if sat is None else np.asarray(sat, dtype=bool)
+    return _run_metrics(v, u, sat, DT)
+
+
+def test_metrics_of_a_pure_sine() -> None:
+    A = 1e-5  # 10 um
+    t = np.arange(2000) * DT
+    m = _metrics(A * np.sin(2 * np.pi * 125.0 * t))  # 125 Hz: the samples hit the crests
+    assert m["rms_um"] == pytest.approx(A / math.sqrt(2) * 1e6, rel=0.01)
+    assert m["peak_um"] == pytest.approx(A * 1e6, rel=1e-9)
+    assert m["settling_s"] == pytest.approx(1.0)  # never settles: the episode length
+    assert abs(m["growth"]) < 0.05
+    m = _metrics(A * np.sin(2 * np.pi * 147.3 * t + 0.3))  # an arbitrary frequency and phase
+    assert m["rms_um"] == pytest.approx(A / math.sqrt(2) * 1e6, rel=0.01)
+    assert m["peak_um"] == pytest.approx(A * 1e6, rel=0.01)
+
+
+@pytest.mark.parametrize("f_hz", [125.0, 147.3, 200.0])
+def test_settling_and_growth_of_exponentials(f_hz: float) -> None:
+    t = np.arange(2000) * DT  # 1 s
+    decay = _metrics(1e-5 * np.exp(-10.0 * t) * np.sin(2 * np.pi * f_hz * t))
+    assert decay["settling_s"] == pytest.approx(math.log(10.0) / 10.0, abs=0.02)
+    assert decay["growth"] == pytest.approx(-10.0, abs=0.2)
+    grow = _metrics(1e-6 * np.exp(2.0 * t) * np.sin(2 * np.pi * f_hz * t))
+    assert grow["growth"] == pytest.approx(2.0, abs=0.1)
+    assert grow["settling_s"] == pytest.approx(1.0)
+
+
+def test_voltage_and_saturation_metrics() -> None:
+    n = 2000
+    v = 1e-6 * np.sin(2 * np.pi * 125.0 * np.arange(n) * DT)
+    sat = np.zeros(n, dtype=bool)
+    sat[::4] = True  # a quarter of the steps
+    u = np.where(np.arange(n) % 2 == 0, 3.0, -3.0)
+    m = _metrics(v, u, sat)
+    assert m["sat_frac"] == pytest.approx(0.25)
+    assert m["u_rms_V"] == pytest.approx(3.0)
+    assert _metrics(v, sat=np.ones(n, dtype=bool))["sat_frac"] == 1.0
+    assert _metrics(v)["sat_frac"] == 0.0
+
+
+def test_metrics_of_silence() -> None:
+    m = _metrics(np.zeros(2000))
+    assert m["rms_um"] == 0.0
+    assert m["peak_um"] == 0.0
+    assert m["settling_s"] == pytest.approx(1.0)
+
+
+def test_run_record_does_not_depend_on_the_batch() -> None:
+    """A run that hits the damage limit scores the same alone and beside a run that lasts the whole episode."""
+    from lathe_env.env import TurningEnv
+    from lathe_env.evaluation import run_lockstep
+
+    proto = EvalProtocol(rpm_grid=(1800.0,), b_ratios=(2.5,), seeds=(0,))
+    from lathe_env import default_params
+
+    p = default_params()
+    floor = proto.floor(p)
+    base = p.replace(cut=p.cut.replace(rpm=1800.0), sim=p.sim.replace(episode_s=1.0))
+    hard = base.replace(cut=base.cut.replace(b0=2.5 * floor))
+    easy = base.replace(cut=base.cut.replace(b0=0.7 * floor))
+    alone = run_lockstep(PassivePolicy(), [TurningEnv(hard)], [0], {"start": "entry"})
+    pair = run_lockstep(PassivePolicy(), [TurningEnv(hard), TurningEnv(easy)], [0, 0], {"start": "entry"})
+    assert alone["terminated"][0] and pair["terminated"][0] and not pair["terminated"][1]
+    for key in ("vibration", "u", "sat", "in_cut", "F_mp"):
+        np.testing.assert_array_equal(alone[key][:, 0], pair[key][:, 0])
+    assert alone["vibration"].shape[0] == base.sim.max_steps
