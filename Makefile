@@ -29,6 +29,7 @@ test-slow: setup
 
 demo: setup
 	$(BIN)/python train.py benchmark --out results
+	$(BIN)/python train.py lobes --out results
 	$(BIN)/python -m lathe_env.demo --out results
 
 lint: setup

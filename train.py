@@ -45,6 +45,7 @@ from lathe_env.dynamics import N_STATES
 from lathe_env.env import TurningEnv
 from lathe_env.evaluation import (
     CHATTER_GROWTH,
+    CHATTER_RMS_UM,
     EvalProtocol,
     EvalResult,
     PassivePolicy,
@@ -120,6 +121,20 @@ class TunePidArgs:
     """seed of the training conditions and the optimiser"""
     out: str = "agents/pid_gains.json"
     """gains file to write (CascadePID() reads agents/pid_gains.json)"""
+
+
+@dataclass
+class LobesArgs:
+    """Analytic stability lobes, passive and with the PID, and the stability gain; writes OUT/lobes_pid.png."""
+
+    out: str = "results"
+    """output folder"""
+    rpm_min: float = 1000.0
+    """lowest spindle speed of the diagram [1/min]"""
+    rpm_max: float = 2500.0
+    """highest spindle speed of the diagram [1/min]"""
+    n_rpm: int = 301
+    """number of spindle speeds"""
 
 
 # ------------------------------------------------------------------------------------------- dataclass -> CLI
@@ -269,10 +284,11 @@ def protocol_text(proto: EvalProtocol, reduced: bool) -> str:
         "- RMS, peak: RMS and peak |v| over the second half of the episode [um] (`rms_um`, `peak_um`);\n"
         "- settling: end of the last 10 ms window whose RMS exceeds 10 % of the largest window RMS of the run, "
         "the episode length if the vibration never settles [s] (`settling_s`);\n"
-        "- u_rms: RMS servovalve voltage [V] (`u_rms_V`); sat_frac: fraction of control steps with an action "
-        "outside [-1, 1] (amplifier clipped), the spool at its end stop or the relief valve open (`sat_frac`);\n"
+        "- u_rms: RMS servovalve voltage [V] (`u_rms_V`); sat_frac: fraction of control steps with the voltage "
+        "at the amplifier limit, the spool at its end stop or the relief valve open (`sat_frac`);\n"
         f"- no chatter: runs without chatter [%]; chatter = growth rate of v over the second half "
-        f"> {CHATTER_GROWTH:g} 1/s, or the tool left the cut, or the damage limit ended the run;\n"
+        f"> {CHATTER_GROWTH:g} 1/s with an RMS above {CHATTER_RMS_UM:g} um (below that it is the sensor-noise "
+        "floor of a closed loop), or the tool left the cut, or the damage limit ended the run;\n"
         "- RMS vs passive: change of the mean RMS against the passive holder [%].\n"
     )
 
@@ -654,10 +670,58 @@ def cmd_tune_pid(cfg: TunePidArgs, argv: Sequence[str]) -> int:
     return 0
 
 
+def cmd_lobes(cfg: LobesArgs, argv: Sequence[str]) -> int:
+    """``lobes``: passive and PID boundaries (analytic, sampled PID), the stability gain over 1200-2000 rpm."""
+    from lathe_env import stability
+
+    mod = _import_pid()
+    if mod is None:
+        raise CLIError("lobes: agents.pid cannot be imported", code=1)
+    if not (0 < cfg.rpm_min < cfg.rpm_max) or cfg.n_rpm < 2:
+        raise CLIError(
+            f"need 0 < --rpm-min < --rpm-max and --n-rpm >= 2, got {cfg.rpm_min}, {cfg.rpm_max}, {cfg.n_rpm}"
+        )
+    p = default_params()
+    ctrl = mod.CascadePID(p)
+    rpm = np.linspace(cfg.rpm_min, cfg.rpm_max, cfg.n_rpm)
+    passive = stability.lobes(p, rpm)
+    pid = stability.lobes(p, rpm, controller=ctrl)
+    band = (rpm >= 1200.0) & (rpm <= 2000.0)
+    gain = float(np.min(pid.b_lim[band]) / np.min(passive.b_lim[band]))
+    fig = _new_figure(9.0, 5.0)
+    ax = fig.subplots()
+    ax.plot(rpm, passive.b_lim * 1e3, color="C3", lw=1.6, label="passive (valve closed)")
+    ax.plot(rpm, pid.b_lim * 1e3, color="C0", lw=1.6, label="cascade PID (tuned gains, sampled at 2 kHz)")
+    ax.fill_between(rpm, 0, pid.b_lim * 1e3, color="C0", alpha=0.12)
+    ax.fill_between(rpm, 0, passive.b_lim * 1e3, color="C3", alpha=0.12)
+    ax.axvspan(1200, 2000, color="0.5", alpha=0.06, lw=0)
+    ax.plot(p.cut.rpm, p.cut.b0 * 1e3, "ko", ms=5, label="Turning-v0 default")
+    ax.set_xlabel("spindle speed [rpm]")
+    ax.set_ylabel("width (depth) of cut $b_0$ [mm]")
+    ax.set_ylim(0, 1.15 * float(np.max(np.concatenate([passive.b_lim, pid.b_lim])) * 1e3))
+    ax.set_title(
+        f"Analytic stability lobes; stability gain over 1200-2000 rpm: {gain:.2f} "
+        f"(min b_lim {np.min(pid.b_lim[band]) * 1e3:.3f} vs {np.min(passive.b_lim[band]) * 1e3:.3f} mm)",
+        fontsize=10,
+    )
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper left", fontsize=9)
+    _save_png(fig, Path(cfg.out) / "lobes_pid.png")
+    print("| rpm | passive b_lim [mm] | PID b_lim [mm] | ratio |")
+    print("|---:|---:|---:|---:|")
+    for r in (1200.0, 1400.0, 1600.0, 1800.0, 2000.0):
+        bp, bc = float(stability.b_lim(p, r)), float(stability.b_lim(p, r, controller=ctrl))
+        print(f"| {r:.0f} | {bp * 1e3:.4f} | {bc * 1e3:.4f} | {bc / bp:.2f} |")
+    print(f"\nstability gain (min over 1200-2000 rpm, PID / passive): {gain:.3f}")
+    print(f"wrote {Path(cfg.out).resolve() / 'lobes_pid.png'}")
+    return 0
+
+
 COMMANDS: dict[str, tuple[type, Callable[[Any, Sequence[str]], int]]] = {
     "evaluate": (EvaluateArgs, cmd_evaluate),
     "benchmark": (BenchmarkArgs, cmd_benchmark),
     "tune-pid": (TunePidArgs, cmd_tune_pid),
+    "lobes": (LobesArgs, cmd_lobes),
 }
 
 

@@ -191,3 +191,19 @@ def test_tune_pid_calls_the_tuner(
     printed = capsys.readouterr().out
     for name in pid.PIDGains.__dataclass_fields__:
         assert f"| {name} |" in printed
+
+
+def test_lobes_writes_diagram_and_gain(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code = train.main(["lobes", "--out", str(tmp_path), "--n-rpm", "41"])
+    assert code == 0
+    assert (tmp_path / "lobes_pid.png").read_bytes()[:8] == PNG_MAGIC
+    out = capsys.readouterr().out
+    gain = float(out.split("stability gain (min over 1200-2000 rpm, PID / passive):")[1].split()[0])
+    assert gain > 1.5  # the goal for the tuned PID
+    rows = table_rows(out)
+    assert float(rows["1600"][1]) > float(rows["1600"][0])  # PID limit above the passive one there
+
+
+def test_lobes_rejects_bad_range(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert train.main(["lobes", "--out", str(tmp_path), "--rpm-min", "2000", "--rpm-max", "1000"]) == 2
+    assert "rpm-min" in capsys.readouterr().err
