@@ -26,8 +26,8 @@ Tlusty, J., Polacek, M., The stability of machine tools against self-excited vib
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
@@ -312,7 +312,14 @@ def _step_maps(A: FloatArray, B: FloatArray, h: float) -> tuple[FloatArray, Floa
     return E[:n, :n], E[:n, n:]
 
 
-def semi_discretisation_map(A_of_t: object, B_of_t: object, tau: float, period: float, k: int, n: int) -> FloatArray:
+def semi_discretisation_map(
+    A_of_t: Callable[[float], ArrayLike],
+    B_of_t: Callable[[float], ArrayLike],
+    tau: float,
+    period: float,
+    k: int,
+    n: int,
+) -> FloatArray:
     """One-period map of ``x' = A(t) x + B(t) x(t - tau)`` by first-order semi-discretisation.
 
     Insperger and Stepan (2002): the period is cut into ``k`` steps of ``h = period / k``; on each step ``A`` and
