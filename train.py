@@ -135,6 +135,22 @@ class LobesArgs:
     """highest spindle speed of the diagram [1/min]"""
     n_rpm: int = 301
     """number of spindle speeds"""
+    policy: str = "pid"
+    """policy whose simulated stability map is overlaid with --map: 'passive', 'pid' or an SB3 model .zip"""
+    map: bool = False
+    """also run the simulated stability map of --policy (40 speeds x 30 depths, about 1.5 min) and overlay it"""
+
+
+@dataclass
+class ValveSweepArgs:
+    """The stability gain the PID reaches against the servovalve bandwidth (re-tuned per valve)."""
+
+    out: str = "results"
+    """output folder: valve_sweep.png, valve_sweep.md"""
+    freqs: str = "75,100,150,225,300,450"
+    """servovalve natural frequencies omega_n / 2 pi to try [Hz], comma-separated"""
+    trials: int = 100
+    """tuner evaluations per valve"""
 
 
 # ------------------------------------------------------------------------------------------- dataclass -> CLI
@@ -704,6 +720,16 @@ def cmd_lobes(cfg: LobesArgs, argv: Sequence[str]) -> int:
         f"(min b_lim {np.min(pid.b_lim[band]) * 1e3:.3f} vs {np.min(passive.b_lim[band]) * 1e3:.3f} mm)",
         fontsize=10,
     )
+    if cfg.map:
+        lp = load_policy(cfg.policy)
+        mrpm = np.linspace(max(cfg.rpm_min, 1200.0), min(cfg.rpm_max, 2000.0), 40)
+        mb = np.linspace(0.05e-3, 0.6e-3, 30)
+        t0 = time.perf_counter()
+        smap = stability.stability_map(lp.policy, p, mrpm, mb, progress=True)
+        print(f"stability map of {lp.name}: 30 x 40 points in {time.perf_counter() - t0:.1f} s")
+        R, B = np.meshgrid(mrpm, mb * 1e3)
+        ax.scatter(R[smap.stable], B[smap.stable], s=6, marker="o", color="0.3", label=f"{lp.name}: simulated stable")
+        ax.scatter(R[~smap.stable], B[~smap.stable], s=8, marker="x", color="C1", label=f"{lp.name}: simulated chatter")
     ax.grid(alpha=0.3)
     ax.legend(loc="upper left", fontsize=9)
     _save_png(fig, Path(cfg.out) / "lobes_pid.png")
@@ -717,11 +743,62 @@ def cmd_lobes(cfg: LobesArgs, argv: Sequence[str]) -> int:
     return 0
 
 
+def cmd_valve_sweep(cfg: ValveSweepArgs, argv: Sequence[str]) -> int:
+    """``valve-sweep``: :func:`agents.pid.valve_sweep`, a table and a plot of the stability gain."""
+    mod = _import_pid()
+    if mod is None:
+        raise CLIError("valve-sweep: agents.pid cannot be imported", code=1)
+    try:
+        freqs = tuple(float(x) for x in cfg.freqs.split(","))
+    except ValueError as exc:
+        raise CLIError(f"--freqs must be comma-separated numbers, got {cfg.freqs!r}") from exc
+    if not freqs or any(not (f > 0) for f in freqs) or cfg.trials < 1:
+        raise CLIError(f"--freqs must be > 0 and --trials >= 1, got {cfg.freqs!r}, {cfg.trials}")
+    t0 = time.perf_counter()
+    rows = mod.valve_sweep(freqs, n_trials=cfg.trials, progress=True)
+    lines = [
+        "# Stability gain of the cascade PID against the servovalve bandwidth",
+        "",
+        f"Produced by `{_command_line(argv)}`: for each valve natural frequency the PID is re-tuned "
+        f"({cfg.trials} evaluations) for the stability gain of the nominal machine (minimum analytic b_lim over "
+        "1200-2000 rpm with the PID over the passive one). The default valve is 150 Hz.",
+        "",
+        "| valve [Hz] | stability gain | kp_a | ki_a | kd_a | kp_i |",
+        "|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        g = r["gains"]
+        cells = (
+            f"{r['valve_hz']:g}",
+            f"{r['stability_gain']:.3f}",
+            *(f"{v:.3g}" for v in (g.kp_a, g.ki_a, g.kd_a, g.kp_i)),
+        )
+        lines.append("| " + " | ".join(cells) + " |")
+    table = "\n".join(lines[-(len(rows) + 2) :])
+    atomic_write(Path(cfg.out) / "valve_sweep.md", "\n".join(lines) + "\n")
+    fig = _new_figure(6.5, 4.0)
+    ax = fig.subplots()
+    ax.plot([r["valve_hz"] for r in rows], [r["stability_gain"] for r in rows], "o-", color="C0")
+    ax.axhline(1.0, color="0.5", lw=0.8, ls="--")
+    ax.axvline(147.0, color="C3", lw=0.8, ls=":", label="chatter frequency (147 Hz)")
+    ax.axvline(150.0, color="0.3", lw=0.8, ls="-.", label="default valve (150 Hz)")
+    ax.set_xlabel("servovalve natural frequency $\\omega_n / 2\\pi$ [Hz]")
+    ax.set_ylabel("stability gain (min b_lim PID / passive)")
+    ax.set_title("What limits the active holder: the valve's bandwidth", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    _save_png(fig, Path(cfg.out) / "valve_sweep.png")
+    print(table)
+    print(f"\nwrote {Path(cfg.out).resolve()}/valve_sweep.md, valve_sweep.png ({time.perf_counter() - t0:.0f} s)")
+    return 0
+
+
 COMMANDS: dict[str, tuple[type, Callable[[Any, Sequence[str]], int]]] = {
     "evaluate": (EvaluateArgs, cmd_evaluate),
     "benchmark": (BenchmarkArgs, cmd_benchmark),
     "tune-pid": (TunePidArgs, cmd_tune_pid),
     "lobes": (LobesArgs, cmd_lobes),
+    "valve-sweep": (ValveSweepArgs, cmd_valve_sweep),
 }
 
 

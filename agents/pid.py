@@ -38,7 +38,7 @@ from numpy.typing import NDArray
 from lathe_env.env import ACC_SCALE
 from lathe_env.params import TurningParams, default_params
 
-__all__ = ["GAINS_FILE", "CascadePID", "PIDGains", "tune"]
+__all__ = ["GAINS_FILE", "CascadePID", "PIDGains", "stability_gain", "tune", "valve_sweep"]
 
 #: Where :func:`tune` writes the tuned gains and :class:`CascadePID` reads them.
 GAINS_FILE = Path(__file__).with_name("pid_gains.json")
@@ -273,6 +273,49 @@ def stability_ratios(
     return out
 
 
+def _gains_of(x: NDArray[np.float64]) -> PIDGains:
+    """Gains from the tuner's coordinates (``_SPACE`` then log10 ``kp_i``)."""
+    vals = {name: _signed(float(x[j]), lo, hi) for j, (name, lo, hi) in enumerate(_SPACE)}
+    return PIDGains(**vals, kp_i=10.0 ** float(x[-1]))
+
+
+def _z_of(g: float, lo: float, hi: float) -> float:
+    return math.copysign((math.log10(abs(g)) - lo) / (hi - lo), g)
+
+
+#: Start of every search: velocity feedback (integral of acceleration) with a little lead, a soft current loop.
+_X0 = np.array([_z_of(-1e-5, -8.0, -4.0), _z_of(3e-8, -11.0, -7.0), _z_of(-1e-2, -5.0, 0.0), 2.0])
+
+
+def _search(objective: Any, n_trials: int, seed: int, desc: str, progress: bool) -> tuple[PIDGains, float, int]:
+    """Differential evolution (scipy, seeded, Sobol start plus :data:`_X0`) minimising ``objective(gains)``;
+    returns the best gains, their objective and the number of evaluations."""
+    import scipy.optimize
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=n_trials, desc=desc, disable=not progress)
+    best: dict[str, Any] = {"f": math.inf, "x": _X0}
+    count = {"n": 0}
+
+    def f(x: NDArray[np.float64]) -> float:
+        val = float(objective(_gains_of(x)))
+        count["n"] += 1
+        if val < best["f"]:
+            best.update(f=val, x=np.array(x))
+        bar.update(1)
+        bar.set_postfix(best=f"{best['f']:.4f}")
+        return val
+
+    bounds = [(-1.0, 1.0)] * len(_SPACE) + [_KP_I]
+    popsize = 5
+    maxiter = max(1, n_trials // (popsize * len(bounds)) - 1)
+    scipy.optimize.differential_evolution(
+        f, bounds, seed=seed, popsize=popsize, maxiter=maxiter, tol=1e-4, polish=False, init="sobol", x0=_X0
+    )
+    bar.close()
+    return _gains_of(best["x"]), float(best["f"]), count["n"]
+
+
 def tune(
     n_trials: int = 250,
     seed: int = 0,
@@ -287,52 +330,22 @@ def tune(
     (:func:`stability_gain`) and ``r_k`` the stable width of cut of drawn machine ``k`` at its drawn speed over
     that machine's passive floor (:func:`stability_ratios`): a larger stable width of cut is what removes chatter,
     and the drawn machines keep the gains robust to +-10 % modal errors. The simulated RMS vibration on the same
-    conditions (:func:`score`) is reported beside it.
-    Differential evolution (scipy, seeded, started from a hand-tuned point) over the signed log-magnitudes of
-    ``_SPACE`` and log ``kp_i``, about ``n_trials`` objective evaluations; writes the gains atomically.
+    conditions (:func:`score`) is reported beside it. Differential evolution (:func:`_search`), about
+    ``n_trials`` objective evaluations; writes the gains atomically.
     """
-    import scipy.optimize
-    from tqdm.auto import tqdm
-
     from lathe_env import stability
 
     conds = training_conditions(n_conditions, seed)
     rpm = np.array(GAIN_RPM)
     floors = np.array([float(np.min(stability.lobes(c, rpm, df_hz=0.25).b_lim)) for c in conds])
-    bar = tqdm(total=n_trials, desc="tune-pid", disable=not progress)
-    best: dict[str, Any] = {"f": math.inf, "x": None}
-    count = {"n": 0}
 
-    def gains_of(x: NDArray[np.float64]) -> PIDGains:
-        vals = {name: _signed(float(x[j]), lo, hi) for j, (name, lo, hi) in enumerate(_SPACE)}
-        return PIDGains(**vals, kp_i=10.0 ** float(x[-1]))
-
-    def objective(x: NDArray[np.float64]) -> float:
-        g = gains_of(x)
+    def objective(g: PIDGains) -> float:
         gain = stability_gain(g, df_hz=0.5)
         r = stability_ratios(g, conds, floors, df_hz=0.5) if gain > 0 else np.zeros(len(conds))
-        f = -(min(gain, CAP) + 0.5 * float(np.mean(np.minimum(r, CAP))))
-        count["n"] += 1
-        if f < best["f"]:
-            best.update(f=f, x=np.array(x), r=r, gain=gain)
-        bar.update(1)
-        bar.set_postfix(gain=f"{best['gain']:.3f}", train=f"{np.mean(best['r']):.3f}")
-        return f
+        return -(min(gain, CAP) + 0.5 * float(np.mean(np.minimum(r, CAP))))
 
-    def z_of(g: float, lo: float, hi: float) -> float:
-        return math.copysign((math.log10(abs(g)) - lo) / (hi - lo), g)
-
-    # start: velocity feedback (integral of acceleration) with a little lead, a soft current loop
-    x0 = np.array([z_of(-1e-5, -8.0, -4.0), z_of(3e-8, -11.0, -7.0), z_of(-1e-2, -5.0, 0.0), 2.0])
-    bounds = [(-1.0, 1.0)] * len(_SPACE) + [_KP_I]
-    popsize = 5
-    maxiter = max(1, n_trials // (popsize * len(bounds)) - 1)
-    scipy.optimize.differential_evolution(
-        objective, bounds, seed=seed, popsize=popsize, maxiter=maxiter, tol=1e-4, polish=False, init="sobol", x0=x0
-    )
-    bar.close()
-    gains = gains_of(best["x"])
-    r = best["r"]
+    gains, _, n_eval = _search(objective, n_trials, seed, "tune-pid", progress)
+    r = stability_ratios(gains, conds, floors, df_hz=0.5)
     gains.save(
         out,
         {
@@ -342,10 +355,42 @@ def tune(
             "training_ratio_mean": float(r.mean()),
             "training_rms_um": score(gains, conds, seed=seed),
             "training_rms_um_passive": score(PIDGains(kp_a=0.0, kp_i=0.0), conds, seed=seed),
-            "evaluations": count["n"],
+            "evaluations": n_eval,
             "seed": seed,
             "n_conditions": n_conditions,
             "command": f"python train.py tune-pid --trials {n_trials} --seed {seed}",
         },
     )
     return gains
+
+
+def valve_sweep(
+    freqs_hz: tuple[float, ...] = (75.0, 100.0, 150.0, 225.0, 300.0, 450.0),
+    n_trials: int = 100,
+    seed: int = 0,
+    progress: bool = True,
+) -> list[dict[str, Any]]:
+    """The stability gain the cascade PID can reach against the servovalve's bandwidth ``omega_n / 2 pi``.
+
+    For each valve the gains are re-tuned for the stability gain of the nominal machine alone
+    (:func:`stability_gain`, :func:`_search` with ``n_trials`` evaluations): the valve's phase lag at the
+    chatter frequency (about 147 Hz) is what the loop has to work against. Returns one dict per valve.
+    """
+    rows = []
+    base = default_params()
+    for f in freqs_hz:
+        p = base.replace(valve=base.valve.replace(omega_n=2 * math.pi * f))
+
+        def objective(g: PIDGains, p: TurningParams = p) -> float:
+            return -stability_gain(g, p, df_hz=0.5)
+
+        gains, _, n_eval = _search(objective, n_trials, seed, f"valve {f:g} Hz", progress)
+        rows.append(
+            {
+                "valve_hz": f,
+                "stability_gain": stability_gain(gains, p, df_hz=0.1),
+                "gains": gains,
+                "evaluations": n_eval,
+            }
+        )
+    return rows

@@ -207,3 +207,18 @@ def test_lobes_writes_diagram_and_gain(tmp_path: Path, capsys: pytest.CaptureFix
 def test_lobes_rejects_bad_range(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert train.main(["lobes", "--out", str(tmp_path), "--rpm-min", "2000", "--rpm-max", "1000"]) == 2
     assert "rpm-min" in capsys.readouterr().err
+
+
+def test_valve_sweep_runs_and_reports(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code = train.main(["valve-sweep", "--out", str(tmp_path), "--freqs", "150,300", "--trials", "2"])
+    assert code == 0
+    assert (tmp_path / "valve_sweep.png").read_bytes()[:8] == PNG_MAGIC
+    rows = table_rows((tmp_path / "valve_sweep.md").read_text())
+    assert {"150", "300"} <= set(rows)
+    assert all(float(rows[f][0]) > 0 for f in ("150", "300"))
+
+
+@pytest.mark.parametrize("freqs", ["abc", "-5", ""])
+def test_valve_sweep_rejects_bad_freqs(freqs: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert train.main(["valve-sweep", "--out", str(tmp_path), "--freqs", freqs]) == 2
+    assert "--freqs" in capsys.readouterr().err
