@@ -287,14 +287,26 @@ def _z_of(g: float, lo: float, hi: float) -> float:
 _X0 = np.array([_z_of(-1e-5, -8.0, -4.0), _z_of(3e-8, -11.0, -7.0), _z_of(-1e-2, -5.0, 0.0), 2.0])
 
 
-def _search(objective: Any, n_trials: int, seed: int, desc: str, progress: bool) -> tuple[PIDGains, float, int]:
-    """Differential evolution (scipy, seeded, Sobol start plus :data:`_X0`) minimising ``objective(gains)``;
-    returns the best gains, their objective and the number of evaluations."""
+def _x_of(g: PIDGains) -> NDArray[np.float64]:
+    """The tuner's coordinates of ``g`` (inverse of :func:`_gains_of`; a zero gain maps to 0)."""
+
+    def z(v: float, lo: float, hi: float) -> float:
+        return float(np.clip(_z_of(v, lo, hi), -1.0, 1.0)) if v != 0 else 0.0
+
+    return np.array([*(z(getattr(g, n), lo, hi) for n, lo, hi in _SPACE), math.log10(g.kp_i)])
+
+
+def _search(
+    objective: Any, n_trials: int, seed: int, desc: str, progress: bool, x0: NDArray[np.float64] | None = None
+) -> tuple[PIDGains, float, int]:
+    """Differential evolution (scipy, seeded, Sobol start plus ``x0``, default :data:`_X0`) minimising
+    ``objective(gains)``; returns the best gains, their objective and the number of evaluations."""
     import scipy.optimize
     from tqdm.auto import tqdm
 
     bar = tqdm(total=n_trials, desc=desc, disable=not progress)
-    best: dict[str, Any] = {"f": math.inf, "x": _X0}
+    start = _X0 if x0 is None else x0
+    best: dict[str, Any] = {"f": math.inf, "x": start}
     count = {"n": 0}
 
     def f(x: NDArray[np.float64]) -> float:
@@ -310,7 +322,7 @@ def _search(objective: Any, n_trials: int, seed: int, desc: str, progress: bool)
     popsize = 5
     maxiter = max(1, n_trials // (popsize * len(bounds)) - 1)
     scipy.optimize.differential_evolution(
-        f, bounds, seed=seed, popsize=popsize, maxiter=maxiter, tol=1e-4, polish=False, init="sobol", x0=_X0
+        f, bounds, seed=seed, popsize=popsize, maxiter=maxiter, tol=1e-4, polish=False, init="sobol", x0=start
     )
     bar.close()
     return _gains_of(best["x"]), float(best["f"]), count["n"]
@@ -373,10 +385,12 @@ def valve_sweep(
     """The stability gain the cascade PID can reach against the servovalve's bandwidth ``omega_n / 2 pi``.
 
     For each valve the gains are re-tuned for the stability gain of the nominal machine alone
-    (:func:`stability_gain`, :func:`_search` with ``n_trials`` evaluations): the valve's phase lag at the
-    chatter frequency (about 147 Hz) is what the loop has to work against. Returns one dict per valve.
+    (:func:`stability_gain`, :func:`_search` with ``n_trials`` evaluations, started from whichever of the
+    shipped gains and the previous valve's best does better on this valve): the valve's phase lag at the chatter
+    frequency (about 147 Hz) is what the loop has to work against. Returns one dict per valve. A local search of
+    this size finds good gains, not provably the best: read the curve as a lower bound.
     """
-    rows = []
+    rows: list[dict[str, Any]] = []
     base = default_params()
     for f in freqs_hz:
         p = base.replace(valve=base.valve.replace(omega_n=2 * math.pi * f))
@@ -384,7 +398,9 @@ def valve_sweep(
         def objective(g: PIDGains, p: TurningParams = p) -> float:
             return -stability_gain(g, p, df_hz=0.5)
 
-        gains, _, n_eval = _search(objective, n_trials, seed, f"valve {f:g} Hz", progress)
+        starts = [default_gains()] + ([rows[-1]["gains"]] if rows else [])
+        x0 = _x_of(min(starts, key=objective))
+        gains, _, n_eval = _search(objective, n_trials, seed, f"valve {f:g} Hz", progress, x0=x0)
         rows.append(
             {
                 "valve_hz": f,
