@@ -761,7 +761,9 @@ def cmd_valve_sweep(cfg: ValveSweepArgs, argv: Sequence[str]) -> int:
         "",
         f"Produced by `{_command_line(argv)}`: for each valve natural frequency the PID is re-tuned "
         f"({cfg.trials} evaluations) for the stability gain of the nominal machine (minimum analytic b_lim over "
-        "1200-2000 rpm with the PID over the passive one). The default valve is 150 Hz.",
+        "1200-2000 rpm with the PID over the passive one). The default valve is 150 Hz. Each search starts from "
+        "the better of the shipped gains and the previous valve's best, so the points are lower bounds of what a "
+        "cascade PID can reach.",
         "",
         "| valve [Hz] | stability gain | kp_a | ki_a | kd_a | kp_i |",
         "|---:|---:|---:|---:|---:|---:|",
@@ -784,7 +786,7 @@ def cmd_valve_sweep(cfg: ValveSweepArgs, argv: Sequence[str]) -> int:
     ax.axvline(150.0, color="0.3", lw=0.8, ls="-.", label="default valve (150 Hz)")
     ax.set_xlabel("servovalve natural frequency $\\omega_n / 2\\pi$ [Hz]")
     ax.set_ylabel("stability gain (min b_lim PID / passive)")
-    ax.set_title("What limits the active holder: the valve's bandwidth", fontsize=10)
+    ax.set_title("Stability gain of the cascade PID, re-tuned for each valve (lower bounds)", fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     _save_png(fig, Path(cfg.out) / "valve_sweep.png")
