@@ -110,18 +110,18 @@ class OUT:
     """Columns of the per-control-step output of :meth:`TurningCore.step` (values at the end of the step,
     unless said otherwise)."""
 
-    D = 0  #: relative displacement d = x_w - x_ct [m]
-    F_MP = 1  #: cutting force [N]
-    F_EXT = 2  #: actuator force A_p P_L [N]
-    MSV = 3  #: mean over the sub-steps of (d - d_eq)^2 [m^2]
-    IN_CUT = 4  #: 1.0 if the tool is in the cut
-    CUT_FRACTION = 5  #: fraction of the sub-steps in cut
-    SPOOL_SAT = 6  #: 1.0 if the spool hit its stop in any sub-step
-    PRESSURE_SAT = 7  #: 1.0 if the relief valve limited P_L in any sub-step
-    ACC_W = 8  #: workpiece acceleration x_w'' [m/s^2]
-    MAX_ABS_V = 9  #: max over the sub-steps of |d - d_eq| [m]
-    S = 10  #: surface just cut s(t) [m]
-    N = 11
+    D = _O_D  #: relative displacement d = x_w - x_ct [m]
+    F_MP = _O_F_MP  #: cutting force [N]
+    F_EXT = _O_F_EXT  #: actuator force A_p P_L [N]
+    MSV = _O_MSV  #: mean over the sub-steps of (d - d_eq)^2 [m^2]
+    IN_CUT = _O_IN_CUT  #: 1.0 if the tool is in the cut
+    CUT_FRACTION = _O_CUT_FRACTION  #: fraction of the sub-steps in cut
+    SPOOL_SAT = _O_SPOOL_SAT  #: 1.0 if the spool hit its stop in any sub-step
+    PRESSURE_SAT = _O_PRESSURE_SAT  #: 1.0 if the relief valve limited P_L in any sub-step
+    ACC_W = _O_ACC_W  #: workpiece acceleration x_w'' [m/s^2]
+    MAX_ABS_V = _O_MAX_ABS_V  #: max over the sub-steps of |d - d_eq| [m]
+    S = _O_S  #: surface just cut s(t) [m]
+    N = _O_S + 1
 
 
 # Columns of the per-env scalar parameter array used by the kernel.
