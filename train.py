@@ -331,11 +331,17 @@ def _import_pid() -> Any:
     return pid_module
 
 
-def load_pid() -> LoadedPolicy:
-    """``agents.pid.CascadePID()`` with the tuned default gains."""
+def _require_pid(what: str) -> Any:
+    """The ``agents.pid`` module, or a CLIError (exit 1) naming ``what`` needed it."""
     mod = _import_pid()
     if mod is None:
-        raise CLIError("--policy 'pid': agents/pid.py does not exist (agents.pid cannot be imported)", code=1)
+        raise CLIError(f"{what}: agents/pid.py does not exist (agents.pid cannot be imported)", code=1)
+    return mod
+
+
+def load_pid() -> LoadedPolicy:
+    """``agents.pid.CascadePID()`` with the tuned default gains."""
+    mod = _require_pid("--policy 'pid'")
     pid = mod.CascadePID()
     gains_file = getattr(mod, "GAINS_FILE", None)
     if gains_file is not None and not Path(gains_file).exists():
@@ -667,9 +673,7 @@ def cmd_benchmark(cfg: BenchmarkArgs, argv: Sequence[str]) -> int:
 
 def cmd_tune_pid(cfg: TunePidArgs, argv: Sequence[str]) -> int:
     """``tune-pid``: :func:`agents.pid.tune`, then print the gains with their units."""
-    mod = _import_pid()
-    if mod is None:
-        raise CLIError("tune-pid: agents/pid.py does not exist (agents.pid cannot be imported)", code=1)
+    mod = _require_pid("tune-pid")
     kwargs: dict[str, Any] = {"seed": cfg.seed, "out": cfg.out, "progress": True}
     if cfg.trials is not None:
         if cfg.trials < 1:
@@ -690,9 +694,7 @@ def cmd_lobes(cfg: LobesArgs, argv: Sequence[str]) -> int:
     """``lobes``: passive and PID boundaries (analytic, sampled PID), the stability gain over 1200-2000 rpm."""
     from lathe_env import stability
 
-    mod = _import_pid()
-    if mod is None:
-        raise CLIError("lobes: agents.pid cannot be imported", code=1)
+    mod = _require_pid("lobes")
     if not (0 < cfg.rpm_min < cfg.rpm_max) or cfg.n_rpm < 2:
         raise CLIError(
             f"need 0 < --rpm-min < --rpm-max and --n-rpm >= 2, got {cfg.rpm_min}, {cfg.rpm_max}, {cfg.n_rpm}"
@@ -745,9 +747,7 @@ def cmd_lobes(cfg: LobesArgs, argv: Sequence[str]) -> int:
 
 def cmd_valve_sweep(cfg: ValveSweepArgs, argv: Sequence[str]) -> int:
     """``valve-sweep``: :func:`agents.pid.valve_sweep`, a table and a plot of the stability gain."""
-    mod = _import_pid()
-    if mod is None:
-        raise CLIError("valve-sweep: agents.pid cannot be imported", code=1)
+    mod = _require_pid("valve-sweep")
     try:
         freqs = tuple(float(x) for x in cfg.freqs.split(","))
     except ValueError as exc:

@@ -33,7 +33,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from lathe_env.dynamics import OUT, linear_model, simulate
+from lathe_env.dynamics import OUT, LinearModel, linear_model, simulate
 from lathe_env.params import TurningParams
 
 __all__ = [
@@ -68,9 +68,10 @@ def _modal(p: TurningParams) -> tuple[ComplexArray, ComplexArray, float]:
     lam, V = np.linalg.eig(lm.A)
     W = np.linalg.solve(V, lm.b_f.astype(complex))
     r = (lm.c @ V) * W
+    keep = np.abs(r) > 1e-300
     # static compliance from the least-squares solution of A x = -b_f (A has the drift pole at 0, unobservable)
     x0 = np.linalg.lstsq(lm.A, -lm.b_f, rcond=None)[0]
-    return lam, r, float(lm.c @ x0)
+    return lam[keep], r[keep], float(lm.c @ x0)
 
 
 class LinearController(Protocol):
@@ -98,13 +99,21 @@ def frf(params: TurningParams, omega: ArrayLike, controller: LinearController | 
         return closed_loop_frf(params, omega, controller)
     w = np.asarray(omega, dtype=float)
     lam, r, g0 = _modal(params)
-    keep = np.abs(r) > 1e-300
-    lam, r = lam[keep], r[keep]
     s = 1j * w[..., None]
     with np.errstate(divide="ignore", invalid="ignore"):
         G = np.sum(r / (s - lam), axis=-1)
     G = np.where(w == 0.0, g0 + 0j, G)
     return np.asarray(G, dtype=complex)
+
+
+def _measured_outputs(lm: LinearModel) -> FloatArray:
+    """``Cy`` (2, 12): the measured ``[a_w, i] = Cy x`` without the cutting force (``a_w`` gets ``F / m_w``)."""
+    from lathe_env.dynamics import I_COIL, V_W
+
+    Cy = np.zeros((2, lm.A.shape[0]))
+    Cy[0] = lm.A[V_W]
+    Cy[1, I_COIL] = 1.0
+    return Cy
 
 
 def closed_loop_frf(params: TurningParams, omega: ArrayLike, controller: LinearController) -> ComplexArray:
@@ -115,18 +124,15 @@ def closed_loop_frf(params: TurningParams, omega: ArrayLike, controller: LinearC
     response above the Nyquist frequency is neglected, so aliasing is not modelled; the semi-discretisation of
     issue "Stability lobe diagrams" treats the sampling exactly). ``omega`` > 0 [rad/s].
     """
-    from lathe_env.dynamics import I_COIL, V_W
-
     w = np.atleast_1d(np.asarray(omega, dtype=float))
     lm = linear_model(params)
     Ca, Ci = controller.frequency_response(w)
     n = lm.A.shape[0]
-    c_a = lm.A[V_W]
+    Cy = _measured_outputs(lm)
     inv_m = 1.0 / params.mech.m_w
-    # (j w I - A - b_u (C_a c_a + C_i e_i)) X = (b_f + b_u C_a / m_w) F
-    M = 1j * w[:, None, None] * np.eye(n) - lm.A
-    M = M - lm.b_u[None, :, None] * (Ca[:, None, None] * c_a[None, None, :])
-    M[:, :, I_COIL] -= lm.b_u[None, :] * Ci[:, None]
+    # (j w I - A - b_u (C_a c_a + C_i c_i)) X = (b_f + b_u C_a / m_w) F
+    K = Ca[:, None] * Cy[0][None, :] + Ci[:, None] * Cy[1][None, :]
+    M = 1j * w[:, None, None] * np.eye(n) - lm.A - lm.b_u[None, :, None] * K[:, None, :]
     rhs = lm.b_f[None, :] + lm.b_u[None, :] * (Ca * inv_m)[:, None]
     X = np.linalg.solve(M, rhs[..., None])[..., 0]
     G = X @ lm.c
@@ -138,22 +144,13 @@ def closed_loop_poles(params: TurningParams, controller: LinearController) -> Co
     the controller's zero-order hold and sample time, in feedback with its discrete state space. Stable when
     all lie inside the unit circle, but for the eliminator's free drift at ``z = 1`` (the cylinder position is the
     integral of the flow). Lobes of an unstable closed loop mean nothing."""
-    import scipy.linalg
-
-    from lathe_env.dynamics import I_COIL, V_W
+    from lathe_env.dynamics import _STATE_SCALE
 
     Ad, Bd, Cd, Dd, Ts = controller.discrete_state_space()
     lm = linear_model(params)
-    n = lm.A.shape[0]
-    aug = np.zeros((n + 1, n + 1))
-    aug[:n, :n] = lm.A
-    aug[:n, n] = lm.b_u
-    E = scipy.linalg.expm(aug * Ts)
-    Phi, Gam = E[:n, :n], E[:n, n]
-    # measured outputs y = [a_w, i] = Cy x (no cutting force)
-    Cy = np.zeros((2, n))
-    Cy[0] = lm.A[V_W]
-    Cy[1, I_COIL] = 1.0
+    Phi, G = _step_maps(lm.A, lm.b_u[:, None], Ts, _STATE_SCALE)
+    Gam = G[:, 0]
+    Cy = _measured_outputs(lm)
     # x+ = Phi x + Gam (Cd xc + Dd Cy x); xc+ = Ad xc + Bd Cy x
     top = np.hstack([Phi + np.outer(Gam, Dd @ Cy), np.outer(Gam, Cd)])
     bot = np.hstack([Bd @ Cy, Ad])
@@ -208,8 +205,6 @@ def lobes(
     if not df_hz > 0:
         raise ValueError(f"df_hz must be > 0, got {df_hz}")
     lam, r, _ = _modal(params)
-    keep = np.abs(r) > 1e-300
-    lam, r = lam[keep], r[keep]
     w = _freq_grid(lam, r, df_hz, f_max_hz)
     if controller is None:
 
@@ -306,16 +301,21 @@ def simulated_growth_rate(params: list[TurningParams], duration: float = 4.0, pe
 
 
 # ----------------------------------------------------------------------------------------- semi-discretisation
-def _step_maps(A: FloatArray, B: FloatArray, h: float) -> tuple[FloatArray, FloatArray]:
-    """``e^{A h}`` and ``int_0^h e^{A s} ds B`` (one Van Loan exponential)."""
+def _step_maps(
+    A: FloatArray, B: FloatArray, h: float, scale: FloatArray | None = None
+) -> tuple[FloatArray, FloatArray]:
+    """``e^{A h}`` and ``int_0^h e^{A s} ds B`` (one Van Loan exponential), evaluated on the states divided by
+    ``scale`` when given (the similarity scaling of :mod:`lathe_env.dynamics`: exact, and well conditioned for
+    the turning model, whose states span 11 orders of magnitude)."""
     import scipy.linalg
 
     n, m = A.shape[0], B.shape[1]
+    D = np.ones(n) if scale is None else np.asarray(scale, dtype=float)
     aug = np.zeros((n + m, n + m))
-    aug[:n, :n] = A
-    aug[:n, n:] = B
+    aug[:n, :n] = A * D[None, :] / D[:, None]
+    aug[:n, n:] = B / D[:, None]
     E = scipy.linalg.expm(aug * h)
-    return E[:n, :n], E[:n, n:]
+    return E[:n, :n] * D[:, None] / D[None, :], E[:n, n:] * D[:, None]
 
 
 def semi_discretisation_map(
@@ -375,7 +375,7 @@ def _sd_turning_map(
 ) -> FloatArray:
     """One-step (passive) or one-control-period (sampled controller) map of the turning model linearised about
     steady cutting, by semi-discretisation; the controller's sampling and hold are exact."""
-    from lathe_env.dynamics import I_COIL, N_STATES, V_W, X_E
+    from lathe_env.dynamics import _STATE_SCALE, I_COIL, N_STATES, V_W, X_E
 
     lm = linear_model(params)
     # x_e feeds back into nothing (column X_E of A is zero: only the oil column couples the eliminator, through
@@ -403,7 +403,7 @@ def _sd_turning_map(
     # z = [x (n), d history (R), xc (nc), u (1)]
     ix, ih, ic, iu = 0, n, n + R, n + R + nc
     N = n + R + nc + 1
-    P, Gm = _step_maps(Ac, np.column_stack([kc * b_f, b_u]), h)
+    P, Gm = _step_maps(Ac, np.column_stack([kc * b_f, b_u]), h, _STATE_SCALE[keep])
 
     def d_row(back: int) -> FloatArray:
         """Row picking d_{j-back} from z (back = 0: c x_j)."""

@@ -51,8 +51,8 @@ def test_passive_methods_agree_within_1_percent(p: TurningParams, rpm: float) ->
 @pytest.mark.parametrize("rpm", SPEEDS)
 def test_pid_methods_agree_within_2_percent(p: TurningParams, rpm: float) -> None:
     """The frequency-domain lobes treat the sampling by emulation (no aliasing); semi-discretisation has the
-    sample-and-hold exactly. With the tuned PID they agree within 1.4 % (0.4, 0.8, 1.2 % at 1300, 1500, 1900 rpm
-    at 320 steps per delay; the simulator sits between them)."""
+    sample-and-hold exactly. With the tuned PID they agree within 1.3 % (0.0, -0.2, +1.2 % at 1300, 1500, 1900
+    rpm at 320 steps per delay)."""
     q = p.replace(cut=p.cut.replace(rpm=rpm))
     ctrl = CascadePID(q)
     sd = stability.sd_b_lim(q, rpm, controller=ctrl)
