@@ -20,6 +20,7 @@ from lathe_env.params import (
     ValveParams,
     default_params,
 )
+from lathe_env.vector_env import TurningVectorEnv
 
 __version__ = "0.1.0"
 
@@ -32,10 +33,14 @@ __all__ = [
     "SimParams",
     "TurningEnv",
     "TurningParams",
+    "TurningVectorEnv",
     "ValveParams",
     "default_params",
     "register_envs",
 ]
+
+
+_VECTOR = "lathe_env.vector_env:TurningVectorEnv"
 
 
 def register_envs() -> None:
@@ -44,14 +49,17 @@ def register_envs() -> None:
     ``Turning-v0``: the default cutting condition, 1500 rpm and b0 = 0.2447 mm = 1.3 x the passive limit there
     (the passive system chatters). ``TurningRandom-v0``: each reset draws rpm in 1200-2000, the modal parameters
     within +-10 % and b0 from 0.5 to 2 x the passive limit of the drawn machine (:class:`RandomConditions`).
-    Episodes end themselves (truncation after ``params.sim.episode_s``), so no ``TimeLimit`` is added.
+    Episodes end themselves (truncation after ``params.sim.episode_s``), so no ``TimeLimit`` is added. Both ids
+    have the native vector env :class:`lathe_env.vector_env.TurningVectorEnv` as their ``vector_entry_point``:
+    ``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``.
     """
     if "lathe_env/Turning-v0" not in registry:
-        register(id="lathe_env/Turning-v0", entry_point="lathe_env.env:TurningEnv")
+        register(id="lathe_env/Turning-v0", entry_point="lathe_env.env:TurningEnv", vector_entry_point=_VECTOR)
     if "lathe_env/TurningRandom-v0" not in registry:
         register(
             id="lathe_env/TurningRandom-v0",
             entry_point="lathe_env.env:TurningEnv",
+            vector_entry_point=_VECTOR,
             kwargs={"randomize": RandomConditions()},
         )
 

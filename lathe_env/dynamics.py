@@ -61,7 +61,7 @@ from __future__ import annotations
 import math
 from collections import OrderedDict
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, overload
 
 import numba
 import numpy as np
@@ -123,6 +123,10 @@ class OUT:
     S = _O_S  #: surface just cut s(t) [m]
     N = _O_S + 1
 
+
+#: Batches at least this large are stepped on all of numba's threads (``numba.set_num_threads``); smaller ones on
+#: one, where starting the threads would cost more than it saves. Either way the result is the same bit for bit.
+PARALLEL_MIN_ENVS = 16
 
 # Columns of the per-env scalar parameter array used by the kernel.
 _KC, _A0, _DELAY_N, _DELAY_F, _PS, _DT, _DEQ, _INV_MW, _NSUB, _DELAY_NM, _DELAY_FM = range(11)
@@ -329,13 +333,140 @@ def _delayed(buf: FloatArray, e: int, j: int, n: int, f: float) -> float:
     the force hold.
     """
     L = buf.shape[1]
-    m = j - n - 1
+    i0 = (j - n - 2) % L  # node m - 1; one modulo, the other three nodes wrap by a comparison (cheaper)
+    i1 = i0 + 1 if i0 + 1 < L else 0
+    i2 = i1 + 1 if i1 + 1 < L else 0
+    i3 = i2 + 1 if i2 + 1 < L else 0
     th = 1.0 - f
     wm1 = -th * (th - 1.0) * (th - 2.0) / 6.0
     w0 = (th + 1.0) * (th - 1.0) * (th - 2.0) / 2.0
     w1 = -(th + 1.0) * th * (th - 2.0) / 2.0
     w2 = (th + 1.0) * th * (th - 1.0) / 6.0
-    return wm1 * buf[e, (m - 1) % L] + w0 * buf[e, m % L] + w1 * buf[e, (m + 1) % L] + w2 * buf[e, (m + 2) % L]
+    return wm1 * buf[e, i0] + w0 * buf[e, i1] + w1 * buf[e, i2] + w2 * buf[e, i3]
+
+
+@numba.njit(cache=True)
+def _delayed_all(buf: FloatArray, k: NDArray[np.int64], pars: FloatArray, res: FloatArray) -> None:
+    """``res[e] = s(t - tau)`` of every env at its current time."""
+    for e in range(buf.shape[0]):
+        res[e] = _delayed(buf, e, k[e], int(pars[e, _DELAY_N]), pars[e, _DELAY_F])
+
+
+@numba.njit(cache=True, inline="always")
+def _step_env(
+    e: int,
+    x: FloatArray,
+    F: FloatArray,
+    W: FloatArray,
+    buf: FloatArray,
+    k: NDArray[np.int64],
+    t: FloatArray,
+    PhiT: FloatArray,
+    G: FloatArray,
+    pars: FloatArray,
+    u: FloatArray,
+    out: FloatArray,
+    y: FloatArray,
+) -> None:
+    """Advance env ``e`` by one control step (``pars[e, _NSUB]`` sub-steps) with voltage ``u[e]`` [V] held;
+    ``y`` is scratch space of length 12."""
+    L = buf.shape[1]
+    kc = pars[e, _KC]
+    a0 = pars[e, _A0]
+    dn = int(pars[e, _DELAY_N])
+    df = pars[e, _DELAY_F]
+    dnm = int(pars[e, _DELAY_NM])
+    dfm = pars[e, _DELAY_FM]
+    ps = pars[e, _PS]
+    deq = pars[e, _DEQ]
+    nsub = int(pars[e, _NSUB])
+    ue = u[e]
+    msv = 0.0
+    maxv = 0.0
+    n_cut = 0
+    spool_sat = 0.0
+    p_sat = 0.0
+    Fk = F[e]
+    wk = W[e]
+    d = 0.0
+    s = 0.0
+    for _ in range(nsub):
+        # k is kept as a ring-buffer index in [0, L) (wrapped here, not by a modulo)
+        j = k[e] + 1
+        if j >= L:
+            j = 0
+        s_del = _delayed(buf, e, j, dn, df)
+        w1 = kc * (a0 + s_del)
+        wm = kc * (a0 + _delayed(buf, e, j, dnm, dfm))
+        # in-cut trial: exact map with the cutting stiffness inside, w quadratic across the sub-step
+        # y = Phi_c x + ..., column by column (PhiT holds Phi transposed) so that the row loop is contiguous
+        # and runs in SIMD lanes; each y[r] still sums its terms in the order c = 0, 1, ...
+        for r in range(N_STATES):
+            y[r] = G[e, _GUC, r] * ue + G[e, _GW0, r] * wk + G[e, _GWM, r] * wm + G[e, _GW1, r] * w1
+        for c in range(N_STATES):
+            xc = x[e, c]
+            for r in range(N_STATES):
+                y[r] += PhiT[e, 1, c, r] * xc
+        chip = a0 - (y[X_W] - y[X_CT]) + s_del
+        if chip > 0.0 and kc > 0.0:
+            Fn = kc * chip
+            n_cut += 1
+        else:
+            # the tool left the cut within the sub-step: the force ramps down to 0 on the passive map
+            Fn = 0.0
+            for r in range(N_STATES):
+                y[r] = G[e, _GU, r] * ue + G[e, _G01, r] * Fk
+            for c in range(N_STATES):
+                xc = x[e, c]
+                for r in range(N_STATES):
+                    y[r] += PhiT[e, 0, c, r] * xc
+        for r in range(N_STATES):
+            x[e, r] = y[r]
+        wk = w1
+        # Hard limits of the rig: spool end stops and the relief valve.
+        if x[e, X_V] > 1.0:
+            x[e, X_V] = 1.0
+            if x[e, XD_V] > 0.0:
+                x[e, XD_V] = 0.0
+            spool_sat = 1.0
+        elif x[e, X_V] < -1.0:
+            x[e, X_V] = -1.0
+            if x[e, XD_V] < 0.0:
+                x[e, XD_V] = 0.0
+            spool_sat = 1.0
+        if x[e, P_L] > ps:
+            x[e, P_L] = ps
+            p_sat = 1.0
+        elif x[e, P_L] < -ps:
+            x[e, P_L] = -ps
+            p_sat = 1.0
+        d = x[e, X_W] - x[e, X_CT]
+        # Surface left behind: the cut one, or (out of cut) the old one a feed deeper in the next pass.
+        s = min(d, s_del + a0)
+        buf[e, j] = s
+        k[e] = j
+        Fk = Fn
+        v = d - deq
+        msv += v * v
+        if abs(v) > maxv:
+            maxv = abs(v)
+    F[e] = Fk
+    W[e] = wk
+    t[e] += nsub * pars[e, _DT]
+    acc_w = Fk * pars[e, _INV_MW]
+    for c in range(N_STATES):
+        acc_w += G[e, _AROW, c] * x[e, c]
+    out[e, _O_D] = d
+    out[e, _O_F_MP] = Fk
+    out[e, _O_F_EXT] = 0.0  # filled in by the caller (needs A_p)
+    out[e, _O_MSV] = msv / nsub
+    out[e, _O_IN_CUT] = 1.0 if Fk > 0.0 else 0.0
+    out[e, _O_CUT_FRACTION] = n_cut / nsub
+    out[e, _O_SPOOL_SAT] = spool_sat
+    out[e, _O_PRESSURE_SAT] = p_sat
+    out[e, _O_ACC_W] = acc_w
+    out[e, _O_MAX_ABS_V] = maxv
+    out[e, _O_S] = s
 
 
 @numba.njit(cache=True)
@@ -346,106 +477,37 @@ def _step_kernel(
     buf: FloatArray,
     k: NDArray[np.int64],
     t: FloatArray,
-    Phi: FloatArray,
+    PhiT: FloatArray,
     G: FloatArray,
     pars: FloatArray,
     u: FloatArray,
     out: FloatArray,
 ) -> None:
-    """Advance every env by one control step (``pars[e, _NSUB]`` sub-steps) with voltage ``u[e]`` [V] held."""
-    n_envs = x.shape[0]
-    L = buf.shape[1]
+    """Advance every env by one control step, one after the other (the fastest for a few envs)."""
     y = np.empty(N_STATES)
-    for e in range(n_envs):
-        kc = pars[e, _KC]
-        a0 = pars[e, _A0]
-        dn = int(pars[e, _DELAY_N])
-        df = pars[e, _DELAY_F]
-        dnm = int(pars[e, _DELAY_NM])
-        dfm = pars[e, _DELAY_FM]
-        ps = pars[e, _PS]
-        deq = pars[e, _DEQ]
-        nsub = int(pars[e, _NSUB])
-        ue = u[e]
-        msv = 0.0
-        maxv = 0.0
-        n_cut = 0
-        spool_sat = 0.0
-        p_sat = 0.0
-        Fk = F[e]
-        wk = W[e]
-        d = 0.0
-        s = 0.0
-        for _ in range(nsub):
-            j = k[e] + 1
-            s_del = _delayed(buf, e, j, dn, df)
-            w1 = kc * (a0 + s_del)
-            wm = kc * (a0 + _delayed(buf, e, j, dnm, dfm))
-            # in-cut trial: exact map with the cutting stiffness inside, w quadratic across the sub-step
-            for r in range(N_STATES):
-                acc = G[e, _GUC, r] * ue + G[e, _GW0, r] * wk + G[e, _GWM, r] * wm + G[e, _GW1, r] * w1
-                for c in range(N_STATES):
-                    acc += Phi[e, 1, r, c] * x[e, c]
-                y[r] = acc
-            chip = a0 - (y[X_W] - y[X_CT]) + s_del
-            if chip > 0.0 and kc > 0.0:
-                Fn = kc * chip
-                n_cut += 1
-            else:
-                # the tool left the cut within the sub-step: the force ramps down to 0 on the passive map
-                Fn = 0.0
-                for r in range(N_STATES):
-                    acc = G[e, _GU, r] * ue + G[e, _G01, r] * Fk
-                    for c in range(N_STATES):
-                        acc += Phi[e, 0, r, c] * x[e, c]
-                    y[r] = acc
-            for r in range(N_STATES):
-                x[e, r] = y[r]
-            wk = w1
-            # Hard limits of the rig: spool end stops and the relief valve.
-            if x[e, X_V] > 1.0:
-                x[e, X_V] = 1.0
-                if x[e, XD_V] > 0.0:
-                    x[e, XD_V] = 0.0
-                spool_sat = 1.0
-            elif x[e, X_V] < -1.0:
-                x[e, X_V] = -1.0
-                if x[e, XD_V] < 0.0:
-                    x[e, XD_V] = 0.0
-                spool_sat = 1.0
-            if x[e, P_L] > ps:
-                x[e, P_L] = ps
-                p_sat = 1.0
-            elif x[e, P_L] < -ps:
-                x[e, P_L] = -ps
-                p_sat = 1.0
-            d = x[e, X_W] - x[e, X_CT]
-            # Surface left behind: the cut one, or (out of cut) the old one a feed deeper in the next pass.
-            s = min(d, s_del + a0)
-            buf[e, j % L] = s
-            k[e] = j
-            Fk = Fn
-            v = d - deq
-            msv += v * v
-            if abs(v) > maxv:
-                maxv = abs(v)
-        F[e] = Fk
-        W[e] = wk
-        t[e] += nsub * pars[e, _DT]
-        acc_w = Fk * pars[e, _INV_MW]
-        for c in range(N_STATES):
-            acc_w += G[e, _AROW, c] * x[e, c]
-        out[e, _O_D] = d
-        out[e, _O_F_MP] = Fk
-        out[e, _O_F_EXT] = 0.0  # filled in by the caller (needs A_p)
-        out[e, _O_MSV] = msv / nsub
-        out[e, _O_IN_CUT] = 1.0 if Fk > 0.0 else 0.0
-        out[e, _O_CUT_FRACTION] = n_cut / nsub
-        out[e, _O_SPOOL_SAT] = spool_sat
-        out[e, _O_PRESSURE_SAT] = p_sat
-        out[e, _O_ACC_W] = acc_w
-        out[e, _O_MAX_ABS_V] = maxv
-        out[e, _O_S] = s
+    for e in range(x.shape[0]):
+        _step_env(e, x, F, W, buf, k, t, PhiT, G, pars, u, out, y)
+
+
+@numba.njit(cache=True, parallel=True)
+def _step_kernel_parallel(
+    x: FloatArray,
+    F: FloatArray,
+    W: FloatArray,
+    buf: FloatArray,
+    k: NDArray[np.int64],
+    t: FloatArray,
+    PhiT: FloatArray,
+    G: FloatArray,
+    pars: FloatArray,
+    u: FloatArray,
+    out: FloatArray,
+) -> None:
+    """:func:`_step_kernel` with the envs spread over numba's threads (for large batches; the envs are
+    independent, so the result is the same bit for bit)."""
+    for e in numba.prange(x.shape[0]):
+        y = np.empty(N_STATES)
+        _step_env(e, x, F, W, buf, k, t, PhiT, G, pars, u, out, y)
 
 
 StartMode = Literal["entry", "steady"]
@@ -476,7 +538,7 @@ class TurningCore:
         self.k = np.zeros(n_envs, dtype=np.int64)
         self.t = np.zeros(n_envs)
         self.buf = np.zeros((n_envs, 4))
-        self.Phi = np.zeros((n_envs, 2, N_STATES, N_STATES))
+        self.PhiT = np.zeros((n_envs, 2, N_STATES, N_STATES))
         self.G = np.zeros((n_envs, _NG, N_STATES))
         self.pars = np.zeros((n_envs, _NPAR))
         self.x_eq = np.zeros((n_envs, N_STATES))
@@ -509,8 +571,8 @@ class TurningCore:
             raise ValueError(f"params must be a TurningParams, got {type(p).__name__}")
         disc = self.discretisation(p)
         self.params[e] = p
-        self.Phi[e, 0] = disc.Phi
-        self.Phi[e, 1] = disc.Phi_c
+        self.PhiT[e, 0] = disc.Phi.T
+        self.PhiT[e, 1] = disc.Phi_c.T
         self.G[e, _GU] = disc.g_u
         self.G[e, _G01] = disc.g_0 - disc.g_1
         self.G[e, _GUC] = disc.g_uc
@@ -576,18 +638,27 @@ class TurningCore:
         self.W[e] = pe[_KC] * (pe[_A0] + s_del)
         self.buf[e, self.k[e] % L] = min(d, s_del + pe[_A0])
 
-    def workpiece_acceleration(self) -> FloatArray:
-        """x_w'' [m/s^2] of every env at the current time (what the accelerometer measures), shape (n,)."""
+    @overload
+    def workpiece_acceleration(self, e: None = None) -> FloatArray: ...
+    @overload
+    def workpiece_acceleration(self, e: int) -> float: ...
+    def workpiece_acceleration(self, e: int | None = None) -> FloatArray | float:
+        """x_w'' [m/s^2] at the current time (what the accelerometer measures): of env ``e``, or of all, (n,)."""
+        if e is not None:
+            return float(self.G[e, _AROW] @ self.x[e] + self.F[e] * self.pars[e, _INV_MW])
         return np.einsum("ij,ij->i", self.G[:, _AROW], self.x) + self.F * self.pars[:, _INV_MW]
 
-    def delayed_surface(self) -> FloatArray:
-        """s(t - tau) [m] of every env at the current time, shape (n,)."""
-        return np.array(
-            [
-                _delayed(self.buf, e, int(self.k[e]), int(self.pars[e, _DELAY_N]), float(self.pars[e, _DELAY_F]))
-                for e in range(self.n_envs)
-            ]
-        )
+    @overload
+    def delayed_surface(self, e: None = None) -> FloatArray: ...
+    @overload
+    def delayed_surface(self, e: int) -> float: ...
+    def delayed_surface(self, e: int | None = None) -> FloatArray | float:
+        """s(t - tau) [m] at the current time: of env ``e``, or of all, shape (n,)."""
+        if e is not None:
+            return float(_delayed(self.buf, e, int(self.k[e]), int(self.pars[e, _DELAY_N]), self.pars[e, _DELAY_F]))
+        res = np.empty(self.n_envs)
+        _delayed_all(self.buf, self.k, self.pars, res)
+        return res
 
     def step(self, u: FloatArray) -> FloatArray:
         """Advance all envs one control step with voltages ``u`` (n,) [V], clipped to ``+-u_max``.
@@ -595,7 +666,8 @@ class TurningCore:
         Returns the output array (n, ``OUT.N``) (a view reused by the next call; copy to keep).
         """
         uc = np.clip(u, -self.u_max, self.u_max)
-        _step_kernel(self.x, self.F, self.W, self.buf, self.k, self.t, self.Phi, self.G, self.pars, uc, self.out)
+        kernel = _step_kernel_parallel if self.n_envs >= PARALLEL_MIN_ENVS else _step_kernel
+        kernel(self.x, self.F, self.W, self.buf, self.k, self.t, self.PhiT, self.G, self.pars, uc, self.out)
         self.out[:, OUT.F_EXT] = self.A_p * self.x[:, P_L]
         return self.out
 

@@ -1,0 +1,487 @@
+r"""What turns the physics core into environments: observations, sensor noise, reward, termination and infos,
+for ``n`` machines at once.
+
+:class:`EnvBatch` is shared by :class:`lathe_env.env.TurningEnv` (``n = 1``) and
+:class:`lathe_env.vector_env.TurningVectorEnv` (``n = N``), so the single and the vector environment are the
+same code: one :class:`lathe_env.dynamics.TurningCore` step, then one numba call (:func:`_post_step`) that
+shifts the observation histories, adds the sensor noise, and computes the rewards and the end flags of all envs.
+The definitions (observation scales, reward, damage limit) are documented on :class:`lathe_env.env.TurningEnv`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from lathe_env.dynamics import I_COIL, N_STATES, OUT, P_L, X_B, X_CT, X_E, X_V, X_W, TurningCore
+from lathe_env.params import TurningParams
+
+__all__ = ["ACC_SCALE", "OBS_BOUND", "POS_SCALE", "STROKE_SCALE", "VEL_SCALE", "EnvBatch", "RandomConditions"]
+
+#: Observation scales (value that maps to 1.0). Accelerations: 10 um at 500 Hz is about 100 m/s^2.
+ACC_SCALE = 100.0  # m/s^2
+POS_SCALE = 1e-5  # m (10 um)
+VEL_SCALE = 1e-2  # m/s (10 um at about 160 Hz)
+STROKE_SCALE = 1e-3  # m: the eliminator drifts on the oil column whenever the valve is open
+#: Scaled observations are clipped to +-OBS_BOUND so the Box is finite; for the vibration signals that is 1 mm or
+#: 1e4 m/s^2, beyond the damage limit.
+OBS_BOUND = 100.0
+
+ObsMode = Literal["measured", "full"]
+StartMode = Literal["entry", "steady"]
+
+#: Keys of the per-step ``info`` (all envs have all of them at every step).
+STEP_INFO_KEYS = (
+    "x_w",
+    "x_ct",
+    "d",
+    "vibration",
+    "d_eq",
+    "F_mp",
+    "F_ext",
+    "u",
+    "i",
+    "x_v",
+    "P_L",
+    "in_cut",
+    "cut_fraction",
+    "t",
+    "action_clipped",
+    "spool_saturated",
+    "pressure_saturated",
+    "rpm",
+    "b0",
+)
+# output columns as module ints (numba reads globals as compile-time constants, not class attributes)
+_ACC_W, _MSV, _MAX_ABS_V, _D, _F_MP, _F_EXT = OUT.ACC_W, OUT.MSV, OUT.MAX_ABS_V, OUT.D, OUT.F_MP, OUT.F_EXT
+_IN_CUT, _CUT_FRACTION, _SPOOL_SAT, _PRESSURE_SAT = OUT.IN_CUT, OUT.CUT_FRACTION, OUT.SPOOL_SAT, OUT.PRESSURE_SAT
+_BOOL_INFO = frozenset({"in_cut", "action_clipped", "spool_saturated", "pressure_saturated"})
+
+
+@dataclass(frozen=True)
+class RandomConditions:
+    """What an environment draws at each reset when randomised (``lathe_env/TurningRandom-v0``).
+
+    ``rpm`` uniform in ``rpm_range`` [1/min]; each mass, damping and stiffness of ``params.mech`` scaled by an
+    independent uniform factor in ``1 +- modal_spread``; then the width of cut ``b0 = r * b_lim`` with ``r``
+    uniform in ``b_ratio_range`` and ``b_lim`` the analytic passive limit of the drawn machine at the drawn speed.
+    """
+
+    rpm_range: tuple[float, float] = (1200.0, 2000.0)
+    b_ratio_range: tuple[float, float] = (0.5, 2.0)
+    modal_spread: float = 0.1
+
+    def __post_init__(self) -> None:
+        lo, hi = self.rpm_range
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi):
+            raise ValueError(f"randomize.rpm_range must satisfy 0 < lo <= hi, got {self.rpm_range}")
+        lo, hi = self.b_ratio_range
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0 <= lo <= hi):
+            raise ValueError(f"randomize.b_ratio_range must satisfy 0 <= lo <= hi, got {self.b_ratio_range}")
+        if not (0 <= self.modal_spread < 1):
+            raise ValueError(f"randomize.modal_spread must be in [0, 1), got {self.modal_spread}")
+
+    def draw(self, base: TurningParams, rng: np.random.Generator) -> tuple[TurningParams, dict[str, float]]:
+        """A new parameter set drawn from ``rng`` around ``base``, and the drawn condition."""
+        from lathe_env.stability import b_lim
+
+        rpm = float(rng.uniform(*self.rpm_range))
+        mech = base.mech
+        changes = {}
+        for f in dataclasses.fields(mech):
+            changes[f.name] = getattr(mech, f.name) * float(rng.uniform(1 - self.modal_spread, 1 + self.modal_spread))
+        p = base.replace(mech=mech.replace(**changes), cut=base.cut.replace(rpm=rpm))
+        limit = float(b_lim(p, rpm, df_hz=0.1))  # 2e-4 relative, 3 ms
+        ratio = float(rng.uniform(*self.b_ratio_range))
+        p = p.replace(cut=p.cut.replace(b0=ratio * limit))
+        return p, {"rpm": rpm, "b0": ratio * limit, "b_lim": limit, "b_ratio": ratio}
+
+
+def parse_reset_options(options: dict[str, Any] | None) -> tuple[StartMode, float]:
+    """``(start, perturbation)`` from ``reset(options=...)``; unknown keys and bad values raise ``ValueError``."""
+    options = {} if options is None else options
+    unknown = set(options) - {"start", "perturbation"}
+    if unknown:
+        raise ValueError(f"unknown reset options {sorted(unknown)}; known: 'start', 'perturbation'")
+    start = options.get("start", "entry")
+    if start not in ("entry", "steady"):
+        raise ValueError(f"options['start'] must be 'entry' or 'steady', got {start!r}")
+    perturbation = float(options.get("perturbation", 1e-6 if start == "steady" else 0.0))
+    if not math.isfinite(perturbation):
+        raise ValueError(f"options['perturbation'] must be finite, got {perturbation!r}")
+    return start, perturbation
+
+
+@numba.njit(cache=True, inline="always")
+def _observe_env(
+    e: int,
+    measured: bool,
+    obs: NDArray[np.float64],
+    x: NDArray[np.float64],
+    x_eq: NDArray[np.float64],
+    acc_w: float,
+    nz_acc: float,
+    nz_cur: float,
+    i_scale: float,
+    full_scale: NDArray[np.float64],
+    s_del: float,
+    d_eq: float,
+    obs32: NDArray[np.float32],
+) -> None:
+    """Update the observation of env ``e`` in ``obs`` (history, unclipped) and write it clipped to ``obs32``.
+
+    measured: shift the history by one step (newest first) and put ``(x_w'' + noise) / ACC_SCALE`` and
+    ``(i + noise) / i_scale`` in front; full: the state about the equilibrium, stroke and piston speed relative
+    to the holder, and ``s(t - tau) - d_eq``, divided by ``full_scale``.
+    """
+    n_obs = obs.shape[1]
+    if measured:
+        for j in range(n_obs - 1, 1, -1):
+            obs[e, j] = obs[e, j - 2]
+        obs[e, 0] = (acc_w + nz_acc) / ACC_SCALE
+        obs[e, 1] = (x[e, I_COIL] + nz_cur) / i_scale
+    else:
+        for j in range(N_STATES):
+            obs[e, j] = x[e, j] - x_eq[e, j]
+        obs[e, X_E] = x[e, X_E] - x[e, X_B]
+        obs[e, X_E + 4] = x[e, X_E + 4] - x[e, X_B + 4]
+        obs[e, N_STATES] = s_del - d_eq
+        for j in range(n_obs):
+            obs[e, j] /= full_scale[e, j]
+    for j in range(n_obs):
+        v = obs[e, j]
+        obs32[e, j] = min(max(v, -OBS_BOUND), OBS_BOUND)
+
+
+@numba.njit(cache=True)
+def _set_actions(
+    actions: NDArray[np.float64],
+    a: NDArray[np.float64],
+    clipped: NDArray[np.bool_],
+    u_max: NDArray[np.float64],
+    u: NDArray[np.float64],
+) -> int:
+    """``a = clip(actions, -1, 1)``, ``clipped`` where that changed it, ``u = a u_max``; the index of the first
+    non-finite action (nothing set), or -1."""
+    for e in range(a.shape[0]):
+        if not math.isfinite(actions[e]):
+            return e
+    for e in range(a.shape[0]):
+        v = actions[e]
+        clipped[e] = v > 1.0 or v < -1.0
+        v = min(max(v, -1.0), 1.0)
+        a[e] = v
+        u[e] = v * u_max[e]
+    return -1
+
+
+@numba.njit(cache=True)
+def _post_step(
+    measured: bool,
+    obs: NDArray[np.float64],
+    x: NDArray[np.float64],
+    x_eq: NDArray[np.float64],
+    out: NDArray[np.float64],
+    noise: NDArray[np.float64],
+    steps: NDArray[np.int64],
+    max_steps: NDArray[np.int64],
+    i_scale: NDArray[np.float64],
+    full_scale: NDArray[np.float64],
+    s_del: NDArray[np.float64],
+    d_eq: NDArray[np.float64],
+    a: NDArray[np.float64],
+    inv_dref2: float,
+    r_cap: float,
+    effort_weight: float,
+    damage_limit: float,
+    obs32: NDArray[np.float32],
+    reward: NDArray[np.float64],
+    terminated: NDArray[np.bool_],
+    truncated: NDArray[np.bool_],
+) -> None:
+    """After a core step: observations, rewards and end flags of every env (see ``TurningEnv`` for the terms)."""
+    for e in range(x.shape[0]):
+        steps[e] += 1
+        row = min(steps[e], max_steps[e])
+        _observe_env(
+            e,
+            measured,
+            obs,
+            x,
+            x_eq,
+            out[e, _ACC_W],
+            noise[e, row, 0],
+            noise[e, row, 1],
+            i_scale[e],
+            full_scale,
+            s_del[e],
+            d_eq[e],
+            obs32,
+        )
+        r = -min(out[e, _MSV] * inv_dref2, r_cap) - effort_weight * a[e] * a[e]
+        term = out[e, _MAX_ABS_V] > damage_limit
+        if term:
+            r -= r_cap * (max_steps[e] - steps[e])
+        reward[e] = r
+        terminated[e] = term
+        truncated[e] = steps[e] >= max_steps[e] and not term
+
+
+class EnvBatch:
+    """``n`` environments on one :class:`TurningCore`: resets, one batched step, and their infos.
+
+    ``params`` is one :class:`TurningParams` per env (the base of the draw when ``randomize`` is set). The other
+    arguments are those of :class:`lathe_env.env.TurningEnv`, validated here. Random draws (the cutting
+    condition and the sensor noise) come from the generator passed to :meth:`reset`, so an env's episode depends
+    only on its own generator, whatever batch it runs in.
+    """
+
+    def __init__(
+        self,
+        params: Sequence[TurningParams],
+        *,
+        obs: ObsMode = "measured",
+        history: int = 4,
+        d_ref: float = 1e-5,
+        effort_weight: float = 0.01,
+        damage_limit: float = 2.5e-4,
+        randomize: RandomConditions | None = None,
+    ) -> None:
+        plist = list(params)
+        if not plist:
+            raise ValueError("need at least one parameter set")
+        for q in plist:
+            if not isinstance(q, TurningParams):
+                raise ValueError(f"params must be a TurningParams, got {type(q).__name__}")
+        if obs not in ("measured", "full"):
+            raise ValueError(f"obs must be 'measured' or 'full', got {obs!r}")
+        if isinstance(history, bool) or not isinstance(history, int | np.integer) or history < 1:
+            raise ValueError(f"history must be a whole number >= 1, got {history!r}")
+        for name, val in (("d_ref", d_ref), ("damage_limit", damage_limit)):
+            if not (math.isfinite(val) and val > 0):
+                raise ValueError(f"{name} must be finite and > 0, got {val!r}")
+        if not (math.isfinite(effort_weight) and effort_weight >= 0):
+            raise ValueError(f"effort_weight must be finite and >= 0, got {effort_weight!r}")
+        if randomize is not None and not isinstance(randomize, RandomConditions):
+            raise ValueError(f"randomize must be a RandomConditions or None, got {type(randomize).__name__}")
+        n = len(plist)
+        self.n = n
+        self.base_params = plist
+        self.params = list(plist)
+        self.obs_mode: ObsMode = obs
+        self.history = int(history)
+        self.d_ref = float(d_ref)
+        self.effort_weight = float(effort_weight)
+        self.damage_limit = float(damage_limit)
+        self.randomize = randomize
+        self.r_cap = (self.damage_limit / self.d_ref) ** 2
+        self.core = TurningCore(n, plist)
+        self.n_obs = 2 * self.history if obs == "measured" else N_STATES + 1
+        self.obs = np.zeros((n, self.n_obs))
+        self.obs32 = np.zeros((n, self.n_obs), dtype=np.float32)
+        self.steps = np.zeros(n, dtype=np.int64)
+        self.max_steps = np.array([q.sim.max_steps for q in plist], dtype=np.int64)
+        self.noise = np.zeros((n, int(self.max_steps.max()) + 1, 2))
+        self.i_scale = np.zeros(n)
+        self.full_scale = np.zeros((n, N_STATES + 1))
+        self.d_eq = np.zeros(n)
+        self.rpm = np.zeros(n)
+        self.b0 = np.zeros(n)
+        self.conditions: list[dict[str, float]] = [{} for _ in range(n)]
+        self.a = np.zeros(n)
+        self.u = np.zeros(n)
+        self.clipped = np.zeros(n, dtype=bool)
+        self.reward = np.zeros(n)
+        self.terminated = np.zeros(n, dtype=bool)
+        self.truncated = np.zeros(n, dtype=bool)
+        self._s_del = np.zeros(n)
+        for e in range(n):
+            self._set_scales(e)
+
+    def _set_scales(self, e: int) -> None:
+        p = self.params[e]
+        self.i_scale[e] = p.valve.u_max / p.valve.R
+        self.max_steps[e] = p.sim.max_steps
+        self.d_eq[e] = float(self.core.d_eq(e))
+        self.rpm[e] = p.cut.rpm
+        self.b0[e] = p.cut.b0
+        s = self.full_scale[e]
+        s[0:4] = POS_SCALE
+        s[3] = STROKE_SCALE
+        s[4:8] = VEL_SCALE
+        s[7] = p.hydraulic.K_q / p.hydraulic.A_p
+        s[8] = p.hydraulic.P_s
+        s[9] = self.i_scale[e]
+        s[10] = 1.0
+        s[11] = p.valve.omega_n
+        s[12] = POS_SCALE
+
+    def reset(
+        self, e: int, rng: np.random.Generator, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        """Start env ``e`` afresh (drawing its condition from ``rng`` when randomised); its observation and info.
+
+        The sensor noise of the whole episode is drawn here, once, from ``rng`` (cheaper than per step, same
+        statistics). Options: ``start`` (``"entry"`` or ``"steady"``) and ``perturbation`` [m].
+        """
+        start, perturbation = parse_reset_options(options)
+        if self.randomize is not None:
+            self.params[e], self.conditions[e] = self.randomize.draw(self.base_params[e], rng)
+            self.core.set_params(e, self.params[e])
+        else:
+            self.conditions[e] = {"rpm": self.params[e].cut.rpm, "b0": self.params[e].cut.b0}
+        self._set_scales(e)
+        self.core.reset(e, start, perturbation)
+        self.steps[e] = 0
+        sp = self.params[e].sensor
+        m = int(self.max_steps[e]) + 1
+        if m > self.noise.shape[1]:
+            self.noise = np.concatenate([self.noise, np.zeros((self.n, m - self.noise.shape[1], 2))], axis=1)
+        if sp.acc_noise > 0 or sp.current_noise > 0:
+            self.noise[e, :m] = rng.normal(size=(m, 2)) * np.array([sp.acc_noise, sp.current_noise])
+        else:
+            self.noise[e] = 0.0
+        self.obs[e] = 0.0
+        # acceleration at t = 0 from the model (the cutting force of the entry acts at once)
+        acc_w = float(self.core.workpiece_acceleration(e))
+        s_del = float(self.core.delayed_surface(e))
+        measured = self.obs_mode == "measured"
+        core = self.core
+        for _ in range(self.history if measured else 1):  # fill the history with the initial measurement
+            _observe_env(
+                e,
+                measured,
+                self.obs,
+                core.x,
+                core.x_eq,
+                acc_w,
+                self.noise[e, 0, 0],
+                self.noise[e, 0, 1],
+                self.i_scale[e],
+                self.full_scale,
+                s_del,
+                self.d_eq[e],
+                self.obs32,
+            )
+        x = core.x[e]
+        d = float(x[X_W] - x[X_CT])
+        d_eq = float(self.d_eq[e])
+        info = {"d_eq": d_eq, "d": d, "vibration": d - d_eq, "t": 0.0, **self.conditions[e]}
+        return self.obs32[e].copy(), info
+
+    def set_actions(self, actions: NDArray[np.float64]) -> None:
+        """Validate the normalised actions ``(n,)`` (finite; clipped to [-1, 1]) and set the voltages."""
+        bad = _set_actions(actions, self.a, self.clipped, self.core.u_max, self.u)
+        if bad >= 0:
+            raise ValueError(f"actions must be finite, got {actions[bad]!r} for env {bad}")
+
+    def step(self) -> NDArray[np.float64]:
+        """Advance every env one control step with the voltages of :meth:`set_actions`; returns the core's
+        output (n, ``OUT.N``); observations, rewards and flags are in ``obs32``, ``reward``, ``terminated``,
+        ``truncated``."""
+        core = self.core
+        out = core.step(self.u)
+        measured = self.obs_mode == "measured"
+        if not measured:
+            self._s_del[:] = core.delayed_surface()
+        _post_step(
+            measured,
+            self.obs,
+            core.x,
+            core.x_eq,
+            out,
+            self.noise,
+            self.steps,
+            self.max_steps,
+            self.i_scale,
+            self.full_scale,
+            self._s_del,
+            self.d_eq,
+            self.a,
+            1.0 / self.d_ref**2,
+            self.r_cap,
+            self.effort_weight,
+            self.damage_limit,
+            self.obs32,
+            self.reward,
+            self.terminated,
+            self.truncated,
+        )
+        return out
+
+    def info(self, e: int, out: NDArray[np.float64]) -> dict[str, Any]:
+        """The step info of env ``e`` (Python scalars, SI units)."""
+        x = self.core.x[e]
+        o = out[e]
+        d_eq = float(self.d_eq[e])
+        return {
+            "x_w": float(x[X_W]),
+            "x_ct": float(x[X_CT]),
+            "d": float(o[OUT.D]),
+            "vibration": float(o[OUT.D]) - d_eq,
+            "d_eq": d_eq,
+            "F_mp": float(o[OUT.F_MP]),
+            "F_ext": float(o[OUT.F_EXT]),
+            "u": float(self.u[e]),
+            "i": float(x[I_COIL]),
+            "x_v": float(x[X_V]),
+            "P_L": float(x[P_L]),
+            "in_cut": bool(o[OUT.IN_CUT] > 0.0),
+            "cut_fraction": float(o[OUT.CUT_FRACTION]),
+            "t": float(self.core.t[e]),
+            "action_clipped": bool(self.clipped[e]),
+            "spool_saturated": bool(o[OUT.SPOOL_SAT] > 0.0),
+            "pressure_saturated": bool(o[OUT.PRESSURE_SAT] > 0.0),
+            "rpm": float(self.rpm[e]),
+            "b0": float(self.b0[e]),
+        }
+
+    def batched_info(self, out: NDArray[np.float64]) -> dict[str, NDArray[Any]]:
+        """The step infos of all envs as arrays ``(n,)`` keyed as :meth:`info` (Gymnasium's batched info, without
+        the masks). One numba call fills them all (building 19 arrays one by one costs more than the physics
+        step of a few hundred envs)."""
+        res = np.empty((len(STEP_INFO_KEYS), self.n))
+        _fill_info(self.core.x, out, self.d_eq, self.u, self.core.t, self.clipped, self.rpm, self.b0, res)
+        return {key: (res[j] > 0.0 if key in _BOOL_INFO else res[j]) for j, key in enumerate(STEP_INFO_KEYS)}
+
+
+@numba.njit(cache=True)
+def _fill_info(
+    x: NDArray[np.float64],
+    out: NDArray[np.float64],
+    d_eq: NDArray[np.float64],
+    u: NDArray[np.float64],
+    t: NDArray[np.float64],
+    clipped: NDArray[np.bool_],
+    rpm: NDArray[np.float64],
+    b0: NDArray[np.float64],
+    res: NDArray[np.float64],
+) -> None:
+    """Rows of ``res`` in the order of ``STEP_INFO_KEYS`` (flags as 1.0 / 0.0)."""
+    for e in range(x.shape[0]):
+        res[0, e] = x[e, X_W]
+        res[1, e] = x[e, X_CT]
+        res[2, e] = out[e, _D]
+        res[3, e] = out[e, _D] - d_eq[e]
+        res[4, e] = d_eq[e]
+        res[5, e] = out[e, _F_MP]
+        res[6, e] = out[e, _F_EXT]
+        res[7, e] = u[e]
+        res[8, e] = x[e, I_COIL]
+        res[9, e] = x[e, X_V]
+        res[10, e] = x[e, P_L]
+        res[11, e] = out[e, _IN_CUT]
+        res[12, e] = out[e, _CUT_FRACTION]
+        res[13, e] = t[e]
+        res[14, e] = 1.0 if clipped[e] else 0.0
+        res[15, e] = out[e, _SPOOL_SAT]
+        res[16, e] = out[e, _PRESSURE_SAT]
+        res[17, e] = rpm[e]
+        res[18, e] = b0[e]
