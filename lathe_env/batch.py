@@ -380,7 +380,7 @@ class EnvBatch:
         """Validate the normalised actions ``(n,)`` (finite; clipped to [-1, 1]) and set the voltages."""
         bad = _set_actions(actions, self.a, self.clipped, self.core.u_max, self.u)
         if bad >= 0:
-            raise ValueError(f"actions must be finite, got {actions[bad]!r} for env {bad}")
+            raise ValueError(f"actions must be finite, got {float(actions[bad])!r} for env {bad}")
 
     def step(self) -> NDArray[np.float64]:
         """Advance every env one control step with the voltages of :meth:`set_actions`; returns the core's

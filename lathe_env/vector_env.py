@@ -109,7 +109,7 @@ class TurningVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
         self._rngs: list[np.random.Generator | None] = [None] * n
         self._autoreset = np.zeros(n, dtype=bool)
         self._actions = np.zeros(n)
-        self._seeded = False
+        self._ready = False  # every sub-env has been reset once
 
     # ------------------------------------------------------------------ access
     @property
@@ -165,6 +165,7 @@ class TurningVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
             _, info = self._batch.reset(i, self._rng(i), opts)
             infos = self._add_info(infos, info, i)
         self._autoreset[mask] = False
+        self._ready = all(r is not None for r in self._rngs)
         return self._batch.obs32.copy(), infos
 
     def step(
@@ -176,6 +177,8 @@ class TurningVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
         a = np.asarray(actions, dtype=np.float64)
         if a.shape not in ((n, 1), (n,)):
             raise ValueError(f"actions must have shape ({n}, 1) or ({n},), got {a.shape}")
+        if not self._ready:
+            raise gym.error.ResetNeeded("call reset() before step()")
         b = self._batch
         resetting = self._autoreset.copy() if self.autoreset_mode == AutoresetMode.NEXT_STEP else None
         if self.autoreset_mode == AutoresetMode.DISABLED and self._autoreset.any():
@@ -219,6 +222,10 @@ class TurningVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
                 infos = self._add_info(infos, info, i)
         else:
             self._autoreset[:] = done
+        if resetting is not None or self.autoreset_mode == AutoresetMode.SAME_STEP:
+            for key in STEP_INFO_KEYS:  # a key no sub-env reports is absent, as in Gymnasium's batched infos
+                if key in infos and not infos["_" + key].any():
+                    del infos[key], infos["_" + key]
         return b.obs32.copy(), reward, terminated, truncated, infos
 
     def _rng(self, e: int) -> np.random.Generator:
