@@ -5,12 +5,14 @@ Subcommands (one ``@dataclass`` config each; ``python train.py COMMAND --help`` 
     python train.py evaluate --policy passive|pid|PATH.zip [--out results] [--reduced]
     python train.py benchmark [--out results] [--reduced] [--models models]
     python train.py tune-pid [--trials N] [--seed S] [--out agents/pid_gains.json]
+    python train.py train --algo sac --env lathe_env/TurningRandom-v0 [--timesteps N] [--seed S] [--out runs]
+                          [--resume] [--save-to models]
 
 ``evaluate`` scores one policy with :func:`lathe_env.evaluation.evaluate` and writes ``OUT/eval_<name>.csv``;
 ``benchmark`` scores the passive holder, the cascade PID and every SB3 model under ``--models`` and writes
 ``OUT/benchmark.md``, ``OUT/benchmark_runs.csv``, ``OUT/fig8.png`` and ``OUT/benchmark_bars.png``; ``tune-pid``
-tunes the PID gains (:func:`agents.pid.tune`). Every result file is written atomically (temporary file in the
-same folder, then :func:`os.replace`).
+tunes the PID gains (:func:`agents.pid.tune`); ``train`` trains an SB3 agent (:mod:`agents.training`). Every
+result file is written atomically (temporary file in the same folder, then :func:`os.replace`).
 """
 
 from __future__ import annotations
@@ -40,9 +42,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from agents.training import TrainConfig
 from lathe_env import __version__
-from lathe_env.dynamics import N_STATES
-from lathe_env.env import TurningEnv
 from lathe_env.evaluation import (
     CHATTER_GROWTH,
     CHATTER_RMS_UM,
@@ -68,10 +69,6 @@ TABLE_METRICS = (
     ("u_rms_V", "u_rms [V]", 2),
     ("sat_frac", "sat_frac", 3),
 )
-
-#: SB3 algorithm by model file name prefix (``recurrentppo_`` needs sb3_contrib); fallback order without one.
-SB3_PREFIXES = ("ppo_", "sac_", "td3_", "a2c_", "recurrentppo_")
-SB3_FALLBACK = ("PPO", "SAC", "TD3")
 
 
 class CLIError(Exception):
@@ -354,55 +351,19 @@ def load_pid() -> LoadedPolicy:
     return LoadedPolicy("pid", pid, f"`agents.pid.CascadePID()`, the paper's cascade PID with the {source}")
 
 
-def _sb3_classes() -> dict[str, Any]:
-    import stable_baselines3 as sb3
-
-    classes: dict[str, Any] = {"PPO": sb3.PPO, "SAC": sb3.SAC, "TD3": sb3.TD3, "A2C": sb3.A2C}
-    try:
-        import sb3_contrib
-
-        classes["RecurrentPPO"] = sb3_contrib.RecurrentPPO
-    except ImportError:
-        pass
-    return classes
-
-
-def _env_kwargs_for(observation_space: Any, path: Path) -> dict[str, Any]:
-    """TurningEnv options matching a model's observation space: ``obs="full"`` or the measured history."""
-    shape = tuple(getattr(observation_space, "shape", ()) or ())
-    if shape == (N_STATES + 1,):
-        return {"obs": "full"}
-    if len(shape) == 1 and shape[0] >= 2 and shape[0] % 2 == 0:
-        history = shape[0] // 2  # measured: (acceleration, current) now and history - 1 steps back
-        return {} if history == inspect.signature(TurningEnv).parameters["history"].default else {"history": history}
-    raise CLIError(f"{path}: observation space {observation_space} matches no lathe_env observation", code=1)
-
-
 def load_sb3(path: Path) -> LoadedPolicy:
-    """An SB3 model from ``path``: the algorithm from the file name prefix, else PPO, SAC, TD3 in turn."""
+    """An SB3 model from ``path`` through :func:`agents.sb3.load_policy` (sidecar, or name prefix)."""
     if not path.is_file():
         raise CLIError(f"--policy {str(path)!r}: no such model file")
-    classes = _sb3_classes()
-    stem = path.stem
-    lower = stem.lower()
-    names: tuple[str, ...] = SB3_FALLBACK
-    for prefix, cls_name in zip(SB3_PREFIXES, ("PPO", "SAC", "TD3", "A2C", "RecurrentPPO"), strict=True):
-        if lower.startswith(prefix):
-            if cls_name not in classes:
-                raise CLIError(f"{path}: {cls_name} models need sb3_contrib (pip install sb3-contrib)", code=1)
-            names = (cls_name,)
-            break
-    errors = []
-    for cls_name in names:
-        try:
-            model = classes[cls_name].load(path, device="cpu")
-        except Exception as exc:  # a file of another algorithm fails in many ways
-            errors.append(f"{cls_name}: {type(exc).__name__}: {exc}")
-            continue
-        env_kwargs = _env_kwargs_for(model.observation_space, path)
-        obs = f", env options {env_kwargs}" if env_kwargs else ""
-        return LoadedPolicy(stem, model, f"SB3 {cls_name} model `{path}`{obs}", env_kwargs)
-    raise CLIError(f"{path}: cannot load as {' / '.join(names)}:\n  " + "\n  ".join(errors), code=1)
+    try:
+        from agents.sb3 import load_policy as load_sb3_policy
+
+        pol = load_sb3_policy(path)
+    except ValueError as exc:
+        raise CLIError(str(exc), code=1) from exc
+    opts = f", env options {pol.env_kwargs}" if pol.env_kwargs else ""
+    norm = ", observations normalised as in training" if pol._norm is not None else ""
+    return LoadedPolicy(pol.name, pol, f"SB3 {pol.algo.upper()} model `{path}`{opts}{norm}", pol.env_kwargs)
 
 
 def load_policy(spec: str) -> LoadedPolicy:
@@ -795,9 +756,29 @@ def cmd_valve_sweep(cfg: ValveSweepArgs, argv: Sequence[str]) -> int:
     return 0
 
 
+def cmd_train(cfg: Any, argv: Sequence[str]) -> int:
+    """``train``: :func:`agents.training.train` (one run; ``--resume`` continues it)."""
+    from agents.training import train
+
+    try:
+        res = train(cfg, command=_command_line(argv))
+    except ValueError as exc:
+        raise CLIError(str(exc)) from exc
+    last = res.evaluations[-1]
+    print()
+    resumed = f", resumed from step {res.resumed_from}" if res.resumed_from is not None else ""
+    print(f"{res.model_path} ({res.num_timesteps} steps, {res.wall_s:.0f} s{resumed})")
+    print(
+        f"held-out evaluation: RMS {last['rms_um']:.3f} um, no chatter {100 * last['no_chatter']:.0f} %, "
+        f"u_rms {last['u_rms_V']:.4f} V (all evaluations: {res.run_dir / 'evaluations.csv'})"
+    )
+    return 0
+
+
 COMMANDS: dict[str, tuple[type, Callable[[Any, Sequence[str]], int]]] = {
     "evaluate": (EvaluateArgs, cmd_evaluate),
     "benchmark": (BenchmarkArgs, cmd_benchmark),
+    "train": (TrainConfig, cmd_train),
     "tune-pid": (TunePidArgs, cmd_tune_pid),
     "lobes": (LobesArgs, cmd_lobes),
     "valve-sweep": (ValveSweepArgs, cmd_valve_sweep),

@@ -165,11 +165,12 @@ def _set_actions(
     actions: NDArray[np.float64],
     a: NDArray[np.float64],
     clipped: NDArray[np.bool_],
+    u_per_action: NDArray[np.float64],
     u_max: NDArray[np.float64],
     u: NDArray[np.float64],
 ) -> int:
-    """``a = clip(actions, -1, 1)``, ``clipped`` where that changed it, ``u = a u_max``; the index of the first
-    non-finite action (nothing set), or -1."""
+    """``clipped`` where ``|actions| > 1``, ``u = clip(actions, -1, 1) u_per_action`` [V] and ``a = u / u_max`` (what
+    the effort term of the reward weighs); the index of the first non-finite action (nothing set), or -1."""
     for e in range(a.shape[0]):
         if not math.isfinite(actions[e]):
             return e
@@ -177,8 +178,8 @@ def _set_actions(
         v = actions[e]
         clipped[e] = v > 1.0 or v < -1.0
         v = min(max(v, -1.0), 1.0)
-        a[e] = v
-        u[e] = v * u_max[e]
+        u[e] = v * u_per_action[e]
+        a[e] = v if u_per_action[e] == u_max[e] else u[e] / u_max[e]
     return -1
 
 
@@ -253,6 +254,7 @@ class EnvBatch:
         effort_weight: float = 0.01,
         damage_limit: float = 2.5e-4,
         randomize: RandomConditions | None = None,
+        action_volts: float | None = None,
     ) -> None:
         plist = list(params)
         if not plist:
@@ -269,6 +271,12 @@ class EnvBatch:
                 raise ValueError(f"{name} must be finite and > 0, got {val!r}")
         if not (math.isfinite(effort_weight) and effort_weight >= 0):
             raise ValueError(f"effort_weight must be finite and >= 0, got {effort_weight!r}")
+        if action_volts is not None:
+            if not (isinstance(action_volts, int | float | np.floating) and math.isfinite(action_volts)):
+                raise ValueError(f"action_volts must be a finite number or None, got {action_volts!r}")
+            u_max = min(q.valve.u_max for q in plist)
+            if not (0 < action_volts <= u_max):
+                raise ValueError(f"action_volts must be in (0, valve.u_max = {u_max}] V, got {action_volts!r}")
         if randomize is not None and not isinstance(randomize, RandomConditions):
             raise ValueError(f"randomize must be a RandomConditions or None, got {type(randomize).__name__}")
         n = len(plist)
@@ -281,6 +289,7 @@ class EnvBatch:
         self.effort_weight = float(effort_weight)
         self.damage_limit = float(damage_limit)
         self.randomize = randomize
+        self.action_volts = None if action_volts is None else float(action_volts)
         self.r_cap = (self.damage_limit / self.d_ref) ** 2
         self.core = TurningCore(n, plist)
         self.n_obs = 2 * self.history if obs == "measured" else N_STATES + 1
@@ -296,6 +305,7 @@ class EnvBatch:
         self.b0 = np.zeros(n)
         self.conditions: list[dict[str, float]] = [{} for _ in range(n)]
         self.a = np.zeros(n)
+        self.u_per_action = np.zeros(n)  # [V] the voltage of action 1.0
         self.u = np.zeros(n)
         self.clipped = np.zeros(n, dtype=bool)
         self.reward = np.zeros(n)
@@ -308,6 +318,7 @@ class EnvBatch:
     def _set_scales(self, e: int) -> None:
         p = self.params[e]
         self.i_scale[e] = p.valve.u_max / p.valve.R
+        self.u_per_action[e] = p.valve.u_max if self.action_volts is None else self.action_volts
         self.max_steps[e] = p.sim.max_steps
         self.d_eq[e] = float(self.core.d_eq(e))
         self.rpm[e] = p.cut.rpm
@@ -378,7 +389,7 @@ class EnvBatch:
 
     def set_actions(self, actions: NDArray[np.float64]) -> None:
         """Validate the normalised actions ``(n,)`` (finite; clipped to [-1, 1]) and set the voltages."""
-        bad = _set_actions(actions, self.a, self.clipped, self.core.u_max, self.u)
+        bad = _set_actions(actions, self.a, self.clipped, self.u_per_action, self.core.u_max, self.u)
         if bad >= 0:
             raise ValueError(f"actions must be finite, got {float(actions[bad])!r} for env {bad}")
 

@@ -39,9 +39,11 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     symmetric-stiffness correction of the paper's eq. 2 are documented in :mod:`lathe_env.dynamics`.
 
     ## Action Space
-    ``Box(-1, 1, (1,), float32)``: the servovalve voltage as a fraction of ``params.valve.u_max`` (10 V), held
-    over the control period. NaN or inf raise ``ValueError``; finite values outside [-1, 1] are clipped (the
-    amplifier saturates) and ``info["action_clipped"]`` says so.
+    ``Box(-1, 1, (1,), float32)``: the servovalve voltage as a fraction of ``action_volts`` (default
+    ``params.valve.u_max``, 10 V), held over the control period. NaN or inf raise ``ValueError``; finite values
+    outside [-1, 1] are clipped (the amplifier saturates) and ``info["action_clipped"]`` says so. A smaller
+    ``action_volts`` is the amplifier's gain setting: the valve's flow gain is so large that millivolts suppress
+    chatter, and a learning agent explores better on a range that fits the task.
 
     ## Observation Space
     ``obs="measured"`` (default): what the paper's controller measures, the workpiece acceleration and the coil
@@ -99,7 +101,8 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     ## Arguments
     ``params`` (:class:`TurningParams`, default :func:`lathe_env.default_params`), ``obs``, ``history`` (4),
-    ``d_ref`` (1e-5 m), ``effort_weight`` (0.01), ``damage_limit`` (2.5e-4 m), ``randomize``
+    ``d_ref`` (1e-5 m), ``effort_weight`` (0.01), ``damage_limit`` (2.5e-4 m), ``action_volts`` (V of action 1,
+    default ``None``: ``params.valve.u_max``), ``randomize``
     (:class:`RandomConditions` or ``None``), ``render_mode`` (``"rgb_array"`` or ``None``), ``render_revs``
     (revolutions shown, 3).
 
@@ -123,6 +126,7 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         effort_weight: float = 0.01,
         damage_limit: float = 2.5e-4,
         randomize: RandomConditions | None = None,
+        action_volts: float | None = None,
         render_mode: str | None = None,
         render_revs: float = 3.0,
     ) -> None:
@@ -142,6 +146,7 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             effort_weight=effort_weight,
             damage_limit=damage_limit,
             randomize=randomize,
+            action_volts=action_volts,
         )
         self.base_params = base
         self.obs_mode: ObsMode = obs

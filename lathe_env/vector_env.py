@@ -67,6 +67,7 @@ class TurningVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
         effort_weight: float = 0.01,
         damage_limit: float = 2.5e-4,
         randomize: RandomConditions | None = None,
+        action_volts: float | None = None,
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
         render_mode: str | None = None,
     ) -> None:
@@ -96,6 +97,7 @@ class TurningVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
             effort_weight=effort_weight,
             damage_limit=damage_limit,
             randomize=randomize,
+            action_volts=action_volts,
         )
         self.num_envs = n
         self.autoreset_mode = mode

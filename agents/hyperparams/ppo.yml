@@ -1,0 +1,22 @@
+# PPO on the lathe (rl-zoo3 format, keyed by env id); env_kwargs as in sac.yml. gamma 0.995: chatter grows and
+# decays over hundreds of control steps, so the horizon must span a good part of the 2000-step episode.
+lathe_env/TurningRandom-v0: &ppo_random
+  n_envs: 8
+  n_timesteps: !!float 1e6
+  policy: MlpPolicy
+  normalize: "dict(norm_obs=True, norm_reward=True)"
+  env_kwargs: {history: 16, action_volts: 0.05}
+  n_steps: 512
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.995
+  gae_lambda: 0.95
+  learning_rate: lin_3e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  max_grad_norm: 0.5
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
+
+lathe_env/Turning-v0:
+  <<: *ppo_random
+  n_timesteps: !!float 5e5

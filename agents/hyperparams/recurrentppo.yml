@@ -1,0 +1,23 @@
+# RecurrentPPO (sb3-contrib) on the lathe (rl-zoo3 format, keyed by env id). The observation is partial (the
+# valve lags, the delayed surface is not measured): the LSTM carries what a short history cannot. It gets the
+# default 4-step history and action 1.0 = 50 mV.
+lathe_env/TurningRandom-v0: &rppo_random
+  n_envs: 8
+  n_timesteps: !!float 1e6
+  policy: MlpLstmPolicy
+  normalize: "dict(norm_obs=True, norm_reward=True)"
+  env_kwargs: {action_volts: 0.05}
+  n_steps: 256
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.995
+  gae_lambda: 0.95
+  learning_rate: lin_3e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  max_grad_norm: 0.5
+  policy_kwargs: "dict(net_arch=[64, 64], lstm_hidden_size=64, log_std_init=-1.0, ortho_init=False)"
+
+lathe_env/Turning-v0:
+  <<: *rppo_random
+  n_timesteps: !!float 5e5

@@ -1,0 +1,21 @@
+# TD3 on the lathe (rl-zoo3 format, keyed by env id); env_kwargs as in sac.yml.
+lathe_env/TurningRandom-v0: &td3_random
+  n_envs: 4
+  n_timesteps: !!float 2e5
+  policy: MlpPolicy
+  normalize: "dict(norm_obs=True, norm_reward=True, clip_reward=10.0)"
+  env_kwargs: {history: 16, action_volts: 0.05}
+  learning_rate: !!float 1e-3
+  buffer_size: 300000
+  batch_size: 256
+  gamma: 0.98
+  train_freq: 1
+  gradient_steps: 1
+  learning_starts: 4000
+  noise_type: normal
+  noise_std: 0.1
+  policy_kwargs: "dict(net_arch=[64, 64])"
+
+lathe_env/Turning-v0:
+  <<: *td3_random
+  n_timesteps: !!float 1e5

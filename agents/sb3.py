@@ -1,0 +1,355 @@
+r"""Stable-Baselines3 agents for the lathe: set-ups, hyperparameters, training environments and policy files.
+
+Hyperparameters live in ``agents/hyperparams/<algo>.yml`` in rl-zoo3's format, keyed by env id, so the same file
+drives ``python train.py train`` and ``python -m rl_zoo3.train --conf-file agents/hyperparams/<algo>.yml``::
+
+    lathe_env/TurningRandom-v0:
+      n_envs: 8                 # parallel envs (one native vector env, one physics call per step)
+      n_timesteps: !!float 3e5  # budget
+      policy: MlpPolicy
+      normalize: "dict(norm_obs=True, norm_reward=False)"   # VecNormalize options (or true / false)
+      env_kwargs: {history: 16, action_volts: 0.05}         # TurningEnv options
+      learning_rate: lin_3e-4   # "lin_<v>": linear decay from v to 0; numbers are constants
+      policy_kwargs: "dict(net_arch=[64, 64])"              # evaluated with dict / nn (torch.nn) in scope
+
+A trained policy is stored as ``<algo>_<env>_seed<S>.zip`` (the SB3 model) beside ``<same stem>.json``: the
+algorithm, env id and env options, the observation normalisation statistics (``mean``, ``var``, ``clip_obs``,
+``epsilon`` of ``VecNormalize``, as ``obs_n = clip((obs - mean) / sqrt(var + epsilon), +-clip_obs)``), the
+hyperparameters, seed, budget and the command that trained it. :func:`load_policy` returns an object with SB3's
+``predict`` that applies that normalisation, so a shipped model is evaluated exactly like the PID
+(:func:`lathe_env.evaluation.evaluate` with the model's ``env_kwargs``).
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import os
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from numpy.typing import NDArray
+
+__all__ = [
+    "ALGOS",
+    "HYPERPARAMS_DIR",
+    "SB3Policy",
+    "Setup",
+    "algo_class",
+    "env_kwargs_for",
+    "load_policy",
+    "make_training_env",
+    "normalization_stats",
+    "read_hyperparams",
+    "save_policy",
+    "setup_from_hyperparams",
+]
+
+#: Algorithm name (as in rl-zoo3's ``--algo``) -> ``module:class``.
+ALGOS: dict[str, str] = {
+    "ppo": "stable_baselines3:PPO",
+    "sac": "stable_baselines3:SAC",
+    "td3": "stable_baselines3:TD3",
+    "a2c": "stable_baselines3:A2C",
+    "recurrentppo": "sb3_contrib:RecurrentPPO",
+}
+#: Off-policy algorithms (their replay buffer is checkpointed with the model).
+OFF_POLICY = frozenset({"sac", "td3"})
+#: Recurrent algorithms (their ``predict`` carries an LSTM state).
+RECURRENT = frozenset({"recurrentppo"})
+HYPERPARAMS_DIR = Path(__file__).resolve().with_name("hyperparams")
+#: Keys of the YAML entry that are not arguments of the algorithm's constructor.
+_SETUP_KEYS = frozenset({"n_envs", "n_timesteps", "policy", "normalize", "env_kwargs"})
+_SCHEDULED = ("learning_rate", "clip_range", "clip_range_vf")
+
+
+def algo_class(algo: str) -> Any:
+    """The SB3 class of ``algo`` (``ppo``, ``sac``, ``td3``, ``a2c``, ``recurrentppo``); ``ValueError`` otherwise."""
+    key = algo.lower()
+    if key not in ALGOS:
+        raise ValueError(f"unknown algorithm {algo!r}; known: {', '.join(sorted(ALGOS))}")
+    module, name = ALGOS[key].split(":")
+    try:
+        return getattr(importlib.import_module(module), name)
+    except ImportError as exc:
+        raise ValueError(f"algorithm {algo!r} needs the package {module!r} (pip install lathe_env[sb3])") from exc
+
+
+def read_hyperparams(algo: str, env_id: str, conf_file: str | Path | None = None) -> dict[str, Any]:
+    """The YAML entry of ``env_id`` in ``conf_file`` (default ``agents/hyperparams/<algo>.yml``)."""
+    algo_class(algo)  # unknown algorithms are rejected before any file is read
+    path = Path(conf_file) if conf_file is not None else HYPERPARAMS_DIR / f"{algo.lower()}.yml"
+    if not path.is_file():
+        raise ValueError(f"hyperparameter file {str(path)!r} does not exist")
+    with path.open() as fh:
+        data = yaml.safe_load(fh) or {}
+    if not isinstance(data, dict) or env_id not in data:
+        known = ", ".join(sorted(data)) if isinstance(data, dict) else "none"
+        raise ValueError(f"{path}: no entry for env {env_id!r} (entries: {known})")
+    entry = data[env_id]
+    if not isinstance(entry, dict):
+        raise ValueError(f"{path}: the entry of {env_id!r} must be a mapping, got {type(entry).__name__}")
+    return dict(entry)
+
+
+def _eval_kwargs(text: str, where: str) -> dict[str, Any]:
+    """rl-zoo3 writes keyword dicts as Python (``"dict(net_arch=[64, 64], activation_fn=nn.Tanh)"``)."""
+    import torch.nn as nn
+
+    try:
+        value = eval(text, {"__builtins__": {}}, {"dict": dict, "nn": nn, "list": list, "True": True, "False": False})
+    except Exception as exc:
+        raise ValueError(f"{where}: cannot evaluate {text!r}: {exc}") from exc
+    if not isinstance(value, dict):
+        raise ValueError(f"{where}: {text!r} must evaluate to a dict, got {type(value).__name__}")
+    return value
+
+
+def linear_schedule(initial: float) -> Callable[[float], float]:
+    """``lr(progress_remaining) = progress_remaining * initial`` (rl-zoo3's ``lin_<initial>``)."""
+
+    def schedule(progress_remaining: float) -> float:
+        return progress_remaining * initial
+
+    return schedule
+
+
+@dataclass
+class Setup:
+    """A training set-up read from a hyperparameter entry."""
+
+    algo: str
+    env_id: str
+    n_envs: int
+    n_timesteps: int
+    policy: str
+    normalize: dict[str, Any] | None
+    """VecNormalize keyword arguments, or None for no normalisation"""
+    env_kwargs: dict[str, Any]
+    algo_kwargs: dict[str, Any] = field(default_factory=dict)
+    """constructor arguments of the algorithm (schedules and policy_kwargs already converted)"""
+    hyperparams: dict[str, Any] = field(default_factory=dict)
+    """the YAML entry as read (JSON-able), for the record"""
+
+
+def setup_from_hyperparams(algo: str, env_id: str, hp: dict[str, Any]) -> Setup:
+    """Convert an rl-zoo3 entry into a :class:`Setup`; bad values raise ``ValueError`` naming the key."""
+    where = f"hyperparameters of {algo} on {env_id}"
+    algo_kwargs: dict[str, Any] = {}
+    for key, value in hp.items():
+        if key in _SETUP_KEYS:
+            continue
+        if key in _SCHEDULED and isinstance(value, str):
+            kind, _, start = value.partition("_")
+            if kind != "lin":
+                raise ValueError(f"{where}: {key} = {value!r}: only 'lin_<value>' schedules are known")
+            algo_kwargs[key] = linear_schedule(float(start))
+        elif key in ("policy_kwargs", "replay_buffer_kwargs") and isinstance(value, str):
+            algo_kwargs[key] = _eval_kwargs(value, f"{where}: {key}")
+        elif key == "train_freq" and isinstance(value, list):
+            algo_kwargs[key] = tuple(value)
+        elif key in ("env_wrapper", "vec_env_wrapper", "frame_stack", "callback"):
+            raise ValueError(f"{where}: {key!r} is not supported by train.py (use env_kwargs)")
+        else:
+            algo_kwargs[key] = value
+    norm = hp.get("normalize", False)
+    normalize: dict[str, Any] | None
+    if isinstance(norm, str):
+        normalize = _eval_kwargs(norm, f"{where}: normalize")
+    elif isinstance(norm, dict):
+        normalize = dict(norm)
+    elif norm is True:
+        normalize = {}
+    elif norm in (False, None):
+        normalize = None
+    else:
+        raise ValueError(f"{where}: normalize must be a bool, a dict or a dict string, got {norm!r}")
+    if normalize is not None and "gamma" in hp:
+        normalize.setdefault("gamma", hp["gamma"])  # as rl-zoo3: the return normaliser discounts like the agent
+    n_envs = int(hp.get("n_envs", 1))
+    n_timesteps = int(float(hp.get("n_timesteps", 0)))
+    if n_envs < 1:
+        raise ValueError(f"{where}: n_envs must be >= 1, got {n_envs}")
+    env_kwargs = dict(hp.get("env_kwargs") or {})
+    return Setup(
+        algo=algo.lower(),
+        env_id=env_id,
+        n_envs=n_envs,
+        n_timesteps=n_timesteps,
+        policy=str(hp.get("policy", "MlpPolicy")),
+        normalize=normalize,
+        env_kwargs=env_kwargs,
+        algo_kwargs=algo_kwargs,
+        hyperparams=json.loads(json.dumps(hp, default=str)),
+    )
+
+
+def make_training_env(
+    env_id: str, n_envs: int, seed: int, env_kwargs: dict[str, Any], normalize: dict[str, Any] | None
+) -> Any:
+    """``VecNormalize(VecMonitor(TurningSB3VecEnv))`` (no VecNormalize when ``normalize`` is None): ``n_envs``
+    native sub-envs of ``env_id`` seeded ``seed + i``."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from lathe_env.sb3 import make_sb3_vec_env
+
+    venv = make_sb3_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs)
+    if normalize is not None:
+        venv = VecNormalize(venv, **normalize)
+    return venv
+
+
+def normalization_stats(venv: Any) -> dict[str, Any] | None:
+    """The observation statistics of a ``VecNormalize`` in ``venv``'s wrapper chain (JSON-able), or None."""
+    from stable_baselines3.common.vec_env import VecNormalize, unwrap_vec_wrapper
+
+    vn = unwrap_vec_wrapper(venv, VecNormalize) if venv is not None else None
+    if vn is None or not isinstance(vn, VecNormalize) or not vn.norm_obs:
+        return None
+    rms: Any = vn.obs_rms  # a RunningMeanStd for Box observations
+    return {
+        "mean": np.asarray(rms.mean, dtype=np.float64).tolist(),
+        "var": np.asarray(rms.var, dtype=np.float64).tolist(),
+        "count": float(rms.count),
+        "clip_obs": float(vn.clip_obs),
+        "epsilon": float(vn.epsilon),
+    }
+
+
+class SB3Policy:
+    """A trained SB3 model with its observation normalisation, behind SB3's ``predict``.
+
+    ``predict(observation, state, episode_start, deterministic)`` normalises the raw env observations as
+    ``VecNormalize`` did in training and calls the model (recurrent models get ``state`` and ``episode_start``).
+    ``env_kwargs`` are the TurningEnv options the model was trained with (observation history, action range).
+    """
+
+    def __init__(
+        self, model: Any, norm: dict[str, Any] | None, env_kwargs: dict[str, Any], name: str, algo: str
+    ) -> None:
+        self.model = model
+        self.name = name
+        self.algo = algo
+        self.env_kwargs = dict(env_kwargs)
+        self._norm = norm
+        if norm is not None:
+            self._mean = np.asarray(norm["mean"], dtype=np.float64)
+            self._scale = 1.0 / np.sqrt(np.asarray(norm["var"], dtype=np.float64) + norm["epsilon"])
+            self._clip = float(norm["clip_obs"])
+            shape = getattr(model.observation_space, "shape", None)
+            if shape is not None and tuple(shape) != self._mean.shape:
+                raise ValueError(
+                    f"{name}: normalisation statistics of shape {self._mean.shape} for observations {shape}"
+                )
+
+    def normalize(self, observation: NDArray[Any]) -> NDArray[np.float32]:
+        """``clip((obs - mean) / sqrt(var + epsilon), +-clip_obs)`` (identity without statistics)."""
+        obs = np.asarray(observation, dtype=np.float64)
+        if self._norm is None:
+            return obs.astype(np.float32)
+        return np.clip((obs - self._mean) * self._scale, -self._clip, self._clip).astype(np.float32)
+
+    def predict(
+        self,
+        observation: NDArray[Any],
+        state: Any = None,
+        episode_start: NDArray[np.bool_] | None = None,
+        deterministic: bool = True,
+    ) -> tuple[NDArray[Any], Any]:
+        """SB3's interface on raw TurningEnv observations ``(n_envs, obs_dim)``."""
+        return self.model.predict(
+            self.normalize(observation), state=state, episode_start=episode_start, deterministic=deterministic
+        )
+
+
+def _atomic_replace(path: Path, write: Callable[[Path], Any], suffix: str = "") -> None:
+    """``write(tmp)`` to a temporary file beside ``path``, then rename it over ``path`` (never half a file)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp" + suffix)
+    os.close(fd)
+    try:
+        write(Path(tmp))
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def atomic_json(path: Path, data: dict[str, Any]) -> None:
+    """Write ``data`` as indented JSON to ``path`` atomically."""
+    text = json.dumps(data, indent=2, sort_keys=False, default=_json_default) + "\n"
+    _atomic_replace(path, lambda tmp: tmp.write_text(text))
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    return str(obj)
+
+
+def save_model_atomic(model: Any, path: Path) -> None:
+    """``model.save`` to ``path`` (a .zip) through a temporary file and a rename."""
+    # SB3 appends .zip to names without it: the temporary name must end in .zip itself
+    _atomic_replace(path, lambda tmp: model.save(tmp), suffix=".zip")
+
+
+def save_policy(model: Any, path: str | Path, config: dict[str, Any], venv: Any = None) -> Path:
+    """Write the model ``path`` (.zip) and its sidecar ``path.with_suffix('.json')``: ``config`` plus the
+    observation normalisation statistics of ``venv``. Both atomically, the model first."""
+    p = Path(path)
+    if p.suffix != ".zip":
+        raise ValueError(f"model path must end in .zip, got {str(p)!r}")
+    save_model_atomic(model, p)
+    meta = {**config, "normalization": normalization_stats(venv)}
+    atomic_json(p.with_suffix(".json"), meta)
+    return p
+
+
+def env_kwargs_for(observation_space: Any) -> dict[str, Any]:
+    """TurningEnv options matching a bare model's observation space: ``obs="full"`` or the measured history."""
+    from lathe_env.dynamics import N_STATES
+
+    shape = tuple(getattr(observation_space, "shape", ()) or ())
+    if shape == (N_STATES + 1,):
+        return {"obs": "full"}
+    if len(shape) == 1 and shape[0] >= 2 and shape[0] % 2 == 0:
+        history = shape[0] // 2  # measured: (acceleration, current) now and history - 1 steps back
+        return {} if history == 4 else {"history": history}
+    raise ValueError(f"observation space {observation_space} matches no lathe_env observation")
+
+
+def load_policy(path: str | Path) -> SB3Policy:
+    """The policy stored at ``path`` (a .zip with its .json sidecar) as an :class:`SB3Policy`.
+
+    The algorithm, the env options and the normalisation come from the sidecar. A bare SB3 file (no sidecar)
+    gets its algorithm from the file name prefix (``ppo_``, ``sac_``, ...; without one PPO, SAC and TD3 are
+    tried), its env options from its observation space, and no normalisation. Errors are ``ValueError``.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise ValueError(f"no such model file: {str(p)!r}")
+    meta_path = p.with_suffix(".json")
+    meta: dict[str, Any] = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
+    algo = str(meta.get("algo", "")).lower()
+    if not algo:
+        algo = next((a for a in sorted(ALGOS, key=len, reverse=True) if p.stem.lower().startswith(a + "_")), "")
+    candidates = [algo] if algo else ["ppo", "sac", "td3"]
+    errors = []
+    for name in candidates:
+        cls = algo_class(name)
+        try:
+            model = cls.load(p, device="cpu")
+        except Exception as exc:  # a file of another algorithm fails in many ways
+            errors.append(f"{name}: {type(exc).__name__}: {exc}")
+            continue
+        env_kwargs = meta["env_kwargs"] if "env_kwargs" in meta else env_kwargs_for(model.observation_space)
+        return SB3Policy(model, meta.get("normalization"), env_kwargs, p.stem, name)
+    raise ValueError(f"{p}: cannot load as {' / '.join(candidates)}:\n  " + "\n  ".join(errors))

@@ -1,0 +1,463 @@
+r"""Training runs: one configuration, seeding in one place, TensorBoard, held-out evaluation, atomic checkpoints
+and ``--resume``.
+
+A run lives in ``<out>/<algo>_<env>_seed<S>/`` (the name says algorithm, env and seed, so ``--resume`` finds
+it)::
+
+    config.json                 the TrainConfig, the hyperparameters and the command line
+    tb/                         TensorBoard logs (rollout/*, train/*, eval/*)
+    evaluations.csv             held-out evaluation after every ``eval_freq`` steps
+    checkpoints/step_<N>/       model.zip, vecnormalize.pkl, replay_buffer.pkl (off-policy), state.json
+    <algo>_<env>_seed<S>.zip    the final model, with .json (config, normalisation, evaluation) and _curve.png
+
+Checkpoints: every ``checkpoint_freq`` steps a new ``step_<N>/`` folder is written, file by file through
+temporary names, and ``state.json`` is written last: a folder without it is incomplete and ignored. Older
+complete checkpoints are then removed. A killed run therefore loses at most one checkpoint interval, and
+``--resume`` restarts from the newest complete checkpoint with its step counter, its observation normaliser and
+(for SAC and TD3) its replay buffer. The resumed run draws fresh episodes (its env seeds are offset by the step
+count), so it is not bit-identical to an uninterrupted one.
+
+Evaluation during training runs the policy deterministically on held-out conditions (:data:`HELD_OUT`: speeds
+and widths of cut between those of the benchmark grid, other seeds) and logs ``eval/rms_um`` (mean RMS
+vibration over the second half of each run), ``eval/no_chatter`` and ``eval/score`` (the RMS, plus 100 um for
+every run with chatter: lower is better) to TensorBoard and to ``evaluations.csv``.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import json
+import math
+import platform
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.sb3 import (
+    OFF_POLICY,
+    SB3Policy,
+    Setup,
+    _atomic_replace,
+    algo_class,
+    atomic_json,
+    make_training_env,
+    normalization_stats,
+    read_hyperparams,
+    save_model_atomic,
+    save_policy,
+    setup_from_hyperparams,
+)
+from lathe_env.evaluation import EvalProtocol, evaluate
+
+__all__ = ["HELD_OUT", "TrainConfig", "TrainResult", "latest_checkpoint", "run_name", "train"]
+
+#: Conditions of the evaluation during training: between the benchmark grid's speeds (1200, 1400, ... 2000) and
+#: depths (0.7, 1.2, 1.6, 2.0 x the passive floor), with other seeds, so that model selection never sees the
+#: benchmark.
+HELD_OUT = EvalProtocol(rpm_grid=(1300.0, 1700.0, 1900.0), b_ratios=(0.9, 1.4, 1.8), seeds=(101,), episode_s=1.0)
+#: Score penalty per run with chatter [um], so that a policy that chatters never scores better than one that does
+#: not.
+CHATTER_PENALTY_UM = 100.0
+
+
+@dataclass
+class TrainConfig:
+    """Train an SB3 agent (PPO, SAC, TD3, RecurrentPPO) on a lathe_env environment, with TensorBoard logs,
+    held-out evaluations, atomic checkpoints and --resume."""
+
+    algo: str = "sac"
+    """algorithm: ppo, sac, td3, a2c or recurrentppo (sb3-contrib)"""
+    env: str = "lathe_env/TurningRandom-v0"
+    """environment id (its entry in the hyperparameter file is used)"""
+    timesteps: int | None = None
+    """training budget in env steps (default: n_timesteps of the hyperparameter file)"""
+    seed: int = 0
+    """seed of everything: torch, numpy, the algorithm and the envs (sub-env i gets seed + i)"""
+    out: str = "runs"
+    """folder of the runs; this run goes to OUT/<algo>_<env>_seed<S>/"""
+    conf_file: str | None = None
+    """hyperparameter file in rl-zoo3's format (default: agents/hyperparams/<algo>.yml)"""
+    n_envs: int | None = None
+    """number of parallel envs (default: n_envs of the hyperparameter file)"""
+    eval_freq: int = 20_000
+    """evaluate on the held-out conditions every this many steps (0: only at the end)"""
+    checkpoint_freq: int = 20_000
+    """write a checkpoint every this many steps (0: none)"""
+    resume: bool = False
+    """continue the run in OUT from its newest complete checkpoint (step counter, normaliser, replay buffer)"""
+    progress: bool = True
+    """show a progress bar"""
+    tensorboard: bool = True
+    """write TensorBoard logs to the run's tb/ folder"""
+    save_to: str | None = None
+    """also copy the final model (.zip, .json, _curve.png) into this folder, e.g. models"""
+    torch_threads: int = 1
+    """torch CPU threads (1: the small networks gain nothing from more, and the envs keep the other core)"""
+    verbose: int = 0
+    """SB3 verbosity (0 none, 1 training info)"""
+
+
+@dataclass
+class TrainResult:
+    """What :func:`train` produced."""
+
+    run_dir: Path
+    model_path: Path
+    num_timesteps: int
+    wall_s: float
+    evaluations: list[dict[str, float]]
+    resumed_from: int | None
+
+
+def run_name(algo: str, env_id: str, seed: int) -> str:
+    """``<algo>_<env>_seed<S>`` with the env's namespace dropped (``sac_TurningRandom-v0_seed0``)."""
+    return f"{algo.lower()}_{env_id.split('/')[-1]}_seed{seed}"
+
+
+def _validate(cfg: TrainConfig) -> None:
+    algo_class(cfg.algo)  # unknown algorithms fail here, before anything runs
+    import gymnasium as gym
+
+    import lathe_env  # noqa: F401  (registers the ids)
+
+    try:
+        gym.spec(cfg.env)
+    except gym.error.Error as exc:
+        raise ValueError(f"unknown env {cfg.env!r}: {exc}") from exc
+    for name in ("timesteps", "n_envs"):
+        val = getattr(cfg, name)
+        if val is not None and val < 1:
+            raise ValueError(f"{name} must be >= 1, got {val}")
+    for name in ("eval_freq", "checkpoint_freq"):
+        if getattr(cfg, name) < 0:
+            raise ValueError(f"{name} must be >= 0, got {getattr(cfg, name)}")
+    if cfg.torch_threads < 1:
+        raise ValueError(f"torch_threads must be >= 1, got {cfg.torch_threads}")
+
+
+# ------------------------------------------------------------------------------------------------ checkpoints
+def checkpoint_dirs(run_dir: Path) -> list[tuple[int, Path]]:
+    """Complete checkpoints of ``run_dir`` (those with ``state.json``), oldest first, as ``(step, folder)``."""
+    root = run_dir / "checkpoints"
+    found = []
+    if root.is_dir():
+        for d in root.iterdir():
+            if d.is_dir() and d.name.startswith("step_") and (d / "state.json").is_file():
+                try:
+                    found.append((int(d.name[5:]), d))
+                except ValueError:
+                    continue
+    return sorted(found)
+
+
+def latest_checkpoint(run_dir: Path) -> Path | None:
+    """The newest complete checkpoint folder of ``run_dir``, or None."""
+    dirs = checkpoint_dirs(run_dir)
+    return dirs[-1][1] if dirs else None
+
+
+def write_checkpoint(model: Any, run_dir: Path, algo: str, extra: dict[str, Any] | None = None) -> Path:
+    """Write ``checkpoints/step_<N>/`` (model, normaliser, replay buffer, then ``state.json``); prune older ones."""
+    from stable_baselines3.common.vec_env import VecNormalize, unwrap_vec_wrapper
+
+    step = int(model.num_timesteps)
+    d = run_dir / "checkpoints" / f"step_{step:012d}"
+    if d.exists():
+        shutil.rmtree(d)
+    d.mkdir(parents=True)
+    save_model_atomic(model, d / "model.zip")
+    vn = unwrap_vec_wrapper(model.get_env(), VecNormalize)
+    if vn is not None:
+        _atomic_replace(d / "vecnormalize.pkl", lambda tmp: vn.save(str(tmp)))
+    if algo in OFF_POLICY:
+        _atomic_replace(d / "replay_buffer.pkl", lambda tmp: model.save_replay_buffer(tmp), suffix=".pkl")
+    state = {"num_timesteps": step, "time": time.time(), **(extra or {})}
+    if algo in OFF_POLICY:
+        state["replay_buffer_size"] = int(model.replay_buffer.size())
+    atomic_json(d / "state.json", state)  # last: marks the checkpoint complete
+    for s, old in checkpoint_dirs(run_dir):
+        if s < step:
+            shutil.rmtree(old, ignore_errors=True)
+    return d
+
+
+# -------------------------------------------------------------------------------------------------- callbacks
+def _callbacks() -> tuple[Any, Any]:
+    """The callback classes (defined lazily: SB3 is an optional dependency of the package)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class HeldOutEval(BaseCallback):
+        """Evaluate on :data:`HELD_OUT` every ``freq`` steps; log, record, keep the best model."""
+
+        def __init__(
+            self,
+            freq: int,
+            env_kwargs: dict[str, Any],
+            algo: str,
+            run_dir: Path,
+            history: list[dict[str, float]],
+            on_eval: Callable[[int, float], None] | None,
+        ) -> None:
+            super().__init__()
+            self.freq = freq
+            self.env_kwargs = env_kwargs
+            self.algo = algo
+            self.run_dir = run_dir
+            self.history = history
+            self.on_eval = on_eval
+            self._next: float = 0
+
+        def _init_callback(self) -> None:
+            done = [h["step"] for h in self.history]
+            last = int(max(done)) if done else 0
+            self._next = (last // self.freq + 1) * self.freq if self.freq else math.inf
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps >= self._next:
+                self._next += self.freq * max(1, (self.num_timesteps - self._next) // self.freq + 1)
+                self.evaluate_now()
+            return True
+
+        def evaluate_now(self) -> dict[str, float]:
+            row = held_out_score(self.model, self.env_kwargs, self.algo)
+            row["step"] = float(self.num_timesteps)
+            self.history.append(row)
+            for key in ("rms_um", "no_chatter", "score", "u_rms_V"):
+                self.logger.record(f"eval/{key}", row[key])
+            self.logger.dump(self.num_timesteps)
+            write_evaluations(self.run_dir / "evaluations.csv", self.history)
+            if self.on_eval is not None:
+                self.on_eval(self.num_timesteps, row["score"])
+            return row
+
+    class Checkpointer(BaseCallback):
+        """Write a checkpoint every ``freq`` steps."""
+
+        def __init__(self, freq: int, run_dir: Path, algo: str) -> None:
+            super().__init__()
+            self.freq = freq
+            self.run_dir = run_dir
+            self.algo = algo
+            self._next: float = 0
+
+        def _init_callback(self) -> None:
+            self._next = (self.num_timesteps // self.freq + 1) * self.freq if self.freq else math.inf
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps >= self._next:
+                self._next = (self.num_timesteps // self.freq + 1) * self.freq
+                write_checkpoint(self.model, self.run_dir, self.algo)
+            return True
+
+    return HeldOutEval, Checkpointer
+
+
+def held_out_score(model: Any, env_kwargs: dict[str, Any], algo: str) -> dict[str, float]:
+    """Deterministic evaluation of ``model`` (with its env's current normaliser) on :data:`HELD_OUT`."""
+    policy = SB3Policy(model, normalization_stats(model.get_env()), env_kwargs, "eval", algo)
+    s = evaluate(policy, HELD_OUT, env_kwargs=env_kwargs).summary()
+    chatter = (1.0 - s["no_chatter_frac"]) * s["n_runs"]
+    score = (s["rms_um_mean"] * s["n_runs"] + CHATTER_PENALTY_UM * chatter) / s["n_runs"]
+    return {
+        "rms_um": s["rms_um_mean"],
+        "no_chatter": s["no_chatter_frac"],
+        "u_rms_V": s["u_rms_V_mean"],
+        "score": score,
+    }
+
+
+def write_evaluations(path: Path, rows: list[dict[str, float]]) -> None:
+    """``evaluations.csv``: one row per evaluation (step, rms_um, no_chatter, u_rms_V, score)."""
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=["step", "rms_um", "no_chatter", "u_rms_V", "score"], lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: r[k] for k in w.fieldnames})
+    text = buf.getvalue()
+    _atomic_replace(path, lambda tmp: tmp.write_text(text))
+
+
+def read_evaluations(path: Path) -> list[dict[str, float]]:
+    """The rows of an ``evaluations.csv`` (empty if there is none)."""
+    if not path.is_file():
+        return []
+    with path.open() as fh:
+        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
+
+
+def plot_learning_curve(rows: list[dict[str, float]], path: Path, title: str) -> None:
+    """Held-out RMS vibration and chatter-free fraction against training steps (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=110)
+    steps = np.array([r["step"] for r in rows])
+    ax.semilogy(steps, [max(r["rms_um"], 1e-3) for r in rows], "o-", color="C0", label="RMS vibration")
+    ax.set_xlabel("training steps")
+    ax.set_ylabel("held-out RMS vibration [um]", color="C0")
+    ax2 = ax.twinx()
+    ax2.plot(steps, [100 * r["no_chatter"] for r in rows], "s--", color="C3", label="no chatter")
+    ax2.set_ylabel("runs without chatter [%]", color="C3")
+    ax2.set_ylim(-5, 105)
+    ax.set_title(title, fontsize=9)
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    _atomic_replace(path, lambda tmp: fig.savefig(tmp, format="png"), suffix=".png")
+    plt.close(fig)
+
+
+# ------------------------------------------------------------------------------------------------------ train
+def resolve_setup(cfg: TrainConfig) -> Setup:
+    """The hyperparameter entry of ``cfg.algo`` on ``cfg.env`` with the config's overrides applied."""
+    setup = setup_from_hyperparams(cfg.algo, cfg.env, read_hyperparams(cfg.algo, cfg.env, cfg.conf_file))
+    if cfg.n_envs is not None:
+        setup.n_envs = cfg.n_envs
+    if cfg.timesteps is not None:
+        setup.n_timesteps = cfg.timesteps
+    if setup.n_timesteps < 1:
+        raise ValueError("no training budget: give --timesteps or n_timesteps in the hyperparameter file")
+    return setup
+
+
+def train(
+    cfg: TrainConfig,
+    command: str = "",
+    on_eval: Callable[[int, float], None] | None = None,
+    setup: Setup | None = None,
+) -> TrainResult:
+    """Run (or resume) one training run as configured; see the module docstring for what it writes.
+
+    ``on_eval(step, score)`` is called after every held-out evaluation (Optuna's pruning hooks in here; it may
+    raise to stop the run). ``setup`` replaces the hyperparameter file (sweeps pass sampled ones).
+    """
+    import torch
+    from stable_baselines3.common.utils import set_random_seed
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    _validate(cfg)
+    setup = resolve_setup(cfg) if setup is None else setup
+    cls = algo_class(cfg.algo)
+    algo = cfg.algo.lower()
+    run_dir = Path(cfg.out) / run_name(algo, cfg.env, cfg.seed)
+    ckpt = latest_checkpoint(run_dir) if cfg.resume else None
+    if cfg.resume and ckpt is None:
+        raise ValueError(f"--resume: no complete checkpoint in {run_dir}/checkpoints")
+    if not cfg.resume and latest_checkpoint(run_dir) is not None:
+        raise ValueError(f"{run_dir} already holds a run; pass --resume to continue it or choose another --out")
+    run_dir.mkdir(parents=True, exist_ok=True)
+
+    torch.set_num_threads(cfg.torch_threads)
+    set_random_seed(cfg.seed)  # python, numpy, torch: the one place where the run is seeded
+    history: list[dict[str, float]] = read_evaluations(run_dir / "evaluations.csv") if ckpt else []
+    resumed_from: int | None = None
+    tb = str(run_dir / "tb") if cfg.tensorboard else None
+    if ckpt is not None:
+        state = json.loads((ckpt / "state.json").read_text())
+        resumed_from = int(state["num_timesteps"])
+        history = [h for h in history if h["step"] <= resumed_from]
+        # fresh episodes after the resume: offset the env seeds by the step count
+        venv = make_training_env(cfg.env, setup.n_envs, cfg.seed + resumed_from, setup.env_kwargs, None)
+        if (ckpt / "vecnormalize.pkl").is_file():
+            venv = VecNormalize.load(str(ckpt / "vecnormalize.pkl"), venv)
+            venv.training = True
+        model = cls.load(ckpt / "model.zip", env=venv, device="cpu", tensorboard_log=tb)
+        if algo in OFF_POLICY and (ckpt / "replay_buffer.pkl").is_file():
+            model.load_replay_buffer(ckpt / "replay_buffer.pkl")
+    else:
+        venv = make_training_env(cfg.env, setup.n_envs, cfg.seed, setup.env_kwargs, setup.normalize)
+        model = cls(
+            setup.policy,
+            venv,
+            seed=cfg.seed,
+            device="cpu",
+            verbose=cfg.verbose,
+            tensorboard_log=tb,
+            **setup.algo_kwargs,
+        )
+    config = {
+        "algo": algo,
+        "env_id": cfg.env,
+        "env_kwargs": setup.env_kwargs,
+        "seed": cfg.seed,
+        "timesteps": setup.n_timesteps,
+        "n_envs": setup.n_envs,
+        "hyperparams": setup.hyperparams,
+        "train_config": dataclasses.asdict(cfg),
+        "command": command,
+        "versions": _versions(),
+    }
+    atomic_json(run_dir / "config.json", config)
+
+    HeldOutEval, Checkpointer = _callbacks()
+    evaluator = HeldOutEval(cfg.eval_freq, setup.env_kwargs, algo, run_dir, history, on_eval)
+    callbacks = [evaluator]
+    if cfg.checkpoint_freq:
+        callbacks.append(Checkpointer(cfg.checkpoint_freq, run_dir, algo))
+    remaining = setup.n_timesteps - int(model.num_timesteps)
+    t0 = time.perf_counter()
+    if remaining > 0:
+        model.learn(
+            remaining,
+            callback=callbacks,
+            reset_num_timesteps=ckpt is None,
+            progress_bar=cfg.progress,
+            tb_log_name="run",
+        )
+    if not history or history[-1]["step"] < model.num_timesteps:
+        evaluator.model = model
+        evaluator.evaluate_now()
+    wall = time.perf_counter() - t0
+    name = run_name(algo, cfg.env, cfg.seed)
+    model_path = run_dir / f"{name}.zip"
+    final = {
+        **config,
+        "num_timesteps": int(model.num_timesteps),
+        "wall_s_this_session": round(wall, 1),
+        "resumed_from": resumed_from,
+        "final_eval": history[-1],
+        "held_out": dataclasses.asdict(HELD_OUT),
+    }
+    save_policy(model, model_path, final, model.get_env())
+    plot_learning_curve(
+        history, run_dir / f"{name}_curve.png", f"{name}: held-out evaluation ({len(HELD_OUT.conditions())} runs)"
+    )
+    if cfg.checkpoint_freq:
+        write_checkpoint(model, run_dir, algo)
+    if cfg.save_to:
+        dest = Path(cfg.save_to)
+        dest.mkdir(parents=True, exist_ok=True)
+        for suffix in (".zip", ".json", "_curve.png"):
+            src = run_dir / f"{name}{suffix}"
+            _copy_atomic(src, dest / src.name)
+    venv.close()
+    return TrainResult(run_dir, model_path, int(model.num_timesteps), wall, history, resumed_from)
+
+
+def _copy_atomic(src: Path, dest: Path) -> None:
+    """Copy ``src`` to ``dest`` through a temporary file and a rename."""
+    _atomic_replace(dest, lambda tmp: shutil.copyfile(src, tmp), suffix=src.suffix)
+
+
+def _versions() -> dict[str, str]:
+    import gymnasium
+    import stable_baselines3
+    import torch
+
+    import lathe_env
+
+    return {
+        "python": platform.python_version(),
+        "lathe_env": lathe_env.__version__,
+        "stable_baselines3": stable_baselines3.__version__,
+        "torch": torch.__version__,
+        "gymnasium": gymnasium.__version__,
+    }
