@@ -27,6 +27,7 @@ import io
 import itertools
 import math
 import os
+import re
 import shlex
 import sys
 import tempfile
@@ -262,6 +263,41 @@ def summary_table(results: Sequence[EvalResult], reference: EvalResult | None = 
             else:
                 cells.append("n/a")
         lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+_SEED_SUFFIX = re.compile(r"_seed\d+$")
+
+
+def seed_groups(results: Sequence[EvalResult]) -> dict[str, list[EvalResult]]:
+    """Results of trained models grouped by name without ``_seed<S>`` (``sac_TurningRandom-v0``: its seeds)."""
+    groups: dict[str, list[EvalResult]] = {}
+    for res in results:
+        if _SEED_SUFFIX.search(res.name):
+            groups.setdefault(_SEED_SUFFIX.sub("", res.name), []).append(res)
+    return groups
+
+
+def seed_table(results: Sequence[EvalResult], reference: EvalResult) -> str:
+    """Markdown table, one row per trained algorithm: mean and spread (std) over its training seeds of the mean
+    RMS, the mean u_rms and the chatter-free fraction, and the changes against ``reference`` (the PID)."""
+    ref = reference.summary()
+    lines = [
+        f"| policy | seeds | RMS [um] | u_rms [V] | no chatter | RMS vs {reference.name} | u_rms vs {reference.name} |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+        f"| {reference.name} | - | {ref['rms_um_mean']:.3f} | {ref['u_rms_V_mean']:.5f} | "
+        f"{100 * ref['no_chatter_frac']:.1f} % | reference | reference |",
+    ]
+    for name, group in seed_groups(results).items():
+        s = [g.summary() for g in group]
+        rms = np.array([x["rms_um_mean"] for x in s])
+        u = np.array([x["u_rms_V_mean"] for x in s])
+        ok = np.array([x["no_chatter_frac"] for x in s])
+        lines.append(
+            f"| {name} | {len(group)} | {rms.mean():.3f} ± {rms.std():.3f} | {u.mean():.5f} ± {u.std():.5f} | "
+            f"{100 * ok.mean():.1f} ± {100 * ok.std():.1f} % | {100 * (rms.mean() / ref['rms_um_mean'] - 1):+.1f} % | "
+            f"{100 * (u.mean() / ref['u_rms_V_mean'] - 1):+.1f} % |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -594,6 +630,8 @@ def cmd_benchmark(cfg: BenchmarkArgs, argv: Sequence[str]) -> int:
     atomic_write(out / "benchmark_runs.csv", runs_csv(runs))
 
     table = summary_table(results, reference=passive)
+    pid_res = next((r for r in results if r.name == "pid"), None)
+    by_seed = seed_table(results, pid_res) if pid_res is not None and seed_groups(results) else ""
     command = _command_line(argv)
     md = [
         "# Benchmark: active chatter suppression on lathe_env/Turning-v0",
@@ -606,6 +644,16 @@ def cmd_benchmark(cfg: BenchmarkArgs, argv: Sequence[str]) -> int:
         *(f"- {lp.name}: {lp.description}" for lp in policies),
         "",
         table,
+        *(
+            [
+                "**Trained agents over their training seeds** (mean ± std over the seeds of each seed's mean over the "
+                "runs; the changes are of the means against the PID):",
+                "",
+                by_seed,
+            ]
+            if by_seed
+            else []
+        ),
         "Figures: `fig8.png` (the paper's Fig. 8 at the default condition of Turning-v0, passive vs PID), "
         "`benchmark_bars.png` (the means of the table, error bars = std over the runs).",
         "",
@@ -626,6 +674,8 @@ def cmd_benchmark(cfg: BenchmarkArgs, argv: Sequence[str]) -> int:
 
     print()
     print(table)
+    if by_seed:
+        print(by_seed)
     files = ("benchmark.md", "benchmark_runs.csv", "fig8.png", "benchmark_bars.png")
     print(f"results in {out.resolve()}/: {', '.join(files)}")
     print(f"({len(policies)} policies x {n_runs} runs, {time.perf_counter() - t0:.1f} s)")

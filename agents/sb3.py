@@ -12,6 +12,9 @@ drives ``python train.py train`` and ``python -m rl_zoo3.train --conf-file agent
       learning_rate: lin_3e-4   # "lin_<v>": linear decay from v to 0; numbers are constants
       policy_kwargs: "dict(net_arch=[64, 64])"              # evaluated with dict / nn (torch.nn) in scope
 
+``residual_volts: 0.005`` (train.py only) makes a residual policy: the agent's action 1.0 adds 5 mV to the tuned
+cascade PID's voltage, so learning starts from the PID and refines it (files ``*_residual.yml``).
+
 A trained policy is stored as ``<algo>_<env>_seed<S>.zip`` (the SB3 model) beside ``<same stem>.json``: the
 algorithm, env id and env options, the observation normalisation statistics (``mean``, ``var``, ``clip_obs``,
 ``epsilon`` of ``VecNormalize``, as ``obs_n = clip((obs - mean) / sqrt(var + epsilon), +-clip_obs)``), the
@@ -24,6 +27,7 @@ from __future__ import annotations
 
 import importlib
 import json
+import math
 import os
 import tempfile
 from collections.abc import Callable
@@ -64,7 +68,7 @@ OFF_POLICY = frozenset({"sac", "td3"})
 RECURRENT = frozenset({"recurrentppo"})
 HYPERPARAMS_DIR = Path(__file__).resolve().with_name("hyperparams")
 #: Keys of the YAML entry that are not arguments of the algorithm's constructor.
-_SETUP_KEYS = frozenset({"n_envs", "n_timesteps", "policy", "normalize", "env_kwargs"})
+_SETUP_KEYS = frozenset({"n_envs", "n_timesteps", "policy", "normalize", "env_kwargs", "residual_volts"})
 _SCHEDULED = ("learning_rate", "clip_range", "clip_range_vf")
 
 
@@ -135,6 +139,9 @@ class Setup:
     """constructor arguments of the algorithm (schedules and policy_kwargs already converted)"""
     hyperparams: dict[str, Any] = field(default_factory=dict)
     """the YAML entry as read (JSON-able), for the record"""
+    residual_volts: float | None = None
+    """if set, the agent's action 1.0 adds this voltage to the tuned PID's (a residual policy; train.py only,
+    rl-zoo3 does not know the key)"""
 
 
 def setup_from_hyperparams(algo: str, env_id: str, hp: dict[str, Any]) -> Setup:
@@ -176,6 +183,13 @@ def setup_from_hyperparams(algo: str, env_id: str, hp: dict[str, Any]) -> Setup:
     if n_envs < 1:
         raise ValueError(f"{where}: n_envs must be >= 1, got {n_envs}")
     env_kwargs = dict(hp.get("env_kwargs") or {})
+    residual = hp.get("residual_volts")
+    if residual is not None:
+        residual = float(residual)
+        if not (math.isfinite(residual) and residual > 0):
+            raise ValueError(f"{where}: residual_volts must be > 0, got {hp['residual_volts']!r}")
+        if "action_volts" in env_kwargs:
+            raise ValueError(f"{where}: a residual policy acts in units of u_max; drop env_kwargs.action_volts")
     return Setup(
         algo=algo.lower(),
         env_id=env_id,
@@ -186,22 +200,76 @@ def setup_from_hyperparams(algo: str, env_id: str, hp: dict[str, Any]) -> Setup:
         env_kwargs=env_kwargs,
         algo_kwargs=algo_kwargs,
         hyperparams=json.loads(json.dumps(hp, default=str)),
+        residual_volts=residual,
     )
 
 
 def make_training_env(
-    env_id: str, n_envs: int, seed: int, env_kwargs: dict[str, Any], normalize: dict[str, Any] | None
+    env_id: str,
+    n_envs: int,
+    seed: int,
+    env_kwargs: dict[str, Any],
+    normalize: dict[str, Any] | None,
+    residual_volts: float | None = None,
 ) -> Any:
     """``VecNormalize(VecMonitor(TurningSB3VecEnv))`` (no VecNormalize when ``normalize`` is None): ``n_envs``
-    native sub-envs of ``env_id`` seeded ``seed + i``."""
+    native sub-envs of ``env_id`` seeded ``seed + i``. With ``residual_volts`` the agent acts on top of the
+    tuned cascade PID (:class:`ResidualPID`, inside the normaliser so that the PID sees raw measurements)."""
     from stable_baselines3.common.vec_env import VecNormalize
 
     from lathe_env.sb3 import make_sb3_vec_env
 
     venv = make_sb3_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs)
+    if residual_volts is not None:
+        venv = residual_wrapper(venv, residual_volts)
     if normalize is not None:
         venv = VecNormalize(venv, **normalize)
     return venv
+
+
+def residual_wrapper(venv: Any, residual_volts: float) -> Any:
+    """``venv`` wrapped so that its action is the tuned PID's plus ``residual_volts`` x the agent's action.
+
+    The env's action must be the voltage over ``valve.u_max`` (no ``action_volts``), as the PID's is. The
+    PID's memory is cleared on the step after an episode ended (SB3 resets finished envs within the step).
+    """
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    from agents.pid import CascadePID
+
+    if not (math.isfinite(residual_volts) and residual_volts > 0):
+        raise ValueError(f"residual_volts must be finite and > 0, got {residual_volts!r}")
+
+    class ResidualPID(VecEnvWrapper):
+        """Action = tuned cascade PID + ``residual_volts / u_max`` x agent action (both in units of u_max)."""
+
+        def __init__(self, inner: Any) -> None:
+            super().__init__(inner)
+            self.pid = CascadePID()
+            self.k = residual_volts / self.pid.u_max
+            self._obs: Any = None
+            self._state: Any = None
+            self._start = np.ones(self.num_envs, dtype=bool)
+
+        def reset(self) -> Any:
+            self._obs = self.venv.reset()
+            self._state = None
+            self._start[:] = True
+            return self._obs
+
+        def step_async(self, actions: NDArray[Any]) -> None:
+            assert self._obs is not None, "reset() before step()"
+            base, self._state = self.pid.predict(self._obs, self._state, self._start)
+            self._start[:] = False
+            self.venv.step_async(base + self.k * np.asarray(actions, dtype=np.float32).reshape(base.shape))
+
+        def step_wait(self) -> Any:
+            obs, rewards, dones, infos = self.venv.step_wait()
+            self._obs = obs
+            self._start = np.asarray(dones, dtype=bool).copy()
+            return obs, rewards, dones, infos
+
+    return ResidualPID(venv)
 
 
 def normalization_stats(venv: Any) -> dict[str, Any] | None:
@@ -230,9 +298,21 @@ class SB3Policy:
     """
 
     def __init__(
-        self, model: Any, norm: dict[str, Any] | None, env_kwargs: dict[str, Any], name: str, algo: str
+        self,
+        model: Any,
+        norm: dict[str, Any] | None,
+        env_kwargs: dict[str, Any],
+        name: str,
+        algo: str,
+        residual_volts: float | None = None,
     ) -> None:
         self.model = model
+        self.residual_volts = residual_volts
+        self._pid: Any = None
+        if residual_volts is not None:
+            from agents.pid import CascadePID
+
+            self._pid = CascadePID()
         self.name = name
         self.algo = algo
         self.env_kwargs = dict(env_kwargs)
@@ -261,10 +341,19 @@ class SB3Policy:
         episode_start: NDArray[np.bool_] | None = None,
         deterministic: bool = True,
     ) -> tuple[NDArray[Any], Any]:
-        """SB3's interface on raw TurningEnv observations ``(n_envs, obs_dim)``."""
-        return self.model.predict(
-            self.normalize(observation), state=state, episode_start=episode_start, deterministic=deterministic
+        """SB3's interface on raw TurningEnv observations ``(n_envs, obs_dim)``; a residual policy's ``state`` is
+        the pair (PID memory, model state)."""
+        if self._pid is None:
+            return self.model.predict(
+                self.normalize(observation), state=state, episode_start=episode_start, deterministic=deterministic
+            )
+        pid_state, model_state = (None, None) if state is None else state
+        base, pid_state = self._pid.predict(observation, pid_state, episode_start)
+        act, model_state = self.model.predict(
+            self.normalize(observation), state=model_state, episode_start=episode_start, deterministic=deterministic
         )
+        k = float(self.residual_volts or 0.0) / self._pid.u_max
+        return base + k * np.asarray(act, dtype=np.float32).reshape(base.shape), (pid_state, model_state)
 
 
 def _atomic_replace(path: Path, write: Callable[[Path], Any], suffix: str = "") -> None:
@@ -351,5 +440,7 @@ def load_policy(path: str | Path) -> SB3Policy:
             errors.append(f"{name}: {type(exc).__name__}: {exc}")
             continue
         env_kwargs = meta["env_kwargs"] if "env_kwargs" in meta else env_kwargs_for(model.observation_space)
-        return SB3Policy(model, meta.get("normalization"), env_kwargs, p.stem, name)
+        return SB3Policy(
+            model, meta.get("normalization"), env_kwargs, p.stem, name, residual_volts=meta.get("residual_volts")
+        )
     raise ValueError(f"{p}: cannot load as {' / '.join(candidates)}:\n  " + "\n  ".join(errors))

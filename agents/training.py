@@ -200,6 +200,7 @@ def _callbacks() -> tuple[Any, Any]:
             self,
             freq: int,
             env_kwargs: dict[str, Any],
+            residual_volts: float | None,
             algo: str,
             run_dir: Path,
             history: list[dict[str, float]],
@@ -208,6 +209,7 @@ def _callbacks() -> tuple[Any, Any]:
             super().__init__()
             self.freq = freq
             self.env_kwargs = env_kwargs
+            self.residual_volts = residual_volts
             self.algo = algo
             self.run_dir = run_dir
             self.history = history
@@ -226,7 +228,7 @@ def _callbacks() -> tuple[Any, Any]:
             return True
 
         def evaluate_now(self) -> dict[str, float]:
-            row = held_out_score(self.model, self.env_kwargs, self.algo)
+            row = held_out_score(self.model, self.env_kwargs, self.algo, self.residual_volts)
             row["step"] = float(self.num_timesteps)
             self.history.append(row)
             for key in ("rms_um", "no_chatter", "score", "u_rms_V"):
@@ -259,9 +261,11 @@ def _callbacks() -> tuple[Any, Any]:
     return HeldOutEval, Checkpointer
 
 
-def held_out_score(model: Any, env_kwargs: dict[str, Any], algo: str) -> dict[str, float]:
+def held_out_score(
+    model: Any, env_kwargs: dict[str, Any], algo: str, residual_volts: float | None = None
+) -> dict[str, float]:
     """Deterministic evaluation of ``model`` (with its env's current normaliser) on :data:`HELD_OUT`."""
-    policy = SB3Policy(model, normalization_stats(model.get_env()), env_kwargs, "eval", algo)
+    policy = SB3Policy(model, normalization_stats(model.get_env()), env_kwargs, "eval", algo, residual_volts)
     s = evaluate(policy, HELD_OUT, env_kwargs=env_kwargs).summary()
     chatter = (1.0 - s["no_chatter_frac"]) * s["n_runs"]
     score = (s["rms_um_mean"] * s["n_runs"] + CHATTER_PENALTY_UM * chatter) / s["n_runs"]
@@ -365,7 +369,9 @@ def train(
         resumed_from = int(state["num_timesteps"])
         history = [h for h in history if h["step"] <= resumed_from]
         # fresh episodes after the resume: offset the env seeds by the step count
-        venv = make_training_env(cfg.env, setup.n_envs, cfg.seed + resumed_from, setup.env_kwargs, None)
+        venv = make_training_env(
+            cfg.env, setup.n_envs, cfg.seed + resumed_from, setup.env_kwargs, None, setup.residual_volts
+        )
         if (ckpt / "vecnormalize.pkl").is_file():
             venv = VecNormalize.load(str(ckpt / "vecnormalize.pkl"), venv)
             venv.training = True
@@ -373,7 +379,9 @@ def train(
         if algo in OFF_POLICY and (ckpt / "replay_buffer.pkl").is_file():
             model.load_replay_buffer(ckpt / "replay_buffer.pkl")
     else:
-        venv = make_training_env(cfg.env, setup.n_envs, cfg.seed, setup.env_kwargs, setup.normalize)
+        venv = make_training_env(
+            cfg.env, setup.n_envs, cfg.seed, setup.env_kwargs, setup.normalize, setup.residual_volts
+        )
         model = cls(
             setup.policy,
             venv,
@@ -387,6 +395,7 @@ def train(
         "algo": algo,
         "env_id": cfg.env,
         "env_kwargs": setup.env_kwargs,
+        "residual_volts": setup.residual_volts,
         "seed": cfg.seed,
         "timesteps": setup.n_timesteps,
         "n_envs": setup.n_envs,
@@ -398,7 +407,7 @@ def train(
     atomic_json(run_dir / "config.json", config)
 
     HeldOutEval, Checkpointer = _callbacks()
-    evaluator = HeldOutEval(cfg.eval_freq, setup.env_kwargs, algo, run_dir, history, on_eval)
+    evaluator = HeldOutEval(cfg.eval_freq, setup.env_kwargs, setup.residual_volts, algo, run_dir, history, on_eval)
     callbacks = [evaluator]
     if cfg.checkpoint_freq:
         callbacks.append(Checkpointer(cfg.checkpoint_freq, run_dir, algo))

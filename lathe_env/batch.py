@@ -104,13 +104,13 @@ class RandomConditions:
         return p, {"rpm": rpm, "b0": ratio * limit, "b_lim": limit, "b_ratio": ratio}
 
 
-def parse_reset_options(options: dict[str, Any] | None) -> tuple[StartMode, float]:
+def parse_reset_options(options: dict[str, Any] | None, default_start: str = "entry") -> tuple[StartMode, float]:
     """``(start, perturbation)`` from ``reset(options=...)``; unknown keys and bad values raise ``ValueError``."""
     options = {} if options is None else options
     unknown = set(options) - {"start", "perturbation"}
     if unknown:
         raise ValueError(f"unknown reset options {sorted(unknown)}; known: 'start', 'perturbation'")
-    start = options.get("start", "entry")
+    start = options.get("start", default_start)
     if start not in ("entry", "steady"):
         raise ValueError(f"options['start'] must be 'entry' or 'steady', got {start!r}")
     perturbation = float(options.get("perturbation", 1e-6 if start == "steady" else 0.0))
@@ -255,6 +255,7 @@ class EnvBatch:
         damage_limit: float = 2.5e-4,
         randomize: RandomConditions | None = None,
         action_volts: float | None = None,
+        start: StartMode = "entry",
     ) -> None:
         plist = list(params)
         if not plist:
@@ -277,6 +278,8 @@ class EnvBatch:
             u_max = min(q.valve.u_max for q in plist)
             if not (0 < action_volts <= u_max):
                 raise ValueError(f"action_volts must be in (0, valve.u_max = {u_max}] V, got {action_volts!r}")
+        if start not in ("entry", "steady"):
+            raise ValueError(f"start must be 'entry' or 'steady', got {start!r}")
         if randomize is not None and not isinstance(randomize, RandomConditions):
             raise ValueError(f"randomize must be a RandomConditions or None, got {type(randomize).__name__}")
         n = len(plist)
@@ -290,6 +293,7 @@ class EnvBatch:
         self.damage_limit = float(damage_limit)
         self.randomize = randomize
         self.action_volts = None if action_volts is None else float(action_volts)
+        self.start: StartMode = start
         self.r_cap = (self.damage_limit / self.d_ref) ** 2
         self.core = TurningCore(n, plist)
         self.n_obs = 2 * self.history if obs == "measured" else N_STATES + 1
@@ -340,9 +344,10 @@ class EnvBatch:
         """Start env ``e`` afresh (drawing its condition from ``rng`` when randomised); its observation and info.
 
         The sensor noise of the whole episode is drawn here, once, from ``rng`` (cheaper than per step, same
-        statistics). Options: ``start`` (``"entry"`` or ``"steady"``) and ``perturbation`` [m].
+        statistics). Options: ``start`` (``"entry"`` or ``"steady"``; default the batch's ``start``) and
+        ``perturbation`` [m].
         """
-        start, perturbation = parse_reset_options(options)
+        start, perturbation = parse_reset_options(options, self.start)
         if self.randomize is not None:
             self.params[e], self.conditions[e] = self.randomize.draw(self.base_params[e], rng)
             self.core.set_params(e, self.params[e])

@@ -19,6 +19,7 @@ from lathe_env.batch import (
     EnvBatch,
     ObsMode,
     RandomConditions,
+    StartMode,
 )
 from lathe_env.dynamics import OUT, TurningCore
 from lathe_env.params import TurningParams, default_params
@@ -82,8 +83,9 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     ``-(d_damage / d_ref)^2`` for every control step left in the episode, so ending early never pays.
 
     ## Starting State
-    ``reset(options={"start": "entry" | "steady", "perturbation": metres})``. ``"entry"`` (default): at rest,
-    undeflected, the tool enters the cut at ``t = 0`` with the full chip ``a0`` (the paper's Fig. 8).
+    ``reset(options={"start": "entry" | "steady", "perturbation": metres})``; without the option, the ``start``
+    argument of the env decides (so that autoresets of vector envs can start steady too). ``"entry"`` (default):
+    at rest, undeflected, the tool enters the cut at ``t = 0`` with the full chip ``a0`` (the paper's Fig. 8).
     ``"steady"``: the static equilibrium of steady cutting with the workpiece displaced by ``perturbation``
     (default 1 um) and a surface history consistent with it (the last revolution was cut there, so the chip is
     ``a0`` at ``t = 0``); the structure then vibrates about the equilibrium.
@@ -102,8 +104,9 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     ## Arguments
     ``params`` (:class:`TurningParams`, default :func:`lathe_env.default_params`), ``obs``, ``history`` (4),
     ``d_ref`` (1e-5 m), ``effort_weight`` (0.01), ``damage_limit`` (2.5e-4 m), ``action_volts`` (V of action 1,
-    default ``None``: ``params.valve.u_max``), ``randomize``
-    (:class:`RandomConditions` or ``None``), ``render_mode`` (``"rgb_array"`` or ``None``), ``render_revs``
+    default ``None``: ``params.valve.u_max``), ``start`` (``"entry"``: the start of resets without options),
+    ``randomize`` (:class:`RandomConditions` or ``None``), ``render_mode`` (``"rgb_array"`` or ``None``),
+    ``render_revs``
     (revolutions shown, 3).
 
     ## Vectorized environment
@@ -127,6 +130,7 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         damage_limit: float = 2.5e-4,
         randomize: RandomConditions | None = None,
         action_volts: float | None = None,
+        start: StartMode = "entry",
         render_mode: str | None = None,
         render_revs: float = 3.0,
     ) -> None:
@@ -147,6 +151,7 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             damage_limit=damage_limit,
             randomize=randomize,
             action_volts=action_volts,
+            start=start,
         )
         self.base_params = base
         self.obs_mode: ObsMode = obs

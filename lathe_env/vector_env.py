@@ -18,7 +18,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from lathe_env.batch import OBS_BOUND, STEP_INFO_KEYS, EnvBatch, ObsMode, RandomConditions
+from lathe_env.batch import OBS_BOUND, STEP_INFO_KEYS, EnvBatch, ObsMode, RandomConditions, StartMode
 from lathe_env.params import TurningParams, default_params
 
 __all__ = ["TurningVectorEnv"]
@@ -68,6 +68,7 @@ class TurningVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
         damage_limit: float = 2.5e-4,
         randomize: RandomConditions | None = None,
         action_volts: float | None = None,
+        start: StartMode = "entry",
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
         render_mode: str | None = None,
     ) -> None:
@@ -98,6 +99,7 @@ class TurningVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
             damage_limit=damage_limit,
             randomize=randomize,
             action_volts=action_volts,
+            start=start,
         )
         self.num_envs = n
         self.autoreset_mode = mode
