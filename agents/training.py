@@ -370,7 +370,13 @@ def train(
         history = [h for h in history if h["step"] <= resumed_from]
         # fresh episodes after the resume: offset the env seeds by the step count
         venv = make_training_env(
-            cfg.env, setup.n_envs, cfg.seed + resumed_from, setup.env_kwargs, None, setup.residual_volts
+            cfg.env,
+            setup.n_envs,
+            cfg.seed + resumed_from,
+            setup.env_kwargs,
+            None,
+            setup.residual_volts,
+            setup.log_reward_floor,
         )
         if (ckpt / "vecnormalize.pkl").is_file():
             venv = VecNormalize.load(str(ckpt / "vecnormalize.pkl"), venv)
@@ -380,7 +386,13 @@ def train(
             model.load_replay_buffer(ckpt / "replay_buffer.pkl")
     else:
         venv = make_training_env(
-            cfg.env, setup.n_envs, cfg.seed, setup.env_kwargs, setup.normalize, setup.residual_volts
+            cfg.env,
+            setup.n_envs,
+            cfg.seed,
+            setup.env_kwargs,
+            setup.normalize,
+            setup.residual_volts,
+            setup.log_reward_floor,
         )
         model = cls(
             setup.policy,

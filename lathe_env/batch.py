@@ -319,6 +319,19 @@ class EnvBatch:
         for e in range(n):
             self._set_scales(e)
 
+    def settings(self) -> dict[str, Any]:
+        """The env options of this batch, as keyword arguments of ``TurningEnv`` / ``TurningVectorEnv``."""
+        return {
+            "obs": self.obs_mode,
+            "history": self.history,
+            "d_ref": self.d_ref,
+            "effort_weight": self.effort_weight,
+            "damage_limit": self.damage_limit,
+            "randomize": self.randomize,
+            "action_volts": self.action_volts,
+            "start": self.start,
+        }
+
     def _set_scales(self, e: int) -> None:
         p = self.params[e]
         self.i_scale[e] = p.valve.u_max / p.valve.R

@@ -59,9 +59,10 @@ advances all of them with one numba-compiled call per control step.
 from __future__ import annotations
 
 import math
+import time
 from collections import OrderedDict
 from dataclasses import dataclass
-from typing import Literal, overload
+from typing import Any, Literal, overload
 
 import numba
 import numpy as np
@@ -124,9 +125,13 @@ class OUT:
     N = _O_S + 1
 
 
-#: Batches at least this large are stepped on all of numba's threads (``numba.set_num_threads``); smaller ones on
-#: one, where starting the threads would cost more than it saves. Either way the result is the same bit for bit.
+#: Batches at least this large may be stepped on all of numba's threads (``numba.set_num_threads``); smaller ones
+#: run on one, where waking the threads costs more than it saves. Either way the result is the same bit for bit.
 PARALLEL_MIN_ENVS = 16
+#: In ``parallel=None`` (auto) mode the slower kernel is re-timed once every this many steps, times how much
+#: slower it was (capped at 64x), so that a kernel which became faster (the other cores went idle) is noticed
+#: and a much slower one costs little to watch.
+_PROBE_EVERY = 64
 
 # Columns of the per-env scalar parameter array used by the kernel.
 _KC, _A0, _DELAY_N, _DELAY_F, _PS, _DT, _DEQ, _INV_MW, _NSUB, _DELAY_NM, _DELAY_FM = range(11)
@@ -527,10 +532,20 @@ class TurningCore:
 
     _CACHE_SIZE = 256
 
-    def __init__(self, n_envs: int, params: TurningParams | list[TurningParams]) -> None:
+    def __init__(self, n_envs: int, params: TurningParams | list[TurningParams], parallel: bool | None = None) -> None:
         if n_envs < 1:
             raise ValueError(f"n_envs must be >= 1, got {n_envs}")
+        if parallel not in (None, True, False):
+            raise ValueError(f"parallel must be None (auto), True or False, got {parallel!r}")
         self.n_envs = n_envs
+        #: ``True``: step on numba's threads; ``False``: on one; ``None`` (auto, for ``n_envs >=
+        #: PARALLEL_MIN_ENVS``): time both and use the faster. On a machine whose cores are busy with other work,
+        #: a thread pool that waits for a descheduled thread can be 30x slower than one thread (measured with
+        #: OpenMP's default spin-waiting), so neither choice is right everywhere.
+        self.parallel = parallel
+        self._kernel_s = [math.inf, math.inf]  # smoothed wall time per step of the serial, parallel kernel
+        self._calls = 0
+        self._next_probe = 0
         self._cache: OrderedDict[TurningParams, Discretisation] = OrderedDict()
         self.x = np.zeros((n_envs, N_STATES))
         self.F = np.zeros(n_envs)
@@ -666,10 +681,31 @@ class TurningCore:
         Returns the output array (n, ``OUT.N``) (a view reused by the next call; copy to keep).
         """
         uc = np.clip(u, -self.u_max, self.u_max)
-        kernel = _step_kernel_parallel if self.n_envs >= PARALLEL_MIN_ENVS else _step_kernel
-        kernel(self.x, self.F, self.W, self.buf, self.k, self.t, self.PhiT, self.G, self.pars, uc, self.out)
+        args = (self.x, self.F, self.W, self.buf, self.k, self.t, self.PhiT, self.G, self.pars, uc, self.out)
+        if self.parallel is False or (self.parallel is None and self.n_envs < PARALLEL_MIN_ENVS):
+            _step_kernel(*args)
+        elif self.parallel:
+            _step_kernel_parallel(*args)
+        else:
+            self._auto_step(args)
         self.out[:, OUT.F_EXT] = self.A_p * self.x[:, P_L]
         return self.out
+
+    def _auto_step(self, args: tuple[Any, ...]) -> None:
+        """One step with the kernel that has been faster lately, or (now and then) with the other to re-time it."""
+        t = self._kernel_s
+        best = 0 if t[0] <= t[1] else 1
+        which = best
+        self._calls += 1
+        if math.isinf(t[1 - best]) or self._calls >= self._next_probe:
+            which = 1 - best if not math.isinf(t[best]) else best
+            ratio = t[1 - best] / t[best] if math.isfinite(t[1 - best]) and t[best] > 0 else 1.0
+            self._next_probe = self._calls + int(_PROBE_EVERY * min(64.0, max(1.0, ratio)))
+        t0 = time.perf_counter()
+        (_step_kernel_parallel if which else _step_kernel)(*args)
+        dt = time.perf_counter() - t0
+        # the first call of a kernel includes starting its threads: a fresh estimate is replaced, not averaged
+        t[which] = dt if math.isinf(t[which]) or self._calls < 4 else 0.8 * t[which] + 0.2 * dt
 
 
 def simulate(

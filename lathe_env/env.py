@@ -106,8 +106,7 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     ``d_ref`` (1e-5 m), ``effort_weight`` (0.01), ``damage_limit`` (2.5e-4 m), ``action_volts`` (V of action 1,
     default ``None``: ``params.valve.u_max``), ``start`` (``"entry"``: the start of resets without options),
     ``randomize`` (:class:`RandomConditions` or ``None``), ``render_mode`` (``"rgb_array"`` or ``None``),
-    ``render_revs``
-    (revolutions shown, 3).
+    ``render_revs`` (revolutions shown, 3).
 
     ## Vectorized environment
     The physics is batch-first (:class:`lathe_env.dynamics.TurningCore`, state ``(n_envs, 12)``); this env is the

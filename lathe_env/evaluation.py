@@ -198,17 +198,24 @@ def run_lockstep(
     ``F_mp`` and ``F_ext`` [N], ``t`` [s], and ``terminated`` (n_envs,). ``n_steps`` is the longest episode of
     the batch; an env that terminates early holds all its last values to the end, so a run's record does not
     depend on which other runs share its batch.
+
+    Plain :class:`TurningEnv` instances with the same options (not randomised) run as one
+    :class:`lathe_env.vector_env.TurningVectorEnv` (one physics call per step; the same numbers bit for bit, as
+    the vector env is tested to be); others are stepped one by one.
     """
     n = len(envs)
+    settings = [env._batch.settings() for env in envs] if all(type(e) is TurningEnv for e in envs) else []
+    if settings and all(s == settings[0] for s in settings) and settings[0]["randomize"] is None:
+        from lathe_env.vector_env import TurningVectorEnv
+
+        venv = TurningVectorEnv(n, [env.base_params for env in envs], **settings[0])
+        return _run_vector(policy, venv, seeds, options, on_step)
     obs_list, _infos = zip(
         *(env.reset(seed=s, options=options) for env, s in zip(envs, seeds, strict=True)), strict=True
     )
     obs = np.stack(obs_list)
     n_steps = max(env.params.sim.max_steps for env in envs)
-    keys = ("vibration", "u", "F_mp", "F_ext", "t")
-    rec: dict[str, NDArray[Any]] = {k: np.zeros((n_steps, n)) for k in keys}
-    rec["sat"] = np.zeros((n_steps, n), dtype=bool)
-    rec["in_cut"] = np.ones((n_steps, n), dtype=bool)
+    rec = _new_record(n_steps, n)
     done = np.zeros(n, dtype=bool)
     terminated = np.zeros(n, dtype=bool)
     state: Any = None
@@ -219,12 +226,12 @@ def run_lockstep(
         episode_start[:] = False
         for e, env in enumerate(envs):
             if done[e]:
-                for key in (*keys, "sat", "in_cut"):
+                for key in rec:
                     rec[key][k, e] = rec[key][k - 1, e]
                 continue
             o, _, term, trunc, info = env.step(actions[e])
             obs[e] = o
-            for key in keys:
+            for key in _TRACE_KEYS:
                 rec[key][k, e] = info[key]
             at_limit = abs(info["u"]) >= env.params.valve.u_max * (1.0 - 1e-9)
             rec["sat"][k, e] = at_limit or info["spool_saturated"] or info["pressure_saturated"]
@@ -238,8 +245,57 @@ def run_lockstep(
             for key in rec:
                 rec[key][k + 1 :] = rec[key][k]
             break
-    rec["terminated"] = terminated
+    return {**rec, "terminated": terminated}
+
+
+_TRACE_KEYS = ("vibration", "u", "F_mp", "F_ext", "t")
+
+
+def _new_record(n_steps: int, n: int) -> dict[str, NDArray[Any]]:
+    rec: dict[str, NDArray[Any]] = {k: np.zeros((n_steps, n)) for k in _TRACE_KEYS}
+    rec["sat"] = np.zeros((n_steps, n), dtype=bool)
+    rec["in_cut"] = np.ones((n_steps, n), dtype=bool)
     return rec
+
+
+def _run_vector(
+    policy: Policy,
+    venv: Any,
+    seeds: Sequence[int],
+    options: dict[str, Any] | None,
+    on_step: Callable[[int], None] | None,
+) -> dict[str, NDArray[Any]]:
+    """:func:`run_lockstep` on a vector env (``NEXT_STEP`` autoreset: a finished sub-env's later steps are
+    discarded, its record holds its last values)."""
+    n = venv.num_envs
+    obs, _ = venv.reset(seed=[int(s) for s in seeds], options=options)
+    n_steps = int(venv.batch.max_steps.max())
+    u_lim = np.array([q.valve.u_max for q in venv.params]) * (1.0 - 1e-9)
+    rec = _new_record(n_steps, n)
+    done = np.zeros(n, dtype=bool)
+    terminated = np.zeros(n, dtype=bool)
+    state: Any = None
+    episode_start = np.ones(n, dtype=bool)
+    for k in range(n_steps):
+        actions, state = policy.predict(obs, state=state, episode_start=episode_start, deterministic=True)
+        episode_start[:] = False
+        obs, _, term, trunc, info = venv.step(np.asarray(actions, dtype=np.float32).reshape(n, -1))
+        live = ~done
+        for key in _TRACE_KEYS:
+            rec[key][k] = np.where(live, info[key], rec[key][k - 1]) if k else info[key]
+        sat = (np.abs(info["u"]) >= u_lim) | info["spool_saturated"] | info["pressure_saturated"]
+        rec["sat"][k] = np.where(live, sat, rec["sat"][k - 1]) if k else sat
+        rec["in_cut"][k] = np.where(live, info["in_cut"], rec["in_cut"][k - 1]) if k else info["in_cut"]
+        ended = live & (term | trunc)
+        terminated |= live & term
+        done |= ended
+        if on_step is not None:
+            on_step(k)
+        if done.all():
+            for key in rec:
+                rec[key][k + 1 :] = rec[key][k]
+            break
+    return {**rec, "terminated": terminated}
 
 
 def evaluate(
