@@ -68,9 +68,7 @@ OFF_POLICY = frozenset({"sac", "td3"})
 RECURRENT = frozenset({"recurrentppo"})
 HYPERPARAMS_DIR = Path(__file__).resolve().with_name("hyperparams")
 #: Keys of the YAML entry that are not arguments of the algorithm's constructor.
-_SETUP_KEYS = frozenset(
-    {"n_envs", "n_timesteps", "policy", "normalize", "env_kwargs", "residual_volts", "log_reward_floor"}
-)
+_SETUP_KEYS = frozenset({"n_envs", "n_timesteps", "policy", "normalize", "env_kwargs", "residual_volts"})
 _SCHEDULED = ("learning_rate", "clip_range", "clip_range_vf")
 
 
@@ -144,8 +142,6 @@ class Setup:
     residual_volts: float | None = None
     """if set, the agent's action 1.0 adds this voltage to the tuned PID's (a residual policy; train.py only,
     rl-zoo3 does not know the key)"""
-    log_reward_floor: float | None = None
-    """if set, the agent learns from ``-ln(floor - r)`` instead of the env reward ``r`` (train.py only)"""
 
 
 def setup_from_hyperparams(algo: str, env_id: str, hp: dict[str, Any]) -> Setup:
@@ -187,9 +183,6 @@ def setup_from_hyperparams(algo: str, env_id: str, hp: dict[str, Any]) -> Setup:
     if n_envs < 1:
         raise ValueError(f"{where}: n_envs must be >= 1, got {n_envs}")
     env_kwargs = dict(hp.get("env_kwargs") or {})
-    floor = hp.get("log_reward_floor")
-    if floor is not None and not (isinstance(floor, int | float) and math.isfinite(floor) and floor > 0):
-        raise ValueError(f"{where}: log_reward_floor must be a number > 0, got {floor!r}")
     residual = hp.get("residual_volts")
     if residual is not None:
         residual = float(residual)
@@ -208,7 +201,6 @@ def setup_from_hyperparams(algo: str, env_id: str, hp: dict[str, Any]) -> Setup:
         algo_kwargs=algo_kwargs,
         hyperparams=json.loads(json.dumps(hp, default=str)),
         residual_volts=residual,
-        log_reward_floor=None if floor is None else float(floor),
     )
 
 
@@ -219,13 +211,10 @@ def make_training_env(
     env_kwargs: dict[str, Any],
     normalize: dict[str, Any] | None,
     residual_volts: float | None = None,
-    log_reward_floor: float | None = None,
 ) -> Any:
     """``VecNormalize(VecMonitor(TurningSB3VecEnv))`` (no VecNormalize when ``normalize`` is None): ``n_envs``
     native sub-envs of ``env_id`` seeded ``seed + i``. With ``residual_volts`` the agent acts on top of the
-    tuned cascade PID (:func:`residual_wrapper`, inside the normaliser so that the PID sees raw measurements);
-    with ``log_reward_floor`` it learns from :func:`log_reward_wrapper`'s reward (VecMonitor, inside, still
-    records the env's own returns)."""
+    tuned cascade PID (:func:`residual_wrapper`, inside the normaliser so that the PID sees raw measurements)."""
     from stable_baselines3.common.vec_env import VecNormalize
 
     from lathe_env.sb3 import make_sb3_vec_env
@@ -233,35 +222,9 @@ def make_training_env(
     venv = make_sb3_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs)
     if residual_volts is not None:
         venv = residual_wrapper(venv, residual_volts)
-    if log_reward_floor is not None:
-        venv = log_reward_wrapper(venv, log_reward_floor)
     if normalize is not None:
         venv = VecNormalize(venv, **normalize)
     return venv
-
-
-def log_reward_wrapper(venv: Any, floor: float) -> Any:
-    r"""``venv`` with the reward ``r`` replaced by ``-ln(floor - r)`` for learning.
-
-    The env's reward is ``-<e^2>/d_ref^2`` (minus a small effort term), which spans nine decades between a
-    quiet cut (1e-3 at 0.3 um) and chatter at the damage limit (625 per step, plus the termination penalty).
-    Normalised, the chattering episodes then drown every difference between good controllers. The logarithm
-    makes an episode's return about ``-2 x`` the integral of the log amplitude, i.e. it measures the decay rate
-    of the vibration wherever the amplitude is; ``floor`` (in units of ``d_ref^2``) bounds it at the
-    sensor-noise level. Ordering is kept: a smaller ``<e^2>`` is always a larger reward.
-    """
-    from stable_baselines3.common.vec_env import VecEnvWrapper
-
-    class LogReward(VecEnvWrapper):
-        def reset(self) -> Any:
-            return self.venv.reset()
-
-        def step_wait(self) -> Any:
-            obs, rewards, dones, infos = self.venv.step_wait()
-            shaped = -np.log(floor - np.minimum(np.asarray(rewards, dtype=np.float64), 0.0))
-            return obs, shaped.astype(np.float32), dones, infos
-
-    return LogReward(venv)
 
 
 def residual_wrapper(venv: Any, residual_volts: float) -> Any:

@@ -376,7 +376,6 @@ def train(
             setup.env_kwargs,
             None,
             setup.residual_volts,
-            setup.log_reward_floor,
         )
         if (ckpt / "vecnormalize.pkl").is_file():
             venv = VecNormalize.load(str(ckpt / "vecnormalize.pkl"), venv)
@@ -392,7 +391,6 @@ def train(
             setup.env_kwargs,
             setup.normalize,
             setup.residual_volts,
-            setup.log_reward_floor,
         )
         model = cls(
             setup.policy,

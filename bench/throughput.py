@@ -23,8 +23,9 @@ Rows:
    at N = 1, 16, 256, 1024 against CartPole's native vector env at the same N; simulated lathe seconds per wall
    second (env-steps/s x the control period); and the peak memory per env (:mod:`tracemalloc` around creation,
    reset and a few steps of the N-env vector env, peak / N; numpy registers its buffers with tracemalloc) against
-   CartPole's vector env. Numba steps batches of at least ``lathe_env.dynamics.PARALLEL_MIN_ENVS`` envs on all its
-   threads (printed in the header).
+   CartPole's vector env. From ``lathe_env.dynamics.PARALLEL_MIN_ENVS`` envs on, the core times its serial and
+   its threaded kernel as it runs and steps with the faster (a thread pool spin-waiting on busy cores can be far
+   slower than one thread); a diagnostic row at N = 256 sets numba to one thread against that default.
 3. **jitcdde**, the same model written independently (``bench/jitcdde_model.py``), on the same second of cutting
    (steady start, workpiece displaced 1 um, passive holder), integration only (compilation timed apart). Its
    tolerance ladder (``rtol = atol``) is walked loosest first: (a) the loosest tolerance whose error is no worse
@@ -114,6 +115,8 @@ TARGET_JITCDDE_RATIO = 100.0
 TARGET_ERROR = 1e-3
 #: Target for PPO timesteps/s, Turning-v0 through the adapter / Pendulum-v1.
 TARGET_SB3_RATIO = 0.9
+#: Sub-step counts tried, coarsest first, for our run at the accuracy the target allows (error <= 1e-3).
+COARSE_SUBSTEPS = (2, 3, 4, 5)
 #: Envs of the batched jitcdde comparison.
 BATCH_ENVS = 1024
 #: PPO settings of row 4.
@@ -426,7 +429,7 @@ def vector_rows(b: Budget, dt_control: float) -> list[Row]:
         turning, cartpole = make_t(), make_c()
         turning.reset(seed=0)
         cartpole.reset(seed=0)
-        warm = max(1, n_steps // 5)  # warm-up; the first N >= PARALLEL_MIN_ENVS loads the parallel kernel
+        warm = max(1, n_steps // 5)  # warm-up: kernel loading, and from PARALLEL_MIN_ENVS the timing of both kernels
         vector_steps_per_second(turning, a_t, warm)
         vector_steps_per_second(cartpole, a_c, warm)
         at_target = n == VEC_TARGET_N
@@ -463,7 +466,7 @@ def vector_rows(b: Budget, dt_control: float) -> list[Row]:
             )
             rates.append(
                 Row(
-                    f"vector env-steps/s, N={n}, Turning-v0: numba on 1 thread vs on {numba.get_num_threads()}",
+                    f"vector env-steps/s, N={n}, Turning-v0: numba forced to 1 thread vs default",
                     fmt_rate(rate_1[0]),
                     fmt_rate(rate_t),
                     fmt_ratio(rate_1[0] / rate_t),
@@ -510,12 +513,23 @@ def jitcdde_rows(b: Budget, p: TurningParams, jm: ModuleType) -> list[Row]:
     def jit_rate(tol: float) -> float:
         return float(duration / jm.run(p, duration, tol, tol, dde=dde)[2])
 
-    rate_1, rate_a, rate_b, rate_n = medians(
+    # ours at the coarsest sub-step count whose error is within half the target (the accuracy jitcdde's (b) gets)
+    coarse = p
+    for n_sub in COARSE_SUBSTEPS:
+        q = p.replace(sim=p.sim.replace(substeps=n_sub))
+        if rel_l2(core_run(q, 1, duration)[0][:, 0], ref) <= 0.5 * TARGET_ERROR:
+            coarse = q
+            break
+    err_c = rel_l2(core_run(coarse, 1, duration)[0][:, 0], ref)
+
+    rate_1, rate_a, rate_b, rate_n, rate_c1, rate_cn = medians(
         [
             lambda: duration / core_run(p, 1, duration)[1],
             lambda: jit_rate(tol_a),
             lambda: jit_rate(tol_b),
             lambda: BATCH_ENVS * duration / core_run(p, BATCH_ENVS, duration)[1],
+            lambda: duration / core_run(coarse, 1, duration)[1],
+            lambda: BATCH_ENVS * duration / core_run(coarse, BATCH_ENVS, duration)[1],
         ],
         min(b.repeats, 3),
     )
@@ -543,6 +557,19 @@ def jitcdde_rows(b: Budget, p: TurningParams, jm: ModuleType) -> list[Row]:
                     pass_miss(ratio >= TARGET_JITCDDE_RATIO),
                 )
             )
+    n_c = coarse.sim.substeps
+    for name_o, rate_o in ((f"single, {n_c} sub-steps", rate_c1), (f"batch({BATCH_ENVS}), {n_c} sub-steps", rate_cn)):
+        ratio = rate_o / rate_b
+        rows.append(
+            Row(
+                f"sim s per wall s at error <= 1e-3: ours {name_o} (error {err_c:.1e}) vs jitcdde (b) tol {tol_b:.0e}",
+                fmt_rate(rate_o),
+                fmt_rate(rate_b),
+                fmt_ratio(ratio),
+                f">= {TARGET_JITCDDE_RATIO:.0f}x",
+                pass_miss(ratio >= TARGET_JITCDDE_RATIO and err_c <= TARGET_ERROR),
+            )
+        )
     for name_j, err_j in ((f"(a) tol {tol_a:.0e}", err_a), (f"(b) tol {tol_b:.0e}", err_b)):
         rows.append(
             Row(
@@ -672,10 +699,11 @@ def header_lines(b: Budget, quick: bool) -> list[str]:
         "",
         f"- date: {datetime.datetime.now().astimezone().isoformat(timespec='seconds')}",
         f"- machine: {platform.machine()}, {os.cpu_count()} CPUs ({affinity} usable), load average {load}",
-        f"- numba threads: {numba.get_num_threads()} (kernels parallel for N >= {PARALLEL_MIN_ENVS}); "
+        f"- numba threads: {numba.get_num_threads()} (from N >= {PARALLEL_MIN_ENVS} the core picks the faster of its "
+        "serial and threaded kernels as it runs); "
         f"BLAS threads: OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}",
         f"- python {platform.python_version()}; {versions}",
-        f"- medians of {b.repeats} repeats in alternating order (jitcdde: {min(b.repeats, 3)}, "
+        f"- medians of {b.repeats} repeat(s) in alternating order (jitcdde: {min(b.repeats, 3)}, "
         f"PPO: {b.sb3_repeats}), after warm-ups; trust the ratios, the machine is shared",
     ]
 
@@ -713,8 +741,8 @@ def main(argv: list[str] | None = None) -> int:
         "against our core with 8x the sub-steps. Integration only on both sides (set-up row apart).",
         "- accuracy rows: the reference is the error with 2x the sub-steps, so the ratio is the gain of halving the "
         "sub-step (2^p for a method of order p).",
-        f"- numba-1-thread row: a ratio well above 1 means the {numba.get_num_threads()} threads of the parallel "
-        "kernel were competing with other load for the cores during this run.",
+        "- numba-1-thread row: about 1 when the core's choice of kernel is right for the load of the moment; well "
+        "above 1 means the threaded kernel was used while other load competed for the cores.",
         f"- total wall time of this run: {time.perf_counter() - t_start:.0f} s",
     ]
     text = render(header, rows, notes)

@@ -36,6 +36,7 @@ OBS_BOUND = 100.0
 
 ObsMode = Literal["measured", "full"]
 StartMode = Literal["entry", "steady"]
+RewardKind = Literal["quadratic", "log"]
 
 #: Keys of the per-step ``info`` (all envs have all of them at every step).
 STEP_INFO_KEYS = (
@@ -202,6 +203,7 @@ def _post_step(
     r_cap: float,
     effort_weight: float,
     damage_limit: float,
+    log_floor: float,
     obs32: NDArray[np.float32],
     reward: NDArray[np.float64],
     terminated: NDArray[np.bool_],
@@ -230,6 +232,8 @@ def _post_step(
         term = out[e, _MAX_ABS_V] > damage_limit
         if term:
             r -= r_cap * (max_steps[e] - steps[e])
+        if log_floor > 0.0:
+            r = -math.log(log_floor - r)  # reward="log" (r <= 0 always)
         reward[e] = r
         terminated[e] = term
         truncated[e] = steps[e] >= max_steps[e] and not term
@@ -256,6 +260,8 @@ class EnvBatch:
         randomize: RandomConditions | None = None,
         action_volts: float | None = None,
         start: StartMode = "entry",
+        reward: RewardKind = "quadratic",
+        log_floor: float = 1e-4,
     ) -> None:
         plist = list(params)
         if not plist:
@@ -278,6 +284,10 @@ class EnvBatch:
             u_max = min(q.valve.u_max for q in plist)
             if not (0 < action_volts <= u_max):
                 raise ValueError(f"action_volts must be in (0, valve.u_max = {u_max}] V, got {action_volts!r}")
+        if reward not in ("quadratic", "log"):
+            raise ValueError(f"reward must be 'quadratic' or 'log', got {reward!r}")
+        if not (isinstance(log_floor, int | float) and math.isfinite(log_floor) and log_floor > 0):
+            raise ValueError(f"log_floor must be finite and > 0, got {log_floor!r}")
         if start not in ("entry", "steady"):
             raise ValueError(f"start must be 'entry' or 'steady', got {start!r}")
         if randomize is not None and not isinstance(randomize, RandomConditions):
@@ -294,6 +304,8 @@ class EnvBatch:
         self.randomize = randomize
         self.action_volts = None if action_volts is None else float(action_volts)
         self.start: StartMode = start
+        self.reward_kind: RewardKind = reward
+        self.log_floor = float(log_floor)
         self.r_cap = (self.damage_limit / self.d_ref) ** 2
         self.core = TurningCore(n, plist)
         self.n_obs = 2 * self.history if obs == "measured" else N_STATES + 1
@@ -330,6 +342,8 @@ class EnvBatch:
             "randomize": self.randomize,
             "action_volts": self.action_volts,
             "start": self.start,
+            "reward": self.reward_kind,
+            "log_floor": self.log_floor,
         }
 
     def _set_scales(self, e: int) -> None:
@@ -438,6 +452,7 @@ class EnvBatch:
             self.r_cap,
             self.effort_weight,
             self.damage_limit,
+            self.log_floor if self.reward_kind == "log" else 0.0,
             self.obs32,
             self.reward,
             self.terminated,

@@ -19,6 +19,7 @@ from lathe_env.batch import (
     EnvBatch,
     ObsMode,
     RandomConditions,
+    RewardKind,
     StartMode,
 )
 from lathe_env.dynamics import OUT, TurningCore
@@ -82,6 +83,11 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     (``d_ref`` = 10 um, ``effort_weight`` = 0.01 by default). On termination the step also receives
     ``-(d_damage / d_ref)^2`` for every control step left in the episode, so ending early never pays.
 
+    ``reward="log"`` gives ``-ln(log_floor - r)`` instead (``log_floor`` = 1e-4, i.e. 0.1 um): the same order
+    of preference, but a return that measures the decay rate of the vibration at every amplitude. The quadratic
+    reward spans nine decades between a quiet cut and chatter at the damage limit, so that, normalised for
+    learning, chattering episodes drown every difference between good controllers.
+
     ## Starting State
     ``reset(options={"start": "entry" | "steady", "perturbation": metres})``; without the option, the ``start``
     argument of the env decides (so that autoresets of vector envs can start steady too). ``"entry"`` (default):
@@ -105,6 +111,7 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     ``params`` (:class:`TurningParams`, default :func:`lathe_env.default_params`), ``obs``, ``history`` (4),
     ``d_ref`` (1e-5 m), ``effort_weight`` (0.01), ``damage_limit`` (2.5e-4 m), ``action_volts`` (V of action 1,
     default ``None``: ``params.valve.u_max``), ``start`` (``"entry"``: the start of resets without options),
+    ``reward`` (``"quadratic"`` or ``"log"``), ``log_floor`` (1e-4),
     ``randomize`` (:class:`RandomConditions` or ``None``), ``render_mode`` (``"rgb_array"`` or ``None``),
     ``render_revs`` (revolutions shown, 3).
 
@@ -130,6 +137,8 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         randomize: RandomConditions | None = None,
         action_volts: float | None = None,
         start: StartMode = "entry",
+        reward: RewardKind = "quadratic",
+        log_floor: float = 1e-4,
         render_mode: str | None = None,
         render_revs: float = 3.0,
     ) -> None:
@@ -151,6 +160,8 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             randomize=randomize,
             action_volts=action_volts,
             start=start,
+            reward=reward,
+            log_floor=log_floor,
         )
         self.base_params = base
         self.obs_mode: ObsMode = obs

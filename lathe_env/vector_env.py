@@ -18,7 +18,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from lathe_env.batch import OBS_BOUND, STEP_INFO_KEYS, EnvBatch, ObsMode, RandomConditions, StartMode
+from lathe_env.batch import OBS_BOUND, STEP_INFO_KEYS, EnvBatch, ObsMode, RandomConditions, RewardKind, StartMode
 from lathe_env.params import TurningParams, default_params
 
 __all__ = ["TurningVectorEnv"]
@@ -69,6 +69,8 @@ class TurningVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
         randomize: RandomConditions | None = None,
         action_volts: float | None = None,
         start: StartMode = "entry",
+        reward: RewardKind = "quadratic",
+        log_floor: float = 1e-4,
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
         render_mode: str | None = None,
     ) -> None:
@@ -100,6 +102,8 @@ class TurningVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
             randomize=randomize,
             action_volts=action_volts,
             start=start,
+            reward=reward,
+            log_floor=log_floor,
         )
         self.num_envs = n
         self.autoreset_mode = mode
@@ -184,27 +188,29 @@ class TurningVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
         if not self._ready:
             raise gym.error.ResetNeeded("call reset() before step()")
         b = self._batch
-        resetting = self._autoreset.copy() if self.autoreset_mode == AutoresetMode.NEXT_STEP else None
+        resetting = None
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP and self._autoreset.any():
+            resetting = self._autoreset.copy()
         if self.autoreset_mode == AutoresetMode.DISABLED and self._autoreset.any():
             e = int(np.flatnonzero(self._autoreset)[0])
             raise RuntimeError(
                 f"sub-env {e} ended and autoreset_mode is DISABLED: reset it with options={{'reset_mask': mask}}"
             )
         self._actions[:] = a.reshape(n)
-        if resetting is not None and resetting.any():
+        if resetting is not None:
             self._actions[resetting] = 0.0  # ignored: these sub-envs are reset below (may be NaN, say)
         b.set_actions(self._actions)
         out = b.step()
         step_info = b.batched_info(out)
         infos: dict[str, Any] = {}
-        everyone = np.ones(n, dtype=bool)
-        for key in STEP_INFO_KEYS:
+        masks = np.ones((len(STEP_INFO_KEYS), n), dtype=bool)  # one allocation; each key gets its own row
+        for j, key in enumerate(STEP_INFO_KEYS):
             infos[key] = step_info[key]
-            infos["_" + key] = everyone.copy()
+            infos["_" + key] = masks[j]
         reward = b.reward.copy()
         terminated = b.terminated.copy()
         truncated = b.truncated.copy()
-        if resetting is not None and resetting.any():
+        if resetting is not None:
             for key in STEP_INFO_KEYS:  # these sub-envs report their reset, not this step
                 infos[key][resetting] = 0
                 infos["_" + key][resetting] = False
@@ -215,7 +221,8 @@ class TurningVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
             terminated[resetting] = False
             truncated[resetting] = False
         done = terminated | truncated
-        if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
+        same_step_resets = self.autoreset_mode == AutoresetMode.SAME_STEP and bool(done.any())
+        if same_step_resets:
             for i in np.flatnonzero(done).tolist():
                 final = {"final_obs": b.obs32[i].copy(), "final_info": b.info(i, out)}
                 infos = self._add_info(infos, final, i)
@@ -226,7 +233,7 @@ class TurningVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
                 infos = self._add_info(infos, info, i)
         else:
             self._autoreset[:] = done
-        if resetting is not None or self.autoreset_mode == AutoresetMode.SAME_STEP:
+        if resetting is not None or same_step_resets:
             for key in STEP_INFO_KEYS:  # a key no sub-env reports is absent, as in Gymnasium's batched infos
                 if key in infos and not infos["_" + key].any():
                     del infos[key], infos["_" + key]

@@ -5,7 +5,7 @@ lathe_env/TurningRandom-v0: &ppo_random
   n_timesteps: !!float 1e6
   policy: MlpPolicy
   normalize: "dict(norm_obs=True, norm_reward=True)"
-  env_kwargs: {history: 16, action_volts: 0.05, start: steady}
+  env_kwargs: {history: 16, action_volts: 0.05, start: steady, reward: log}
   n_steps: 512
   batch_size: 256
   n_epochs: 10

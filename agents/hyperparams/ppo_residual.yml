@@ -5,9 +5,8 @@ lathe_env/TurningRandom-v0:
   n_timesteps: !!float 1e6
   policy: MlpPolicy
   residual_volts: 0.005
-  log_reward_floor: !!float 1e-4
   normalize: "dict(norm_obs=True, norm_reward=True)"
-  env_kwargs: {history: 16, start: steady}
+  env_kwargs: {history: 16, start: steady, reward: log}
   n_steps: 512
   batch_size: 256
   n_epochs: 10

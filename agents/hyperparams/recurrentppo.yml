@@ -6,7 +6,7 @@ lathe_env/TurningRandom-v0: &rppo_random
   n_timesteps: !!float 1e6
   policy: MlpLstmPolicy
   normalize: "dict(norm_obs=True, norm_reward=True)"
-  env_kwargs: {action_volts: 0.05, start: steady}
+  env_kwargs: {action_volts: 0.05, start: steady, reward: log}
   n_steps: 256
   batch_size: 256
   n_epochs: 10

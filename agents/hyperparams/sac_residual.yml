@@ -7,9 +7,8 @@ lathe_env/TurningRandom-v0:
   n_timesteps: !!float 2e5
   policy: MlpPolicy
   residual_volts: 0.005
-  log_reward_floor: !!float 1e-4
   normalize: "dict(norm_obs=True, norm_reward=True, clip_reward=10.0)"
-  env_kwargs: {history: 16, start: steady}
+  env_kwargs: {history: 16, start: steady, reward: log}
   learning_rate: !!float 3e-4
   buffer_size: 300000
   batch_size: 256

@@ -4,7 +4,7 @@ lathe_env/TurningRandom-v0: &td3_random
   n_timesteps: !!float 2e5
   policy: MlpPolicy
   normalize: "dict(norm_obs=True, norm_reward=True, clip_reward=10.0)"
-  env_kwargs: {history: 16, action_volts: 0.05, start: steady}
+  env_kwargs: {history: 16, action_volts: 0.05, start: steady, reward: log}
   learning_rate: !!float 1e-3
   buffer_size: 300000
   batch_size: 256
