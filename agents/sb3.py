@@ -68,7 +68,9 @@ OFF_POLICY = frozenset({"sac", "td3"})
 RECURRENT = frozenset({"recurrentppo"})
 HYPERPARAMS_DIR = Path(__file__).resolve().with_name("hyperparams")
 #: Keys of the YAML entry that are not arguments of the algorithm's constructor.
-_SETUP_KEYS = frozenset({"n_envs", "n_timesteps", "policy", "normalize", "env_kwargs", "residual_volts"})
+_SETUP_KEYS = frozenset(
+    {"n_envs", "n_timesteps", "policy", "normalize", "env_kwargs", "residual_volts", "noise_type", "noise_std"}
+)
 _SCHEDULED = ("learning_rate", "clip_range", "clip_range_vf")
 
 
@@ -112,6 +114,19 @@ def _eval_kwargs(text: str, where: str) -> dict[str, Any]:
     if not isinstance(value, dict):
         raise ValueError(f"{where}: {text!r} must evaluate to a dict, got {type(value).__name__}")
     return value
+
+
+def _action_noise(kind: str, std: float, where: str) -> Any:
+    """rl-zoo3's ``noise_type`` / ``noise_std`` for the 1-D action: ``normal`` or ``ornstein-uhlenbeck``."""
+    from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+
+    if not (math.isfinite(std) and std >= 0):
+        raise ValueError(f"{where}: noise_std must be >= 0, got {std!r}")
+    if kind == "normal":
+        return NormalActionNoise(np.zeros(1), std * np.ones(1))
+    if kind == "ornstein-uhlenbeck":
+        return OrnsteinUhlenbeckActionNoise(np.zeros(1), std * np.ones(1))
+    raise ValueError(f"{where}: noise_type must be 'normal' or 'ornstein-uhlenbeck', got {kind!r}")
 
 
 def linear_schedule(initial: float) -> Callable[[float], float]:
@@ -164,6 +179,8 @@ def setup_from_hyperparams(algo: str, env_id: str, hp: dict[str, Any]) -> Setup:
             raise ValueError(f"{where}: {key!r} is not supported by train.py (use env_kwargs)")
         else:
             algo_kwargs[key] = value
+    if "noise_type" in hp:
+        algo_kwargs["action_noise"] = _action_noise(str(hp["noise_type"]), float(hp.get("noise_std", 0.1)), where)
     norm = hp.get("normalize", False)
     normalize: dict[str, Any] | None
     if isinstance(norm, str):
@@ -199,7 +216,7 @@ def setup_from_hyperparams(algo: str, env_id: str, hp: dict[str, Any]) -> Setup:
         normalize=normalize,
         env_kwargs=env_kwargs,
         algo_kwargs=algo_kwargs,
-        hyperparams=json.loads(json.dumps(hp, default=str)),
+        hyperparams=json.loads(json.dumps(hp, default=str)),  # the record; action_noise is rebuilt from it
         residual_volts=residual,
     )
 

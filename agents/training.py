@@ -250,13 +250,22 @@ def _callbacks() -> tuple[Any, Any]:
             self._next: float = 0
 
         def _init_callback(self) -> None:
-            self._next = (self.num_timesteps // self.freq + 1) * self.freq if self.freq else math.inf
+            # the model's counter: a resumed run starts at its checkpoint, not at 0
+            start = int(self.model.num_timesteps)
+            self._next = (start // self.freq + 1) * self.freq if self.freq else math.inf
+            self._due = False
 
         def _on_step(self) -> bool:
             if self.num_timesteps >= self._next:
                 self._next = (self.num_timesteps // self.freq + 1) * self.freq
-                write_checkpoint(self.model, self.run_dir, self.algo)
+                self._due = True
             return True
+
+        def _on_rollout_end(self) -> None:
+            # written here, not in _on_step: SB3 stores an off-policy step's transition after calling _on_step
+            if self._due:
+                self._due = False
+                write_checkpoint(self.model, self.run_dir, self.algo)
 
     return HeldOutEval, Checkpointer
 
@@ -392,15 +401,19 @@ def train(
             setup.normalize,
             setup.residual_volts,
         )
-        model = cls(
-            setup.policy,
-            venv,
-            seed=cfg.seed,
-            device="cpu",
-            verbose=cfg.verbose,
-            tensorboard_log=tb,
-            **setup.algo_kwargs,
-        )
+        try:
+            model = cls(
+                setup.policy,
+                venv,
+                seed=cfg.seed,
+                device="cpu",
+                verbose=cfg.verbose,
+                tensorboard_log=tb,
+                **setup.algo_kwargs,
+            )
+        except TypeError as exc:  # a key of the hyperparameter file the algorithm does not take
+            venv.close()
+            raise ValueError(f"hyperparameters of {algo} on {cfg.env}: {exc}") from exc
     config = {
         "algo": algo,
         "env_id": cfg.env,
