@@ -398,8 +398,10 @@ def load_sb3(path: Path) -> LoadedPolicy:
     except ValueError as exc:
         raise CLIError(str(exc), code=1) from exc
     opts = f", env options {pol.env_kwargs}" if pol.env_kwargs else ""
-    norm = ", observations normalised as in training" if pol._norm is not None else ""
-    return LoadedPolicy(pol.name, pol, f"SB3 {pol.algo.upper()} model `{path}`{opts}{norm}", pol.env_kwargs)
+    norm = ", observations normalised as in training" if pol.normalization is not None else ""
+    residual = f", residual on the PID (+-{pol.residual_volts * 1e3:g} mV)" if pol.residual_volts else ""
+    desc = f"SB3 {pol.algo.upper()} model `{path}`{opts}{norm}{residual}"
+    return LoadedPolicy(pol.name, pol, desc, pol.env_kwargs)
 
 
 def load_policy(spec: str) -> LoadedPolicy:
@@ -662,7 +664,14 @@ def cmd_benchmark(cfg: BenchmarkArgs, argv: Sequence[str]) -> int:
 
     p = default_params()
     fig_policies = [lp for lp in policies if lp.name in ("passive", "pid")]
-    traces = [(lp.name, record_episode(lp.policy, p, seed=0, start="entry")) for lp in fig_policies]
+    trained = [(res.summary()["rms_um_mean"], i) for i, res in enumerate(results) if policies[i] not in fig_policies]
+    if trained:  # the trained model with the lowest mean RMS joins the figure
+        fig_policies.append(policies[min(trained)[1]])
+    # the trace starts at tool entry whatever start the policy was trained with (the reset option overrides it)
+    traces = [
+        (lp.name, record_episode(lp.policy, p, 0, "entry", **{k: v for k, v in lp.env_kwargs.items() if k != "start"}))
+        for lp in fig_policies
+    ]
     plot_fig8(traces, p, out / "fig8.png")
     n_runs = len(passive.runs)
     plot_bars(
@@ -738,21 +747,32 @@ def cmd_lobes(cfg: LobesArgs, argv: Sequence[str]) -> int:
         mrpm = np.linspace(max(cfg.rpm_min, 1200.0), min(cfg.rpm_max, 2000.0), 40)
         mb = np.linspace(0.05e-3, 0.6e-3, 30)
         t0 = time.perf_counter()
-        smap = stability.stability_map(lp.policy, p, mrpm, mb, progress=True)
+        smap = stability.stability_map(lp.policy, p, mrpm, mb, progress=True, env_kwargs=lp.env_kwargs)
         print(f"stability map of {lp.name}: 30 x 40 points in {time.perf_counter() - t0:.1f} s")
         R, B = np.meshgrid(mrpm, mb * 1e3)
         ax.scatter(R[smap.stable], B[smap.stable], s=6, marker="o", color="0.3", label=f"{lp.name}: simulated stable")
         ax.scatter(R[~smap.stable], B[~smap.stable], s=8, marker="x", color="C1", label=f"{lp.name}: simulated chatter")
+        edge = smap.boundary()
+        ax.plot(mrpm, edge * 1e3, color="C2", lw=1.4, label=f"{lp.name}: simulated boundary")
+        floor = float(np.min(passive.b_lim[band]))
+        if np.all(np.isfinite(edge)):
+            print(
+                f"simulated stability gain of {lp.name} (min boundary over {mrpm[0]:.0f}-{mrpm[-1]:.0f} rpm / "
+                f"passive floor): {np.min(edge) / floor:.3f} (min boundary {np.min(edge) * 1e3:.4f} mm)"
+            )
+        else:
+            print(f"{lp.name}: the map has speeds without a boundary inside its grid (stable at 0.6 mm or at 0.05 mm)")
     ax.grid(alpha=0.3)
     ax.legend(loc="upper left", fontsize=9)
-    _save_png(fig, Path(cfg.out) / "lobes_pid.png")
+    name = "lobes_pid.png" if not cfg.map or cfg.policy == "pid" else f"lobes_{Path(cfg.policy).stem}.png"
+    _save_png(fig, Path(cfg.out) / name)
     print("| rpm | passive b_lim [mm] | PID b_lim [mm] | ratio |")
     print("|---:|---:|---:|---:|")
     for r in (1200.0, 1400.0, 1600.0, 1800.0, 2000.0):
         bp, bc = float(stability.b_lim(p, r)), float(stability.b_lim(p, r, controller=ctrl))
         print(f"| {r:.0f} | {bp * 1e3:.4f} | {bc * 1e3:.4f} | {bc / bp:.2f} |")
     print(f"\nstability gain (min over 1200-2000 rpm, PID / passive): {gain:.3f}")
-    print(f"wrote {Path(cfg.out).resolve() / 'lobes_pid.png'}")
+    print(f"wrote {Path(cfg.out).resolve() / name}")
     return 0
 
 

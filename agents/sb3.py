@@ -344,6 +344,11 @@ class SB3Policy:
                     f"{name}: normalisation statistics of shape {self._mean.shape} for observations {shape}"
                 )
 
+    @property
+    def normalization(self) -> dict[str, Any] | None:
+        """The observation statistics applied by :meth:`normalize` (None: observations pass unchanged)."""
+        return self._norm
+
     def normalize(self, observation: NDArray[Any]) -> NDArray[np.float32]:
         """``clip((obs - mean) / sqrt(var + epsilon), +-clip_obs)`` (identity without statistics)."""
         obs = np.asarray(observation, dtype=np.float64)

@@ -8,7 +8,7 @@ lathe_env/TurningRandom-v0: &sac_random
   n_timesteps: !!float 2e5
   policy: MlpPolicy
   normalize: "dict(norm_obs=True, norm_reward=True, clip_reward=10.0)"
-  env_kwargs: {history: 16, action_volts: 0.05, start: steady, reward: log}
+  env_kwargs: {history: 16, action_volts: 0.05, start: steady, reward: log, effort_weight: 1000.0}
   learning_rate: !!float 3e-4
   buffer_size: 300000
   batch_size: 256

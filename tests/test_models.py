@@ -1,0 +1,57 @@
+"""The shipped trained models: each loads, carries its record, and reproduces its rows of the committed benchmark
+(results/benchmark_runs.csv, written by `make demo`) when evaluated again on the default protocol."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from agents.sb3 import load_policy
+from lathe_env.evaluation import evaluate
+
+ROOT = Path(__file__).resolve().parents[1]
+MODELS = sorted((ROOT / "models").glob("*.zip"))
+RUNS_CSV = ROOT / "results" / "benchmark_runs.csv"
+
+
+def test_models_are_shipped() -> None:
+    # the README's benchmark promises SAC and PPO models, three training seeds of the best
+    names = {m.stem for m in MODELS}
+    assert any(n.startswith("sac_TurningRandom-v0_seed") for n in names), names
+    assert any(n.startswith("ppo_TurningRandom-v0_seed") for n in names), names
+    seeds: dict[str, int] = {}
+    for n in names:
+        algo = n.split("_TurningRandom-v0_seed")[0]
+        seeds[algo] = seeds.get(algo, 0) + 1
+    assert max(seeds.values()) >= 3, seeds
+
+
+@pytest.mark.parametrize("path", MODELS, ids=[m.stem for m in MODELS])
+def test_model_record_is_complete(path: Path) -> None:
+    meta = json.loads(path.with_suffix(".json").read_text())
+    for key in ("algo", "env_id", "env_kwargs", "seed", "num_timesteps", "command", "hyperparams", "normalization"):
+        assert key in meta, key
+    assert meta["env_id"] == "lathe_env/TurningRandom-v0"
+    assert path.stem == f"{meta['algo']}_TurningRandom-v0_seed{meta['seed']}"
+    assert meta["command"].startswith("python train.py train")
+    assert (path.parent / f"{path.stem}_curve.png").stat().st_size > 10_000
+    assert path.stat().st_size < 2_000_000  # small files
+
+
+@pytest.mark.parametrize("path", MODELS, ids=[m.stem for m in MODELS])
+def test_model_reproduces_its_benchmark_rows(path: Path) -> None:
+    with RUNS_CSV.open() as fh:
+        recorded = [r for r in csv.DictReader(fh) if r["policy"] == path.stem]
+    assert len(recorded) == 60, f"{path.stem}: {len(recorded)} rows in {RUNS_CSV.name}; rerun `make demo`"
+    policy = load_policy(path)
+    result = evaluate(policy, name=path.stem, env_kwargs=policy.env_kwargs)
+    assert len(result.runs) == len(recorded)
+    for run, row in zip(result.runs, recorded, strict=True):
+        assert (run["rpm"], run["b_ratio"], run["seed"]) == (float(row["rpm"]), float(row["b_ratio"]), int(row["seed"]))
+        for key in ("rms_um", "peak_um", "u_rms_V", "settling_s"):
+            assert math.isclose(run[key], float(row[key]), rel_tol=1e-6, abs_tol=1e-12), (key, run[key], row[key])
+        assert run["chatter"] == (row["chatter"] == "True")
