@@ -28,7 +28,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -537,6 +537,7 @@ def stability_map(
     perturbation: float = 1e-6,
     sensor_noise: bool = False,
     progress: bool = False,
+    env_kwargs: dict[str, Any] | None = None,
 ) -> StabilityMap:
     """Run ``policy`` (anything with SB3's ``predict``) on every (b0, rpm) of the grid at once and classify.
 
@@ -545,6 +546,7 @@ def stability_map(
     the growth rate is fitted over the second half (:func:`growth_rate`). Sensor noise is off by default: with
     it, a stable closed loop settles on a noise floor whose fitted growth is about zero, which blurs the
     classification near the boundary; pass ``sensor_noise=True`` to map the loop as the sensors see it.
+    ``env_kwargs`` are the TurningEnv options the policy needs (a trained model's observation history, say).
     """
     from lathe_env.env import TurningEnv
     from lathe_env.evaluation import run_lockstep
@@ -557,7 +559,10 @@ def stability_map(
     if not sensor_noise:
         base = base.replace(sensor=base.sensor.replace(acc_noise=0.0, current_noise=0.0))
     points = [(i, j, s) for i in range(bs.size) for j in range(rpm.size) for s in seeds]
-    envs = [TurningEnv(base.replace(cut=base.cut.replace(rpm=float(rpm[j]), b0=float(bs[i])))) for i, j, _ in points]
+    kw = dict(env_kwargs or {})
+    envs = [
+        TurningEnv(base.replace(cut=base.cut.replace(rpm=float(rpm[j]), b0=float(bs[i]))), **kw) for i, j, _ in points
+    ]
     bar = None
     if progress:
         from tqdm.auto import tqdm
