@@ -1,14 +1,19 @@
 # SAC on the lathe (rl-zoo3 format, keyed by env id). Read by `python train.py train --algo sac` and by
 # `python -m rl_zoo3.train --algo sac --env <id> --gym-packages lathe_env --conf-file agents/hyperparams/sac.yml`.
 # env_kwargs: 16 control steps of (acceleration, current) history (8 ms: more than one period of the ~150 Hz
-# chatter modes, so a linear map of it can form the velocity the PID integrates), and action 1.0 = 50 mV (the
-# tuned PID needs a few mV: a 10 V range would make every exploratory action a hammer blow).
+# chatter modes, so a linear map of it can form the velocity the PID integrates); action 1.0 = 10 mV (the tuned
+# PID needs about 3 mV RMS: on a 10 V range every exploratory action is a hammer blow, and on 50 mV SAC's
+# exploration noise alone costs more voltage than the PID uses); episodes start steady (1 um off the cutting
+# equilibrium: every step is about damping, not about the entry transient); reward "log" (its return measures the
+# decay rate at every amplitude, see TurningEnv); effort_weight 1e4 makes 3 mV cost about as much as 0.1 um of
+# vibration (the default 0.01 is negligible at millivolts). Measured, seed 0 at 2e5 steps: benchmark RMS 0.067 um
+# at 2.1 mV (the PID: 0.346 um at 3.0 mV); with 50 mV and effort 1e3: 0.103 um at 7.9 mV.
 lathe_env/TurningRandom-v0: &sac_random
   n_envs: 4
-  n_timesteps: !!float 2e5
+  n_timesteps: !!float 3e5
   policy: MlpPolicy
   normalize: "dict(norm_obs=True, norm_reward=True, clip_reward=10.0)"
-  env_kwargs: {history: 16, action_volts: 0.05, start: steady, reward: log, effort_weight: 1000.0}
+  env_kwargs: {history: 16, action_volts: 0.01, start: steady, reward: log, effort_weight: 10000.0}
   learning_rate: !!float 3e-4
   buffer_size: 300000
   batch_size: 256
