@@ -5,9 +5,10 @@
 # PID needs about 3 mV RMS: on a 10 V range every exploratory action is a hammer blow, and on 50 mV SAC's
 # exploration noise alone costs more voltage than the PID uses); episodes start steady (1 um off the cutting
 # equilibrium: every step is about damping, not about the entry transient); reward "log" (its return measures the
-# decay rate at every amplitude, see TurningEnv); effort_weight 1e4 makes 3 mV cost about as much as 0.1 um of
-# vibration (the default 0.01 is negligible at millivolts). Measured, seed 0 at 2e5 steps: benchmark RMS 0.067 um
-# at 2.1 mV (the PID: 0.346 um at 3.0 mV); with 50 mV and effort 1e3: 0.103 um at 7.9 mV.
+# decay rate at every amplitude, see TurningEnv); effort_weight 1e4 weighs the voltage against the vibration
+# (the default 0.01 is negligible at millivolts; with 1e4, 3 mV costs as much as 0.3 um of vibration).
+# Measured, seed 0 at 2e5 steps: benchmark RMS 0.067 um at 2.1 mV (the PID: 0.346 um at 3.0 mV); with a 50 mV
+# range and effort 1e3: 0.103 um at 7.9 mV.
 lathe_env/TurningRandom-v0: &sac_random
   n_envs: 4
   n_timesteps: !!float 3e5
