@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from agents.sweep import SweepConfig
 from agents.training import TrainConfig
 from lathe_env import __version__
 from lathe_env.evaluation import (
@@ -845,6 +846,22 @@ def cmd_train(cfg: Any, argv: Sequence[str]) -> int:
     return 0
 
 
+def cmd_sweep(cfg: SweepConfig, argv: Sequence[str]) -> int:
+    """``sweep``: one worker of an Optuna study (:func:`agents.sweep.run_sweep`); start it on several machines
+    with one ``--storage`` to share the study."""
+    from agents.sweep import run_sweep
+
+    try:
+        res = run_sweep(cfg, command=_command_line(argv))
+    except ValueError as exc:
+        raise CLIError(str(exc)) from exc
+    print(f"\nstudy {res.study!r} on {res.storage}: {res.n_finished} finished trials ({res.trials_run} run here)")
+    if res.best_value is not None:
+        vs = f", baseline {res.baseline_value:.6g}" if res.baseline_value is not None else ""
+        print(f"best value {res.best_value:.6g} at trial {res.best_number}{vs} (lower is better)")
+    return 0
+
+
 COMMANDS: dict[str, tuple[type, Callable[[Any, Sequence[str]], int]]] = {
     "evaluate": (EvaluateArgs, cmd_evaluate),
     "benchmark": (BenchmarkArgs, cmd_benchmark),
@@ -852,6 +869,7 @@ COMMANDS: dict[str, tuple[type, Callable[[Any, Sequence[str]], int]]] = {
     "tune-pid": (TunePidArgs, cmd_tune_pid),
     "lobes": (LobesArgs, cmd_lobes),
     "valve-sweep": (ValveSweepArgs, cmd_valve_sweep),
+    "sweep": (SweepConfig, cmd_sweep),
 }
 
 
