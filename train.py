@@ -4,7 +4,8 @@ Subcommands (one ``@dataclass`` config each; ``python train.py COMMAND --help`` 
 
     python train.py evaluate --policy passive|pid|PATH.zip [--out results] [--reduced]
     python train.py benchmark [--out results] [--reduced] [--models models]
-    python train.py tune-pid [--trials N] [--seed S] [--out agents/pid_gains.json]
+    python train.py tune-pid [--trials N] [--seed S] [--out agents/pid_gains.json] [--method optuna|de]
+    python train.py sweep --algo sac|td3|ppo|pid [--trials N] [--study NAME] [--storage URL] [--out runs/sweeps]
     python train.py train --algo sac --env lathe_env/TurningRandom-v0 [--timesteps N] [--seed S] [--out runs]
                           [--resume] [--save-to models]
 
@@ -112,14 +113,21 @@ class BenchmarkArgs:
 
 @dataclass
 class TunePidArgs:
-    """Tune the cascade PID gains on training conditions (agents.pid.tune) and print them."""
+    """Tune the cascade PID gains on training conditions (an Optuna sweep with --algo pid, or agents.pid.tune's
+    differential evolution) and print them."""
 
     trials: int | None = None
-    """objective evaluations of the tuner (default: the default of agents.pid.tune)"""
+    """objective evaluations (default: 100 trials of the sweep; the default of agents.pid.tune with --method de)"""
     seed: int = 0
     """seed of the training conditions and the optimiser"""
     out: str = "agents/pid_gains.json"
     """gains file to write (CascadePID() reads agents/pid_gains.json)"""
+    method: str = "optuna"
+    """'optuna': `train.py sweep --algo pid` (the space of agents/hyperparams/search_spaces.yml, resumable, and
+    shared by workers with --storage); 'de': scipy's differential evolution over the tuner's full bounds (how the
+    shipped agents/pid_gains.json was made; the sweep starts from its gains)"""
+    storage: str | None = None
+    """--method optuna: the study's storage URL (default: SQLite under runs/sweeps/)"""
 
 
 @dataclass
@@ -695,13 +703,34 @@ def cmd_benchmark(cfg: BenchmarkArgs, argv: Sequence[str]) -> int:
 def cmd_tune_pid(cfg: TunePidArgs, argv: Sequence[str]) -> int:
     """``tune-pid``: :func:`agents.pid.tune`, then print the gains with their units."""
     mod = _require_pid("tune-pid")
-    kwargs: dict[str, Any] = {"seed": cfg.seed, "out": cfg.out, "progress": True}
-    if cfg.trials is not None:
-        if cfg.trials < 1:
-            raise CLIError(f"--trials must be >= 1, got {cfg.trials}")
-        kwargs["n_trials"] = cfg.trials
+    if cfg.method not in ("optuna", "de"):
+        raise CLIError(f"--method must be 'optuna' or 'de', got {cfg.method!r}")
+    if cfg.trials is not None and cfg.trials < 1:
+        raise CLIError(f"--trials must be >= 1, got {cfg.trials}")
     t0 = time.perf_counter()
-    gains = mod.tune(**kwargs)
+    if cfg.method == "optuna":
+        from agents.sweep import SweepConfig, run_sweep
+
+        sweep = SweepConfig(
+            algo="pid",
+            trials=cfg.trials or 100,
+            study=f"tune-pid_seed{cfg.seed}",
+            storage=cfg.storage,
+            seed=cfg.seed,
+            gains_out=cfg.out,
+        )
+        try:
+            run_sweep(sweep, command=_command_line(argv))
+        except ValueError as exc:
+            raise CLIError(str(exc)) from exc
+        gains = mod.PIDGains.load(cfg.out)
+    else:
+        if cfg.storage is not None:
+            raise CLIError("--storage is for --method optuna")
+        kwargs: dict[str, Any] = {"seed": cfg.seed, "out": cfg.out, "progress": True}
+        if cfg.trials is not None:
+            kwargs["n_trials"] = cfg.trials
+        gains = mod.tune(**kwargs)
     print()
     print("| gain | value | unit |")
     print("|---|---:|---|")

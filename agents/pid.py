@@ -370,7 +370,7 @@ def tune(
             "evaluations": n_eval,
             "seed": seed,
             "n_conditions": n_conditions,
-            "command": f"python train.py tune-pid --trials {n_trials} --seed {seed}",
+            "command": f"python train.py tune-pid --method de --trials {n_trials} --seed {seed}",
         },
     )
     return gains

@@ -186,11 +186,33 @@ def test_tune_pid_calls_the_tuner(
 
     monkeypatch.setattr(pid, "tune", fake_tune)
     out = tmp_path / "gains.json"
-    assert train.main(["tune-pid", "--trials", "7", "--seed", "3", "--out", str(out)]) == 0
+    assert train.main(["tune-pid", "--method", "de", "--trials", "7", "--seed", "3", "--out", str(out)]) == 0
     assert calls == [{"n_trials": 7, "seed": 3, "out": str(out), "progress": True}]
     printed = capsys.readouterr().out
     for name in pid.PIDGains.__dataclass_fields__:
         assert f"| {name} |" in printed
+
+
+def test_tune_pid_is_a_sweep_by_default(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    pid = pytest.importorskip("agents.pid")
+    sweep = pytest.importorskip("agents.sweep")
+    seen: list[Any] = []
+
+    def fake_run_sweep(cfg: Any, command: str = "") -> Any:
+        seen.append(cfg)
+        pid.PIDGains().save(cfg.gains_out, {})
+        return None
+
+    monkeypatch.setattr(sweep, "run_sweep", fake_run_sweep)
+    out = tmp_path / "gains.json"
+    assert train.main(["tune-pid", "--trials", "5", "--seed", "2", "--out", str(out)]) == 0
+    (cfg,) = seen
+    assert (cfg.algo, cfg.trials, cfg.seed, cfg.gains_out, cfg.study) == ("pid", 5, 2, str(out), "tune-pid_seed2")
+    assert "| kp_a |" in capsys.readouterr().out
+    assert train.main(["tune-pid", "--method", "newton"]) == 2
+    assert train.main(["tune-pid", "--method", "de", "--storage", "sqlite:///x.db"]) == 2
 
 
 def test_lobes_writes_diagram_and_gain(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
