@@ -145,7 +145,9 @@ class LobesArgs:
     policy: str = "pid"
     """policy whose simulated stability map is overlaid with --map: 'passive', 'pid' or an SB3 model .zip"""
     map: bool = False
-    """also run the simulated stability map of --policy (40 speeds x 30 depths, about 1.5 min) and overlay it"""
+    """also run the simulated stability map of --policy (40 speeds x 30 depths, 15-30 s) and overlay it"""
+    map_b_max: float = 0.6
+    """largest width of cut of the simulated map [mm] (30 depths from 0.05 mm up to it)"""
 
 
 @dataclass
@@ -775,13 +777,16 @@ def cmd_lobes(cfg: LobesArgs, argv: Sequence[str]) -> int:
     if cfg.map:
         lp = load_policy(cfg.policy)
         mrpm = np.linspace(max(cfg.rpm_min, 1200.0), min(cfg.rpm_max, 2000.0), 40)
-        mb = np.linspace(0.05e-3, 0.6e-3, 30)
+        if not (cfg.map_b_max > 0.05):
+            raise CLIError(f"--map-b-max must be > 0.05 mm, got {cfg.map_b_max}")
+        mb = np.linspace(0.05e-3, cfg.map_b_max * 1e-3, 30)
         t0 = time.perf_counter()
         smap = stability.stability_map(lp.policy, p, mrpm, mb, progress=True, env_kwargs=lp.env_kwargs)
         print(f"stability map of {lp.name}: 30 x 40 points in {time.perf_counter() - t0:.1f} s")
         R, B = np.meshgrid(mrpm, mb * 1e3)
         ax.scatter(R[smap.stable], B[smap.stable], s=6, marker="o", color="0.3", label=f"{lp.name}: simulated stable")
         ax.scatter(R[~smap.stable], B[~smap.stable], s=8, marker="x", color="C1", label=f"{lp.name}: simulated chatter")
+        ax.set_ylim(0, max(ax.get_ylim()[1], 1.05 * cfg.map_b_max))
         edge = smap.boundary()
         ax.plot(mrpm, edge * 1e3, color="C2", lw=1.4, label=f"{lp.name}: simulated boundary")
         floor = float(np.min(passive.b_lim[band]))
