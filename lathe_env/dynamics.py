@@ -132,6 +132,8 @@ PARALLEL_MIN_ENVS = 16
 #: slower it was (capped at 64x), so that a kernel which became faster (the other cores went idle) is noticed
 #: and a much slower one costs little to watch.
 _PROBE_EVERY = 64
+#: Consecutive steps of a timing burst of the other kernel.
+_PROBE_BURST = 6
 
 # Columns of the per-env scalar parameter array used by the kernel.
 _KC, _A0, _DELAY_N, _DELAY_F, _PS, _DT, _DEQ, _INV_MW, _NSUB, _DELAY_NM, _DELAY_FM = range(11)
@@ -546,6 +548,9 @@ class TurningCore:
         self._kernel_s = [math.inf, math.inf]  # smoothed wall time per step of the serial, parallel kernel
         self._calls = 0
         self._next_probe = 0
+        self._burst_kernel = -1  # the kernel being timed in a burst (-1: none)
+        self._burst_left = 0
+        self._burst_s: list[float] = []
         self._cache: OrderedDict[TurningParams, Discretisation] = OrderedDict()
         self.x = np.zeros((n_envs, N_STATES))
         self.F = np.zeros(n_envs)
@@ -692,20 +697,36 @@ class TurningCore:
         return self.out
 
     def _auto_step(self, args: tuple[Any, ...]) -> None:
-        """One step with the kernel that has been faster lately, or (now and then) with the other to re-time it."""
+        """One step with the kernel that has been faster lately, or with the other to re-time it.
+
+        The other kernel is timed over a burst of :data:`_PROBE_BURST` consecutive steps and judged by its fastest
+        warm step: a thread pool woken for one isolated step pays its wake-up (hundreds of microseconds), which
+        says nothing about its speed in use.
+        """
         t = self._kernel_s
-        best = 0 if t[0] <= t[1] else 1
-        which = best
-        self._calls += 1
-        if math.isinf(t[1 - best]) or self._calls >= self._next_probe:
-            which = 1 - best if not math.isinf(t[best]) else best
-            ratio = t[1 - best] / t[best] if math.isfinite(t[1 - best]) and t[best] > 0 else 1.0
-            self._next_probe = self._calls + int(_PROBE_EVERY * min(64.0, max(1.0, ratio)))
+        if self._burst_left > 0:
+            which = self._burst_kernel
+            self._burst_left -= 1
+        else:
+            best = 0 if t[0] <= t[1] else 1
+            which = best
+            self._calls += 1
+            if math.isinf(t[1 - best]) or self._calls >= self._next_probe:
+                which = self._burst_kernel = 1 - best
+                self._burst_left = _PROBE_BURST - 1
+                self._burst_s = []
+                ratio = t[which] / t[best] if math.isfinite(t[which]) and math.isfinite(t[best]) else 1.0
+                self._next_probe = self._calls + int(_PROBE_EVERY * min(64.0, max(1.0, ratio)))
         t0 = time.perf_counter()
         (_step_kernel_parallel if which else _step_kernel)(*args)
         dt = time.perf_counter() - t0
-        # the first call of a kernel includes starting its threads: a fresh estimate is replaced, not averaged
-        t[which] = dt if math.isinf(t[which]) or self._calls < 4 else 0.8 * t[which] + 0.2 * dt
+        if which == self._burst_kernel and (self._burst_left > 0 or len(self._burst_s) < _PROBE_BURST):
+            self._burst_s.append(dt)
+            if self._burst_left == 0:  # burst done: its fastest step after the first two (the warm-up)
+                t[which] = min(self._burst_s[2:] or self._burst_s)
+                self._burst_kernel = -1
+        else:
+            t[which] = dt if math.isinf(t[which]) else 0.8 * t[which] + 0.2 * dt
 
 
 def simulate(
