@@ -328,6 +328,25 @@ def _search(
     return _gains_of(best["x"]), float(best["f"]), count["n"]
 
 
+class TuneObjective:
+    """The tuning objective (lower is better): ``-(min(G, CAP) + 0.5 mean_k min(r_k, CAP))`` with ``G`` the
+    stability gain of the nominal machine (:func:`stability_gain`) and ``r_k`` the stable width of cut of drawn
+    machine ``k`` at its drawn speed over that machine's passive floor (:func:`stability_ratios`), on
+    ``n_conditions`` training conditions drawn with ``seed`` (:func:`training_conditions`)."""
+
+    def __init__(self, n_conditions: int = 8, seed: int = 0) -> None:
+        from lathe_env import stability
+
+        self.conds = training_conditions(n_conditions, seed)
+        rpm = np.array(GAIN_RPM)
+        self.floors = np.array([float(np.min(stability.lobes(c, rpm, df_hz=0.25).b_lim)) for c in self.conds])
+
+    def __call__(self, g: PIDGains) -> float:
+        gain = stability_gain(g, df_hz=0.5)
+        r = stability_ratios(g, self.conds, self.floors, df_hz=0.5) if gain > 0 else np.zeros(len(self.conds))
+        return -(min(gain, CAP) + 0.5 * float(np.mean(np.minimum(r, CAP))))
+
+
 def tune(
     n_trials: int = 250,
     seed: int = 0,
@@ -345,17 +364,8 @@ def tune(
     conditions (:func:`score`) is reported beside it. Differential evolution (:func:`_search`), about
     ``n_trials`` objective evaluations; writes the gains atomically.
     """
-    from lathe_env import stability
-
-    conds = training_conditions(n_conditions, seed)
-    rpm = np.array(GAIN_RPM)
-    floors = np.array([float(np.min(stability.lobes(c, rpm, df_hz=0.25).b_lim)) for c in conds])
-
-    def objective(g: PIDGains) -> float:
-        gain = stability_gain(g, df_hz=0.5)
-        r = stability_ratios(g, conds, floors, df_hz=0.5) if gain > 0 else np.zeros(len(conds))
-        return -(min(gain, CAP) + 0.5 * float(np.mean(np.minimum(r, CAP))))
-
+    objective = TuneObjective(n_conditions, seed)
+    conds, floors = objective.conds, objective.floors
     gains, _, n_eval = _search(objective, n_trials, seed, "tune-pid", progress)
     r = stability_ratios(gains, conds, floors, df_hz=0.5)
     gains.save(

@@ -305,26 +305,6 @@ def _pid_baseline(specs: list[ParamSpec]) -> dict[str, Any]:
     return {s.name: float(x[names.index(s.name)]) for s in specs}
 
 
-class _PIDObjective:
-    """:func:`agents.pid.tune`'s objective (built on its functions) on the seeded training conditions."""
-
-    def __init__(self, n_conditions: int, seed: int) -> None:
-        from agents.pid import GAIN_RPM, training_conditions
-        from lathe_env import stability
-
-        self.conds = training_conditions(n_conditions, seed)
-        rpm = np.array(GAIN_RPM)
-        self.floors = np.array([float(np.min(stability.lobes(c, rpm, df_hz=0.25).b_lim)) for c in self.conds])
-
-    def __call__(self, gains: Any) -> float:
-        # the same expression as inside agents.pid.tune (which keeps it in a closure)
-        from agents.pid import CAP, stability_gain, stability_ratios
-
-        gain = stability_gain(gains, df_hz=0.5)
-        r = stability_ratios(gains, self.conds, self.floors, df_hz=0.5) if gain > 0 else np.zeros(len(self.conds))
-        return -(min(gain, CAP) + 0.5 * float(np.mean(np.minimum(r, CAP))))
-
-
 # ---------------------------------------------------------------------------------------------------- RL space
 def _net_arch_call(text: str) -> ast.Call:
     tree = ast.parse(text.strip(), mode="eval").body
@@ -931,7 +911,7 @@ def run_sweep(cfg: SweepConfig, command: str = "", log: Callable[[str], None] | 
     delay = float(os.environ.get(DELAY_ENV, "0") or 0)
     poll = float(min(5, cfg.heartbeat))
     filt = _DropNotNeeded()
-    pid_objective: _PIDObjective | None = None
+    pid_objective: Any = None
     ran = {"n": 0}
     fails = {"n": 0}
 
@@ -950,7 +930,9 @@ def run_sweep(cfg: SweepConfig, command: str = "", log: Callable[[str], None] | 
         ran["n"] += 1
         if algo == "pid":
             if pid_objective is None:
-                pid_objective = _PIDObjective(cfg.n_conditions, cfg.seed)
+                from agents.pid import TuneObjective
+
+                pid_objective = TuneObjective(cfg.n_conditions, cfg.seed)
             return pid_objective(pid_gains_from(params))
         return _rl_trial(cfg, name, trial, rl_hyperparams(base or {}, params), command)
 

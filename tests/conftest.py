@@ -2,12 +2,32 @@
 
 from __future__ import annotations
 
+import importlib.util
 import math
+import sys
+from pathlib import Path
+from types import ModuleType
 
 import pytest
 
 import lathe_env
 from lathe_env.params import TurningParams
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def load_script(relpath: str, name: str) -> ModuleType:
+    """The repository's script ``relpath`` (``train.py``, ``bench/throughput.py``, ...) imported as module ``name``
+    (once per process: scripts are not part of the package). It is registered in ``sys.modules`` before it runs,
+    because dataclass type hints and ``inspect.getsource`` look the module up by name."""
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, ROOT / relpath)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
 
 
 def one_dof(params: TurningParams, k: float = 1e7, zeta: float = 0.02, fn: float = 200.0) -> TurningParams:

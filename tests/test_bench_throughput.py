@@ -2,25 +2,13 @@
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
 from pathlib import Path
 
 import pytest
+from conftest import load_script
 
 import lathe_env
-
-_PATH = Path(__file__).resolve().parents[1] / "bench" / "throughput.py"
-
-
-def _load():
-    spec = importlib.util.spec_from_file_location("bench_throughput", _PATH)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules.setdefault("bench_throughput", module)
-    spec.loader.exec_module(module)
-    return module
 
 
 def _number(cell: str) -> float:
@@ -31,7 +19,7 @@ def _number(cell: str) -> float:
 @pytest.fixture(scope="module")
 def table(tmp_path_factory: pytest.TempPathFactory) -> tuple[str, dict[str, list[str]], Path]:
     out = tmp_path_factory.mktemp("bench") / "x.md"
-    bench = _load()
+    bench = load_script("bench/throughput.py", "bench_throughput")
     assert bench.main(["--quick", "--skip-sb3", "--skip-jitcdde", "--out", str(out)]) == 0
     text = out.read_text(encoding="utf-8")
     lines = [ln for ln in text.splitlines() if ln.startswith("|")]

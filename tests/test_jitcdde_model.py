@@ -2,31 +2,17 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
+from conftest import load_script
 
 from lathe_env.dynamics import OUT, simulate, static_equilibrium
 from lathe_env.params import TurningParams
 
 pytest.importorskip("jitcdde")
 
-_PATH = Path(__file__).resolve().parents[1] / "bench" / "jitcdde_model.py"
 
-
-def _load():
-    spec = importlib.util.spec_from_file_location("jitcdde_model", _PATH)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules.setdefault("jitcdde_model", module)
-    spec.loader.exec_module(module)
-    return module
-
-
-jm = _load()
+jm = load_script("bench/jitcdde_model.py", "jitcdde_model")
 
 
 def test_equations_match_linear_model(p: TurningParams) -> None:

@@ -7,18 +7,17 @@ The PostgreSQL tests (two workers, a killed worker) are in ``test_sweep_postgres
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import os
 import re
 import subprocess
 import sys
 import time
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import pytest
 import yaml
+from conftest import load_script
 
 optuna = pytest.importorskip("optuna")
 
@@ -37,19 +36,7 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 FINISHED = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
 
 
-def _load_train() -> ModuleType:
-    """``train.py`` of the repository root as the module ``train`` (it is a script, not part of the package)."""
-    if "train" in sys.modules:
-        return sys.modules["train"]
-    spec = importlib.util.spec_from_file_location("train", ROOT / "train.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["train"] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-train = _load_train()
+train = load_script("train.py", "train")
 
 
 # ---------------------------------------------------------------------------------------------------- helpers
@@ -307,7 +294,6 @@ def test_tiny_ppo_sweep_writes_a_loadable_hyperparameter_file(tmp_path: Path) ->
 def test_pid_objective_is_the_tuners(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """The sweep scores gains exactly as agents.pid.tune does (its objective is caught from its _search call)."""
     import agents.pid as pid
-    from agents.sweep import _PIDObjective
 
     caught: dict[str, Any] = {}
 
@@ -318,6 +304,6 @@ def test_pid_objective_is_the_tuners(tmp_path: Path, monkeypatch: pytest.MonkeyP
     monkeypatch.setattr(pid, "_search", fake_search)
     monkeypatch.setattr(pid, "score", lambda *args, **kwargs: 0.0)  # the simulated report: not needed here
     pid.tune(n_trials=1, seed=3, out=tmp_path / "gains.json", progress=False, n_conditions=2)
-    ours = _PIDObjective(n_conditions=2, seed=3)
+    ours = pid.TuneObjective(n_conditions=2, seed=3)
     for gains in (default_gains(), pid_gains_from({"z_kp_a": 0.1, "log10_kp_i": 1.6})):
         assert ours(gains) == caught["objective"](gains)

@@ -3,13 +3,11 @@
 from __future__ import annotations
 
 import csv
-import importlib.util
-import sys
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import pytest
+from conftest import load_script
 
 from lathe_env.evaluation import METRICS, PassivePolicy, evaluate
 
@@ -18,19 +16,7 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 BENCH_FILES = {"benchmark.md", "benchmark_runs.csv", "fig8.png", "benchmark_bars.png"}
 
 
-def _load_train() -> ModuleType:
-    """``train.py`` of the repository root as the module ``train`` (it is a script, not part of the package)."""
-    if "train" in sys.modules:
-        return sys.modules["train"]
-    spec = importlib.util.spec_from_file_location("train", ROOT / "train.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["train"] = module  # dataclass type hints and inspect.getsource look the module up by name
-    spec.loader.exec_module(module)
-    return module
-
-
-train = _load_train()
+train = load_script("train.py", "train")
 
 
 def read_csv(path: Path) -> list[dict[str, str]]:

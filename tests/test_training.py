@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import ast
 import csv
-import importlib.util
 import json
 import signal
 import subprocess
@@ -13,12 +12,12 @@ import sys
 import time
 import types
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import numpy as np
 import pytest
 import yaml
+from conftest import load_script
 
 pytest.importorskip("stable_baselines3")
 
@@ -50,19 +49,7 @@ CONFS: dict[str, dict[str, Any]] = {
 }
 
 
-def _load_train() -> ModuleType:
-    """``train.py`` of the repository root as the module ``train`` (it is a script, not part of the package)."""
-    if "train" in sys.modules:
-        return sys.modules["train"]
-    spec = importlib.util.spec_from_file_location("train", ROOT / "train.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["train"] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-train = _load_train()
+train = load_script("train.py", "train")
 
 
 def write_conf(folder: Path, algo: str, env_id: str = ENV, **extra: Any) -> Path:
