@@ -211,11 +211,10 @@ def training_conditions(n: int, seed: int) -> list[TurningParams]:
 
 def score(gains: PIDGains, conditions: list[TurningParams], episode_s: float = 0.6, seed: int = 0) -> float:
     """Tuning objective: mean RMS vibration [um] over the second half of an entry episode of each condition."""
-    from lathe_env.env import TurningEnv
     from lathe_env.evaluation import run_lockstep
 
-    envs = [TurningEnv(c.replace(sim=c.sim.replace(episode_s=episode_s))) for c in conditions]
-    rec = run_lockstep(CascadePID(conditions[0], gains), envs, [seed + k for k in range(len(envs))])
+    plist = [c.replace(sim=c.sim.replace(episode_s=episode_s)) for c in conditions]
+    rec = run_lockstep(CascadePID(conditions[0], gains), plist, [seed + k for k in range(len(plist))])
     v = rec["vibration"]
     rms = np.sqrt(np.mean(v[v.shape[0] // 2 :] ** 2, axis=0)) * 1e6
     rms = np.where(rec["terminated"], 1e4, rms)  # a run that hit the damage limit is as bad as it gets

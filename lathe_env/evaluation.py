@@ -40,7 +40,6 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from lathe_env.env import TurningEnv
 from lathe_env.params import TurningParams, default_params
 from lathe_env.stability import b_lim, growth_rate
 
@@ -187,91 +186,33 @@ def _run_metrics(v: NDArray[np.float64], u: NDArray[np.float64], sat: NDArray[np
 
 def run_lockstep(
     policy: Policy,
-    envs: Sequence[TurningEnv],
+    params: Sequence[TurningParams],
     seeds: Sequence[int],
     options: dict[str, Any] | None = None,
     on_step: Callable[[int], None] | None = None,
+    env_kwargs: dict[str, Any] | None = None,
 ) -> dict[str, NDArray[Any]]:
-    """One episode of every env, stepped together so that ``policy.predict`` sees the batch of observations.
+    """One episode of each parameter set (seeded ``seeds``), all in one
+    :class:`lathe_env.vector_env.TurningVectorEnv` with the TurningEnv options ``env_kwargs``, so that
+    ``policy.predict`` sees the batch of observations and the physics advances in one call per step.
 
     Returns arrays ``(n_steps, n_envs)``: ``vibration`` [m], ``u`` [V], ``sat`` (any limit active), ``in_cut``,
     ``F_mp`` and ``F_ext`` [N], ``t`` [s], and ``terminated`` (n_envs,). ``n_steps`` is the longest episode of
-    the batch; an env that terminates early holds all its last values to the end, so a run's record does not
-    depend on which other runs share its batch.
-
-    Plain :class:`TurningEnv` instances with the same options (not randomised) run as one
-    :class:`lathe_env.vector_env.TurningVectorEnv` (one physics call per step; the same numbers bit for bit, as
-    the vector env is tested to be); others are stepped one by one.
+    the batch; a run that ends early holds all its last values to the end (the vector env's autoreset steps
+    after it are discarded), so a run's record does not depend on which other runs share its batch.
     """
-    n = len(envs)
-    settings = [env._batch.settings() for env in envs] if all(type(e) is TurningEnv for e in envs) else []
-    if settings and all(s == settings[0] for s in settings) and settings[0]["randomize"] is None:
-        from lathe_env.vector_env import TurningVectorEnv
+    from lathe_env.vector_env import TurningVectorEnv
 
-        venv = TurningVectorEnv(n, [env.base_params for env in envs], **settings[0])
-        return _run_vector(policy, venv, seeds, options, on_step)
-    obs_list, _infos = zip(
-        *(env.reset(seed=s, options=options) for env, s in zip(envs, seeds, strict=True)), strict=True
-    )
-    obs = np.stack(obs_list)
-    n_steps = max(env.params.sim.max_steps for env in envs)
-    rec = _new_record(n_steps, n)
-    done = np.zeros(n, dtype=bool)
-    terminated = np.zeros(n, dtype=bool)
-    state: Any = None
-    episode_start = np.ones(n, dtype=bool)
-    for k in range(n_steps):
-        actions, state = policy.predict(obs, state=state, episode_start=episode_start, deterministic=True)
-        actions = np.asarray(actions, dtype=np.float32).reshape(n, -1)
-        episode_start[:] = False
-        for e, env in enumerate(envs):
-            if done[e]:
-                for key in rec:
-                    rec[key][k, e] = rec[key][k - 1, e]
-                continue
-            o, _, term, trunc, info = env.step(actions[e])
-            obs[e] = o
-            for key in _TRACE_KEYS:
-                rec[key][k, e] = info[key]
-            at_limit = abs(info["u"]) >= env.params.valve.u_max * (1.0 - 1e-9)
-            rec["sat"][k, e] = at_limit or info["spool_saturated"] or info["pressure_saturated"]
-            rec["in_cut"][k, e] = info["in_cut"]
-            if term or trunc:
-                done[e] = True
-                terminated[e] = term
-        if on_step is not None:
-            on_step(k)
-        if done.all():
-            for key in rec:
-                rec[key][k + 1 :] = rec[key][k]
-            break
-    return {**rec, "terminated": terminated}
-
-
-_TRACE_KEYS = ("vibration", "u", "F_mp", "F_ext", "t")
-
-
-def _new_record(n_steps: int, n: int) -> dict[str, NDArray[Any]]:
-    rec: dict[str, NDArray[Any]] = {k: np.zeros((n_steps, n)) for k in _TRACE_KEYS}
+    plist = list(params)
+    n = len(plist)
+    venv = TurningVectorEnv(n, plist, **(env_kwargs or {}))
+    obs, _ = venv.reset(seed=[int(s) for s in seeds], options=options)
+    n_steps = max(q.sim.max_steps for q in plist)
+    u_lim = np.array([q.valve.u_max for q in plist]) * (1.0 - 1e-9)
+    keys = ("vibration", "u", "F_mp", "F_ext", "t")
+    rec: dict[str, NDArray[Any]] = {k: np.zeros((n_steps, n)) for k in keys}
     rec["sat"] = np.zeros((n_steps, n), dtype=bool)
     rec["in_cut"] = np.ones((n_steps, n), dtype=bool)
-    return rec
-
-
-def _run_vector(
-    policy: Policy,
-    venv: Any,
-    seeds: Sequence[int],
-    options: dict[str, Any] | None,
-    on_step: Callable[[int], None] | None,
-) -> dict[str, NDArray[Any]]:
-    """:func:`run_lockstep` on a vector env (``NEXT_STEP`` autoreset: a finished sub-env's later steps are
-    discarded, its record holds its last values)."""
-    n = venv.num_envs
-    obs, _ = venv.reset(seed=[int(s) for s in seeds], options=options)
-    n_steps = int(venv.batch.max_steps.max())
-    u_lim = np.array([q.valve.u_max for q in venv.params]) * (1.0 - 1e-9)
-    rec = _new_record(n_steps, n)
     done = np.zeros(n, dtype=bool)
     terminated = np.zeros(n, dtype=bool)
     state: Any = None
@@ -280,15 +221,13 @@ def _run_vector(
         actions, state = policy.predict(obs, state=state, episode_start=episode_start, deterministic=True)
         episode_start[:] = False
         obs, _, term, trunc, info = venv.step(np.asarray(actions, dtype=np.float32).reshape(n, -1))
-        live = ~done
-        for key in _TRACE_KEYS:
-            rec[key][k] = np.where(live, info[key], rec[key][k - 1]) if k else info[key]
-        sat = (np.abs(info["u"]) >= u_lim) | info["spool_saturated"] | info["pressure_saturated"]
-        rec["sat"][k] = np.where(live, sat, rec["sat"][k - 1]) if k else sat
-        rec["in_cut"][k] = np.where(live, info["in_cut"], rec["in_cut"][k - 1]) if k else info["in_cut"]
-        ended = live & (term | trunc)
-        terminated |= live & term
-        done |= ended
+        step = {key: info[key] for key in keys}
+        step["sat"] = (np.abs(info["u"]) >= u_lim) | info["spool_saturated"] | info["pressure_saturated"]
+        step["in_cut"] = info["in_cut"]
+        for key, val in step.items():
+            rec[key][k] = np.where(done, rec[key][k - 1], val) if k else val
+        terminated |= ~done & term
+        done |= term | trunc
         if on_step is not None:
             on_step(k)
         if done.all():
@@ -310,15 +249,14 @@ def evaluate(
     """Score ``policy`` on every run of ``protocol`` (all runs in one lockstep batch). Deterministic."""
     proto = default_protocol() if protocol is None else protocol
     runs = proto.conditions(params)
-    envs = [TurningEnv(r["params"], **(env_kwargs or {})) for r in runs]
+    plist = [r["params"] for r in runs]
     bar = None
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=max(e.params.sim.max_steps for e in envs), desc=f"evaluate {name}", unit="step")
-    rec = run_lockstep(
-        policy, envs, [r["seed"] for r in runs], {"start": proto.start}, (lambda _k: bar.update(1)) if bar else None
-    )
+        bar = tqdm(total=max(q.sim.max_steps for q in plist), desc=f"evaluate {name}", unit="step")
+    on_step = (lambda _k: bar.update(1)) if bar else None
+    rec = run_lockstep(policy, plist, [r["seed"] for r in runs], {"start": proto.start}, on_step, env_kwargs)
     if bar is not None:
         bar.close()
     dt = runs[0]["params"].sim.dt_control
@@ -346,6 +284,5 @@ def record_episode(
     policy: Policy, params: TurningParams, seed: int = 0, start: str = "entry", **env_kwargs: Any
 ) -> dict[str, NDArray[Any]]:
     """Time traces of one episode (``t``, ``vibration``, ``u``, ``F_mp``, ``F_ext``, ...) for plots."""
-    env = TurningEnv(params, **env_kwargs)
-    rec = run_lockstep(policy, [env], [seed], {"start": start})
+    rec = run_lockstep(policy, [params], [seed], {"start": start}, env_kwargs=env_kwargs)
     return {k: v[:, 0] if v.ndim == 2 else v for k, v in rec.items()}

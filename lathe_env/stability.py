@@ -548,7 +548,6 @@ def stability_map(
     classification near the boundary; pass ``sensor_noise=True`` to map the loop as the sensors see it.
     ``env_kwargs`` are the TurningEnv options the policy needs (a trained model's observation history, say).
     """
-    from lathe_env.env import TurningEnv
     from lathe_env.evaluation import run_lockstep
 
     rpm = np.atleast_1d(np.asarray(rpm_grid, dtype=float))
@@ -559,10 +558,7 @@ def stability_map(
     if not sensor_noise:
         base = base.replace(sensor=base.sensor.replace(acc_noise=0.0, current_noise=0.0))
     points = [(i, j, s) for i in range(bs.size) for j in range(rpm.size) for s in seeds]
-    kw = dict(env_kwargs or {})
-    envs = [
-        TurningEnv(base.replace(cut=base.cut.replace(rpm=float(rpm[j]), b0=float(bs[i]))), **kw) for i, j, _ in points
-    ]
+    plist = [base.replace(cut=base.cut.replace(rpm=float(rpm[j]), b0=float(bs[i]))) for i, j, _ in points]
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -570,10 +566,11 @@ def stability_map(
         bar = tqdm(total=base.sim.max_steps, desc=f"stability map {bs.size} x {rpm.size}", unit="step")
     rec = run_lockstep(
         policy,  # type: ignore[arg-type]
-        envs,
+        plist,
         [s for _, _, s in points],
         {"start": "steady", "perturbation": perturbation},
         (lambda _k: bar.update(1)) if bar else None,
+        env_kwargs,
     )
     if bar is not None:
         bar.close()

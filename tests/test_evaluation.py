@@ -265,7 +265,6 @@ def test_metrics_of_silence() -> None:
 
 def test_run_record_does_not_depend_on_the_batch() -> None:
     """A run that hits the damage limit scores the same alone and beside a run that lasts the whole episode."""
-    from lathe_env.env import TurningEnv
     from lathe_env.evaluation import run_lockstep
 
     proto = EvalProtocol(rpm_grid=(1800.0,), b_ratios=(2.5,), seeds=(0,))
@@ -276,8 +275,8 @@ def test_run_record_does_not_depend_on_the_batch() -> None:
     base = p.replace(cut=p.cut.replace(rpm=1800.0), sim=p.sim.replace(episode_s=1.0))
     hard = base.replace(cut=base.cut.replace(b0=2.5 * floor))
     easy = base.replace(cut=base.cut.replace(b0=0.7 * floor))
-    alone = run_lockstep(PassivePolicy(), [TurningEnv(hard)], [0], {"start": "entry"})
-    pair = run_lockstep(PassivePolicy(), [TurningEnv(hard), TurningEnv(easy)], [0, 0], {"start": "entry"})
+    alone = run_lockstep(PassivePolicy(), [hard], [0], {"start": "entry"})
+    pair = run_lockstep(PassivePolicy(), [hard, easy], [0, 0], {"start": "entry"})
     assert alone["terminated"][0] and pair["terminated"][0] and not pair["terminated"][1]
     for key in ("vibration", "u", "sat", "in_cut", "F_mp"):
         np.testing.assert_array_equal(alone[key][:, 0], pair[key][:, 0])

@@ -11,7 +11,7 @@ import pytest
 import lathe_env
 from agents.pid import CascadePID, PIDGains
 from lathe_env import stability
-from lathe_env.env import ACC_SCALE, TurningEnv
+from lathe_env.env import ACC_SCALE
 from lathe_env.evaluation import run_lockstep
 from lathe_env.params import TurningParams
 
@@ -149,8 +149,8 @@ def test_analytic_pid_boundary_matches_simulation(p: TurningParams, rpm: float) 
     ctrl = CascadePID(q, PIDGains(kp_a=-1e-5, kd_a=3e-8, ki_a=-1e-2, kp_i=100.0))
     b = stability.b_lim(q, rpm, controller=ctrl)
     assert b > 1.5 * stability.b_lim(q, rpm)  # the controller does raise the limit
-    envs = [TurningEnv(q.replace(cut=q.cut.replace(b0=f * b))) for f in (0.95, 1.05)]
-    rec = run_lockstep(ctrl, envs, [0, 0], {"start": "steady", "perturbation": 1e-6})
+    conds = [q.replace(cut=q.cut.replace(b0=f * b)) for f in (0.95, 1.05)]
+    rec = run_lockstep(ctrl, conds, [0, 0], {"start": "steady", "perturbation": 1e-6})
     sigma = stability.growth_rate(rec["vibration"] ** 2, q.sim.dt_control, skip=1.0)
     assert sigma[0] < 0.0 < sigma[1]
 
@@ -184,8 +184,7 @@ def test_gains_round_trip(tmp_path: object, p: TurningParams) -> None:
 def test_default_condition_pid_cuts_without_chatter() -> None:
     p = lathe_env.default_params()
     ctrl = CascadePID(p)
-    env = TurningEnv(p)
-    rec = run_lockstep(ctrl, [env], [0], {"start": "entry"})
+    rec = run_lockstep(ctrl, [p], [0], {"start": "entry"})
     v = rec["vibration"][:, 0]
     half = v[v.size // 2 :]
     assert rec["in_cut"].all()
