@@ -548,7 +548,7 @@ class TurningCore:
         self._kernel_s = [math.inf, math.inf]  # smoothed wall time per step of the serial, parallel kernel
         self._calls = 0
         self._next_probe = 0
-        self._burst_kernel = -1  # the kernel being timed in a burst (-1: none)
+        self._burst_kernel = 0  # the kernel being timed in a burst of _burst_left more steps
         self._burst_left = 0
         self._burst_s: list[float] = []
         self._cache: OrderedDict[TurningParams, Discretisation] = OrderedDict()
@@ -704,27 +704,22 @@ class TurningCore:
         says nothing about its speed in use.
         """
         t = self._kernel_s
-        if self._burst_left > 0:
-            which = self._burst_kernel
-            self._burst_left -= 1
-        else:
-            best = 0 if t[0] <= t[1] else 1
-            which = best
+        best = 0 if t[0] <= t[1] else 1
+        if not self._burst_left:
             self._calls += 1
             if math.isinf(t[1 - best]) or self._calls >= self._next_probe:
-                which = self._burst_kernel = 1 - best
-                self._burst_left = _PROBE_BURST - 1
-                self._burst_s = []
-                ratio = t[which] / t[best] if math.isfinite(t[which]) and math.isfinite(t[best]) else 1.0
+                ratio = t[1 - best] / t[best] if math.isfinite(t[1 - best]) and math.isfinite(t[best]) else 1.0
                 self._next_probe = self._calls + int(_PROBE_EVERY * min(64.0, max(1.0, ratio)))
+                self._burst_kernel, self._burst_left, self._burst_s = 1 - best, _PROBE_BURST, []
+        which = self._burst_kernel if self._burst_left else best
         t0 = time.perf_counter()
         (_step_kernel_parallel if which else _step_kernel)(*args)
         dt = time.perf_counter() - t0
-        if which == self._burst_kernel and (self._burst_left > 0 or len(self._burst_s) < _PROBE_BURST):
+        if self._burst_left:
             self._burst_s.append(dt)
-            if self._burst_left == 0:  # burst done: its fastest step after the first two (the warm-up)
-                t[which] = min(self._burst_s[2:] or self._burst_s)
-                self._burst_kernel = -1
+            self._burst_left -= 1
+            if not self._burst_left:  # burst done: its fastest step after the first two (the warm-up)
+                t[which] = min(self._burst_s[2:])
         else:
             t[which] = dt if math.isinf(t[which]) else 0.8 * t[which] + 0.2 * dt
 
