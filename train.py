@@ -20,18 +20,15 @@ from __future__ import annotations
 
 import argparse
 import ast
-import contextlib
 import csv
 import dataclasses
 import inspect
 import io
 import itertools
 import math
-import os
 import re
 import shlex
 import sys
-import tempfile
 import textwrap
 import time
 import types
@@ -47,6 +44,7 @@ from numpy.typing import NDArray
 from agents.sweep import SweepConfig
 from agents.training import TrainConfig
 from lathe_env import __version__
+from lathe_env.atomic import atomic_write
 from lathe_env.evaluation import (
     CHATTER_GROWTH,
     CHATTER_RMS_UM,
@@ -212,30 +210,6 @@ def add_dataclass_arguments(parser: argparse.ArgumentParser, cls: type) -> None:
 
 
 # ---------------------------------------------------------------------------------------------------- helpers
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def atomic_write(path: Path, data: bytes | str) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and :func:`os.replace`."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    raw = data.encode("utf-8") if isinstance(data, str) else data
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(raw)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp creates 0600; give the file the usual permissions
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-
-
 def runs_csv(runs: Sequence[dict[str, Any]]) -> str:
     """CSV text of ``runs`` (one row per run, every key that occurs as a column, in first-seen order)."""
     keys = list(dict.fromkeys(k for r in runs for k in r))

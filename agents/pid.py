@@ -27,7 +27,6 @@ import dataclasses
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -35,6 +34,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from lathe_env.atomic import atomic_write
 from lathe_env.env import ACC_SCALE
 from lathe_env.params import TurningParams, default_params
 
@@ -83,14 +83,7 @@ class PIDGains:
             "units": {f.name: f.metadata["unit"] for f in dataclasses.fields(self)},
             **(extra or {}),
         }
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(data, fh, indent=2)
-            fh.write("\n")
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; a gains file is for everybody to read
-        os.replace(tmp, path)
+        atomic_write(path, json.dumps(data, indent=2) + "\n")
 
 
 def default_gains() -> PIDGains:

@@ -28,8 +28,6 @@ from __future__ import annotations
 import importlib
 import json
 import math
-import os
-import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,6 +36,8 @@ from typing import Any
 import numpy as np
 import yaml
 from numpy.typing import NDArray
+
+from lathe_env.atomic import atomic_output, atomic_write
 
 __all__ = [
     "ALGOS",
@@ -378,24 +378,10 @@ class SB3Policy:
         return base + k * np.asarray(act, dtype=np.float32).reshape(base.shape), (pid_state, model_state)
 
 
-def _atomic_replace(path: Path, write: Callable[[Path], Any], suffix: str = "") -> None:
-    """``write(tmp)`` to a temporary file beside ``path``, then rename it over ``path`` (never half a file)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp" + suffix)
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def atomic_json(path: Path, data: dict[str, Any]) -> None:
     """Write ``data`` as indented JSON to ``path`` atomically."""
     text = json.dumps(data, indent=2, sort_keys=False, default=_json_default) + "\n"
-    _atomic_replace(path, lambda tmp: tmp.write_text(text))
+    atomic_write(path, text)
 
 
 def _json_default(obj: Any) -> Any:
@@ -409,7 +395,7 @@ def _json_default(obj: Any) -> Any:
 def save_model_atomic(model: Any, path: Path) -> None:
     """``model.save`` to ``path`` (a .zip) through a temporary file and a rename."""
     # SB3 appends .zip to names without it: the temporary name must end in .zip itself
-    _atomic_replace(path, lambda tmp: model.save(tmp), suffix=".zip")
+    atomic_output(path, lambda tmp: model.save(tmp), suffix=".zip")
 
 
 def save_policy(model: Any, path: str | Path, config: dict[str, Any], venv: Any = None) -> Path:

@@ -717,10 +717,10 @@ def _best(study: Any) -> Any:
 
 
 def _save_png(fig: Any, path: Path) -> None:
-    from agents.sb3 import _atomic_replace
+    from lathe_env.atomic import atomic_output
 
     fig.tight_layout()
-    _atomic_replace(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110), suffix=".png")
+    atomic_output(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110), suffix=".png")
 
 
 def _plots(study: Any, out: Path, name: str) -> list[Path]:
@@ -755,7 +755,7 @@ def _plots(study: Any, out: Path, name: str) -> list[Path]:
 
 
 def _trials_csv(study: Any, path: Path) -> None:
-    from agents.sb3 import _atomic_replace
+    from lathe_env.atomic import atomic_write
 
     trials = study.get_trials(deepcopy=False)
     names = list(dict.fromkeys(k for t in trials for k in t.params))
@@ -777,13 +777,13 @@ def _trials_csv(study: Any, path: Path) -> None:
             ]
         )
     text = buf.getvalue()
-    _atomic_replace(path, lambda tmp: tmp.write_text(text))
+    atomic_write(path, text)
 
 
 def _write_results(
     study: Any, cfg: SweepConfig, name: str, base: dict[str, Any] | None, shown_url: str, command: str
 ) -> tuple[list[Path], Any, float | None]:
-    from agents.sb3 import _atomic_replace
+    from lathe_env.atomic import atomic_write
 
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -837,7 +837,7 @@ def _write_results(
         )
         text = header + yaml.safe_dump({cfg.env: hp}, sort_keys=False, default_flow_style=None)
         path = out / f"{name}_best.yml"
-        _atomic_replace(path, lambda tmp: tmp.write_text(text))
+        atomic_write(path, text)
         files.append(path)
     try:
         files += _plots(study, out, name)

@@ -44,7 +44,6 @@ from agents.sb3 import (
     OFF_POLICY,
     SB3Policy,
     Setup,
-    _atomic_replace,
     algo_class,
     atomic_json,
     make_training_env,
@@ -54,6 +53,7 @@ from agents.sb3 import (
     save_policy,
     setup_from_hyperparams,
 )
+from lathe_env.atomic import atomic_output, atomic_write
 from lathe_env.evaluation import EvalProtocol, evaluate
 
 __all__ = ["HELD_OUT", "TrainConfig", "TrainResult", "latest_checkpoint", "run_name", "train"]
@@ -175,9 +175,9 @@ def write_checkpoint(model: Any, run_dir: Path, algo: str, extra: dict[str, Any]
     save_model_atomic(model, d / "model.zip")
     vn = unwrap_vec_wrapper(model.get_env(), VecNormalize)
     if vn is not None:
-        _atomic_replace(d / "vecnormalize.pkl", lambda tmp: vn.save(str(tmp)))
+        atomic_output(d / "vecnormalize.pkl", lambda tmp: vn.save(str(tmp)))
     if algo in OFF_POLICY:
-        _atomic_replace(d / "replay_buffer.pkl", lambda tmp: model.save_replay_buffer(tmp), suffix=".pkl")
+        atomic_output(d / "replay_buffer.pkl", lambda tmp: model.save_replay_buffer(tmp), suffix=".pkl")
     state = {"num_timesteps": step, "time": time.time(), **(extra or {})}
     if algo in OFF_POLICY:
         state["replay_buffer_size"] = int(model.replay_buffer.size())
@@ -294,7 +294,7 @@ def write_evaluations(path: Path, rows: list[dict[str, float]]) -> None:
     for r in rows:
         w.writerow({k: r[k] for k in w.fieldnames})
     text = buf.getvalue()
-    _atomic_replace(path, lambda tmp: tmp.write_text(text))
+    atomic_write(path, text)
 
 
 def read_evaluations(path: Path) -> list[dict[str, float]]:
@@ -324,7 +324,7 @@ def plot_learning_curve(rows: list[dict[str, float]], path: Path, title: str) ->
     ax.set_title(title, fontsize=9)
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
-    _atomic_replace(path, lambda tmp: fig.savefig(tmp, format="png"), suffix=".png")
+    atomic_output(path, lambda tmp: fig.savefig(tmp, format="png"), suffix=".png")
     plt.close(fig)
 
 
@@ -476,7 +476,7 @@ def train(
 
 def _copy_atomic(src: Path, dest: Path) -> None:
     """Copy ``src`` to ``dest`` through a temporary file and a rename."""
-    _atomic_replace(dest, lambda tmp: shutil.copyfile(src, tmp), suffix=src.suffix)
+    atomic_output(dest, lambda tmp: shutil.copyfile(src, tmp), suffix=src.suffix)
 
 
 def _versions() -> dict[str, str]:

@@ -69,7 +69,6 @@ import importlib.util  # noqa: E402
 import platform  # noqa: E402
 import statistics  # noqa: E402
 import sys  # noqa: E402
-import tempfile  # noqa: E402
 import time  # noqa: E402
 import tracemalloc  # noqa: E402
 from collections.abc import Callable, Sequence  # noqa: E402
@@ -84,6 +83,7 @@ import numpy as np  # noqa: E402
 from numpy.typing import NDArray  # noqa: E402
 
 import lathe_env  # noqa: E402  (registers lathe_env/Turning-v0 and lathe_env/TurningRandom-v0)
+from lathe_env.atomic import atomic_write  # noqa: E402
 from lathe_env.dynamics import (  # noqa: E402
     OUT,
     PARALLEL_MIN_ENVS,
@@ -322,19 +322,6 @@ def render(header: list[str], rows: list[Row], notes: list[str]) -> str:
     rule = "|" + "|".join("-" * (w[i] + 1) + ":" if right[i] else "-" * (w[i] + 2) for i in range(len(cols))) + "|"
     table = [line(cells[0]), rule] + [line(c) for c in cells[1:]]
     return "\n".join([*header, "", *table, "", *notes]) + "\n"
-
-
-def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same directory and :func:`os.replace`."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 # ------------------------------------------------------------------------------------------------------- rows
@@ -747,7 +734,7 @@ def main(argv: list[str] | None = None) -> int:
     ]
     text = render(header, rows, notes)
     print(text, end="")
-    write_atomic(args.out, text)
+    atomic_write(args.out, text)
     return 0
 
 
