@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import lathe_env  # noqa: F401  (registers the environments)
+from lathe_env.atomic import atomic_output, atomic_write
 from lathe_env.params import TurningParams, default_params
 from lathe_env.stability import Lobes, b_lim, lobes
 
@@ -227,7 +228,7 @@ def plot_lobes(lb: Lobes, p: TurningParams, limit: float, path: Path) -> None:
     ax.grid(alpha=0.3)
     ax.legend(loc="upper right", fontsize=8, framealpha=0.95)
     fig.tight_layout()
-    fig.savefig(path)
+    atomic_output(path, lambda tmp: fig.savefig(tmp, format="png"), suffix=".png")
 
 
 def _envelope(run: Run, window_s: float = 0.01) -> tuple[FloatArray, FloatArray]:
@@ -283,7 +284,7 @@ def plot_fig8(chatter: Run, stable: Run, path: Path) -> None:
     ins.grid(alpha=0.3, which="both")
     fig.align_ylabels(axes)
     fig.tight_layout()
-    fig.savefig(path)
+    atomic_output(path, lambda tmp: fig.savefig(tmp, format="png"), suffix=".png")
 
 
 def summary_markdown(runs: list[Run], p: TurningParams, limit: float, lb_box: Lobes) -> str:
@@ -363,7 +364,7 @@ def main(argv: list[str] | None = None) -> int:
     plot_fig8(runs[2], runs[3], out / "fig8_passive.png")
 
     md = summary_markdown(runs, p, limit, lb_box)
-    (out / "summary.md").write_text("# Passive reference (no controller)\n\n" + md)
+    atomic_write(out / "summary.md", "# Passive reference (no controller)\n\n" + md)
     print()
     print(md)
     print(f"results in {out.resolve()}/: lobes_passive.png, fig8_passive.png, summary.md")
