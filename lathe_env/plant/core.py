@@ -1,0 +1,344 @@
+"""The batch of machines: :class:`TurningCore` holds ``n_envs`` plants, each with its own parameters, and
+advances all of them with one call into the kernel (:mod:`lathe_env.plant.kernel`) per control step.
+
+It is the only place where time advances; the environments (:mod:`lathe_env.envs`), the rollouts and the
+stability maps all step a :class:`TurningCore`. It does not know which plant it runs: the plant is a
+:class:`~lathe_env.plant.rules.Plant` (default :data:`lathe_env.plant.turning.PLANT`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import OrderedDict
+from typing import Any, Literal, overload
+
+import numpy as np
+from numpy.typing import NDArray
+
+from lathe_env.params import TurningParams
+from lathe_env.plant import kernel
+from lathe_env.plant.maps import KERNEL_SCALARS, Discretisation, discretise
+from lathe_env.plant.rules import Plant
+from lathe_env.plant.turning import PLANT
+
+__all__ = ["OUT", "PARALLEL_MIN_ENVS", "StartMode", "TurningCore", "out_columns", "simulate"]
+
+FloatArray = NDArray[np.float64]
+StartMode = Literal["entry", "steady"]
+
+#: Batches at least this large may be stepped on all of numba's threads (``numba.set_num_threads``); smaller ones
+#: run on one, where waking the threads costs more than it saves. Either way the result is the same bit for bit.
+PARALLEL_MIN_ENVS = 16
+#: In ``parallel=None`` (auto) mode the slower kernel is re-timed once every this many steps, times how much
+#: slower it was (capped at 64x), so that a kernel which became faster (the other cores went idle) is noticed
+#: and a much slower one costs little to watch.
+_PROBE_EVERY = 64
+#: Consecutive steps of a timing burst of the other kernel.
+_PROBE_BURST = 6
+
+
+def out_columns(plant: Plant, params: TurningParams) -> tuple[str, ...]:
+    """Names of the columns of :meth:`TurningCore.step`'s output: the kernel's base columns, the plant's probes,
+    its limit flags."""
+    return tuple(kernel.BASE_COLUMNS._fields) + plant.probes + plant.limit_names(params)
+
+
+class OUT:
+    """Columns of the per-control-step output of :meth:`TurningCore.step` for the default plant (values at the end
+    of the step unless said otherwise); ``out[:, OUT.D]`` is the column of all envs."""
+
+    D = kernel.BASE_COLUMNS.d  #: relative displacement d = x_w - x_ct [m]
+    F_MP = kernel.BASE_COLUMNS.F_mp  #: cutting force [N]
+    MSV = kernel.BASE_COLUMNS.msv  #: mean over the sub-steps of (d - d_eq)^2 [m^2]
+    IN_CUT = kernel.BASE_COLUMNS.in_cut  #: 1.0 if the tool is in the cut
+    CUT_FRACTION = kernel.BASE_COLUMNS.cut_fraction  #: fraction of the sub-steps in cut
+    MAX_ABS_V = kernel.BASE_COLUMNS.max_abs_v  #: max over the sub-steps of |d - d_eq| [m]
+    S = kernel.BASE_COLUMNS.s  #: surface just cut s(t) [m]
+    ACC_W = kernel.N_BASE_COLUMNS + PLANT.probes.index("a_w")  #: workpiece acceleration x_w'' [m/s^2]
+    F_EXT = kernel.N_BASE_COLUMNS + PLANT.probes.index("F_ext")  #: actuator force A_p P_L [N]
+    SPOOL_SAT = kernel.N_BASE_COLUMNS + len(PLANT.probes)  #: 1.0 if the spool hit its stop in any sub-step
+    PRESSURE_SAT = SPOOL_SAT + 1  #: 1.0 if the relief valve limited P_L in any sub-step
+    N = PRESSURE_SAT + 1
+
+
+class TurningCore:
+    """``n_envs`` independent machines advanced together (batch-first state ``x[env, state]``).
+
+    Each env has its own :class:`TurningParams` (set with :meth:`set_params`); discretisations are cached per
+    parameter set, so switching between a few conditions costs one matrix exponential each, once.
+
+    Attributes (all arrays have ``n_envs`` rows): ``x`` (n, n_states) state, ``F`` (n,) cutting force at the
+    current time [N], ``w_in`` (n,) the in-cut input ``k_c (a0 + s(t - tau))`` now [N], ``buf`` (n, L) ring
+    buffer of the surface ``s`` [m] at past sub-steps, ``k`` (n,) sub-step index of the current time, ``t``
+    (n,) time since reset [s], ``pars`` (n,) the kernel's scalars (:data:`lathe_env.plant.maps.KERNEL_SCALARS`,
+    by name), ``out`` (n, n_columns) the last step's output (:class:`OUT`, :func:`out_columns`).
+    """
+
+    _CACHE_SIZE = 256
+
+    def __init__(
+        self,
+        n_envs: int,
+        params: TurningParams | list[TurningParams],
+        parallel: bool | None = None,
+        plant: Plant = PLANT,
+    ) -> None:
+        if n_envs < 1:
+            raise ValueError(f"n_envs must be >= 1, got {n_envs}")
+        if parallel not in (None, True, False):
+            raise ValueError(f"parallel must be None (auto), True or False, got {parallel!r}")
+        self.n_envs = n_envs
+        self.plant = plant
+        #: ``True``: step on numba's threads; ``False``: on one; ``None`` (auto, for ``n_envs >=
+        #: PARALLEL_MIN_ENVS``): time both and use the faster. On a machine whose cores are busy with other work,
+        #: a thread pool that waits for a descheduled thread can be 30x slower than one thread (measured with
+        #: OpenMP's default spin-waiting), so neither choice is right everywhere.
+        self.parallel = parallel
+        self._kernel_s = [math.inf, math.inf]  # smoothed wall time per step of the serial, parallel kernel
+        self._calls = 0
+        self._next_probe = 0
+        self._burst_kernel = 0  # the kernel being timed in a burst of _burst_left more steps
+        self._burst_left = 0
+        self._burst_s: list[float] = []
+        self._cache: OrderedDict[TurningParams, Discretisation] = OrderedDict()
+        plist = params if isinstance(params, list) else [params] * n_envs
+        if len(plist) != n_envs:
+            raise ValueError(f"got {len(plist)} parameter sets for {n_envs} envs")
+        N = n_envs
+        ns = plant.n_states
+        self._dims = (0,) * ns  # its length is the kernel's compile-time state count
+        n_probe = len(plant.probes)
+        clamps = plant.limits(plist[0])
+        self.x = np.zeros((N, ns))
+        self.F = np.zeros(N)
+        self.w_in = np.zeros(N)
+        self.k = np.zeros(N, dtype=np.int64)
+        self.t = np.zeros(N)
+        self.buf = np.zeros((N, 4))
+        self.PhiT = np.zeros((N, 2, ns, ns))
+        self.G = np.zeros((N, kernel.N_MAP_ROWS, ns))
+        self.probe_C = np.zeros((N, n_probe, ns))
+        self.probe_D = np.zeros((N, n_probe))
+        self.lim_state = np.array([q.state for q in clamps], dtype=np.int64)
+        self.lim_rate = np.array([q.rate for q in clamps], dtype=np.int64)
+        self.lim_lo = np.zeros((N, len(clamps)))
+        self.lim_hi = np.zeros((N, len(clamps)))
+        self.d_states = np.array(plant.d_states, dtype=np.int64)
+        self.pars = np.zeros(N, dtype=KERNEL_SCALARS)
+        self._u_max = np.zeros(N)  # a contiguous copy of pars["u_max"] for the clip of every step
+        self.x_eq = np.zeros((N, ns))
+        self.u = np.zeros(N)
+        self.out = np.zeros((N, len(out_columns(plant, plist[0]))))
+        self.params: list[TurningParams] = list(plist)
+        for e, pe in enumerate(plist):
+            self.set_params(e, pe)
+
+    @property
+    def u_max(self) -> FloatArray:
+        """Amplifier limit of each env [V], shape (n_envs,)."""
+        return np.asarray(self.pars["u_max"])
+
+    def discretisation(self, p: TurningParams) -> Discretisation:
+        """The (cached) discretisation of ``p``."""
+        disc = self._cache.get(p)
+        if disc is None:
+            disc = discretise(p, self.plant)
+            self._cache[p] = disc
+            if len(self._cache) > self._CACHE_SIZE:
+                self._cache.popitem(last=False)
+        else:
+            self._cache.move_to_end(p)
+        return disc
+
+    def set_params(self, e: int, p: TurningParams) -> None:
+        """Give env ``e`` the parameters ``p`` (takes effect now; call :meth:`reset` after)."""
+        if not isinstance(p, TurningParams):
+            raise ValueError(f"params must be a TurningParams, got {type(p).__name__}")
+        disc = self.discretisation(p)
+        self.params[e] = p
+        rows = kernel.MAP_ROWS
+        self.PhiT[e, 0] = disc.Phi.T
+        self.PhiT[e, 1] = disc.Phi_c.T
+        self.G[e, rows.gu] = disc.g_u
+        self.G[e, rows.g01] = disc.g_0 - disc.g_1
+        self.G[e, rows.guc] = disc.g_uc
+        self.G[e, rows.gw0] = disc.g_c0 - 3.0 * disc.g_c1 + 2.0 * disc.g_c2
+        self.G[e, rows.gwm] = 4.0 * disc.g_c1 - 4.0 * disc.g_c2
+        self.G[e, rows.gw1] = -disc.g_c1 + 2.0 * disc.g_c2
+        self.probe_C[e] = disc.probe_C
+        self.probe_D[e] = disc.probe_D
+        self.lim_lo[e] = disc.limit_lo
+        self.lim_hi[e] = disc.limit_hi
+        self.pars[e] = disc.scalars
+        self._u_max[e] = p.valve.u_max
+        self.x_eq[e] = disc.x_eq
+        need = int(disc.scalars["delay_n"]) + 4
+        if need > self.buf.shape[1]:
+            # Grow the ring buffer for everybody (rare: a slower spindle than seen so far); keep each env's history.
+            new = np.zeros((self.n_envs, need))
+            for i in range(self.n_envs):
+                new[i] = self._unrolled_history(i, need)
+            self.buf = new
+            self.k[:] = need - 1
+
+    def _unrolled_history(self, e: int, length: int) -> FloatArray:
+        """The last ``length`` stored surface values of env ``e``, oldest first (zero-padded)."""
+        L = self.buf.shape[1]
+        m = min(L, length)
+        idx = (self.k[e] - np.arange(m)[::-1]) % L
+        hist = np.zeros(length)
+        hist[length - m :] = self.buf[e, idx]
+        return hist
+
+    def state(self, e: int) -> FloatArray:
+        """The state of env ``e``, shape (n_states,) (a view: writing to it changes the env)."""
+        return self.x[e]
+
+    def d_eq(self, e: int | slice = slice(None)) -> FloatArray | float:
+        """Static relative displacement of steady cutting [m]."""
+        if isinstance(e, slice):
+            return np.asarray(self.pars["d_eq"][e])
+        return float(self.pars["d_eq"][e])
+
+    def reset(self, e: int, start: StartMode = "entry", perturbation: float = 0.0) -> None:
+        """Start env ``e`` afresh at ``t = 0``.
+
+        ``"entry"``: everything at rest and undeflected, the uncut surface ahead (``s = 0`` for the past
+        revolution), and the tool enters the cut at ``t = 0`` with the full chip ``a0`` (the paper's Fig. 8).
+        ``"steady"``: the static equilibrium of steady cutting, with the workpiece displaced by ``perturbation``
+        [m] (the first of ``plant.d_states`` only) and the surface history consistent with it: the last revolution
+        was cut at ``s = d_eq + perturbation``, so the chip is ``a0`` at ``t = 0`` and the history has no jump. (A
+        jump at ``t = 0`` would come back one revolution later as a step in the force that a fixed-step method
+        resolves only to first order.)
+        """
+        if not math.isfinite(perturbation):
+            raise ValueError(f"perturbation must be finite, got {perturbation!r}")
+        pe = self.pars[e]
+        self.t[e] = 0.0
+        L = self.buf.shape[1]
+        self.k[e] = L - 1
+        if start == "entry":
+            self.x[e] = 0.0
+            self.buf[e] = 0.0
+        elif start == "steady":
+            self.x[e] = self.x_eq[e]
+            self.x[e, self.d_states[0]] += perturbation
+            self.buf[e] = pe["d_eq"] + perturbation
+        else:
+            raise ValueError(f"start must be 'entry' or 'steady', got {start!r}")
+        s_del = float(kernel.delayed_one(self.buf, self.k, self.pars, e))
+        d = self.x[e, self.d_states[0]] - self.x[e, self.d_states[1]]
+        self.F[e] = pe["kc"] * max(0.0, pe["a0"] - d + s_del)
+        self.w_in[e] = pe["kc"] * (pe["a0"] + s_del)
+        self.buf[e, self.k[e] % L] = min(d, s_del + pe["a0"])
+
+    def probe(self, name: str, e: int) -> float:
+        """The plant's probe ``name`` (a sensor signal or force, e.g. ``"a_w"``) of env ``e`` now."""
+        q = self.plant.probes.index(name)
+        return float(self.probe_C[e, q] @ self.x[e] + self.F[e] * self.probe_D[e, q])
+
+    @overload
+    def workpiece_acceleration(self, e: None = None) -> FloatArray: ...
+    @overload
+    def workpiece_acceleration(self, e: int) -> float: ...
+    def workpiece_acceleration(self, e: int | None = None) -> FloatArray | float:
+        """x_w'' [m/s^2] at the current time (what the accelerometer measures): of env ``e``, or of all, (n,)."""
+        if e is not None:
+            return self.probe("a_w", e)
+        q = self.plant.probes.index("a_w")
+        return np.einsum("ij,ij->i", self.probe_C[:, q], self.x) + self.F * self.probe_D[:, q]
+
+    @overload
+    def delayed_surface(self, e: None = None) -> FloatArray: ...
+    @overload
+    def delayed_surface(self, e: int) -> float: ...
+    def delayed_surface(self, e: int | None = None) -> FloatArray | float:
+        """s(t - tau) [m] at the current time: of env ``e``, or of all, shape (n,)."""
+        if e is not None:
+            return float(kernel.delayed_one(self.buf, self.k, self.pars, e))
+        res = np.empty(self.n_envs)
+        kernel.delayed_all(self.buf, self.k, self.pars, res)
+        return res
+
+    def step(self, u: FloatArray) -> FloatArray:
+        """Advance all envs one control step with voltages ``u`` (n,) [V], clipped to ``+-u_max``.
+
+        Returns the output array (n, ``n_columns``) (:class:`OUT`; a view reused by the next call: copy to keep).
+        """
+        n = self.n_envs
+        np.clip(u, -self._u_max, self._u_max, out=self.u)
+        args = (
+            self._dims, self.x, self.F, self.w_in, self.buf, self.k, self.t, self.PhiT, self.G, self.probe_C, self.probe_D,
+            self.lim_state, self.lim_rate, self.lim_lo, self.lim_hi, self.d_states, self.pars, self.u, self.out,
+        )  # fmt: skip
+        if self.parallel is False or (self.parallel is None and n < PARALLEL_MIN_ENVS):
+            kernel.step_serial(*args)
+        elif self.parallel:
+            kernel.step_parallel(*args)
+        else:
+            self._auto_step(args)
+        return self.out
+
+    def _auto_step(self, args: tuple[Any, ...]) -> None:
+        """One step with the kernel that has been faster lately, or with the other to re-time it.
+
+        The other kernel is timed over a burst of :data:`_PROBE_BURST` consecutive steps and judged by its fastest
+        warm step: a thread pool woken for one isolated step pays its wake-up (hundreds of microseconds), which
+        says nothing about its speed in use.
+        """
+        t = self._kernel_s
+        best = 0 if t[0] <= t[1] else 1
+        if not self._burst_left:
+            self._calls += 1
+            if math.isinf(t[1 - best]) or self._calls >= self._next_probe:
+                ratio = t[1 - best] / t[best] if math.isfinite(t[1 - best]) and math.isfinite(t[best]) else 1.0
+                self._next_probe = self._calls + int(_PROBE_EVERY * min(64.0, max(1.0, ratio)))
+                self._burst_kernel, self._burst_left, self._burst_s = 1 - best, _PROBE_BURST, []
+        which = self._burst_kernel if self._burst_left else best
+        t0 = time.perf_counter()
+        (kernel.step_parallel if which else kernel.step_serial)(*args)
+        dt = time.perf_counter() - t0
+        if self._burst_left:
+            self._burst_s.append(dt)
+            self._burst_left -= 1
+            if not self._burst_left:  # burst done: its fastest step after the first two (the warm-up)
+                t[which] = min(self._burst_s[2:])
+        else:
+            t[which] = dt if math.isinf(t[which]) else 0.8 * t[which] + 0.2 * dt
+
+
+def simulate(
+    params: TurningParams | list[TurningParams],
+    duration: float,
+    *,
+    start: StartMode = "steady",
+    perturbation: float = 1e-6,
+    u: FloatArray | None = None,
+) -> FloatArray:
+    """Open-loop run of one or many machines; returns the per-control-step outputs ``(n_steps, n_envs, OUT.N)``.
+
+    ``u`` [V] is ``(n_steps,)`` or ``(n_steps, n_envs)`` (default: 0, the passive system). All parameter sets
+    must share the control rate. A convenience for oracles and scripts; environments call :class:`TurningCore`.
+    """
+    plist = params if isinstance(params, list) else [params]
+    rates = {q.sim.control_hz for q in plist}
+    if len(rates) != 1:
+        raise ValueError(f"all parameter sets must share sim.control_hz, got {sorted(rates)}")
+    if not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration must be finite and > 0, got {duration!r}")
+    n_steps = max(1, round(duration * plist[0].sim.control_hz))
+    n = len(plist)
+    core = TurningCore(n, plist)
+    for e in range(n):
+        core.reset(e, start, perturbation)
+    volts = np.zeros((n_steps, n))
+    if u is not None:
+        ua = np.asarray(u, dtype=float)
+        volts[:] = ua[:n_steps, None] if ua.ndim == 1 else ua[:n_steps]
+        if not np.all(np.isfinite(volts)):
+            raise ValueError("u must be finite")
+    out = np.empty((n_steps, n, core.out.shape[1]))
+    for j in range(n_steps):
+        out[j] = core.step(volts[j])
+    return out

@@ -1,0 +1,274 @@
+r"""The numba kernel: one control step of every env, for any :class:`~lathe_env.plant.rules.Plant`.
+
+It knows the process (the regenerative cut) and the rule kinds of :mod:`lathe_env.plant.rules`, not the plant:
+the maps, probes and limits come as arrays from :class:`lathe_env.plant.core.TurningCore`, and the number of
+states as the length of the tuple ``dims`` (``(0,) * n_states``), which numba takes as a compile-time constant,
+so the loops over the states unroll and vectorise for each plant's size (a run-time ``n`` costs 35 % on the
+12 x 12 map, measured).
+
+Per sub-step ``h`` of each env (:mod:`lathe_env.plant.maps` derives the maps):
+
+1. the delayed surface ``s(t - tau)`` at the end and the middle of the sub-step, cubic Lagrange interpolation
+   of four stored sub-steps (weights precomputed per env: ``tau`` is generally not a whole number of sub-steps);
+2. the in-cut trial ``y = Phi_c x + g_uc u + g_w0 w_0 + g_wm w_m + g_w1 w_1`` with ``w = k_c (a0 + s(t - tau))``;
+3. the contact: the chip ``a0 - d + s(t - tau)`` at the end of the trial; where it is not positive, the step is
+   redone on the passive map with the force ramping to zero, ``y = Phi x + g_u u + (g_0 - g_1) F``;
+4. the plant's limits (:class:`~lathe_env.plant.rules.Clamp`, in order);
+5. the surface left behind, ``s = min(d, s(t - tau) + a0)`` (the cut one, or out of cut the old one a feed
+   deeper in the next pass), into the ring buffer.
+
+At the end of the control step it writes, per env, the columns of ``out`` (:data:`BASE_COLUMNS`, then one per
+probe of the plant, then one flag per limit). Layout: env-first (``x[env, state]``, ``PhiT[env, map, col,
+row]``): an env's maps stay in the L1 cache over its sub-steps and the row loop of the map runs in SIMD lanes.
+Layouts with the envs in the SIMD lanes (env-last, or blocks of 8 envs) were measured 1.4-2.3 x slower on the
+map with numba 0.68 on this project's AVX-512 machine, so they are not used.
+"""
+
+from __future__ import annotations
+
+from collections import namedtuple
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["BASE_COLUMNS", "MAP_ROWS", "delayed_all", "delayed_one", "step_parallel", "step_serial"]
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: Rows of the input-map array ``G[env, row, state]``: out of cut ``g_u`` and ``g_0 - g_1``; in cut ``g_uc`` and
+#: the weights of ``w_0``, ``w_m``, ``w_1`` (the quadratic hold of the delayed input).
+_MapRows = namedtuple("_MapRows", "gu g01 guc gw0 gwm gw1")
+MAP_ROWS = _MapRows(0, 1, 2, 3, 4, 5)
+N_MAP_ROWS = len(MAP_ROWS)
+
+#: The first columns of the per-control-step output, the same for every plant; the plant's probes and limit
+#: flags follow (:class:`lathe_env.plant.core.TurningCore` names them all).
+_BaseColumns = namedtuple("_BaseColumns", "d F_mp msv in_cut cut_fraction max_abs_v s")
+BASE_COLUMNS = _BaseColumns(0, 1, 2, 3, 4, 5, 6)
+N_BASE_COLUMNS = len(BASE_COLUMNS)
+
+
+@numba.njit(cache=True, inline="always")
+def _interp(buf: FloatArray, e: int, j: int, n: int, w: FloatArray) -> float:
+    """``s`` at ``n`` sub-steps (plus the fraction in the weights ``w``) before sub-step ``j`` of env ``e``.
+
+    The nodes are ``m - 1 .. m + 2`` with ``m = j - n - 1``; the newest, ``j - n + 1``, is in the past because
+    the delay spans at least two sub-steps (``n >= 2``, checked by :class:`TurningParams`). Cubic rather than
+    linear so that the delay term is not what limits the accuracy: its error is O(h^4) against the O(h^2) of
+    the force hold.
+    """
+    L = buf.shape[1]
+    i0 = (j - n - 2) % L  # node m - 1; one modulo, the other three nodes wrap by a comparison (cheaper)
+    i1 = i0 + 1 if i0 + 1 < L else 0
+    i2 = i1 + 1 if i1 + 1 < L else 0
+    i3 = i2 + 1 if i2 + 1 < L else 0
+    return w[0] * buf[e, i0] + w[1] * buf[e, i1] + w[2] * buf[e, i2] + w[3] * buf[e, i3]
+
+
+@numba.njit(cache=True)
+def delayed_one(buf: FloatArray, k: IntArray, pars: NDArray[np.void], e: int) -> float:
+    """``s(t - tau)`` [m] of env ``e`` at its current time."""
+    return _interp(buf, e, k[e], pars[e].delay_n, pars[e].delay_w)
+
+
+@numba.njit(cache=True)
+def delayed_all(buf: FloatArray, k: IntArray, pars: NDArray[np.void], res: FloatArray) -> None:
+    """``res[e] = s(t - tau)`` of every env at its current time."""
+    for e in range(res.shape[0]):
+        res[e] = _interp(buf, e, k[e], pars[e].delay_n, pars[e].delay_w)
+
+
+@numba.njit(cache=True, inline="always")
+def _step_env(
+    e: int,
+    dims: tuple[int, ...],
+    x: FloatArray,
+    F: FloatArray,
+    w_in: FloatArray,
+    buf: FloatArray,
+    k: IntArray,
+    t: FloatArray,
+    PhiT: FloatArray,
+    G: FloatArray,
+    probe_C: FloatArray,
+    probe_D: FloatArray,
+    lim_state: IntArray,
+    lim_rate: IntArray,
+    lim_lo: FloatArray,
+    lim_hi: FloatArray,
+    d_states: IntArray,
+    pars: NDArray[np.void],
+    u: FloatArray,
+    out: FloatArray,
+    y: FloatArray,
+) -> None:
+    """Advance env ``e`` by one control step (``pars[e].nsub`` sub-steps) with the voltage ``u[e]`` [V] held;
+    ``y`` is scratch space of length ``len(dims)``."""
+    n = len(dims)  # a compile-time constant (module docstring)
+    L = buf.shape[1]
+    pe = pars[e]
+    kc = pe.kc
+    a0 = pe.a0
+    dn = pe.delay_n
+    dw = pe.delay_w
+    mn = pe.mid_n
+    mw = pe.mid_w
+    deq = pe.d_eq
+    nsub = pe.nsub
+    dp = d_states[0]
+    dm = d_states[1]
+    n_probe = probe_C.shape[1]
+    n_lim = lim_state.shape[0]
+    base = N_BASE_COLUMNS
+    for q in range(n_lim):
+        out[e, base + n_probe + q] = 0.0
+    ue = u[e]
+    msv = 0.0
+    maxv = 0.0
+    n_cut = 0
+    Fk = F[e]
+    wk = w_in[e]
+    d = 0.0
+    s = 0.0
+    for _ in range(nsub):
+        # k is kept as a ring-buffer index in [0, L) (wrapped here, not by a modulo)
+        j = k[e] + 1
+        if j >= L:
+            j = 0
+        s_del = _interp(buf, e, j, dn, dw)
+        w1 = kc * (a0 + s_del)
+        wm = kc * (a0 + _interp(buf, e, j, mn, mw))
+        # in-cut trial: exact map with the cutting stiffness inside, w quadratic across the sub-step
+        # y = Phi_c x + ..., column by column (PhiT holds Phi transposed) so that the row loop is contiguous
+        # and runs in SIMD lanes; each y[r] still sums its terms in the order c = 0, 1, ...
+        for r in range(n):
+            y[r] = (
+                G[e, MAP_ROWS.guc, r] * ue
+                + G[e, MAP_ROWS.gw0, r] * wk
+                + G[e, MAP_ROWS.gwm, r] * wm
+                + G[e, MAP_ROWS.gw1, r] * w1
+            )
+        for c in range(n):
+            xc = x[e, c]
+            for r in range(n):
+                y[r] += PhiT[e, 1, c, r] * xc
+        chip = a0 - (y[dp] - y[dm]) + s_del
+        if chip > 0.0 and kc > 0.0:
+            Fn = kc * chip
+            n_cut += 1
+        else:
+            # the tool left the cut within the sub-step: the force ramps down to 0 on the passive map
+            Fn = 0.0
+            for r in range(n):
+                y[r] = G[e, MAP_ROWS.gu, r] * ue + G[e, MAP_ROWS.g01, r] * Fk
+            for c in range(n):
+                xc = x[e, c]
+                for r in range(n):
+                    y[r] += PhiT[e, 0, c, r] * xc
+        for r in range(n):
+            x[e, r] = y[r]
+        wk = w1
+        # the plant's hard limits, in order
+        for q in range(n_lim):
+            st = lim_state[q]
+            rt = lim_rate[q]
+            if x[e, st] > lim_hi[e, q]:
+                x[e, st] = lim_hi[e, q]
+                if rt >= 0 and x[e, rt] > 0.0:
+                    x[e, rt] = 0.0
+                out[e, base + n_probe + q] = 1.0
+            elif x[e, st] < lim_lo[e, q]:
+                x[e, st] = lim_lo[e, q]
+                if rt >= 0 and x[e, rt] < 0.0:
+                    x[e, rt] = 0.0
+                out[e, base + n_probe + q] = 1.0
+        d = x[e, dp] - x[e, dm]
+        # surface left behind: the cut one, or (out of cut) the old one a feed deeper in the next pass
+        s = min(d, s_del + a0)
+        buf[e, j] = s
+        k[e] = j
+        Fk = Fn
+        v = d - deq
+        msv += v * v
+        if abs(v) > maxv:
+            maxv = abs(v)
+    F[e] = Fk
+    w_in[e] = wk
+    t[e] += nsub * pe.dt
+    out[e, BASE_COLUMNS.d] = d
+    out[e, BASE_COLUMNS.F_mp] = Fk
+    out[e, BASE_COLUMNS.msv] = msv / nsub
+    out[e, BASE_COLUMNS.in_cut] = 1.0 if Fk > 0.0 else 0.0
+    out[e, BASE_COLUMNS.cut_fraction] = n_cut / nsub
+    out[e, BASE_COLUMNS.max_abs_v] = maxv
+    out[e, BASE_COLUMNS.s] = s
+    for q in range(n_probe):
+        val = Fk * probe_D[e, q]
+        for c in range(n):
+            val += probe_C[e, q, c] * x[e, c]
+        out[e, base + q] = val
+
+
+@numba.njit(cache=True)
+def step_serial(
+    dims: tuple[int, ...],
+    x: FloatArray,
+    F: FloatArray,
+    w_in: FloatArray,
+    buf: FloatArray,
+    k: IntArray,
+    t: FloatArray,
+    PhiT: FloatArray,
+    G: FloatArray,
+    probe_C: FloatArray,
+    probe_D: FloatArray,
+    lim_state: IntArray,
+    lim_rate: IntArray,
+    lim_lo: FloatArray,
+    lim_hi: FloatArray,
+    d_states: IntArray,
+    pars: NDArray[np.void],
+    u: FloatArray,
+    out: FloatArray,
+) -> None:
+    """Advance every env by one control step, one after the other (the fastest for a few envs)."""
+    y = np.empty(len(dims))
+    for e in range(x.shape[0]):
+        _step_env(
+            e, dims, x, F, w_in, buf, k, t, PhiT, G, probe_C, probe_D, lim_state, lim_rate, lim_lo, lim_hi,
+            d_states, pars, u, out, y,
+        )  # fmt: skip
+
+
+@numba.njit(cache=True, parallel=True)
+def step_parallel(
+    dims: tuple[int, ...],
+    x: FloatArray,
+    F: FloatArray,
+    w_in: FloatArray,
+    buf: FloatArray,
+    k: IntArray,
+    t: FloatArray,
+    PhiT: FloatArray,
+    G: FloatArray,
+    probe_C: FloatArray,
+    probe_D: FloatArray,
+    lim_state: IntArray,
+    lim_rate: IntArray,
+    lim_lo: FloatArray,
+    lim_hi: FloatArray,
+    d_states: IntArray,
+    pars: NDArray[np.void],
+    u: FloatArray,
+    out: FloatArray,
+) -> None:
+    """:func:`step_serial` with the envs spread over numba's threads (for large batches; the envs are
+    independent, so the result is the same bit for bit)."""
+    for e in numba.prange(x.shape[0]):
+        y = np.empty(len(dims))
+        _step_env(
+            e, dims, x, F, w_in, buf, k, t, PhiT, G, probe_C, probe_D, lim_state, lim_rate, lim_lo, lim_hi,
+            d_states, pars, u, out, y,
+        )  # fmt: skip

@@ -1,0 +1,190 @@
+r"""The turning plant of the paper: four masses, servovalve and oil column (paper eqs. 2-13), as one declaration.
+
+This module is everything that is specific to the machine: its state names, its linear part (the matrices the
+exact discretisation of :mod:`lathe_env.plant.maps` uses), where the cutting force acts, what the sensors
+measure, and its nonlinear sub-step rules (the hard limits of :class:`lathe_env.plant.rules.Clamp`). The
+integrator and the kernel (:mod:`lathe_env.plant.kernel`, :class:`lathe_env.plant.core.TurningCore`) read
+the :data:`PLANT` object and do not know which plant they run; a variant of the rig is another such module.
+
+Model (SI units; paper eqs. 2-14, with the stiffness matrix made symmetric, see below)
+-------------------------------------------------------------------------------------
+Mechanical degrees of freedom ``q = (x_ct, x_w, x_b, x_e)`` [m]: cutting tool, workpiece at the cutting point,
+holder body, eliminator mass::
+
+    m_ct x_ct'' + h_ct x_ct' + k_ct x_ct                                            = -F_mp
+    m_w  x_w''  + h_w (x_w' - x_b') + h_ws x_w' + k_ws x_w + k_w (x_w - x_b)        = +F_mp
+    m_b  x_b''  + h_b x_b' + h_w (x_b' - x_w') + h_e (x_b' - x_e') + k_b x_b
+                + k_w (x_b - x_w)                                                   = -F_ext
+    m_e  x_e''  + h_e (x_e' - x_b')                                                 = +F_ext
+
+i.e. ``M q'' + H q' + K q = f``. The paper's printed workpiece equation lacks ``k_w (x_w - x_b)`` while the
+holder equation has ``k_w (x_b - x_w)``; that breaks Newton's third law (``K`` would not be symmetric). We use the
+symmetric form above: ``M``, ``H``, ``K`` are symmetric positive (semi)definite (tested).
+
+Actuator: coil ``L i' + R i = u`` (eq. 3), spool ``x_v'' + 2 zeta omega_n x_v' + omega_n^2 x_v =
+omega_n^2 i / i_max`` (eq. 4, ``x_v`` normalised to [-1, 1]), load pressure
+``P_L' = (4 beta / V0) (K_q x_v - A_p (x_e' - x_b'))`` (eq. 12) and ``F_ext = A_p P_L`` (eq. 13).
+
+Cutting (eq. 14, the process, shared by every plant; :mod:`lathe_env.plant.kernel`): ``d = x_w - x_ct``,
+``h = a0 - d(t) + s(t - tau)``, ``F_mp = b0 k_s max(h, 0)``.
+
+State vector (``N_STATES = 12``, float64)::
+
+    0 x_ct  1 x_w  2 x_b  3 x_e        [m]
+    4 v_ct  5 v_w  6 v_b  7 v_e        [m/s]
+    8 P_L [Pa]   9 i [A]   10 x_v [1]   11 x_v' [1/s]
+
+Hard limits (applied after every sub-step): the spool stops at ``|x_v| = 1`` (its velocity into the stop is
+removed) and the relief valve holds ``|P_L| <= P_s``; the amplifier limit ``|u| <= u_max`` acts on the input.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from lathe_env.params import TurningParams
+from lathe_env.plant.rules import Clamp, Plant
+from lathe_env.statespace import StateSpace
+
+__all__ = [
+    "N_STATES",
+    "PLANT",
+    "STATE_NAMES",
+    "STATE_SCALE",
+    "energy",
+    "limits",
+    "linear_model",
+    "mechanical_matrices",
+    "static_equilibrium",
+]
+
+FloatArray = NDArray[np.float64]
+
+N_STATES = 12
+STATE_NAMES = ("x_ct", "x_w", "x_b", "x_e", "v_ct", "v_w", "v_b", "v_e", "P_L", "i", "x_v", "xdot_v")
+X_CT, X_W, X_B, X_E, V_CT, V_W, V_B, V_E, P_L, I_COIL, X_V, XD_V = range(N_STATES)
+
+#: Typical size of each state (10 um, 1 cm/s, 1 MPa, 10 mA, full spool, its rate): the similarity scaling that
+#: makes the matrix exponential well conditioned (P_L in Pa and x in m are 11 orders of magnitude apart).
+STATE_SCALE = np.array([1e-5] * 4 + [1e-2] * 4 + [1e6, 1e-2, 1.0, 1e3])
+
+
+def mechanical_matrices(p: TurningParams) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Mass, damping and stiffness matrices ``M, H, K`` (4 x 4) of ``q = (x_ct, x_w, x_b, x_e)``.
+
+    ``K`` is the symmetric form (the holder-jaw spring ``k_w`` acts on both workpiece and holder); the oil column
+    is not in ``K``: it is the state ``P_L`` (with the valve closed it is the spring ``4 beta A_p^2 / V0``).
+    """
+    m = p.mech
+    M = np.diag([m.m_ct, m.m_w, m.m_b, m.m_e])
+    H = np.array(
+        [
+            [m.h_ct, 0.0, 0.0, 0.0],
+            [0.0, m.h_w + m.h_ws, -m.h_w, 0.0],
+            [0.0, -m.h_w, m.h_b + m.h_w + m.h_e, -m.h_e],
+            [0.0, 0.0, -m.h_e, m.h_e],
+        ]
+    )
+    K = np.array(
+        [
+            [m.k_ct, 0.0, 0.0, 0.0],
+            [0.0, m.k_ws + m.k_w, -m.k_w, 0.0],
+            [0.0, -m.k_w, m.k_b + m.k_w, 0.0],
+            [0.0, 0.0, 0.0, 0.0],
+        ]
+    )
+    return M, H, K
+
+
+def linear_model(p: TurningParams) -> StateSpace:
+    """The linear part ``x' = A x + b_u u + b_f F_mp`` of the 12-state model (module docstring).
+
+    Inputs ``("u", "F_mp")`` [V], [N] (the force acts ``+F`` on the workpiece and ``-F`` on the tool); outputs
+    ``d = x_w - x_ct`` [m], the measured workpiece acceleration ``a_w = x_w''`` [m/s^2] (with the feedthrough
+    ``F_mp / m_w``), the coil current ``i`` [A] and the actuator force ``F_ext = A_p P_L`` [N].
+    """
+    M, H, K = mechanical_matrices(p)
+    Minv = np.diag(1.0 / np.diag(M))
+    v, hy = p.valve, p.hydraulic
+    A = np.zeros((N_STATES, N_STATES))
+    A[0:4, 4:8] = np.eye(4)
+    A[4:8, 0:4] = -Minv @ K
+    A[4:8, 4:8] = -Minv @ H
+    # F_ext = A_p P_L acts -F_ext on the holder and +F_ext on the eliminator (eq. 2).
+    A[V_B, P_L] = -hy.A_p / p.mech.m_b
+    A[V_E, P_L] = +hy.A_p / p.mech.m_e
+    c_mb = 4.0 * hy.beta / hy.V0  # eq. 12
+    A[P_L, X_V] = c_mb * hy.K_q
+    A[P_L, V_E] = -c_mb * hy.A_p
+    A[P_L, V_B] = +c_mb * hy.A_p
+    A[I_COIL, I_COIL] = -v.R / v.L  # eq. 3
+    A[X_V, XD_V] = 1.0  # eq. 4
+    A[XD_V, X_V] = -(v.omega_n**2)
+    A[XD_V, XD_V] = -2.0 * v.zeta * v.omega_n
+    A[XD_V, I_COIL] = v.omega_n**2 / v.i_max
+    B = np.zeros((N_STATES, 2))
+    B[I_COIL, 0] = 1.0 / v.L
+    B[V_CT, 1] = -1.0 / p.mech.m_ct
+    B[V_W, 1] = +1.0 / p.mech.m_w
+    C = np.zeros((4, N_STATES))
+    C[0, X_W], C[0, X_CT] = 1.0, -1.0
+    C[1] = A[V_W]
+    C[2, I_COIL] = 1.0
+    C[3, P_L] = hy.A_p
+    D = np.zeros((4, 2))
+    D[1, 1] = 1.0 / p.mech.m_w
+    return StateSpace(
+        A, B, C, D, inputs=("u", "F_mp"), outputs=("d", "a_w", "i", "F_ext"), states=STATE_NAMES
+    )
+
+
+def static_equilibrium(p: TurningParams) -> tuple[FloatArray, float]:
+    """Static equilibrium under the steady cutting force ``F0 = b0 k_s a0`` (valve closed, ``P_L = 0``).
+
+    The eliminator has no spring to ground, so its position is fixed by the hydraulic spring being unloaded:
+    ``x_e = x_b``. Returns the state (12,) and ``d_eq = x_w - x_ct`` [m].
+    """
+    _, _, K = mechanical_matrices(p)
+    F0 = p.cut.b0 * p.cut.k_s * p.cut.a0
+    q = np.linalg.solve(K[:3, :3], np.array([-F0, F0, 0.0]))
+    x = np.zeros(N_STATES)
+    x[X_CT], x[X_W], x[X_B], x[X_E] = q[0], q[1], q[2], q[2]
+    return x, float(q[1] - q[0])
+
+
+def energy(p: TurningParams, x: FloatArray) -> FloatArray:
+    """Stored energy [J] of states ``x`` (..., 12): kinetic + elastic + oil column ``V0 P_L^2 / (8 beta)``.
+
+    With no cutting and no valve flow this never grows: the dampers only dissipate, and the oil column exchanges
+    ``A_p P_L (x_e' - x_b')`` with the masses without loss (eq. 12).
+    """
+    M, _, K = mechanical_matrices(p)
+    q, v = x[..., 0:4], x[..., 4:8]
+    kin = 0.5 * np.einsum("...i,ij,...j->...", v, M, v)
+    pot = 0.5 * np.einsum("...i,ij,...j->...", q, K, q)
+    oil = p.hydraulic.V0 * x[..., P_L] ** 2 / (8.0 * p.hydraulic.beta)
+    return np.asarray(kin + pot + oil)
+
+
+def limits(p: TurningParams) -> tuple[Clamp, ...]:
+    """The hard limits of the rig, applied after every sub-step in this order (:class:`Clamp`)."""
+    return (
+        # spool end stops: |x_v| <= 1 of full stroke, the velocity into the stop removed
+        Clamp("spool_saturated", X_V, -1.0, 1.0, rate=XD_V),
+        # relief valve: |P_L| <= P_s (no rate: the pressure is a first-order state)
+        Clamp("pressure_saturated", P_L, -p.hydraulic.P_s, p.hydraulic.P_s),
+    )
+
+
+#: The plant as the integrator and the kernel see it.
+PLANT = Plant(
+    name="hydraulic-holder-v0",
+    state_names=STATE_NAMES,
+    state_scale=STATE_SCALE,
+    linear_model=linear_model,
+    equilibrium=static_equilibrium,
+    limits=limits,
+    d_states=(X_W, X_CT),
+    probes=("a_w", "F_ext"),
+)
