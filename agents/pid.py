@@ -35,8 +35,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from lathe_env.atomic import atomic_write
-from lathe_env.env import ACC_SCALE
+from lathe_env import stability
+from lathe_env.envs.batch import ACC_SCALE
+from lathe_env.envs.config import RandomConditions
+from lathe_env.evaluation import run_lockstep
 from lathe_env.params import TurningParams, default_params
+from lathe_env.statespace import StateSpace
 
 __all__ = ["GAINS_FILE", "CascadePID", "PIDGains", "stability_gain", "tune", "valve_sweep"]
 
@@ -137,11 +141,9 @@ class CascadePID:
         mem[:, 0], mem[:, 1], mem[:, 2], mem[:, 3], mem[:, 4] = I_a, D_a, a, I_i, 1.0
         return u
 
-    def discrete_state_space(
-        self,
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], float]:
-        """The controller without saturation as ``xc+ = Ad xc + Bd y``, ``u = Cd xc + Dd y`` with ``y = [a, i]``
-        [m/s^2, A] and ``u`` [V]; the state is ``(I_a, D_a[k-1], a[k-1], I_i)``. Returns ``(Ad, Bd, Cd, Dd, Ts)``."""
+    def discrete_state_space(self) -> StateSpace:
+        """The controller without saturation as ``xc+ = Ad xc + Bd y``, ``u = Cd xc + Dd y`` with ``y = [a_w, i]``
+        [m/s^2, A] and ``u`` [V]; the state is ``(I_a, D_a[k-1], a[k-1], I_i)``; sampled every ``Ts``."""
         g, Ts = self.gains, self.Ts
         al = g.tf_a / (g.tf_a + Ts)
         be = g.kd_a / (g.tf_a + Ts)
@@ -157,12 +159,16 @@ class CascadePID:
         Bd[3] = [g.ki_i * Ts * ka, -g.ki_i * Ts]
         Cd = g.kp_i * r + np.array([0.0, 0.0, 0.0, 1.0])
         Dd = np.array([g.kp_i * ka, -g.kp_i])
-        return Ad, Bd, Cd, Dd, Ts
+        return StateSpace(
+            Ad, Bd, Cd[None, :], Dd[None, :], Ts, inputs=("a_w", "i"), outputs=("u",),
+            states=("I_a", "D_a", "a_prev", "I_i"),
+        )  # fmt: skip
 
     def frequency_response(self, omega: NDArray[np.float64]) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
         """``(C_a, C_i)(j omega)`` [V/(m/s^2)], [V/A]: the discrete law at ``z = e^{j omega Ts}`` times the
         zero-order hold ``(1 - e^{-j omega Ts}) / (j omega Ts)`` (see :class:`lathe_env.stability.LinearController`)."""
-        Ad, Bd, Cd, Dd, Ts = self.discrete_state_space()
+        ss = self.discrete_state_space()
+        Ad, Bd, Cd, Dd, Ts = ss.A, ss.B, ss.C[0], ss.D[0], ss.dt
         w = np.atleast_1d(np.asarray(omega, dtype=float))
         z = np.exp(1j * w * Ts)
         X = np.linalg.solve(z[:, None, None] * np.eye(4) - Ad, np.broadcast_to(Bd, (w.size, 4, 2)).astype(complex))
@@ -195,8 +201,6 @@ class CascadePID:
 
 def training_conditions(n: int, seed: int) -> list[TurningParams]:
     """``n`` machines and cutting conditions drawn as ``TurningRandom-v0`` draws them (seeded)."""
-    from lathe_env.env import RandomConditions
-
     rng = np.random.default_rng(seed)
     rc = RandomConditions()
     return [rc.draw(default_params(), rng)[0] for _ in range(n)]
@@ -204,8 +208,6 @@ def training_conditions(n: int, seed: int) -> list[TurningParams]:
 
 def score(gains: PIDGains, conditions: list[TurningParams], episode_s: float = 0.6, seed: int = 0) -> float:
     """Tuning objective: mean RMS vibration [um] over the second half of an entry episode of each condition."""
-    from lathe_env.evaluation import run_lockstep
-
     plist = [c.replace(sim=c.sim.replace(episode_s=episode_s)) for c in conditions]
     rec = run_lockstep(CascadePID(conditions[0], gains), plist, [seed + k for k in range(len(plist))])
     v = rec["vibration"]
@@ -237,8 +239,6 @@ def stability_gain(gains: PIDGains, params: TurningParams | None = None, df_hz: 
 
     0 when the closed loop is unstable without cutting. Analytic (:func:`lathe_env.stability.lobes`).
     """
-    from lathe_env import stability
-
     p = default_params() if params is None else params
     rpm = np.array(GAIN_RPM)
     try:
@@ -253,8 +253,6 @@ def stability_ratios(
 ) -> NDArray[np.float64]:
     """``b_lim`` with the PID at each condition's speed over ``floors`` [m] (each machine's passive minimum over
     1200-2000 rpm); 0 where the closed loop is unstable without cutting."""
-    from lathe_env import stability
-
     out = np.zeros(len(conditions))
     for k, c in enumerate(conditions):
         try:
@@ -327,8 +325,6 @@ class TuneObjective:
     ``n_conditions`` training conditions drawn with ``seed`` (:func:`training_conditions`)."""
 
     def __init__(self, n_conditions: int = 8, seed: int = 0) -> None:
-        from lathe_env import stability
-
         self.conds = training_conditions(n_conditions, seed)
         rpm = np.array(GAIN_RPM)
         self.floors = np.array([float(np.min(stability.lobes(c, rpm, df_hz=0.25).b_lim)) for c in self.conds])

@@ -38,6 +38,7 @@ import yaml
 from numpy.typing import NDArray
 
 from lathe_env.atomic import atomic_output, atomic_write
+from lathe_env.envs.config import EnvConfig
 
 __all__ = [
     "ALGOS",
@@ -234,7 +235,7 @@ def make_training_env(
     tuned cascade PID (:func:`residual_wrapper`, inside the normaliser so that the PID sees raw measurements)."""
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from lathe_env.sb3 import make_sb3_vec_env
+    from lathe_env.envs.sb3 import make_sb3_vec_env  # imports SB3: used only when training
 
     venv = make_sb3_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs)
     if residual_volts is not None:
@@ -311,14 +312,15 @@ class SB3Policy:
 
     ``predict(observation, state, episode_start, deterministic)`` normalises the raw env observations as
     ``VecNormalize`` did in training and calls the model (recurrent models get ``state`` and ``episode_start``).
-    ``env_kwargs`` are the TurningEnv options the model was trained with (observation history, action range).
+    ``env_config`` holds the env options the model was trained with (observation history, action range; the
+    evaluation draws no conditions itself, so its ``randomize`` does not matter there).
     """
 
     def __init__(
         self,
         model: Any,
         norm: dict[str, Any] | None,
-        env_kwargs: dict[str, Any],
+        env_config: EnvConfig | dict[str, Any],
         name: str,
         algo: str,
         residual_volts: float | None = None,
@@ -332,7 +334,7 @@ class SB3Policy:
             self._pid = CascadePID()
         self.name = name
         self.algo = algo
-        self.env_kwargs = dict(env_kwargs)
+        self.env_config = EnvConfig.from_kwargs(env_config)
         self._norm = norm
         if norm is not None:
             self._mean = np.asarray(norm["mean"], dtype=np.float64)
@@ -343,6 +345,11 @@ class SB3Policy:
                 raise ValueError(
                     f"{name}: normalisation statistics of shape {self._mean.shape} for observations {shape}"
                 )
+
+    @property
+    def env_kwargs(self) -> dict[str, Any]:
+        """The env options as keyword arguments (``gym.make``, :func:`lathe_env.evaluation.evaluate`)."""
+        return self.env_config.to_kwargs()
 
     @property
     def normalization(self) -> dict[str, Any] | None:
@@ -410,31 +417,47 @@ def save_policy(model: Any, path: str | Path, config: dict[str, Any], venv: Any 
     return p
 
 
-def env_kwargs_for(observation_space: Any) -> dict[str, Any]:
-    """TurningEnv options matching a bare model's observation space: ``obs="full"`` or the measured history."""
-    from lathe_env.dynamics import N_STATES
+def env_config_for(env_id: str, env_kwargs: dict[str, Any] | None = None) -> EnvConfig:
+    """The full env configuration of ``env_id`` (its registered options) with ``env_kwargs`` on top."""
+    import gymnasium as gym
 
-    shape = tuple(getattr(observation_space, "shape", ()) or ())
-    if shape == (N_STATES + 1,):
-        return {"obs": "full"}
-    if len(shape) == 1 and shape[0] >= 2 and shape[0] % 2 == 0:
-        history = shape[0] // 2  # measured: (acceleration, current) now and history - 1 steps back
-        return {} if history == 4 else {"history": history}
-    raise ValueError(f"observation space {observation_space} matches no lathe_env observation")
+    spec = gym.spec(env_id)
+    return EnvConfig.from_kwargs(dict(spec.kwargs), **(env_kwargs or {}))
 
 
-def load_policy(path: str | Path) -> SB3Policy:
-    """The policy stored at ``path`` (a .zip with its .json sidecar) as an :class:`SB3Policy`.
+def record_env_config(meta: dict[str, Any], where: str) -> EnvConfig | None:
+    """The env configuration a model record stores: ``env_config`` (every option), or for records written before
+    it existed ``env_id`` + ``env_kwargs`` (the registered options of the id with the run's on top); ``None``
+    when the record has neither."""
+    try:
+        if "env_config" in meta:
+            return EnvConfig.from_dict(meta["env_config"])
+        if "env_kwargs" in meta:
+            return env_config_for(str(meta.get("env_id", "lathe_env/Turning-v0")), dict(meta["env_kwargs"]))
+    except (ValueError, TypeError) as exc:
+        raise ValueError(f"{where}: bad env options in the model record: {exc}") from None
+    return None
 
-    The algorithm, the env options and the normalisation come from the sidecar. A bare SB3 file (no sidecar)
-    gets its algorithm from the file name prefix (``ppo_``, ``sac_``, ...; without one PPO, SAC and TD3 are
-    tried), its env options from its observation space, and no normalisation. Errors are ``ValueError``.
+
+def load_policy(path: str | Path, env_config: EnvConfig | None = None) -> SB3Policy:
+    """The policy stored at ``path`` (a .zip with its .json record) as an :class:`SB3Policy`.
+
+    The algorithm, the env options (:class:`EnvConfig`) and the normalisation come from the record. A bare SB3
+    file (no record) gets its algorithm from the file name prefix (``ppo_``, ``sac_``, ...; without one PPO,
+    SAC and TD3 are tried) and no normalisation, and needs its env options as ``env_config``: they are not
+    guessed from the observation shape (a wrong guess scores a policy on observations it never saw). Errors
+    are ``ValueError``.
     """
     p = Path(path)
     if not p.is_file():
         raise ValueError(f"no such model file: {str(p)!r}")
     meta_path = p.with_suffix(".json")
     meta: dict[str, Any] = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
+    cfg = env_config if env_config is not None else record_env_config(meta, str(meta_path))
+    if cfg is None:
+        raise ValueError(
+            f"{p}: no model record ({meta_path.name}) with its env options beside it; pass env_config=EnvConfig(...)"
+        )
     algo = str(meta.get("algo", "")).lower()
     if not algo:
         algo = next((a for a in sorted(ALGOS, key=len, reverse=True) if p.stem.lower().startswith(a + "_")), "")
@@ -447,8 +470,5 @@ def load_policy(path: str | Path) -> SB3Policy:
         except Exception as exc:  # a file of another algorithm fails in many ways
             errors.append(f"{name}: {type(exc).__name__}: {exc}")
             continue
-        env_kwargs = meta["env_kwargs"] if "env_kwargs" in meta else env_kwargs_for(model.observation_space)
-        return SB3Policy(
-            model, meta.get("normalization"), env_kwargs, p.stem, name, residual_volts=meta.get("residual_volts")
-        )
+        return SB3Policy(model, meta.get("normalization"), cfg, p.stem, name, residual_volts=meta.get("residual_volts"))
     raise ValueError(f"{p}: cannot load as {' / '.join(candidates)}:\n  " + "\n  ".join(errors))

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from gymnasium.envs.registration import register, registry
 
-from lathe_env.env import RandomConditions, TurningEnv
+from lathe_env.envs import EnvConfig, RandomConditions, TurningEnv, TurningVectorEnv
 from lathe_env.params import (
     CutParams,
     HydraulicParams,
@@ -20,12 +20,12 @@ from lathe_env.params import (
     ValveParams,
     default_params,
 )
-from lathe_env.vector_env import TurningVectorEnv
 
 __version__ = "0.1.0"
 
 __all__ = [
     "CutParams",
+    "EnvConfig",
     "HydraulicParams",
     "MechParams",
     "RandomConditions",
@@ -40,7 +40,8 @@ __all__ = [
 ]
 
 
-_VECTOR = "lathe_env.vector_env:TurningVectorEnv"
+_ENTRY = "lathe_env.envs.env:TurningEnv"
+_VECTOR = "lathe_env.envs.vector_env:TurningVectorEnv"
 
 
 def register_envs() -> None:
@@ -50,15 +51,15 @@ def register_envs() -> None:
     (the passive system chatters). ``TurningRandom-v0``: each reset draws rpm in 1200-2000, the modal parameters
     within +-10 % and b0 from 0.5 to 2 x the passive limit of the drawn machine (:class:`RandomConditions`).
     Episodes end themselves (truncation after ``params.sim.episode_s``), so no ``TimeLimit`` is added. Both ids
-    have the native vector env :class:`lathe_env.vector_env.TurningVectorEnv` as their ``vector_entry_point``:
+    have the native vector env :class:`lathe_env.envs.vector_env.TurningVectorEnv` as their ``vector_entry_point``:
     ``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``.
     """
     if "lathe_env/Turning-v0" not in registry:
-        register(id="lathe_env/Turning-v0", entry_point="lathe_env.env:TurningEnv", vector_entry_point=_VECTOR)
+        register(id="lathe_env/Turning-v0", entry_point=_ENTRY, vector_entry_point=_VECTOR)
     if "lathe_env/TurningRandom-v0" not in registry:
         register(
             id="lathe_env/TurningRandom-v0",
-            entry_point="lathe_env.env:TurningEnv",
+            entry_point=_ENTRY,
             vector_entry_point=_VECTOR,
             kwargs={"randomize": RandomConditions()},
         )

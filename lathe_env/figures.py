@@ -1,20 +1,56 @@
 """Every figure of the project, drawn with matplotlib on Agg canvases (no pyplot state; install the ``plot`` extra).
 
 The library, the agents and the command line all draw here, so one look is kept: :func:`new_figure` makes a
-figure, :func:`save_png` writes it atomically (a reader never sees half a PNG).
+figure, :func:`save_png` writes it atomically (a reader never sees half a PNG). The figures take results, not
+policies: the measures they show (envelope, RMS) come from :mod:`lathe_env.evaluation.metrics`, the same
+estimators as the tables.
+
+* :func:`plot_fig8`: the paper's Fig. 8 (vibration, actuator force, cutting force over time) for any traces;
+* :func:`plot_bars`: the benchmark's means per policy with their spread;
+* :func:`plot_passive_lobes`: the passive lobe diagram with the lobe numbers and the random-condition box;
+* :func:`plot_controller_lobes`: passive and controlled analytic lobes, optionally a simulated stability map;
+* :func:`plot_valve_sweep`: the stability gain of the PID against the servovalve bandwidth;
+* :func:`plot_learning_curve`: the held-out evaluations of a training run.
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
-from lathe_env.atomic import atomic_output
+import numpy as np
 
-__all__ = ["new_figure", "save_png"]
+from lathe_env.analysis import Lobes
+from lathe_env.atomic import atomic_output
+from lathe_env.evaluation import EvalResult, StabilityMap
+from lathe_env.evaluation.metrics import envelope, rms
+from lathe_env.params import TurningParams
+
+__all__ = [
+    "POLICY_COLORS",
+    "fig8_label",
+    "new_figure",
+    "plot_bars",
+    "plot_controller_lobes",
+    "plot_fig8",
+    "plot_learning_curve",
+    "plot_passive_lobes",
+    "plot_valve_sweep",
+    "policy_colors",
+    "save_png",
+]
 
 #: Resolution of every saved figure [dots per inch].
 DPI = 110
+
+#: Colours of the named policies (others cycle through the tab palette).
+POLICY_COLORS = {"passive": "tab:red", "pid": "tab:blue"}
+_CYCLE = ("tab:green", "tab:purple", "tab:orange", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
+
+#: A trace of :func:`plot_fig8`: a name and its time records (``t`` [s], ``vibration`` [m], ``F_ext``, ``F_mp``
+#: [N], optionally ``terminated``), as :func:`lathe_env.evaluation.record_episode` returns them.
+Trace = tuple[str, Mapping[str, Any]]
 
 
 def new_figure(width: float, height: float, dpi: int = DPI) -> Any:
@@ -24,6 +60,7 @@ def new_figure(width: float, height: float, dpi: int = DPI) -> Any:
     and the environments must not need it.
     """
     try:
+        # heavy optional dependency: imported when used
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
     except ImportError as exc:  # pragma: no cover - depends on the install
@@ -38,3 +75,293 @@ def save_png(fig: Any, path: str | os.PathLike[str], *, tight: bool = True) -> N
     if tight:
         fig.tight_layout()
     atomic_output(path, lambda tmp: fig.savefig(tmp, format="png", dpi=fig.dpi), suffix=".png")
+
+
+def policy_colors(names: Sequence[str]) -> list[str]:
+    """A colour per policy: fixed for passive and pid, cycling for the others."""
+    out, k = [], 0
+    for name in names:
+        if name in POLICY_COLORS:
+            out.append(POLICY_COLORS[name])
+        else:
+            out.append(_CYCLE[k % len(_CYCLE)])
+            k += 1
+    return out
+
+
+# ---------------------------------------------------------------------------------------------------- Fig. 8
+def fig8_label(name: str, rec: Mapping[str, Any]) -> str:
+    """The legend entry of a policy's trace: its name, the RMS of the second half, where the damage limit hit."""
+    v = np.asarray(rec["vibration"], dtype=float)
+    label = f"{name}: RMS of the 2nd half {1e6 * float(rms(v[len(v) // 2 :])):.2f} µm"
+    if bool(np.asarray(rec.get("terminated", False)).any()):
+        label += f", damage limit at {float(rec['t'][-1]):.3f} s"
+    return label
+
+
+def plot_fig8(
+    traces: Sequence[Trace],
+    path: str | os.PathLike[str],
+    *,
+    title: str,
+    labels: Sequence[str] | None = None,
+    colors: Sequence[str] | None = None,
+) -> None:
+    """The paper's Fig. 8: d - d_eq [um], F_ext [N] and F_mp [N] over time, one line per trace, with the 10 ms
+    envelope of the vibration on a log scale (where exponential growth and decay are straight lines) as an inset
+    of the top panel.
+
+    ``labels``: the legend entries (default :func:`fig8_label`); ``colors``: one per trace (default
+    :func:`policy_colors` of the names). The benchmark draws passive, PID and the best trained policy at one
+    condition; the demo draws the passive holder at two widths of cut.
+    """
+    names = [name for name, _ in traces]
+    legend = list(labels) if labels is not None else [fig8_label(name, rec) for name, rec in traces]
+    cols = list(colors) if colors is not None else policy_colors(names)
+    fig = new_figure(9.0, 8.6)
+    axes = fig.subplots(3, 1, sharex=True, gridspec_kw={"height_ratios": (1.5, 1.0, 1.0)})
+    t_end = max(float(rec["t"][-1]) for _, rec in traces)
+    handles: list[Any] = [None] * len(traces)
+    panels = ((axes[0], "vibration", 1e6), (axes[1], "F_ext", 1.0), (axes[2], "F_mp", 1.0))
+    for ax, key, scale in panels:
+        # the trace with the largest swing first, so that a small one stays visible on top of it
+        order = sorted(range(len(traces)), key=lambda i: -float(np.ptp(traces[i][1][key])))
+        for z, i in enumerate(order):
+            rec = traces[i][1]
+            (line,) = ax.plot(rec["t"], np.asarray(rec[key]) * scale, color=cols[i], lw=0.6, zorder=2 + z)
+            if key == "vibration":
+                handles[i] = line
+    axes[0].set_ylabel("workpiece rel. to tool\n$d - d_{eq}$ [µm]")
+    axes[1].set_ylabel("actuator force\n$F_{ext} = A_p P_L$ [N]")
+    axes[2].set_ylabel("cutting force\n$F_{mp}$ [N]")
+    axes[2].set_xlabel("time since the tool entered the cut, t [s]")
+    axes[0].legend(
+        handles, legend, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=len(traces), fontsize=8, frameon=False
+    )
+    fig.suptitle(title, fontsize=10)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    axes[2].set_xlim(0.0, t_end)
+    # inset over t in [0.09, 0.42] t_end, upper 40 % of the panel: raise the top so the traces stay below it
+    box = (0.09, 0.58, 0.33, 0.38)
+    amp = max(float(np.max(np.abs(rec["vibration"]))) for _, rec in traces) * 1e6 * 1.05
+    under = 0.0
+    for _, rec in traces:
+        t = np.asarray(rec["t"])
+        sel = (t >= box[0] * t_end) & (t <= (box[0] + box[2]) * t_end)
+        if sel.any():
+            under = max(under, float(np.max(np.asarray(rec["vibration"])[sel])) * 1e6)
+    y_lo = -amp
+    y_hi = max(amp, y_lo + (under - y_lo) / (box[1] - 0.03))
+    axes[0].set_ylim(y_lo, y_hi)
+    ins = axes[0].inset_axes(box)
+    for i, (_, rec) in enumerate(traces):
+        tc, pk = envelope(rec["t"], rec["vibration"], window_s=0.01)
+        ins.semilogy(tc, np.maximum(pk, 1e-12) * 1e6, color=cols[i], lw=1.0)
+    ins.text(0.5, 0.95, "10 ms envelope [µm], log scale", transform=ins.transAxes, ha="center", va="top", fontsize=7)
+    lo, hi = ins.get_ylim()
+    ins.set_ylim(lo, hi * 10.0)  # headroom for the caption
+    ins.set_xlim(0.0, t_end)
+    ins.set_xticklabels([])
+    ins.tick_params(labelsize=7)
+    ins.grid(alpha=0.3, which="both")
+    fig.align_ylabels(axes)
+    save_png(fig, path)
+
+
+# ------------------------------------------------------------------------------------------------------ bars
+def plot_bars(results: Sequence[EvalResult], path: str | os.PathLike[str], title: str) -> None:
+    """Bar chart per policy: mean RMS and peak vibration, RMS voltage and chatter-free runs, error bars = std."""
+    names = [r.name for r in results]
+    colors = policy_colors(names)
+    panels: list[tuple[str, str, Callable[[dict[str, Any]], float], float | None]] = [
+        ("RMS vibration, 2nd half", "[µm]", lambda r: float(r["rms_um"]), None),
+        ("peak vibration, 2nd half", "[µm]", lambda r: float(r["peak_um"]), None),
+        ("RMS servovalve voltage", "[V]", lambda r: float(r["u_rms_V"]), None),
+        ("chatter-free runs", "[%]", lambda r: 0.0 if r["chatter"] else 100.0, 100.0),
+    ]
+    fig = new_figure(max(10.0, 2.0 * (0.65 * len(results) + 1.2)), 7.0)
+    axes = fig.subplots(2, 2)
+    x = np.arange(len(results))
+    for ax, (label, unit, get, top) in zip(axes.flat, panels, strict=True):
+        vals = [np.array([get(run) for run in res.runs], dtype=float) for res in results]
+        mean = np.array([float(np.mean(v)) for v in vals])
+        std = np.array([float(np.std(v)) for v in vals])
+        lower = np.minimum(std, mean)  # the quantities are >= 0: clip the bars at the physical range
+        upper = std if top is None else np.minimum(std, top - mean)
+        ax.bar(x, mean, color=colors, alpha=0.85, yerr=np.vstack([lower, upper]), capsize=5, ecolor="black")
+        y_max = float(np.max(mean + upper)) if len(mean) else 1.0
+        y_max = top * 1.12 if top is not None else (y_max * 1.15 if y_max > 0 else 1.0)
+        for xi, m, up in zip(x, mean, upper, strict=True):
+            ax.text(xi, m + up + 0.015 * y_max, f"{m:.3g}", ha="center", va="bottom", fontsize=8)
+        ax.set_ylim(0.0, y_max)
+        ax.set_title(label, fontsize=10)
+        ax.set_ylabel(unit)
+        ax.set_xticks(x)
+        if len(names) > 3:
+            ax.set_xticklabels(names, rotation=30, ha="right", rotation_mode="anchor")
+        else:
+            ax.set_xticklabels(names)
+        ax.grid(alpha=0.3, axis="y")
+    fig.suptitle(title, fontsize=10)
+    save_png(fig, path)
+
+
+# ----------------------------------------------------------------------------------------------------- lobes
+def plot_passive_lobes(
+    lb: Lobes,
+    p: TurningParams,
+    limit: float,
+    path: str | os.PathLike[str],
+    *,
+    random_rpm: tuple[float, float] = (1200.0, 2000.0),
+    random_b_ratio: tuple[float, float] = (0.5, 2.0),
+) -> None:
+    """Lobe diagram: passive ``b_lim`` [mm] over ``lb.rpm``, stable region shaded, the lobe numbers K, the
+    default condition of ``p`` (``limit``: ``b_lim`` at its speed [m]) and the box of ``TurningRandom-v0``'s
+    draws (``random_rpm``, ``b0 = random_b_ratio x b_lim``)."""
+    rpm, bl = lb.rpm, lb.b_lim * 1e3
+    finite = np.isfinite(bl)
+    rpm_lo, rpm_hi = float(rpm[0]), float(rpm[-1])
+    fig = new_figure(9.0, 5.6)
+    ax = fig.add_subplot(1, 1, 1)
+    in_box = (rpm >= random_rpm[0]) & (rpm <= random_rpm[1]) & finite
+    y_top = 1.12 * max(float(np.max(bl[finite])), random_b_ratio[1] * float(np.max(bl[in_box])))
+    y_top = max(y_top, 1.3 * p.cut.b0 * 1e3)
+    bl_draw = np.where(finite, bl, y_top)
+    ax.fill_between(rpm, 0.0, bl_draw, color="tab:green", alpha=0.18, lw=0, label="stable (passive)")
+    ax.plot(rpm, bl_draw, color="tab:green", lw=1.6, label="passive limit $b_{lim}$ (analytic)")
+    # lobe numbers K (whole chatter waves per revolution) at the minimum of each lobe
+    for K in np.unique(lb.lobe[lb.lobe >= 0]):
+        sel = np.flatnonzero(lb.lobe == K)
+        if len(sel) < 8:
+            continue
+        i = sel[int(np.argmin(bl[sel]))]
+        ax.text(rpm[i], 0.25 * bl[i], f"K={K}", ha="center", va="center", fontsize=8, color="darkgreen")
+    # TurningRandom-v0 draws: rpm 1200-2000, b0 = 0.5-2 x b_lim of the drawn machine (here the nominal one)
+    r_box, b_box = rpm[in_box], bl[in_box]
+    lo_r, hi_r = random_b_ratio
+    xs = np.concatenate([r_box, r_box[::-1], r_box[:1]])
+    ys = np.concatenate([lo_r * b_box, hi_r * b_box[::-1], lo_r * b_box[:1]])
+    box_label = (
+        f"TurningRandom-v0 draws: {random_rpm[0]:.0f}-{random_rpm[1]:.0f} rpm,\n"
+        f"$b_0$ = {lo_r:g}-{hi_r:g} x $b_{{lim}}$ (nominal machine)"
+    )
+    ax.plot(xs, ys, color="tab:purple", ls="--", lw=1.2, label=box_label)
+    b_min = float(np.min(bl[in_box]))
+    ax.axhline(b_min, color="grey", ls=":", lw=1.0)
+    ax.text(
+        rpm_hi - 8.0,
+        0.96 * b_min,
+        f"min $b_{{lim}}$ over {random_rpm[0]:.0f}-{random_rpm[1]:.0f} rpm: {b_min:.3f} mm",
+        ha="right",
+        va="top",
+        fontsize=8,
+        color="dimgrey",
+    )
+    b0_mm = p.cut.b0 * 1e3
+    ax.plot([p.cut.rpm], [b0_mm], "o", color="tab:red", ms=7, zorder=5, label="Turning-v0 default")
+    ax.annotate(
+        f"default: {p.cut.rpm:.0f} rpm, $b_0$ = {b0_mm:.4f} mm\n= {p.cut.b0 / limit:.2f} x $b_{{lim}}$"
+        f" ({limit * 1e3:.4f} mm)",
+        xy=(p.cut.rpm, b0_mm),
+        xytext=(rpm_lo + 0.02 * (rpm_hi - rpm_lo), 0.86 * y_top),
+        fontsize=9,
+        color="tab:red",
+        bbox={"boxstyle": "round", "fc": "white", "ec": "tab:red", "alpha": 0.9},
+        arrowprops={"arrowstyle": "->", "color": "tab:red", "lw": 1.0},
+    )
+    ax.set_xlim(rpm_lo, rpm_hi)
+    ax.set_ylim(0.0, y_top)
+    ax.set_xlabel("spindle speed [rpm]")
+    ax.set_ylabel("width (depth) of cut $b_0$ [mm]")
+    ax.set_title(
+        f"Passive stability lobes (valve closed), $k_s$ = {p.cut.k_s / 1e6:.0f} N/mm$^2$; "
+        "K = chatter waves per revolution",
+        fontsize=10,
+    )
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper right", fontsize=8, framealpha=0.95)
+    save_png(fig, path)
+
+
+def plot_controller_lobes(
+    p: TurningParams,
+    passive: Lobes,
+    controlled: Lobes,
+    path: str | os.PathLike[str],
+    *,
+    title: str,
+    controller_label: str,
+    band: tuple[float, float] = (1200.0, 2000.0),
+    smap: StabilityMap | None = None,
+    map_name: str = "",
+) -> None:
+    """Analytic lobes of the passive holder and of a linear controller on the same speeds, the speed ``band`` of
+    the stability gain shaded, the default condition of ``p``; with ``smap``, the simulated stability map of the
+    policy ``map_name`` (stable points, chatter points, its boundary) on top."""
+    rpm = passive.rpm
+    fig = new_figure(9.0, 5.0)
+    ax = fig.subplots()
+    ax.plot(rpm, passive.b_lim * 1e3, color="C3", lw=1.6, label="passive (valve closed)")
+    ax.plot(rpm, controlled.b_lim * 1e3, color="C0", lw=1.6, label=controller_label)
+    ax.fill_between(rpm, 0, controlled.b_lim * 1e3, color="C0", alpha=0.12)
+    ax.fill_between(rpm, 0, passive.b_lim * 1e3, color="C3", alpha=0.12)
+    ax.axvspan(*band, color="0.5", alpha=0.06, lw=0)
+    ax.plot(p.cut.rpm, p.cut.b0 * 1e3, "ko", ms=5, label="Turning-v0 default")
+    ax.set_xlabel("spindle speed [rpm]")
+    ax.set_ylabel("width (depth) of cut $b_0$ [mm]")
+    ax.set_ylim(0, 1.15 * float(np.max(np.concatenate([passive.b_lim, controlled.b_lim])) * 1e3))
+    ax.set_title(title, fontsize=10)
+    if smap is not None:
+        R, B = np.meshgrid(smap.rpm, smap.b0 * 1e3)
+        ok = smap.stable
+        ax.scatter(R[ok], B[ok], s=6, marker="o", color="0.3", label=f"{map_name}: simulated stable")
+        ax.scatter(R[~ok], B[~ok], s=8, marker="x", color="C1", label=f"{map_name}: simulated chatter")
+        ax.set_ylim(0, max(ax.get_ylim()[1], 1.05 * float(np.max(smap.b0)) * 1e3))
+        ax.plot(smap.rpm, smap.boundary() * 1e3, color="C2", lw=1.4, label=f"{map_name}: simulated boundary")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper left", fontsize=9)
+    save_png(fig, path, tight=False)
+
+
+def plot_valve_sweep(
+    valve_hz: Sequence[float],
+    gain: Sequence[float],
+    path: str | os.PathLike[str],
+    *,
+    chatter_hz: float = 147.0,
+    default_valve_hz: float = 150.0,
+) -> None:
+    """The stability gain (min b_lim with the PID over the passive one) against the valve natural frequency."""
+    fig = new_figure(6.5, 4.0)
+    ax = fig.subplots()
+    ax.plot(valve_hz, gain, "o-", color="C0")
+    ax.axhline(1.0, color="0.5", lw=0.8, ls="--")
+    ax.axvline(chatter_hz, color="C3", lw=0.8, ls=":", label=f"chatter frequency ({chatter_hz:g} Hz)")
+    ax.axvline(default_valve_hz, color="0.3", lw=0.8, ls="-.", label=f"default valve ({default_valve_hz:g} Hz)")
+    ax.set_xlabel("servovalve natural frequency $\\omega_n / 2\\pi$ [Hz]")
+    ax.set_ylabel("stability gain (min b_lim PID / passive)")
+    ax.set_title("Stability gain of the cascade PID, re-tuned for each valve (lower bounds)", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    save_png(fig, path, tight=False)
+
+
+# -------------------------------------------------------------------------------------------------- training
+def plot_learning_curve(rows: Sequence[Mapping[str, float]], path: str | os.PathLike[str], title: str) -> None:
+    """Held-out RMS vibration and chatter-free fraction against training steps (rows of ``evaluations.csv``:
+    ``step``, ``rms_um``, ``no_chatter``)."""
+    fig = new_figure(6.4, 3.6)
+    ax = fig.subplots()
+    steps = np.array([r["step"] for r in rows])
+    ax.semilogy(steps, [max(r["rms_um"], 1e-3) for r in rows], "o-", color="C0", label="RMS vibration")
+    ax.set_xlabel("training steps")
+    ax.set_ylabel("held-out RMS vibration [um]", color="C0")
+    ax2 = ax.twinx()
+    ax2.plot(steps, [100 * r["no_chatter"] for r in rows], "s--", color="C3", label="no chatter")
+    ax2.set_ylabel("runs without chatter [%]", color="C3")
+    ax2.set_ylim(-5, 105)
+    ax.set_title(title, fontsize=9)
+    ax.grid(True, alpha=0.3)
+    save_png(fig, path)

@@ -137,7 +137,7 @@ class TurningCore:
     @property
     def u_max(self) -> FloatArray:
         """Amplifier limit of each env [V], shape (n_envs,)."""
-        return np.asarray(self.pars["u_max"])
+        return self._u_max
 
     def discretisation(self, p: TurningParams) -> Discretisation:
         """The (cached) discretisation of ``p``."""

@@ -134,9 +134,7 @@ def linear_model(p: TurningParams) -> StateSpace:
     C[3, P_L] = hy.A_p
     D = np.zeros((4, 2))
     D[1, 1] = 1.0 / p.mech.m_w
-    return StateSpace(
-        A, B, C, D, inputs=("u", "F_mp"), outputs=("d", "a_w", "i", "F_ext"), states=STATE_NAMES
-    )
+    return StateSpace(A, B, C, D, inputs=("u", "F_mp"), outputs=("d", "a_w", "i", "F_ext"), states=STATE_NAMES)
 
 
 def static_equilibrium(p: TurningParams) -> tuple[FloatArray, float]:

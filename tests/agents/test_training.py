@@ -432,7 +432,7 @@ def test_residual_policy_with_zero_action_is_the_pid(monkeypatch: pytest.MonkeyP
 
 
 def test_residual_wrapper_with_zero_action_is_the_pid() -> None:
-    from lathe_env.sb3 import make_sb3_vec_env
+    from lathe_env.envs.sb3 import make_sb3_vec_env
 
     venv = make_training_env("lathe_env/Turning-v0", 2, 5, {}, None, residual_volts=0.005)
     ref = make_sb3_vec_env("lathe_env/Turning-v0", n_envs=2, seed=5)

@@ -14,11 +14,11 @@ from lathe_env.evaluation import (
     EvalProtocol,
     EvalResult,
     PassivePolicy,
-    _run_metrics,
     default_protocol,
     evaluate,
     record_episode,
 )
+from lathe_env.evaluation.scoring import _run_metrics
 from lathe_env.params import TurningParams
 from lathe_env.stability import b_lim
 

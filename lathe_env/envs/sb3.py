@@ -6,7 +6,7 @@ gives them that over the batch-first physics, with the semantics of SB3's ``Dumm
 (same observations, rewards, dones and infos, tested), but one physics call per step for all envs:
 
 >>> from stable_baselines3 import PPO
->>> from lathe_env.sb3 import make_sb3_vec_env
+>>> from lathe_env.envs.sb3 import make_sb3_vec_env
 >>> venv = make_sb3_vec_env("lathe_env/TurningRandom-v0", n_envs=8, seed=0)   # VecMonitor(TurningSB3VecEnv)
 >>> model = PPO("MlpPolicy", venv).learn(10_000)
 
@@ -25,8 +25,8 @@ from numpy.typing import NDArray
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 
-import lathe_env  # noqa: F401  (registers the ids)
-from lathe_env.vector_env import TurningVectorEnv
+import lathe_env  # noqa: F401  (registers the ids: gym.spec below reads them)
+from lathe_env.envs.vector_env import TurningVectorEnv
 
 __all__ = ["TurningSB3VecEnv", "make_sb3_vec_env"]
 
@@ -150,7 +150,7 @@ def make_sb3_vec_env(
     ``env_kwargs``), seeded ``seed + i`` at the first reset and wrapped in ``VecMonitor`` (episode returns and
     lengths in ``info["episode"]``, as SB3's logger expects) unless ``monitor=False``."""
     spec = gym.spec(env_id)
-    if spec.vector_entry_point != "lathe_env.vector_env:TurningVectorEnv":
+    if spec.vector_entry_point != "lathe_env.envs.vector_env:TurningVectorEnv":
         raise ValueError(f"{env_id!r} is not a lathe_env environment with a native vector env")
     kwargs = {**spec.kwargs, **(env_kwargs or {})}
     venv: VecEnv = TurningSB3VecEnv(num_envs=n_envs, **kwargs)

@@ -13,12 +13,12 @@ from gymnasium.vector import AutoresetMode, SyncVectorEnv
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 import lathe_env
-from lathe_env.batch import RandomConditions
-from lathe_env.dynamics import OUT, TurningCore
-from lathe_env.env import TurningEnv
+from lathe_env.envs.config import RandomConditions
+from lathe_env.envs.env import TurningEnv
+from lathe_env.envs.sb3 import TurningSB3VecEnv, make_sb3_vec_env
+from lathe_env.envs.vector_env import TurningVectorEnv
 from lathe_env.params import TurningParams
-from lathe_env.sb3 import TurningSB3VecEnv, make_sb3_vec_env
-from lathe_env.vector_env import TurningVectorEnv
+from lathe_env.plant import OUT, TurningCore
 
 N = 3
 

@@ -9,9 +9,10 @@ import scipy.integrate
 import scipy.linalg
 import scipy.signal
 
-from lathe_env import dynamics, stability
-from lathe_env.dynamics import OUT, TurningCore, discretise, energy, linear_model, mechanical_matrices, simulate
+from lathe_env import stability
 from lathe_env.params import TurningParams
+from lathe_env.plant import OUT, PLANT, TurningCore, energy, linear_model, mechanical_matrices, simulate, turning
+from lathe_env.plant.maps import discretise
 
 
 def per_substep(p: TurningParams) -> TurningParams:
@@ -36,9 +37,9 @@ def test_state_space_is_the_second_order_model(p: TurningParams) -> None:
     lm = linear_model(p)
     M, H, K = mechanical_matrices(p)
     rng = np.random.default_rng(0)
-    x = rng.normal(size=12) * dynamics._STATE_SCALE
+    x = rng.normal(size=12) * turning.STATE_SCALE
     F, u = 37.0, 1.7
-    dx = lm.A @ x + lm.b_f * F + lm.b_u * u
+    dx = lm.A @ x + lm.b("F_mp") * F + lm.b("u") * u
     q, v, P = x[0:4], x[4:8], x[8]
     Fext = p.hydraulic.A_p * P
     f = np.array([-F, F, -Fext, Fext])
@@ -52,25 +53,27 @@ def test_state_space_is_the_second_order_model(p: TurningParams) -> None:
 
 def scaled(X: np.ndarray) -> np.ndarray:
     """A matrix or vector in the states' own units (what 'accurate' means for a badly scaled system)."""
-    D = dynamics._STATE_SCALE
+    D = turning.STATE_SCALE
     return X / D[:, None] * D[None, :] if X.ndim == 2 else X / D
 
 
 def test_discretisation_matches_scipy_and_quadrature(p: TurningParams) -> None:
     lm = linear_model(p)
     h = p.sim.dt
-    disc = discretise(p)
-    B = np.column_stack([lm.b_u, lm.b_f])
+    disc = discretise(p, PLANT)
+    B = np.column_stack([lm.b("u"), lm.b("F_mp")])
     Ad, Bd, *_ = scipy.signal.cont2discrete((lm.A, B, np.eye(12), np.zeros((12, 2))), h, method="zoh")
     np.testing.assert_allclose(scaled(disc.Phi), scaled(Ad), rtol=1e-8, atol=1e-10)
     np.testing.assert_allclose(scaled(disc.g_u), scaled(Bd[:, 0]), rtol=1e-7, atol=1e-9)
     np.testing.assert_allclose(scaled(disc.g_0), scaled(Bd[:, 1]), rtol=1e-7, atol=1e-9)
     kc = p.cut.b0 * p.cut.k_s
-    Ac = lm.A - kc * np.outer(lm.b_f, lm.c)
+    Ac = lm.A - kc * np.outer(lm.b("F_mp"), lm.c("d"))
     for A, got in ((lm.A, disc.g_1), (Ac, disc.g_c1)):
-        ramp, _ = scipy.integrate.quad_vec(lambda t, A=A: scipy.linalg.expm(A * (h - t)) @ lm.b_f * (t / h), 0.0, h)
+        ramp, _ = scipy.integrate.quad_vec(
+            lambda t, A=A: scipy.linalg.expm(A * (h - t)) @ lm.b("F_mp") * (t / h), 0.0, h
+        )
         np.testing.assert_allclose(scaled(got), scaled(ramp), rtol=1e-7, atol=1e-9)
-    quad, _ = scipy.integrate.quad_vec(lambda t: scipy.linalg.expm(Ac * (h - t)) @ lm.b_f * (t / h) ** 2, 0.0, h)
+    quad, _ = scipy.integrate.quad_vec(lambda t: scipy.linalg.expm(Ac * (h - t)) @ lm.b("F_mp") * (t / h) ** 2, 0.0, h)
     np.testing.assert_allclose(scaled(disc.g_c2), scaled(quad), rtol=1e-7, atol=1e-9)
     # in cut: the cutting stiffness k_c = b0 k_s acts inside the exponential
     np.testing.assert_allclose(scaled(disc.Phi_c), scaled(scipy.linalg.expm(Ac * h)), rtol=1e-8, atol=1e-10)
@@ -82,7 +85,7 @@ def test_energy_never_grows_without_cutting_or_flow(p: TurningParams) -> None:
     q = per_substep(p.replace(cut=p.cut.replace(b0=0.0)))
     core = TurningCore(1, q)
     rng = np.random.default_rng(1)
-    core.x[0, :9] = rng.normal(size=9) * dynamics._STATE_SCALE[:9]  # i = x_v = 0: the valve stays closed
+    core.x[0, :9] = rng.normal(size=9) * turning.STATE_SCALE[:9]  # i = x_v = 0: the valve stays closed
     E = [float(energy(q, core.x[0]))]
     for _ in range(4000):
         core.step(np.zeros(1))
@@ -96,7 +99,7 @@ def test_energy_is_conserved_without_damping(p: TurningParams) -> None:
     mech = p.mech.replace(h_ct=0.0, h_w=0.0, h_ws=0.0, h_b=0.0, h_e=0.0)
     q = per_substep(p.replace(mech=mech, cut=p.cut.replace(b0=0.0)))
     core = TurningCore(1, q)
-    core.x[0, :9] = np.random.default_rng(2).normal(size=9) * dynamics._STATE_SCALE[:9]
+    core.x[0, :9] = np.random.default_rng(2).normal(size=9) * turning.STATE_SCALE[:9]
     E0 = float(energy(q, core.x[0]))
     for _ in range(20000):  # 1 s
         core.step(np.zeros(1))
@@ -132,7 +135,7 @@ def test_multiple_regeneration_thicker_chip_next_revolution(p: TurningParams) ->
     assert n_rev == q.cut.tau * q.sim.control_hz  # a whole number of sub-steps: s(t - tau) is a stored sample
     core = TurningCore(1, q)
     core.reset(0, "steady", perturbation=0.0)
-    core.x[0, dynamics.X_W] += 3 * q.cut.a0  # knock the workpiece off the tool
+    core.x[0, turning.X_W] += 3 * q.cut.a0  # knock the workpiece off the tool
     kc, a0 = q.cut.b0 * q.cut.k_s, q.cut.a0
     rec = []
     for _ in range(3 * n_rev):
@@ -161,7 +164,7 @@ def test_multiple_regeneration_thicker_chip_next_revolution(p: TurningParams) ->
 
 def trajectory(p: TurningParams, start: str, u: np.ndarray | None = None, duration: float = 0.5) -> np.ndarray:
     out = simulate(p, duration, start=start, u=u)[:, 0]  # type: ignore[arg-type]
-    return out[:, OUT.D] - discretise(p).d_eq
+    return out[:, OUT.D] - discretise(p, PLANT).d_eq
 
 
 @pytest.mark.parametrize("start", ["entry", "steady"])
@@ -219,8 +222,8 @@ def test_pressure_relief_and_spool_stops(p: TurningParams) -> None:
     core.reset(0, "entry")
     for _ in range(400):
         core.step(np.array([10.0]))
-        assert abs(core.x[0, dynamics.P_L]) <= hy.P_s
-        assert abs(core.x[0, dynamics.X_V]) <= 1.0
+        assert abs(core.x[0, turning.P_L]) <= hy.P_s
+        assert abs(core.x[0, turning.X_V]) <= 1.0
     assert out[:, OUT.PRESSURE_SAT].any() and out[:, OUT.SPOOL_SAT].any()
     assert np.all(np.abs(out[:, OUT.F_EXT]) <= hy.A_p * hy.P_s * (1 + 1e-12))
     assert np.isclose(np.abs(out[:, OUT.F_EXT]), hy.A_p * hy.P_s, rtol=1e-12).mean() > 0.5

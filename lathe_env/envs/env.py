@@ -10,20 +10,11 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from lathe_env.batch import (
-    ACC_SCALE,
-    OBS_BOUND,
-    POS_SCALE,
-    STROKE_SCALE,
-    VEL_SCALE,
-    EnvBatch,
-    ObsMode,
-    RandomConditions,
-    RewardKind,
-    StartMode,
-)
-from lathe_env.dynamics import OUT, TurningCore
+from lathe_env.envs.batch import ACC_SCALE, OBS_BOUND, POS_SCALE, STROKE_SCALE, VEL_SCALE, EnvBatch
+from lathe_env.envs.config import EnvConfig, RandomConditions
+from lathe_env.envs.render import render_traces
 from lathe_env.params import TurningParams, default_params
+from lathe_env.plant import OUT, TurningCore
 
 __all__ = ["ACC_SCALE", "OBS_BOUND", "POS_SCALE", "STROKE_SCALE", "VEL_SCALE", "RandomConditions", "TurningEnv"]
 
@@ -38,7 +29,7 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     (chatter). A hydraulic active holder supports the bar: a servovalve (coil ``L i' + R i = u``, second-order
     spool) drives a cylinder whose oil column pushes an eliminator mass against the holder,
     ``F_ext = A_p P_L``. The agent sets the servovalve voltage ``u``. The 12-state model, its numerics and the
-    symmetric-stiffness correction of the paper's eq. 2 are documented in :mod:`lathe_env.dynamics`.
+    symmetric-stiffness correction of the paper's eq. 2 are documented in :mod:`lathe_env.plant.turning`.
 
     ## Action Space
     ``Box(-1, 1, (1,), float32)``: the servovalve voltage as a fraction of ``action_volts`` (default
@@ -108,15 +99,16 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     when randomised) and ``b_ratio``.
 
     ## Arguments
-    ``params`` (:class:`TurningParams`, default :func:`lathe_env.default_params`), ``obs``, ``history`` (4),
-    ``d_ref`` (1e-5 m), ``effort_weight`` (0.01), ``damage_limit`` (2.5e-4 m), ``action_volts`` (V of action 1,
-    default ``None``: ``params.valve.u_max``), ``start`` (``"entry"``: the start of resets without options),
-    ``reward`` (``"quadratic"`` or ``"log"``), ``log_floor`` (1e-4),
-    ``randomize`` (:class:`RandomConditions` or ``None``), ``render_mode`` (``"rgb_array"`` or ``None``),
-    ``render_revs`` (revolutions shown, 3).
+    ``params`` (:class:`TurningParams`, default :func:`lathe_env.default_params`); the env options as one
+    ``config`` (:class:`lathe_env.envs.config.EnvConfig`) and/or as keywords on top of it: ``obs``, ``history``
+    (4), ``d_ref`` (1e-5 m), ``effort_weight`` (0.01), ``damage_limit`` (2.5e-4 m), ``action_volts`` (V of
+    action 1, default ``None``: ``params.valve.u_max``), ``start`` (``"entry"``: the start of resets without
+    options), ``reward`` (``"quadratic"`` or ``"log"``), ``log_floor`` (1e-4), ``randomize``
+    (:class:`RandomConditions` or ``None``); unknown keywords raise ``ValueError``. Display: ``render_mode``
+    (``"rgb_array"`` or ``None``), ``render_revs`` (revolutions shown, 3).
 
     ## Vectorized environment
-    The physics is batch-first (:class:`lathe_env.dynamics.TurningCore`, state ``(n_envs, 12)``); this env is the
+    The physics is batch-first (:class:`lathe_env.plant.TurningCore`, state ``(n_envs, 12)``); this env is the
     batch of one.
 
     ## Version History
@@ -129,18 +121,10 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self,
         params: TurningParams | None = None,
         *,
-        obs: ObsMode = "measured",
-        history: int = 4,
-        d_ref: float = 1e-5,
-        effort_weight: float = 0.01,
-        damage_limit: float = 2.5e-4,
-        randomize: RandomConditions | None = None,
-        action_volts: float | None = None,
-        start: StartMode = "entry",
-        reward: RewardKind = "quadratic",
-        log_floor: float = 1e-4,
+        config: EnvConfig | None = None,
         render_mode: str | None = None,
         render_revs: float = 3.0,
+        **options: Any,
     ) -> None:
         base = default_params() if params is None else params
         if not isinstance(base, TurningParams):
@@ -149,27 +133,11 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             raise ValueError(f"render_revs must be finite and > 0, got {render_revs!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        cfg = EnvConfig.from_kwargs(config, **options)
         # All the env logic lives in the batch (shared with TurningVectorEnv); this env is its batch of one.
-        self._batch = EnvBatch(
-            [base],
-            obs=obs,
-            history=history,
-            d_ref=d_ref,
-            effort_weight=effort_weight,
-            damage_limit=damage_limit,
-            randomize=randomize,
-            action_volts=action_volts,
-            start=start,
-            reward=reward,
-            log_floor=log_floor,
-        )
+        self._batch = EnvBatch([base], cfg)
+        self.config = cfg
         self.base_params = base
-        self.obs_mode: ObsMode = obs
-        self.history = int(history)
-        self.d_ref = float(d_ref)
-        self.effort_weight = float(effort_weight)
-        self.damage_limit = float(damage_limit)
-        self.randomize = randomize
         self.render_mode = render_mode
         self.render_revs = float(render_revs)
         self._a = np.zeros(1)
@@ -220,8 +188,6 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' to gym.make")
             return None
-        from lathe_env.render import render_traces
-
         n = max(1, int(self._batch.steps[0]) + 1)
         keep = max(2, math.ceil(self.render_revs * self.params.cut.tau * self.params.sim.control_hz))
         tr = self._trace[max(0, n - keep) : n]

@@ -1,29 +1,30 @@
 r"""What turns the physics core into environments: observations, sensor noise, reward, termination and infos,
 for ``n`` machines at once.
 
-:class:`EnvBatch` is shared by :class:`lathe_env.env.TurningEnv` (``n = 1``) and
-:class:`lathe_env.vector_env.TurningVectorEnv` (``n = N``), so the single and the vector environment are the
-same code: one :class:`lathe_env.dynamics.TurningCore` step, then one numba call (:func:`_post_step`) that
+:class:`EnvBatch` is shared by :class:`lathe_env.envs.env.TurningEnv` (``n = 1``) and
+:class:`lathe_env.envs.vector_env.TurningVectorEnv` (``n = N``), so the single and the vector environment are the
+same code: one :class:`lathe_env.plant.TurningCore` step, then one numba call (:func:`_post_step`) that
 shifts the observation histories, adds the sensor noise, and computes the rewards and the end flags of all envs.
-The definitions (observation scales, reward, damage limit) are documented on :class:`lathe_env.env.TurningEnv`.
+The definitions (observation scales, reward, damage limit) are documented on :class:`lathe_env.envs.env.TurningEnv`;
+the options are one :class:`lathe_env.envs.config.EnvConfig`.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any
 
 import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from lathe_env.dynamics import I_COIL, N_STATES, OUT, P_L, X_B, X_CT, X_E, X_V, X_W, TurningCore
+from lathe_env.envs.config import EnvConfig, ObsMode, StartMode, parse_reset_options
 from lathe_env.params import TurningParams
+from lathe_env.plant import OUT, TurningCore
+from lathe_env.plant.turning import I_COIL, N_STATES, P_L, X_B, X_CT, X_E, X_V, X_W
 
-__all__ = ["ACC_SCALE", "OBS_BOUND", "POS_SCALE", "STROKE_SCALE", "VEL_SCALE", "EnvBatch", "RandomConditions"]
+__all__ = ["ACC_SCALE", "OBS_BOUND", "POS_SCALE", "STEP_INFO_KEYS", "STROKE_SCALE", "VEL_SCALE", "EnvBatch"]
 
 #: Observation scales (value that maps to 1.0). Accelerations: 10 um at 500 Hz is about 100 m/s^2.
 ACC_SCALE = 100.0  # m/s^2
@@ -33,10 +34,6 @@ STROKE_SCALE = 1e-3  # m: the eliminator drifts on the oil column whenever the v
 #: Scaled observations are clipped to +-OBS_BOUND so the Box is finite; for the vibration signals that is 1 mm or
 #: 1e4 m/s^2, beyond the damage limit.
 OBS_BOUND = 100.0
-
-ObsMode = Literal["measured", "full"]
-StartMode = Literal["entry", "steady"]
-RewardKind = Literal["quadratic", "log"]
 
 #: Keys of the per-step ``info`` (all envs have all of them at every step).
 STEP_INFO_KEYS = (
@@ -64,60 +61,6 @@ STEP_INFO_KEYS = (
 _ACC_W, _MSV, _MAX_ABS_V, _D, _F_MP, _F_EXT = OUT.ACC_W, OUT.MSV, OUT.MAX_ABS_V, OUT.D, OUT.F_MP, OUT.F_EXT
 _IN_CUT, _CUT_FRACTION, _SPOOL_SAT, _PRESSURE_SAT = OUT.IN_CUT, OUT.CUT_FRACTION, OUT.SPOOL_SAT, OUT.PRESSURE_SAT
 _BOOL_INFO = frozenset({"in_cut", "action_clipped", "spool_saturated", "pressure_saturated"})
-
-
-@dataclass(frozen=True)
-class RandomConditions:
-    """What an environment draws at each reset when randomised (``lathe_env/TurningRandom-v0``).
-
-    ``rpm`` uniform in ``rpm_range`` [1/min]; each mass, damping and stiffness of ``params.mech`` scaled by an
-    independent uniform factor in ``1 +- modal_spread``; then the width of cut ``b0 = r * b_lim`` with ``r``
-    uniform in ``b_ratio_range`` and ``b_lim`` the analytic passive limit of the drawn machine at the drawn speed.
-    """
-
-    rpm_range: tuple[float, float] = (1200.0, 2000.0)
-    b_ratio_range: tuple[float, float] = (0.5, 2.0)
-    modal_spread: float = 0.1
-
-    def __post_init__(self) -> None:
-        lo, hi = self.rpm_range
-        if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi):
-            raise ValueError(f"randomize.rpm_range must satisfy 0 < lo <= hi, got {self.rpm_range}")
-        lo, hi = self.b_ratio_range
-        if not (math.isfinite(lo) and math.isfinite(hi) and 0 <= lo <= hi):
-            raise ValueError(f"randomize.b_ratio_range must satisfy 0 <= lo <= hi, got {self.b_ratio_range}")
-        if not (0 <= self.modal_spread < 1):
-            raise ValueError(f"randomize.modal_spread must be in [0, 1), got {self.modal_spread}")
-
-    def draw(self, base: TurningParams, rng: np.random.Generator) -> tuple[TurningParams, dict[str, float]]:
-        """A new parameter set drawn from ``rng`` around ``base``, and the drawn condition."""
-        from lathe_env.stability import b_lim
-
-        rpm = float(rng.uniform(*self.rpm_range))
-        mech = base.mech
-        changes = {}
-        for f in dataclasses.fields(mech):
-            changes[f.name] = getattr(mech, f.name) * float(rng.uniform(1 - self.modal_spread, 1 + self.modal_spread))
-        p = base.replace(mech=mech.replace(**changes), cut=base.cut.replace(rpm=rpm))
-        limit = float(b_lim(p, rpm, df_hz=0.1))  # 2e-4 relative, 3 ms
-        ratio = float(rng.uniform(*self.b_ratio_range))
-        p = p.replace(cut=p.cut.replace(b0=ratio * limit))
-        return p, {"rpm": rpm, "b0": ratio * limit, "b_lim": limit, "b_ratio": ratio}
-
-
-def parse_reset_options(options: dict[str, Any] | None, default_start: str = "entry") -> tuple[StartMode, float]:
-    """``(start, perturbation)`` from ``reset(options=...)``; unknown keys and bad values raise ``ValueError``."""
-    options = {} if options is None else options
-    unknown = set(options) - {"start", "perturbation"}
-    if unknown:
-        raise ValueError(f"unknown reset options {sorted(unknown)}; known: 'start', 'perturbation'")
-    start = options.get("start", default_start)
-    if start not in ("entry", "steady"):
-        raise ValueError(f"options['start'] must be 'entry' or 'steady', got {start!r}")
-    perturbation = float(options.get("perturbation", 1e-6 if start == "steady" else 0.0))
-    if not math.isfinite(perturbation):
-        raise ValueError(f"options['perturbation'] must be finite, got {perturbation!r}")
-    return start, perturbation
 
 
 @numba.njit(cache=True, inline="always")
@@ -248,67 +191,26 @@ class EnvBatch:
     only on its own generator, whatever batch it runs in.
     """
 
-    def __init__(
-        self,
-        params: Sequence[TurningParams],
-        *,
-        obs: ObsMode = "measured",
-        history: int = 4,
-        d_ref: float = 1e-5,
-        effort_weight: float = 0.01,
-        damage_limit: float = 2.5e-4,
-        randomize: RandomConditions | None = None,
-        action_volts: float | None = None,
-        start: StartMode = "entry",
-        reward: RewardKind = "quadratic",
-        log_floor: float = 1e-4,
-    ) -> None:
+    def __init__(self, params: Sequence[TurningParams], config: EnvConfig | None = None) -> None:
         plist = list(params)
         if not plist:
             raise ValueError("need at least one parameter set")
-        for q in plist:
-            if not isinstance(q, TurningParams):
-                raise ValueError(f"params must be a TurningParams, got {type(q).__name__}")
-        if obs not in ("measured", "full"):
-            raise ValueError(f"obs must be 'measured' or 'full', got {obs!r}")
-        if isinstance(history, bool) or not isinstance(history, int | np.integer) or history < 1:
-            raise ValueError(f"history must be a whole number >= 1, got {history!r}")
-        for name, val in (("d_ref", d_ref), ("damage_limit", damage_limit)):
-            if not (math.isfinite(val) and val > 0):
-                raise ValueError(f"{name} must be finite and > 0, got {val!r}")
-        if not (math.isfinite(effort_weight) and effort_weight >= 0):
-            raise ValueError(f"effort_weight must be finite and >= 0, got {effort_weight!r}")
-        if action_volts is not None:
-            if not (isinstance(action_volts, int | float | np.floating) and math.isfinite(action_volts)):
-                raise ValueError(f"action_volts must be a finite number or None, got {action_volts!r}")
-            u_max = min(q.valve.u_max for q in plist)
-            if not (0 < action_volts <= u_max):
-                raise ValueError(f"action_volts must be in (0, valve.u_max = {u_max}] V, got {action_volts!r}")
-        if reward not in ("quadratic", "log"):
-            raise ValueError(f"reward must be 'quadratic' or 'log', got {reward!r}")
-        if not (isinstance(log_floor, int | float) and math.isfinite(log_floor) and log_floor > 0):
-            raise ValueError(f"log_floor must be finite and > 0, got {log_floor!r}")
-        if start not in ("entry", "steady"):
-            raise ValueError(f"start must be 'entry' or 'steady', got {start!r}")
-        if randomize is not None and not isinstance(randomize, RandomConditions):
-            raise ValueError(f"randomize must be a RandomConditions or None, got {type(randomize).__name__}")
+        cfg = EnvConfig() if config is None else config
+        if not isinstance(cfg, EnvConfig):
+            raise ValueError(f"config must be an EnvConfig, got {type(cfg).__name__}")
+        cfg.check_params(plist)
         n = len(plist)
         self.n = n
+        self.config = cfg
         self.base_params = plist
         self.params = list(plist)
-        self.obs_mode: ObsMode = obs
-        self.history = int(history)
-        self.d_ref = float(d_ref)
-        self.effort_weight = float(effort_weight)
-        self.damage_limit = float(damage_limit)
-        self.randomize = randomize
-        self.action_volts = None if action_volts is None else float(action_volts)
-        self.start: StartMode = start
-        self.reward_kind: RewardKind = reward
-        self.log_floor = float(log_floor)
-        self.r_cap = (self.damage_limit / self.d_ref) ** 2
+        self.obs_mode: ObsMode = cfg.obs
+        self.history = cfg.history
+        self.randomize = cfg.randomize
+        self.start: StartMode = cfg.start
+        self.r_cap = (cfg.damage_limit / cfg.d_ref) ** 2
         self.core = TurningCore(n, plist)
-        self.n_obs = 2 * self.history if obs == "measured" else N_STATES + 1
+        self.n_obs = cfg.n_obs
         self.obs = np.zeros((n, self.n_obs))
         self.obs32 = np.zeros((n, self.n_obs), dtype=np.float32)
         self.steps = np.zeros(n, dtype=np.int64)
@@ -331,25 +233,11 @@ class EnvBatch:
         for e in range(n):
             self._set_scales(e)
 
-    def settings(self) -> dict[str, Any]:
-        """The env options of this batch, as keyword arguments of ``TurningEnv`` / ``TurningVectorEnv``."""
-        return {
-            "obs": self.obs_mode,
-            "history": self.history,
-            "d_ref": self.d_ref,
-            "effort_weight": self.effort_weight,
-            "damage_limit": self.damage_limit,
-            "randomize": self.randomize,
-            "action_volts": self.action_volts,
-            "start": self.start,
-            "reward": self.reward_kind,
-            "log_floor": self.log_floor,
-        }
-
     def _set_scales(self, e: int) -> None:
         p = self.params[e]
         self.i_scale[e] = p.valve.u_max / p.valve.R
-        self.u_per_action[e] = p.valve.u_max if self.action_volts is None else self.action_volts
+        av = self.config.action_volts
+        self.u_per_action[e] = p.valve.u_max if av is None else av
         self.max_steps[e] = p.sim.max_steps
         self.d_eq[e] = float(self.core.d_eq(e))
         self.rpm[e] = p.cut.rpm
@@ -374,7 +262,7 @@ class EnvBatch:
         statistics). Options: ``start`` (``"entry"`` or ``"steady"``; default the batch's ``start``) and
         ``perturbation`` [m].
         """
-        start, perturbation = parse_reset_options(options, self.start)
+        start, perturbation = parse_reset_options(options, self.config.start)
         if self.randomize is not None:
             self.params[e], self.conditions[e] = self.randomize.draw(self.base_params[e], rng)
             self.core.set_params(e, self.params[e])
@@ -430,6 +318,7 @@ class EnvBatch:
         output (n, ``OUT.N``); observations, rewards and flags are in ``obs32``, ``reward``, ``terminated``,
         ``truncated``."""
         core = self.core
+        cfg = self.config
         out = core.step(self.u)
         measured = self.obs_mode == "measured"
         if not measured:
@@ -448,11 +337,11 @@ class EnvBatch:
             self._s_del,
             self.d_eq,
             self.a,
-            1.0 / self.d_ref**2,
+            1.0 / cfg.d_ref**2,
             self.r_cap,
-            self.effort_weight,
-            self.damage_limit,
-            self.log_floor if self.reward_kind == "log" else 0.0,
+            cfg.effort_weight,
+            cfg.damage_limit,
+            cfg.log_floor if cfg.reward == "log" else 0.0,
             self.obs32,
             self.reward,
             self.terminated,

@@ -9,8 +9,8 @@ import pytest
 import scipy.linalg
 
 from lathe_env import stability
-from lathe_env.dynamics import linear_model, mechanical_matrices, static_equilibrium
 from lathe_env.params import TurningParams
+from lathe_env.plant import linear_model, mechanical_matrices, static_equilibrium
 
 
 def test_undamped_natural_frequencies_match_reference(p: TurningParams) -> None:
@@ -31,7 +31,7 @@ def test_frf_matches_direct_solve(p: TurningParams) -> None:
     lm = linear_model(p)
     w = 2 * math.pi * np.array([10.0, 100.0, 147.0, 175.0, 600.0, 949.0, 1125.0, 2500.0])
     G = stability.frf(p, w)
-    direct = [lm.c @ np.linalg.solve(1j * wi * np.eye(12) - lm.A, lm.b_f) for wi in w]
+    direct = [lm.c("d") @ np.linalg.solve(1j * wi * np.eye(12) - lm.A, lm.b("F_mp")) for wi in w]
     np.testing.assert_allclose(G, direct, rtol=1e-8)
 
 

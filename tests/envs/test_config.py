@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from lathe_env.dynamics import TurningCore
-from lathe_env.env import TurningEnv
+from lathe_env.envs.env import TurningEnv
+from lathe_env.envs.vector_env import TurningVectorEnv
 from lathe_env.params import TurningParams
-from lathe_env.vector_env import TurningVectorEnv
+from lathe_env.plant import TurningCore
 
 
 def test_action_volts_scales_the_voltage_and_keeps_the_effort_in_u_max(p: TurningParams) -> None:

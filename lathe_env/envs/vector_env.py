@@ -18,7 +18,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from lathe_env.batch import OBS_BOUND, STEP_INFO_KEYS, EnvBatch, ObsMode, RandomConditions, RewardKind, StartMode
+from lathe_env.envs.batch import OBS_BOUND, STEP_INFO_KEYS, EnvBatch
+from lathe_env.envs.config import EnvConfig
 from lathe_env.params import TurningParams, default_params
 
 __all__ = ["TurningVectorEnv"]
@@ -33,9 +34,10 @@ class TurningVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
 
     Arguments: ``num_envs``; ``params`` (one :class:`TurningParams` for all, or a sequence of ``num_envs``, one
     per sub-env: e.g. a grid of cutting conditions); ``autoreset_mode`` (Gymnasium's
-    :class:`~gymnasium.vector.AutoresetMode` or its value, default ``NEXT_STEP``); the other arguments as
-    :class:`TurningEnv` (``randomize`` draws a new condition for each sub-env at each of its resets, from that
-    sub-env's own generator).
+    :class:`~gymnasium.vector.AutoresetMode` or its value, default ``NEXT_STEP``); the env options as
+    :class:`TurningEnv` takes them, a ``config`` (:class:`~lathe_env.envs.config.EnvConfig`) and/or keywords
+    (``randomize`` draws a new condition for each sub-env at each of its resets, from that sub-env's own
+    generator).
 
     Spaces: ``single_observation_space`` / ``single_action_space`` are the single env's;
     ``observation_space`` is ``Box(-100, 100, (N, n_obs), float32)`` and ``action_space``
@@ -61,18 +63,10 @@ class TurningVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
         num_envs: int = 1,
         params: TurningParams | Sequence[TurningParams] | None = None,
         *,
-        obs: ObsMode = "measured",
-        history: int = 4,
-        d_ref: float = 1e-5,
-        effort_weight: float = 0.01,
-        damage_limit: float = 2.5e-4,
-        randomize: RandomConditions | None = None,
-        action_volts: float | None = None,
-        start: StartMode = "entry",
-        reward: RewardKind = "quadratic",
-        log_floor: float = 1e-4,
+        config: EnvConfig | None = None,
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
         render_mode: str | None = None,
+        **options: Any,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
             raise ValueError(f"num_envs must be a whole number >= 1, got {num_envs!r}")
@@ -92,24 +86,13 @@ class TurningVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
             plist = list(params)
             if len(plist) != n:
                 raise ValueError(f"params: got {len(plist)} parameter sets for num_envs={n}")
-        self._batch = EnvBatch(
-            plist,
-            obs=obs,
-            history=history,
-            d_ref=d_ref,
-            effort_weight=effort_weight,
-            damage_limit=damage_limit,
-            randomize=randomize,
-            action_volts=action_volts,
-            start=start,
-            reward=reward,
-            log_floor=log_floor,
-        )
+        cfg = EnvConfig.from_kwargs(config, **options)
+        self._batch = EnvBatch(plist, cfg)
+        self.config = cfg
         self.num_envs = n
         self.autoreset_mode = mode
         self.metadata = {"render_modes": [], "autoreset_mode": mode}
         self.render_mode = None
-        self.randomize = randomize
         self.single_action_space = gym.spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
         self.single_observation_space = gym.spaces.Box(-OBS_BOUND, OBS_BOUND, (self._batch.n_obs,), dtype=np.float32)
         self.action_space = batch_space(self.single_action_space, n)

@@ -11,7 +11,7 @@ import pytest
 import lathe_env
 from agents.pid import CascadePID, PIDGains
 from lathe_env import stability
-from lathe_env.env import ACC_SCALE
+from lathe_env.envs.env import ACC_SCALE
 from lathe_env.evaluation import run_lockstep
 from lathe_env.params import TurningParams
 

@@ -20,7 +20,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import lathe_env
 from lathe_env import stability
-from lathe_env.env import ACC_SCALE, OBS_BOUND
+from lathe_env.envs.env import ACC_SCALE, OBS_BOUND
 
 TURNING = "lathe_env/Turning-v0"
 RANDOM = "lathe_env/TurningRandom-v0"
@@ -105,7 +105,7 @@ def test_registered_spaces(env_id: str) -> None:
     assert env.action_space == gym.spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
     assert env.observation_space == gym.spaces.Box(-OBS_BOUND, OBS_BOUND, (8,), dtype=np.float32)
     assert isinstance(env.unwrapped, lathe_env.TurningEnv)
-    assert (env.unwrapped.randomize is not None) == (env_id == RANDOM)
+    assert (env.unwrapped.config.randomize is not None) == (env_id == RANDOM)
 
 
 # ------------------------------------------------------------------------------------- determinism
@@ -419,7 +419,7 @@ def test_random_run_with_default_damage_limit(obs: str) -> None:
     assert_sane(env, rec)
     assert rec["terminated"] > 10
     # the termination penalty makes those steps the most negative rewards
-    assert np.min(rec["rewards"]) < -((env.unwrapped.damage_limit / env.unwrapped.d_ref) ** 2)
+    assert np.min(rec["rewards"]) < -((env.unwrapped.config.damage_limit / env.unwrapped.config.d_ref) ** 2)
 
 
 ACTION_FLOATS = st.one_of(
@@ -530,7 +530,7 @@ def test_termination_at_entry_with_tiny_damage_limit() -> None:
     _, info = env.reset(seed=0)
     assert abs(info["vibration"]) > limit  # undeflected at entry: |d - d_eq| = d_eq
     _, reward, terminated, truncated, info = env.step(act(0.0))
-    r_cap = (limit / env.unwrapped.d_ref) ** 2
+    r_cap = (limit / env.unwrapped.config.d_ref) ** 2
     assert terminated is True
     assert truncated is False
     max_steps = env.unwrapped.params.sim.max_steps
@@ -549,7 +549,7 @@ def test_termination_with_tiny_damage_limit(substeps: int, action: float) -> Non
     params = p_with(sim=lathe_env.SimParams(substeps=substeps))
     env = make(TURNING, params=params, damage_limit=limit)
     env.reset(seed=0, options={"start": "steady", "perturbation": 0.0})
-    d_ref, weight = env.unwrapped.d_ref, env.unwrapped.effort_weight
+    d_ref, weight = env.unwrapped.config.d_ref, env.unwrapped.config.effort_weight
     r_cap = (limit / d_ref) ** 2
     max_steps = params.sim.max_steps
     effort = weight * float(np.float32(action)) ** 2
@@ -600,7 +600,7 @@ def test_reward_is_vibration_squared_with_one_substep(action: float) -> None:
     """With one sub-step the mean over sub-steps is the end value: r = -(e / d_ref)^2 - w a^2."""
     env = make(TURNING, params=p_with(sim=lathe_env.SimParams(substeps=1)))
     env.reset(seed=0)
-    d_ref, weight = env.unwrapped.d_ref, env.unwrapped.effort_weight
+    d_ref, weight = env.unwrapped.config.d_ref, env.unwrapped.config.effort_weight
     a = float(np.float32(action))
     for _ in range(50):
         _, reward, terminated, _, info = env.step(act(action))

@@ -1,0 +1,82 @@
+"""Score, compare and tune chatter controllers of lathe_env on the fixed evaluation protocol (CleanRL style).
+
+Commands (one ``@dataclass`` config each; ``python train.py COMMAND --help`` lists its fields)::
+
+    python train.py evaluate --policy passive|pid|PATH.zip [--out results] [--reduced]
+    python train.py benchmark [--out results] [--reduced] [--models models]
+    python train.py tune-pid [--trials N] [--seed S] [--out agents/pid_gains.json] [--method optuna|de]
+    python train.py sweep --algo sac|td3|ppo|pid [--trials N] [--study NAME] [--storage URL] [--out runs/sweeps]
+    python train.py train --algo sac --env lathe_env/TurningRandom-v0 [--timesteps N] [--seed S] [--out runs]
+                          [--resume] [--save-to models]
+    python train.py lobes [--out results] [--map --policy pid|PATH.zip]
+    python train.py valve-sweep [--out results] [--freqs 75,150,300] [--trials N]
+    python train.py demo [--out results]
+
+``evaluate`` scores one policy with :func:`lathe_env.evaluation.evaluate` and writes ``OUT/eval_<name>.csv``;
+``benchmark`` scores the passive holder, the cascade PID and every SB3 model under ``--models`` and writes
+``OUT/benchmark.md``, ``OUT/benchmark_runs.csv``, ``OUT/fig8.png`` and ``OUT/benchmark_bars.png``; ``tune-pid``
+tunes the PID gains (:func:`agents.pid.tune`); ``train`` trains an SB3 agent (:mod:`agents.training`); ``lobes``
+draws the analytic lobes with and without the PID; ``valve-sweep`` re-tunes the PID per servovalve bandwidth;
+``demo`` draws the passive reference (lobes, Fig. 8, ``summary.md``). Every result file is written atomically
+(temporary file in the same folder, then :func:`os.replace`). The same commands are the console script
+``lathe-env``.
+
+One module per command (its config dataclass and its ``run(cfg, argv)``), the shared pieces in
+:mod:`lathe_env.cli.common`. The command line is the top layer: it imports :mod:`agents` and the rest of
+:mod:`lathe_env`, and nothing imports it. Heavy optional dependencies (torch, SB3, optuna, matplotlib) are
+imported by the functions that use them, so that ``--help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import inspect
+import sys
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from lathe_env.cli import benchmark, demo, evaluate, lobes, sweep, train, tune_pid, valve_sweep
+from lathe_env.cli.common import CLIError, add_dataclass_arguments
+
+__all__ = ["COMMANDS", "CLIError", "build_parser", "main"]
+
+#: Every command: its config dataclass (the options) and the function that runs it.
+COMMANDS: dict[str, tuple[type, Callable[[Any, Sequence[str]], int]]] = {
+    "evaluate": (evaluate.EvaluateArgs, evaluate.run),
+    "benchmark": (benchmark.BenchmarkArgs, benchmark.run),
+    "train": (train.Args, train.run),
+    "tune-pid": (tune_pid.TunePidArgs, tune_pid.run),
+    "lobes": (lobes.LobesArgs, lobes.run),
+    "valve-sweep": (valve_sweep.ValveSweepArgs, valve_sweep.run),
+    "sweep": (sweep.Args, sweep.run),
+    "demo": (demo.DemoArgs, demo.run),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser: one subcommand per entry of :data:`COMMANDS`, options from its config fields."""
+    parser = argparse.ArgumentParser(
+        prog="python train.py",
+        description=(__doc__ or "").split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, (cls, _) in COMMANDS.items():
+        doc = inspect.getdoc(cls) or ""
+        sp = sub.add_parser(name, help=doc, description=doc)
+        add_dataclass_arguments(sp, cls)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Parse ``argv`` (default: ``sys.argv[1:]``), run the command; 0 on success, 2 on a bad value."""
+    args = sys.argv[1:] if argv is None else list(argv)
+    ns = build_parser().parse_args(args)
+    cls, run = COMMANDS[ns.command]
+    cfg = cls(**{f.name: getattr(ns, f.name) for f in dataclasses.fields(cls)})
+    try:
+        return run(cfg, args)
+    except CLIError as exc:
+        print(f"python train.py {ns.command}: error: {exc}", file=sys.stderr)
+        return exc.code

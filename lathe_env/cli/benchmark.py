@@ -1,0 +1,153 @@
+"""``python train.py benchmark``: the passive holder, the cascade PID and every trained model on one protocol;
+the table (``benchmark.md``), every run (``benchmark_runs.csv``) and the figures (``fig8.png``,
+``benchmark_bars.png``)."""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from lathe_env import __version__
+from lathe_env.atomic import atomic_write
+from lathe_env.cli.common import (
+    LoadedPolicy,
+    command_line,
+    import_pid,
+    load_pid,
+    load_policy,
+    load_sb3,
+    protocol,
+    require_plotting,
+    run_evaluation,
+)
+from lathe_env.evaluation import EvalProtocol, EvalResult, record_episode
+from lathe_env.evaluation.tables import protocol_text, runs_csv, seed_groups, seed_table, summary_table
+from lathe_env.figures import plot_bars, plot_fig8
+from lathe_env.params import default_params
+from lathe_env.stability import b_lim
+
+FILES = ("benchmark.md", "benchmark_runs.csv", "fig8.png", "benchmark_bars.png")
+
+
+@dataclass
+class BenchmarkArgs:
+    """Score passive, pid and every SB3 model under --models; write the table, all runs and the figures."""
+
+    out: str = "results"
+    """output folder: benchmark.md, benchmark_runs.csv, fig8.png, benchmark_bars.png"""
+    reduced: bool = False
+    """use the reduced protocol (1300, 1900 rpm x b0 = 0.7, 1.6 x the passive floor x seed 0, 0.3 s: 4 runs per
+    policy), for tests"""
+    models: str = "models"
+    """folder searched (recursively) for SB3 model .zip files; skipped when it does not exist"""
+
+
+def model_files(folder: Path) -> list[Path]:
+    """The SB3 model files under ``folder`` (recursively, sorted); none if it does not exist."""
+    return sorted(p for p in folder.rglob("*.zip") if p.is_file()) if folder.is_dir() else []
+
+
+def policies_to_score(models: Path) -> list[LoadedPolicy]:
+    """passive, pid (if ``agents.pid`` exists) and every model under ``models``, with unique names."""
+    policies = [load_policy("passive")]
+    if import_pid() is None:
+        print("warning: agents.pid cannot be imported; the benchmark runs without the PID", file=sys.stderr)
+    else:
+        policies.append(load_pid())
+    used = {lp.name for lp in policies}
+    for f in model_files(models):
+        lp = load_sb3(f)
+        if lp.name in used:  # same stem twice (or a model called passive/pid): name it by its relative path
+            lp.name = f.relative_to(models).with_suffix("").as_posix()
+        used.add(lp.name)
+        policies.append(lp)
+    return policies
+
+
+def markdown(
+    policies: Sequence[LoadedPolicy], proto: EvalProtocol, reduced: bool, table: str, by_seed: str, argv: Sequence[str]
+) -> str:
+    """The text of ``benchmark.md``: the command, the protocol, the policies, the tables, the figures."""
+    md = [
+        "# Benchmark: active chatter suppression on lathe_env/Turning-v0",
+        "",
+        f"Produced by `{command_line(argv)}` (lathe_env {__version__}); every run is in `benchmark_runs.csv`.",
+        "",
+        protocol_text(proto, reduced),
+        "**Policies**:",
+        "",
+        *(f"- {lp.name}: {lp.description}" for lp in policies),
+        "",
+        table,
+        *(
+            [
+                "**Trained agents over their training seeds** (mean ± std over the seeds of each seed's mean over the "
+                "runs; the changes are of the means against the PID):",
+                "",
+                by_seed,
+            ]
+            if by_seed
+            else []
+        ),
+        "Figures: `fig8.png` (the paper's Fig. 8 at the default condition of Turning-v0, passive vs PID), "
+        "`benchmark_bars.png` (the means of the table, error bars = std over the runs).",
+        "",
+    ]
+    return "\n".join(md)
+
+
+def draw_fig8(policies: Sequence[LoadedPolicy], results: Sequence[EvalResult], path: Path) -> None:
+    """Fig. 8 at the Turning-v0 default: passive, pid and the trained model with the lowest mean RMS."""
+    p = default_params()
+    fig_policies = [lp for lp in policies if lp.name in ("passive", "pid")]
+    trained = [(res.summary()["rms_um_mean"], i) for i, res in enumerate(results) if policies[i] not in fig_policies]
+    if trained:  # the trained model with the lowest mean RMS joins the figure
+        fig_policies.append(policies[min(trained)[1]])
+    # the trace starts at tool entry whatever start the policy was trained with (the reset option overrides it)
+    traces = [
+        (lp.name, record_episode(lp.policy, p, 0, "entry", **{k: v for k, v in lp.env_kwargs.items() if k != "start"}))
+        for lp in fig_policies
+    ]
+    limit = float(b_lim(p, p.cut.rpm))
+    title = (
+        f"Fig. 8 at the Turning-v0 default: {p.cut.rpm:.0f} rpm, $b_0$ = {p.cut.b0 * 1e3:.4f} mm = "
+        f"{p.cut.b0 / limit:.2f} x $b_{{lim}}$; tool enters the cut at t = 0, seed 0"
+    )
+    plot_fig8(traces, path, title=title)
+
+
+def run(cfg: BenchmarkArgs, argv: Sequence[str]) -> int:
+    """Passive, pid and the SB3 models of ``--models`` on one protocol; table, runs, figures."""
+    require_plotting("benchmark")
+    t0 = time.perf_counter()
+    out = Path(cfg.out)
+    policies = policies_to_score(Path(cfg.models))
+    proto = protocol(cfg.reduced)
+    results = [run_evaluation(lp, proto) for lp in policies]
+    passive = results[0]
+
+    atomic_write(out / "benchmark_runs.csv", runs_csv([run for res in results for run in res.runs]))
+    table = summary_table(results, reference=passive)
+    pid_res = next((r for r in results if r.name == "pid"), None)
+    by_seed = seed_table(results, pid_res) if pid_res is not None and seed_groups(results) else ""
+    atomic_write(out / "benchmark.md", markdown(policies, proto, cfg.reduced, table, by_seed, argv))
+
+    draw_fig8(policies, results, out / "fig8.png")
+    n_runs = len(passive.runs)
+    plot_bars(
+        results,
+        out / "benchmark_bars.png",
+        f"{'reduced' if cfg.reduced else 'default'} evaluation protocol, {n_runs} runs per policy; "
+        "error bars: std over the runs (clipped at the physical range)",
+    )
+
+    print()
+    print(table)
+    if by_seed:
+        print(by_seed)
+    print(f"results in {out.resolve()}/: {', '.join(FILES)}")
+    print(f"({len(policies)} policies x {n_runs} runs, {time.perf_counter() - t0:.1f} s)")
+    return 0

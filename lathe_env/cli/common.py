@@ -1,0 +1,194 @@
+"""What the commands share: the error they raise, the dataclass -> argparse translation, loading a policy by
+its command-line name, the protocol of ``--reduced`` and the command line recorded in the result files."""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import dataclasses
+import importlib.util
+import inspect
+import itertools
+import shlex
+import textwrap
+import types
+import typing
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from agents.sb3 import load_policy as load_sb3_policy
+from lathe_env.evaluation import EvalProtocol, EvalResult, PassivePolicy, Policy, default_protocol, evaluate
+
+__all__ = [
+    "REDUCED_PROTOCOL",
+    "CLIError",
+    "LoadedPolicy",
+    "add_dataclass_arguments",
+    "command_line",
+    "field_docs",
+    "import_pid",
+    "load_pid",
+    "load_policy",
+    "load_sb3",
+    "protocol",
+    "require_pid",
+    "require_plotting",
+    "run_evaluation",
+]
+
+#: The reduced protocol of ``--reduced`` (tests and quick checks): 2 speeds x 2 widths of cut x 1 seed, 0.3 s.
+REDUCED_PROTOCOL = EvalProtocol(rpm_grid=(1300.0, 1900.0), b_ratios=(0.7, 1.6), seeds=(0,), episode_s=0.3)
+
+
+class CLIError(Exception):
+    """A bad command-line value or an unusable input file: printed as ``error: ...``, exit ``code``."""
+
+    def __init__(self, message: str, code: int = 2) -> None:
+        super().__init__(message)
+        self.code = code
+
+
+def protocol(reduced: bool) -> EvalProtocol:
+    """The protocol of ``--reduced`` or the default one."""
+    return REDUCED_PROTOCOL if reduced else default_protocol()
+
+
+def command_line(argv: Sequence[str]) -> str:
+    """The command as the result files record it (``python train.py ARGS``)."""
+    return "python train.py " + shlex.join(argv)
+
+
+def require_plotting(what: str) -> None:
+    """A CLIError (exit 1) unless matplotlib is installed; checked before a command spends time computing."""
+    if importlib.util.find_spec("matplotlib") is None:
+        raise CLIError(f"{what} needs matplotlib for its figures: pip install 'lathe_env[plot]'", code=1)
+
+
+# ------------------------------------------------------------------------------------------- dataclass -> CLI
+def field_docs(cls: type) -> dict[str, str]:
+    """The docstrings under the fields of dataclass ``cls`` (CleanRL/tyro convention), whitespace collapsed."""
+    try:
+        tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+    except (OSError, TypeError, SyntaxError):  # no source (frozen app): help without field texts
+        return {}
+    body = tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
+    docs: dict[str, str] = {}
+    for node, nxt in itertools.pairwise(body):
+        if (
+            isinstance(node, ast.AnnAssign)
+            and isinstance(node.target, ast.Name)
+            and isinstance(nxt, ast.Expr)
+            and isinstance(nxt.value, ast.Constant)
+            and isinstance(nxt.value.value, str)
+        ):
+            docs[node.target.id] = " ".join(nxt.value.value.split())
+    return docs
+
+
+def add_dataclass_arguments(parser: argparse.ArgumentParser, cls: type) -> None:
+    """One ``--field-name`` option per field of ``cls``; the field docstring is its help."""
+    hints = typing.get_type_hints(cls)
+    docs = field_docs(cls)
+    for f in dataclasses.fields(cls):
+        typ: Any = hints[f.name]
+        flag = "--" + f.name.replace("_", "-")
+        required = f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+        help_text = docs.get(f.name, "")
+        if not required and f.default is not None and f.default is not False:  # flags and None say it themselves
+            help_text += f" (default: {f.default})" if help_text else f"default: {f.default}"
+        kwargs: dict[str, Any] = {"dest": f.name, "help": help_text.replace("%", "%%")}
+        if not required:
+            kwargs["default"] = f.default
+        if typ is bool:
+            kwargs["action"] = "store_true" if f.default is False else argparse.BooleanOptionalAction
+        else:
+            if isinstance(typ, types.UnionType) or typing.get_origin(typ) is typing.Union:
+                args = [a for a in typing.get_args(typ) if a is not type(None)]
+                if len(args) != 1:
+                    raise TypeError(f"{cls.__name__}.{f.name}: unsupported type {typ}")
+                typ = args[0]
+            kwargs["type"] = typ
+            kwargs["metavar"] = f.name.upper()
+            kwargs["required"] = required
+        parser.add_argument(flag, **kwargs)
+
+
+# --------------------------------------------------------------------------------------------------- policies
+@dataclass
+class LoadedPolicy:
+    """A policy ready for :func:`lathe_env.evaluation.evaluate`, its name and the env options it needs."""
+
+    name: str
+    policy: Policy
+    description: str
+    env_kwargs: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+
+def import_pid() -> Any:
+    """The ``agents.pid`` module; ``None`` if it does not exist (other import errors propagate)."""
+    try:
+        import agents.pid as pid_module  # optional module: the benchmark runs without it
+    except ModuleNotFoundError as exc:
+        if exc.name in ("agents", "agents.pid"):
+            return None
+        raise
+    return pid_module
+
+
+def require_pid(what: str) -> Any:
+    """The ``agents.pid`` module, or a CLIError (exit 1) naming ``what`` needed it."""
+    mod = import_pid()
+    if mod is None:
+        raise CLIError(f"{what}: agents/pid.py does not exist (agents.pid cannot be imported)", code=1)
+    return mod
+
+
+def load_pid() -> LoadedPolicy:
+    """``agents.pid.CascadePID()`` with the tuned default gains."""
+    mod = require_pid("--policy 'pid'")
+    pid = mod.CascadePID()
+    gains_file = getattr(mod, "GAINS_FILE", None)
+    if gains_file is not None and not Path(gains_file).exists():
+        source = f"built-in default gains ({Path(gains_file).name} not found; run `python train.py tune-pid`)"
+    else:
+        source = "tuned gains of agents/pid_gains.json"
+    gains = getattr(pid, "gains", None)
+    if gains is not None and dataclasses.is_dataclass(gains) and not isinstance(gains, type):
+        source += ": " + ", ".join(f"{k} = {v:.4g}" for k, v in dataclasses.asdict(gains).items())
+    return LoadedPolicy("pid", pid, f"`agents.pid.CascadePID()`, the paper's cascade PID with the {source}")
+
+
+def load_sb3(path: Path) -> LoadedPolicy:
+    """An SB3 model from ``path`` through :func:`agents.sb3.load_policy` (sidecar, or name prefix)."""
+    if not path.is_file():
+        raise CLIError(f"--policy {str(path)!r}: no such model file")
+    try:
+        pol = load_sb3_policy(path)
+    except ValueError as exc:
+        raise CLIError(str(exc), code=1) from exc
+    opts = f", env options {pol.env_kwargs}" if pol.env_kwargs else ""
+    norm = ", observations normalised as in training" if pol.normalization is not None else ""
+    residual = f", residual on the PID (+-{pol.residual_volts * 1e3:g} mV)" if pol.residual_volts else ""
+    desc = f"SB3 {pol.algo.upper()} model `{path}`{opts}{norm}{residual}"
+    return LoadedPolicy(pol.name, pol, desc, pol.env_kwargs)
+
+
+def load_policy(spec: str) -> LoadedPolicy:
+    """``passive``, ``pid`` or the path of an SB3 model ``.zip``; anything else is a :class:`CLIError`."""
+    if spec == "passive":
+        return LoadedPolicy(
+            "passive", PassivePolicy(), "valve voltage 0 at every step (the oil column is a closed hydraulic spring)"
+        )
+    if spec == "pid":
+        return load_pid()
+    path = Path(spec)
+    if path.suffix.lower() == ".zip":
+        return load_sb3(path)
+    raise CLIError(f"unknown --policy {spec!r}: expected 'passive', 'pid' or the path of an SB3 model .zip")
+
+
+def run_evaluation(lp: LoadedPolicy, proto: EvalProtocol) -> EvalResult:
+    """:func:`lathe_env.evaluation.evaluate` with a progress bar, under the policy's name."""
+    return evaluate(lp.policy, proto, name=lp.name, progress=True, env_kwargs=lp.env_kwargs or None)

@@ -1,0 +1,70 @@
+"""``python train.py tune-pid``: tune the cascade PID gains (an Optuna sweep or differential evolution) and print
+them with their units."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import agents.sweep
+from lathe_env.cli.common import CLIError, command_line, require_pid
+
+
+@dataclass
+class TunePidArgs:
+    """Tune the cascade PID gains on training conditions (an Optuna sweep with --algo pid, or agents.pid.tune's
+    differential evolution) and print them."""
+
+    trials: int | None = None
+    """objective evaluations (default: 100 trials of the sweep; the default of agents.pid.tune with --method de)"""
+    seed: int = 0
+    """seed of the training conditions and the optimiser"""
+    out: str = "agents/pid_gains.json"
+    """gains file to write (CascadePID() reads agents/pid_gains.json)"""
+    method: str = "optuna"
+    """'optuna': `train.py sweep --algo pid` (the space of agents/hyperparams/search_spaces.yml, resumable, and
+    shared by workers with --storage); 'de': scipy's differential evolution over the tuner's full bounds (how the
+    shipped agents/pid_gains.json was made; the sweep starts from its gains)"""
+    storage: str | None = None
+    """--method optuna: the study's storage URL (default: SQLite under runs/sweeps/)"""
+
+
+def run(cfg: TunePidArgs, argv: Sequence[str]) -> int:
+    """:func:`agents.pid.tune` or a PID sweep, then print the gains with their units."""
+    mod = require_pid("tune-pid")
+    if cfg.method not in ("optuna", "de"):
+        raise CLIError(f"--method must be 'optuna' or 'de', got {cfg.method!r}")
+    if cfg.trials is not None and cfg.trials < 1:
+        raise CLIError(f"--trials must be >= 1, got {cfg.trials}")
+    t0 = time.perf_counter()
+    if cfg.method == "optuna":
+        sweep = agents.sweep.SweepConfig(
+            algo="pid",
+            trials=cfg.trials or 100,
+            study=f"tune-pid_seed{cfg.seed}",
+            storage=cfg.storage,
+            seed=cfg.seed,
+            gains_out=cfg.out,
+        )
+        try:
+            agents.sweep.run_sweep(sweep, command=command_line(argv))
+        except ValueError as exc:
+            raise CLIError(str(exc)) from exc
+        gains = mod.PIDGains.load(cfg.out)
+    else:
+        if cfg.storage is not None:
+            raise CLIError("--storage is for --method optuna")
+        kwargs: dict[str, Any] = {"seed": cfg.seed, "out": cfg.out, "progress": True}
+        if cfg.trials is not None:
+            kwargs["n_trials"] = cfg.trials
+        gains = mod.tune(**kwargs)
+    print()
+    print("| gain | value | unit |")
+    print("|---|---:|---|")
+    for f in dataclasses.fields(gains):
+        print(f"| {f.name} | {getattr(gains, f.name):.6g} | {f.metadata.get('unit', '')} |")
+    print(f"\nwrote {cfg.out} ({time.perf_counter() - t0:.1f} s)")
+    return 0

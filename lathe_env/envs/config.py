@@ -1,0 +1,207 @@
+"""One configuration of the environments: every env option in a frozen, validated :class:`EnvConfig`.
+
+The single env, the vector env, their shared batch logic and the rollouts all take an :class:`EnvConfig`;
+``gym.make(id, history=8, reward="log")`` and ``TurningEnv(history=8)`` build one from their keyword arguments.
+A trained model's record stores :meth:`EnvConfig.to_dict`, so a loaded model carries its options and nothing is
+guessed from the shape of its observations.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, Literal, Self, cast
+
+import numpy as np
+
+from lathe_env.analysis.frequency import b_lim
+from lathe_env.params import TurningParams
+from lathe_env.plant import N_STATES
+
+__all__ = ["EnvConfig", "ObsMode", "RandomConditions", "RewardKind", "StartMode", "parse_reset_options"]
+
+ObsMode = Literal["measured", "full"]
+StartMode = Literal["entry", "steady"]
+RewardKind = Literal["quadratic", "log"]
+
+
+def _real(value: Any) -> bool:
+    return isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool | np.bool_)
+
+
+@dataclass(frozen=True)
+class RandomConditions:
+    """What an environment draws at each reset when randomised (``lathe_env/TurningRandom-v0``).
+
+    ``rpm`` uniform in ``rpm_range`` [1/min]; each mass, damping and stiffness of ``params.mech`` scaled by an
+    independent uniform factor in ``1 +- modal_spread``; then the width of cut ``b0 = r * b_lim`` with ``r``
+    uniform in ``b_ratio_range`` and ``b_lim`` the analytic passive limit of the drawn machine at the drawn speed.
+    """
+
+    rpm_range: tuple[float, float] = (1200.0, 2000.0)
+    b_ratio_range: tuple[float, float] = (0.5, 2.0)
+    modal_spread: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name in ("rpm_range", "b_ratio_range"):
+            val = getattr(self, name)
+            if not (isinstance(val, tuple | list) and len(val) == 2 and all(_real(v) for v in val)):
+                raise ValueError(f"randomize.{name} must be a pair of numbers, got {val!r}")
+            object.__setattr__(self, name, (float(val[0]), float(val[1])))
+        lo, hi = self.rpm_range
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi):
+            raise ValueError(f"randomize.rpm_range must satisfy 0 < lo <= hi, got {self.rpm_range}")
+        lo, hi = self.b_ratio_range
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0 <= lo <= hi):
+            raise ValueError(f"randomize.b_ratio_range must satisfy 0 <= lo <= hi, got {self.b_ratio_range}")
+        if not (_real(self.modal_spread) and 0 <= self.modal_spread < 1):
+            raise ValueError(f"randomize.modal_spread must be in [0, 1), got {self.modal_spread!r}")
+
+    def draw(self, base: TurningParams, rng: np.random.Generator) -> tuple[TurningParams, dict[str, float]]:
+        """A new parameter set drawn from ``rng`` around ``base``, and the drawn condition."""
+        rpm = float(rng.uniform(*self.rpm_range))
+        mech = base.mech
+        changes = {}
+        for f in dataclasses.fields(mech):
+            changes[f.name] = getattr(mech, f.name) * float(rng.uniform(1 - self.modal_spread, 1 + self.modal_spread))
+        p = base.replace(mech=mech.replace(**changes), cut=base.cut.replace(rpm=rpm))
+        limit = float(b_lim(p, rpm, df_hz=0.1))  # 2e-4 relative, 3 ms
+        ratio = float(rng.uniform(*self.b_ratio_range))
+        p = p.replace(cut=p.cut.replace(b0=ratio * limit))
+        return p, {"rpm": rpm, "b0": ratio * limit, "b_lim": limit, "b_ratio": ratio}
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Every option of ``lathe_env`` environments (the definitions are on :class:`lathe_env.envs.env.TurningEnv`).
+
+    Invalid values raise ``ValueError`` naming the option. ``action_volts`` is checked against the valve's
+    ``u_max`` when the config meets its parameters (:meth:`check_params`).
+    """
+
+    #: ``"measured"`` (acceleration and coil current with history) or ``"full"`` (the state)
+    obs: ObsMode = "measured"
+    #: control steps of the measured history
+    history: int = 4
+    #: vibration that costs 1 per step in the reward [m]
+    d_ref: float = 1e-5
+    #: weight of ``(u / u_max)^2`` in the reward
+    effort_weight: float = 0.01
+    #: vibration that ends an episode [m]
+    damage_limit: float = 2.5e-4
+    #: what each reset draws (``None``: the fixed condition of ``params``)
+    randomize: RandomConditions | None = None
+    #: the voltage of action 1.0 [V] (``None``: ``valve.u_max``)
+    action_volts: float | None = None
+    #: where resets without options start
+    start: StartMode = "entry"
+    #: ``"quadratic"`` or ``"log"``
+    reward: RewardKind = "quadratic"
+    #: the floor of the log reward
+    log_floor: float = 1e-4
+
+    def __post_init__(self) -> None:
+        if self.obs not in ("measured", "full"):
+            raise ValueError(f"obs must be 'measured' or 'full', got {self.obs!r}")
+        h = self.history
+        if isinstance(h, bool) or not isinstance(h, int | np.integer) or h < 1:
+            raise ValueError(f"history must be a whole number >= 1, got {h!r}")
+        object.__setattr__(self, "history", int(h))
+        for name in ("d_ref", "damage_limit", "log_floor"):
+            val = getattr(self, name)
+            if not (_real(val) and math.isfinite(val) and val > 0):
+                raise ValueError(f"{name} must be finite and > 0, got {val!r}")
+            object.__setattr__(self, name, float(val))
+        ew = self.effort_weight
+        if not (_real(ew) and math.isfinite(ew) and ew >= 0):
+            raise ValueError(f"effort_weight must be finite and >= 0, got {ew!r}")
+        object.__setattr__(self, "effort_weight", float(ew))
+        av = self.action_volts
+        if av is not None:
+            if not (_real(av) and math.isfinite(av) and av > 0):
+                raise ValueError(f"action_volts must be a finite number > 0 or None, got {av!r}")
+            object.__setattr__(self, "action_volts", float(av))
+        if self.reward not in ("quadratic", "log"):
+            raise ValueError(f"reward must be 'quadratic' or 'log', got {self.reward!r}")
+        if self.start not in ("entry", "steady"):
+            raise ValueError(f"start must be 'entry' or 'steady', got {self.start!r}")
+        if self.randomize is not None and not isinstance(self.randomize, RandomConditions):
+            raise ValueError(f"randomize must be a RandomConditions or None, got {type(self.randomize).__name__}")
+
+    # ------------------------------------------------------------------------------------------ construction
+    @classmethod
+    def from_kwargs(cls, config: EnvConfig | Mapping[str, Any] | None = None, **options: Any) -> EnvConfig:
+        """``config`` (an :class:`EnvConfig`, a mapping of options or ``None``) with ``options`` on top.
+
+        Unknown option names raise ``ValueError`` listing the known ones (a typo must not pass silently).
+        """
+        if config is None:
+            base = cls()
+        elif isinstance(config, EnvConfig):
+            base = config
+        elif isinstance(config, Mapping):
+            base = cls.from_dict(config)
+        else:
+            raise ValueError(f"config must be an EnvConfig, a mapping or None, got {type(config).__name__}")
+        return base.replace(**options) if options else base
+
+    def replace(self, **changes: Any) -> Self:
+        """A copy with ``changes`` applied (validated again); unknown names raise ``ValueError``."""
+        known = {f.name for f in dataclasses.fields(self)}
+        unknown = sorted(set(changes) - known)
+        if unknown:
+            raise ValueError(f"unknown env options {unknown}; known: {sorted(known)}")
+        return dataclasses.replace(self, **changes)
+
+    def check_params(self, params: list[TurningParams]) -> None:
+        """The checks that need the parameters: ``action_volts <= valve.u_max`` of every env."""
+        for q in params:
+            if not isinstance(q, TurningParams):
+                raise ValueError(f"params must be a TurningParams, got {type(q).__name__}")
+        if self.action_volts is not None:
+            u_max = min(q.valve.u_max for q in params)
+            if self.action_volts > u_max:
+                raise ValueError(f"action_volts must be in (0, valve.u_max = {u_max}] V, got {self.action_volts!r}")
+
+    # ------------------------------------------------------------------------------------------ records
+    def to_dict(self) -> dict[str, Any]:
+        """Every option as JSON-ready values (``randomize`` as a dict or ``None``): what a model record stores."""
+        d = dataclasses.asdict(self)
+        if self.randomize is not None:
+            d["randomize"] = {k: list(v) if isinstance(v, tuple) else v for k, v in d["randomize"].items()}
+        return d
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> EnvConfig:
+        """The config of :meth:`to_dict` (or any subset of options: the rest take their defaults)."""
+        d = dict(data)
+        rnd = d.get("randomize")
+        if isinstance(rnd, Mapping):
+            d["randomize"] = RandomConditions(**{k: tuple(v) if isinstance(v, list) else v for k, v in rnd.items()})
+        return cls().replace(**d)
+
+    def to_kwargs(self) -> dict[str, Any]:
+        """The options as keyword arguments of ``gym.make`` / ``TurningEnv`` (all of them)."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+    @property
+    def n_obs(self) -> int:
+        """Length of the observation vector."""
+        return 2 * self.history if self.obs == "measured" else N_STATES + 1
+
+
+def parse_reset_options(options: dict[str, Any] | None, default_start: str = "entry") -> tuple[StartMode, float]:
+    """``(start, perturbation)`` from ``reset(options=...)``; unknown keys and bad values raise ``ValueError``."""
+    options = {} if options is None else options
+    unknown = set(options) - {"start", "perturbation"}
+    if unknown:
+        raise ValueError(f"unknown reset options {sorted(unknown)}; known: 'start', 'perturbation'")
+    start = options.get("start", default_start)
+    if start not in ("entry", "steady"):
+        raise ValueError(f"options['start'] must be 'entry' or 'steady', got {start!r}")
+    raw = options.get("perturbation", 1e-6 if start == "steady" else 0.0)
+    if not _real(raw) or not math.isfinite(float(raw)):
+        raise ValueError(f"options['perturbation'] must be a finite number [m], got {raw!r}")
+    return cast(StartMode, start), float(raw)

@@ -1,0 +1,117 @@
+"""Rollouts: any policy with Stable-Baselines3's ``predict`` on many lathes at once, recorded step by step.
+
+A policy is any object with ``predict(observation, state, episode_start, deterministic)``: an SB3 model, the
+cascade PID of ``agents.pid``, :class:`PassivePolicy`, or your own. :func:`run_lockstep` runs one episode of
+each of many parameter sets in one :class:`~lathe_env.envs.vector_env.TurningVectorEnv`, so the policy sees
+the batch of observations and the physics advances in one call per step.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from lathe_env.envs.config import EnvConfig
+from lathe_env.envs.vector_env import TurningVectorEnv
+from lathe_env.params import TurningParams
+
+__all__ = ["PassivePolicy", "Policy", "record_episode", "run_lockstep"]
+
+
+class Policy(Protocol):
+    """Stable-Baselines3's policy interface."""
+
+    def predict(
+        self,
+        observation: NDArray[Any],
+        state: Any = None,
+        episode_start: NDArray[np.bool_] | None = None,
+        deterministic: bool = False,
+    ) -> tuple[NDArray[Any], Any]: ...
+
+
+class PassivePolicy:
+    """Valve voltage 0 at every step: the passive holder (the oil column is a closed hydraulic spring)."""
+
+    def predict(
+        self,
+        observation: NDArray[Any],
+        state: Any = None,
+        episode_start: NDArray[np.bool_] | None = None,
+        deterministic: bool = True,
+    ) -> tuple[NDArray[np.float32], Any]:
+        obs = np.asarray(observation)
+        n = obs.shape[0] if obs.ndim > 1 else 1
+        return np.zeros((n, 1), dtype=np.float32), state
+
+
+def run_lockstep(
+    policy: Policy,
+    params: Sequence[TurningParams],
+    seeds: Sequence[int],
+    options: dict[str, Any] | None = None,
+    on_step: Callable[[int], None] | None = None,
+    env_kwargs: EnvConfig | Mapping[str, Any] | None = None,
+) -> dict[str, NDArray[Any]]:
+    """One episode of each parameter set (seeded ``seeds``), all in one
+    :class:`lathe_env.envs.vector_env.TurningVectorEnv` with the env options ``env_kwargs`` (an
+    :class:`EnvConfig` or its keywords), so that ``policy.predict`` sees the batch of observations and the
+    physics advances in one call per step.
+
+    Returns arrays ``(n_steps, n_envs)``: ``vibration`` [m], ``u`` [V], ``sat`` (any limit active), ``in_cut``,
+    ``F_mp`` and ``F_ext`` [N], ``t`` [s], and ``terminated`` (n_envs,). ``n_steps`` is the longest episode of
+    the batch; a run that ends early holds all its last values to the end (the vector env's autoreset steps
+    after it are discarded), so a run's record does not depend on which other runs share its batch.
+    """
+    plist = list(params)
+    n = len(plist)
+    # the parameter sets fix the conditions: a trained policy's own randomisation must not redraw them
+    venv = TurningVectorEnv(n, plist, config=EnvConfig.from_kwargs(env_kwargs).replace(randomize=None))
+    obs, _ = venv.reset(seed=[int(s) for s in seeds], options=options)
+    n_steps = max(q.sim.max_steps for q in plist)
+    u_lim = np.array([q.valve.u_max for q in plist]) * (1.0 - 1e-9)
+    keys = ("vibration", "u", "F_mp", "F_ext", "t")
+    rec: dict[str, NDArray[Any]] = {k: np.zeros((n_steps, n)) for k in keys}
+    rec["sat"] = np.zeros((n_steps, n), dtype=bool)
+    rec["in_cut"] = np.ones((n_steps, n), dtype=bool)
+    done = np.zeros(n, dtype=bool)
+    terminated = np.zeros(n, dtype=bool)
+    state: Any = None
+    episode_start = np.ones(n, dtype=bool)
+    for k in range(n_steps):
+        actions, state = policy.predict(obs, state=state, episode_start=episode_start, deterministic=True)
+        episode_start[:] = False
+        obs, _, term, trunc, info = venv.step(np.asarray(actions, dtype=np.float32).reshape(n, -1))
+        step = {key: info[key] for key in keys}
+        step["sat"] = (np.abs(info["u"]) >= u_lim) | info["spool_saturated"] | info["pressure_saturated"]
+        step["in_cut"] = info["in_cut"]
+        for key, val in step.items():
+            rec[key][k] = np.where(done, rec[key][k - 1], val) if k else val
+        terminated |= ~done & term
+        done |= term | trunc
+        if on_step is not None:
+            on_step(k)
+        if done.all():
+            for key in rec:
+                rec[key][k + 1 :] = rec[key][k]
+            break
+    return {**rec, "terminated": terminated}
+
+
+def record_episode(
+    policy: Policy,
+    params: TurningParams,
+    seed: int = 0,
+    start: str = "entry",
+    config: EnvConfig | None = None,
+    **env_kwargs: Any,
+) -> dict[str, NDArray[Any]]:
+    """Time traces of one episode (``t``, ``vibration``, ``u``, ``F_mp``, ``F_ext``, ...) for plots; the env
+    options as a ``config`` and/or keywords."""
+    rec = run_lockstep(
+        policy, [params], [seed], {"start": start}, env_kwargs=EnvConfig.from_kwargs(config, **env_kwargs)
+    )
+    return {k: v[:, 0] if v.ndim == 2 else v for k, v in rec.items()}

@@ -1,0 +1,131 @@
+"""Simulated stability maps: the closed loop of any policy on a grid of widths of cut and spindle speeds.
+
+The third route to the stability boundary (beside the frequency domain and the semi-discretisation of
+:mod:`lathe_env.analysis`), the only one that holds for nonlinear policies (neural networks): every grid point
+is simulated, all at once in one vector env, and classified by the growth rate of its vibration.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from lathe_env.envs.config import EnvConfig
+from lathe_env.evaluation.metrics import dominant_frequency, growth_rate
+from lathe_env.evaluation.rollout import Policy, run_lockstep
+from lathe_env.params import TurningParams
+from lathe_env.plant import OUT, simulate
+
+__all__ = ["StabilityMap", "simulated_growth_rate", "stability_map"]
+
+FloatArray = NDArray[np.float64]
+
+
+def simulated_growth_rate(params: list[TurningParams], duration: float = 4.0, perturbation: float = 1e-6) -> FloatArray:
+    """Growth rate [1/s] of the passive vibration of each parameter set, from the simulator (one batch run).
+
+    Each machine starts in the steady cutting equilibrium with the workpiece displaced by ``perturbation`` [m],
+    small against the chip so that the tool stays in the cut and the linear theory applies.
+    """
+    out = simulate(params, duration, start="steady", perturbation=perturbation)
+    return growth_rate(out[:, :, OUT.MSV], params[0].sim.dt_control)
+
+
+@dataclass(frozen=True)
+class StabilityMap:
+    """Simulated stability of a policy on a grid: arrays ``(len(b_grid), len(rpm_grid))``.
+
+    ``growth`` [1/s]: exponential growth rate of the vibration over the second half (seed-averaged);
+    ``left_cut``: the tool left the cut in some seed; ``f_dominant`` [Hz]: the largest spectral peak of the
+    vibration; ``stable``: the tool never left the cut, and ``growth < 0`` or the vibration has decayed to the
+    round-off floor (below 1e-6 of the initial perturbation, where a fitted growth rate means nothing).
+    """
+
+    rpm: FloatArray
+    b0: FloatArray
+    growth: FloatArray
+    left_cut: NDArray[np.bool_]
+    f_dominant: FloatArray
+    stable: NDArray[np.bool_]
+
+    def boundary(self) -> FloatArray:
+        """Per speed, the largest ``b0`` below which every grid point is stable (linear interpolation of the
+        growth rate to its zero between the last stable and the first unstable point) [m]; NaN if none."""
+        out = np.full(self.rpm.shape, np.nan)
+        for j in range(self.rpm.size):
+            bad = np.flatnonzero(~self.stable[:, j])
+            if bad.size == 0 or bad[0] == 0:
+                continue
+            i = bad[0]
+            g0, g1 = self.growth[i - 1, j], self.growth[i, j]
+            a = g0 / (g0 - g1) if (g1 > g0 and not self.left_cut[i, j]) else 0.5
+            out[j] = self.b0[i - 1] + a * (self.b0[i] - self.b0[i - 1])
+        return out
+
+
+def stability_map(
+    policy: Policy,
+    params: TurningParams,
+    rpm_grid: ArrayLike,
+    b_grid: ArrayLike,
+    *,
+    seeds: tuple[int, ...] = (0,),
+    duration: float = 2.0,
+    perturbation: float = 1e-6,
+    sensor_noise: bool = False,
+    progress: bool = False,
+    env_kwargs: EnvConfig | Mapping[str, Any] | None = None,
+) -> StabilityMap:
+    """Run ``policy`` (anything with SB3's ``predict``) on every (b0, rpm) of the grid at once and classify.
+
+    Each point starts in the steady cutting equilibrium with the workpiece displaced by ``perturbation`` [m]
+    (the linear regime, so that the growth rate measures the stability of the loop) and runs ``duration`` s;
+    the growth rate is fitted over the second half (:func:`growth_rate`). Sensor noise is off by default: with
+    it, a stable closed loop settles on a noise floor whose fitted growth is about zero, which blurs the
+    classification near the boundary; pass ``sensor_noise=True`` to map the loop as the sensors see it.
+    ``env_kwargs`` are the TurningEnv options the policy needs (a trained model's observation history, say).
+    """
+    rpm = np.atleast_1d(np.asarray(rpm_grid, dtype=float))
+    bs = np.atleast_1d(np.asarray(b_grid, dtype=float))
+    if rpm.size == 0 or bs.size == 0 or not seeds:
+        raise ValueError("rpm_grid, b_grid and seeds must be non-empty")
+    base = params.replace(sim=params.sim.replace(episode_s=duration))
+    if not sensor_noise:
+        base = base.replace(sensor=base.sensor.replace(acc_noise=0.0, current_noise=0.0))
+    points = [(i, j, s) for i in range(bs.size) for j in range(rpm.size) for s in seeds]
+    plist = [base.replace(cut=base.cut.replace(rpm=float(rpm[j]), b0=float(bs[i]))) for i, j, _ in points]
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm  # optional dependency (the sb3 extra): imported when used
+
+        bar = tqdm(total=base.sim.max_steps, desc=f"stability map {bs.size} x {rpm.size}", unit="step")
+    rec = run_lockstep(
+        policy,
+        plist,
+        [s for _, _, s in points],
+        {"start": "steady", "perturbation": perturbation},
+        (lambda _k: bar.update(1)) if bar else None,
+        env_kwargs,
+    )
+    if bar is not None:
+        bar.close()
+    dt = base.sim.dt_control
+    v = rec["vibration"]
+    half = v[v.shape[0] // 2 :]
+    sigma = growth_rate(v**2, dt, window=0.02, skip=duration / 2)
+    f_dom = np.asarray(dominant_frequency(half, dt))
+    left = ~rec["in_cut"].all(axis=0) | rec["terminated"]
+    # the vibration is d - d_eq with d_eq ~ 1e-5 m: a decayed run reaches the round-off floor (~1e-20 m), where
+    # its "growth" fit is about zero; such a run is stable
+    decayed = np.sqrt(np.mean(half[-max(1, half.shape[0] // 4) :] ** 2, axis=0)) < 1e-6 * abs(perturbation)
+    shape = (bs.size, rpm.size, len(seeds))
+    growth = np.asarray(sigma).reshape(shape).mean(axis=2)
+    left_cut = np.asarray(left.reshape(shape).any(axis=2), dtype=bool)
+    gone = decayed.reshape(shape).all(axis=2)
+    f_dominant = f_dom.reshape(shape)[:, :, 0]
+    stable = ((growth < 0) | gone) & ~left_cut
+    return StabilityMap(rpm=rpm, b0=bs, growth=growth, left_cut=left_cut, f_dominant=f_dominant, stable=stable)

@@ -1,0 +1,144 @@
+"""The benchmark's tables: every run as CSV, the Markdown summary per policy, the spread over training seeds and
+the paragraph that describes the protocol and the metrics (``python train.py evaluate``/``benchmark`` print and
+write them; any script can build the same tables from :class:`~lathe_env.evaluation.EvalResult` objects)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import re
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from lathe_env.evaluation.protocol import EvalProtocol
+from lathe_env.evaluation.scoring import CHATTER_GROWTH, CHATTER_RMS_UM, EvalResult
+from lathe_env.params import default_params
+
+__all__ = ["TABLE_METRICS", "protocol_text", "runs_csv", "seed_groups", "seed_table", "summary_table"]
+
+#: Table columns: metric key of :data:`lathe_env.evaluation.METRICS`, header, decimals.
+TABLE_METRICS = (
+    ("rms_um", "RMS [um]", 2),
+    ("peak_um", "peak [um]", 2),
+    ("settling_s", "settling [s]", 3),
+    ("u_rms_V", "u_rms [V]", 2),
+    ("sat_frac", "sat_frac", 3),
+)
+
+
+def runs_csv(runs: Sequence[dict[str, Any]]) -> str:
+    """CSV text of ``runs`` (one row per run, every key that occurs as a column, in first-seen order)."""
+    keys = list(dict.fromkeys(k for r in runs for k in r))
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=keys, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(runs)
+    return buf.getvalue()
+
+
+def _fmt_pm(mean: float, std: float, decimals: int) -> str:
+    """``mean ± std`` with ``decimals`` decimals, more for a small mean (3 significant digits, at most 6)."""
+    if math.isfinite(mean) and 0 < abs(mean) < 1:
+        decimals = min(6, max(decimals, 2 - math.floor(math.log10(abs(mean)))))
+    return f"{mean:.{decimals}f} ± {std:.{decimals}f}"
+
+
+def summary_table(results: Sequence[EvalResult], reference: EvalResult | None = None) -> str:
+    """Markdown table, one row per policy: mean ± std of :data:`TABLE_METRICS`, chatter-free runs [%] and, with
+    ``reference``, the change of the mean RMS against it [%] (column ``RMS vs <reference name>``)."""
+    heads = ["policy", "runs", *(h for _, h, _ in TABLE_METRICS), "no chatter"]
+    if reference is not None:
+        heads.append(f"RMS vs {reference.name}")
+    lines = ["| " + " | ".join(heads) + " |", "|---|" + "---:|" * (len(heads) - 1)]
+    ref_rms = reference.summary()["rms_um_mean"] if reference is not None else math.nan
+    for res in results:
+        s = res.summary()
+        cells = [res.name, f"{int(s['n_runs'])}"]
+        cells += [_fmt_pm(s[f"{k}_mean"], s[f"{k}_std"], d) for k, _, d in TABLE_METRICS]
+        cells.append(f"{100.0 * s['no_chatter_frac']:.1f} %")
+        if reference is not None:
+            if res is reference:
+                cells.append("reference")
+            elif ref_rms > 0:
+                cells.append(f"{100.0 * (s['rms_um_mean'] / ref_rms - 1.0):+.1f} %")
+            else:
+                cells.append("n/a")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+_SEED_SUFFIX = re.compile(r"_seed\d+$")
+
+
+def seed_groups(results: Sequence[EvalResult]) -> dict[str, list[EvalResult]]:
+    """Results of trained models grouped by name without ``_seed<S>`` (``sac_TurningRandom-v0``: its seeds)."""
+    groups: dict[str, list[EvalResult]] = {}
+    for res in results:
+        if _SEED_SUFFIX.search(res.name):
+            groups.setdefault(_SEED_SUFFIX.sub("", res.name), []).append(res)
+    return groups
+
+
+def seed_table(results: Sequence[EvalResult], reference: EvalResult) -> str:
+    """Markdown table, one row per trained algorithm: mean and spread (std) over its training seeds of the mean
+    RMS, the mean u_rms and the chatter-free fraction, and the changes against ``reference`` (the PID)."""
+    ref = reference.summary()
+    lines = [
+        f"| policy | seeds | RMS [um] | u_rms [V] | no chatter | RMS vs {reference.name} | u_rms vs {reference.name} |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+        f"| {reference.name} | - | {ref['rms_um_mean']:.3f} | {ref['u_rms_V_mean']:.5f} | "
+        f"{100 * ref['no_chatter_frac']:.1f} % | reference | reference |",
+    ]
+    for name, group in seed_groups(results).items():
+        s = [g.summary() for g in group]
+        rms = np.array([x["rms_um_mean"] for x in s])
+        u = np.array([x["u_rms_V_mean"] for x in s])
+        ok = np.array([x["no_chatter_frac"] for x in s])
+        lines.append(
+            f"| {name} | {len(group)} | {rms.mean():.3f} ± {rms.std():.3f} | {u.mean():.5f} ± {u.std():.5f} | "
+            f"{100 * ok.mean():.1f} ± {100 * ok.std():.1f} % | {100 * (rms.mean() / ref['rms_um_mean'] - 1):+.1f} % | "
+            f"{100 * (u.mean() / ref['u_rms_V_mean'] - 1):+.1f} % |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def _fmt_list(values: Sequence[float], fmt: str = "g") -> str:
+    return ", ".join(format(v, fmt) for v in values)
+
+
+def protocol_text(proto: EvalProtocol, reduced: bool) -> str:
+    """Markdown paragraph describing ``proto`` and the metrics of the table (``reduced``: it is the reduced
+    protocol of ``--reduced``, for tests only)."""
+    n_runs = len(proto.rpm_grid) * len(proto.b_ratios) * len(proto.seeds)
+    p = default_params()
+    n_steps = round(proto.episode_s * p.sim.control_hz)
+    which = "the reduced protocol of `--reduced`, for tests only" if reduced else "the default protocol"
+    lo, hi = min(proto.rpm_grid), max(proto.rpm_grid)
+    depth = (
+        f"the passive floor b_floor = {proto.floor(p) * 1e3:.4f} mm (the smallest analytic passive limit over "
+        f"{lo:g}-{hi:g} rpm, nominal machine: the same depths at every speed)"
+    )
+    return (
+        f"**Protocol** ({which}; `lathe_env.evaluation`): every policy runs the same {n_runs} runs: spindle "
+        f"speeds {_fmt_list(proto.rpm_grid)} rpm x widths of cut b0 = {_fmt_list(proto.b_ratios)} x {depth} x "
+        f"seeds {_fmt_list(proto.seeds)} (sensor noise only: the passive runs do not depend on the seed). "
+        "Each run is one episode of "
+        f"`lathe_env/Turning-v0` physics at that condition, {proto.episode_s:g} s ({n_steps} control steps at "
+        f"{p.sim.control_hz:g} Hz), started with `{proto.start!r}`"
+        + (" (the tool enters the cut at t = 0)" if proto.start == "entry" else "")
+        + ", deterministic actions, the measured observation (acceleration and coil current).\n\n"
+        "**Metrics** per run, with v = d - d_eq the vibration of the workpiece relative to the tool about the "
+        "static equilibrium of steady cutting; the table gives mean ± std over the runs:\n\n"
+        "- RMS, peak: RMS and peak |v| over the second half of the episode [um] (`rms_um`, `peak_um`);\n"
+        "- settling: end of the last 10 ms window whose RMS exceeds 10 % of the largest window RMS of the run, "
+        "the episode length if the vibration never settles [s] (`settling_s`);\n"
+        "- u_rms: RMS servovalve voltage [V] (`u_rms_V`); sat_frac: fraction of control steps with the voltage "
+        "at the amplifier limit, the spool at its end stop or the relief valve open (`sat_frac`);\n"
+        f"- no chatter: runs without chatter [%]; chatter = growth rate of v over the second half "
+        f"> {CHATTER_GROWTH:g} 1/s with an RMS above {CHATTER_RMS_UM:g} um (below that it is the sensor-noise "
+        "floor of a closed loop), or the tool left the cut, or the damage limit ended the run;\n"
+        "- RMS vs passive: change of the mean RMS against the passive holder [%].\n"
+    )

@@ -1,0 +1,308 @@
+"""``python train.py sweep``: two worker processes sharing one study on the default local storage (SQLite), bad
+input, the result files (PID gains, rl-zoo3 YAML, plots) and the search-space helpers.
+
+The PostgreSQL tests (two workers, a killed worker) are in ``test_sweep_postgres.py`` and use the helpers here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+from conftest import ROOT, load_script
+
+optuna = pytest.importorskip("optuna")
+
+from agents.pid import CascadePID, PIDGains, default_gains  # noqa: E402
+from agents.sweep import (  # noqa: E402
+    DELAY_ENV,
+    SweepConfig,
+    load_space,
+    pid_gains_from,
+    rl_hyperparams,
+    run_sweep,
+)
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+FINISHED = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
+
+
+train = load_script("train.py", "train")
+
+
+# ---------------------------------------------------------------------------------------------------- helpers
+def start_worker(
+    args: list[str], log: Path, delay_s: float = 0.0, extra_env: dict[str, str] | None = None
+) -> subprocess.Popen[bytes]:
+    """``python train.py sweep ARGS`` as a separate process (stdout and stderr to ``log``)."""
+    env = {k: v for k, v in os.environ.items() if k != DELAY_ENV}
+    env.update(extra_env or {})
+    if delay_s:
+        env[DELAY_ENV] = str(delay_s)
+    with log.open("wb") as fh:
+        return subprocess.Popen(
+            [sys.executable, str(ROOT / "train.py"), "sweep", "--no-progress", *args],
+            cwd=ROOT,
+            env=env,
+            stdout=fh,
+            stderr=subprocess.STDOUT,
+        )
+
+
+def wait_all(procs: list[subprocess.Popen[bytes]], logs: list[Path], timeout_s: float) -> None:
+    """Wait for every worker; fail with their logs if one fails or they take longer than ``timeout_s``."""
+    t_end = time.monotonic() + timeout_s
+    try:
+        for p in procs:
+            p.wait(timeout=max(1.0, t_end - time.monotonic()))
+    except subprocess.TimeoutExpired:
+        for p in procs:
+            p.kill()
+        pytest.fail("workers timed out:\n" + "\n".join(log.read_text() for log in logs))
+    codes = [p.returncode for p in procs]
+    assert codes == [0] * len(procs), "\n".join(log.read_text() for log in logs)
+
+
+def study_trials(url: str, name: str) -> list[Any]:
+    """The trials of study ``name`` in ``url``, read back with Optuna itself (the sweep's driver choice: psycopg2
+    for a bare postgresql:// when psycopg 3 is not installed)."""
+    from agents.sweep import _engine_url_and_kwargs
+
+    engine_url, kwargs = _engine_url_and_kwargs(url)
+    storage = optuna.storages.RDBStorage(engine_url, engine_kwargs=kwargs)
+    try:
+        return optuna.load_study(study_name=name, storage=storage).get_trials(deepcopy=False)
+    finally:
+        storage.engine.dispose()
+
+
+def check_shared_study(trials: list[Any], n: int) -> None:
+    """Exactly ``n`` finished trials, numbers unique, no parameter set evaluated twice, failures evaluated
+    nothing (they found no free slot) or were killed and retried."""
+    finished = [t for t in trials if t.state in FINISHED]
+    assert len(finished) == n, [(t.number, t.state.name) for t in trials]
+    numbers = [t.number for t in trials]
+    assert len(set(numbers)) == len(numbers)
+    params = [tuple(sorted(t.params.items())) for t in finished]
+    assert len(set(params)) == len(params), "a parameter set was evaluated twice"
+    retried = {t.system_attrs.get("failed_trial") for t in trials} - {None}
+    for t in trials:
+        if t.state == optuna.trial.TrialState.FAIL:
+            assert t.user_attrs.get("not_needed") or t.number in retried, (t.number, t.user_attrs)
+        assert t.state != optuna.trial.TrialState.RUNNING
+
+
+def sweep_args(study: str, out: Path, trials: int, *extra: str) -> list[str]:
+    return ["--algo", "pid", "--trials", str(trials), "--study", study, "--out", str(out), *extra]
+
+
+# ------------------------------------------------------------------------------------------------ two workers
+def test_two_workers_share_one_study_on_the_default_storage(tmp_path: Path) -> None:
+    logs = [tmp_path / f"worker{k}.log" for k in (1, 2)]
+    # --heartbeat 1: the workers poll for free trial slots every second
+    args = sweep_args("s", tmp_path, 6, "--heartbeat", "1")
+    procs = [start_worker(args, log, delay_s=0.4) for log in logs]
+    wait_all(procs, logs, timeout_s=45)
+
+    url = f"sqlite:///{tmp_path / 's.db'}"  # the default storage: <out>/<study>.db
+    trials = study_trials(url, "s")
+    check_shared_study(trials, 6)
+    done = [t for t in trials if t.state in FINISHED]
+    assert len({t.user_attrs["worker"] for t in done}) == 2, "both workers ran trials"
+    assert sum(bool(t.user_attrs.get("baseline")) for t in trials) == 1  # queued once, by the creator
+    text = [log.read_text() for log in logs]
+    assert sum(("created, 0 of 6" in s) for s in text) == 1
+    for t in done:  # one line per trial in the log of the worker that ran it
+        assert sum(f"trial {t.number} COMPLETE value" in s for s in text) == 1
+
+    best = min(done, key=lambda t: t.value)
+    gains = PIDGains.load(tmp_path / "s_best.json")
+    assert gains == pid_gains_from(best.params)
+    assert CascadePID(gains=PIDGains.load(tmp_path / "s_best.json")).gains == gains
+    baseline = next(t for t in done if t.user_attrs.get("baseline"))
+    assert dataclasses.asdict(pid_gains_from(baseline.params)) == pytest.approx(dataclasses.asdict(default_gains()))
+    assert best.value <= baseline.value
+    for png in ("s_history.png", "s_importances.png"):
+        assert (tmp_path / png).read_bytes()[:8] == PNG_MAGIC
+    assert len((tmp_path / "s.csv").read_text().splitlines()) == len(trials) + 1
+
+
+def test_a_joining_worker_with_another_objective_is_rejected(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert train.main(["sweep", *sweep_args("s", tmp_path, 1, "--no-progress", "--no-baseline")]) == 0
+    code = train.main(["sweep", *sweep_args("s", tmp_path, 2, "--no-progress", "--seed", "1")])
+    assert code == 2
+    assert "another objective" in capsys.readouterr().err
+
+
+# -------------------------------------------------------------------------------------------------- bad input
+def test_unknown_algo_exits_2_and_writes_nothing(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "out"
+    assert train.main(["sweep", "--algo", "dqn", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "dqn" in err and "pid" in err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("url", "what"),
+    [
+        ("foo://", "unsupported"),
+        ("not a url", "malformed"),
+        ("sqlite://", "needs a file"),
+        ("postgresql://nobody@127.0.0.1:1/x", "not reachable|needs the Python package"),
+    ],
+)
+def test_bad_storage_url_exits_2_naming_it(
+    url: str, what: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out"
+    t0 = time.perf_counter()
+    assert train.main(["sweep", "--algo", "pid", "--storage", url, "--out", str(out), "--no-progress"]) == 2
+    assert time.perf_counter() - t0 < 10  # fails fast, never hangs
+    err = capsys.readouterr().err
+    assert repr(url) in err and re.search(what, err), err
+    assert not out.exists()
+
+
+def test_password_is_hidden_in_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    url = "postgresql://me:secret@127.0.0.1:1/x"
+    assert train.main(["sweep", "--algo", "pid", "--storage", url, "--out", str(tmp_path), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "secret" not in err and "postgresql://me:***@127.0.0.1:1/x" in err
+
+
+@pytest.mark.parametrize(
+    ("entry", "message"),
+    [
+        ({"z_kp_a": {"type": "float", "low": 1.0, "high": 0.0}}, "low < high"),
+        ({"z_kp_a": {"type": "normal", "low": 0.0, "high": 1.0}}, "type must be"),
+        ({"kp_a": {"type": "float", "low": 0.0, "high": 1.0}}, "must be among"),
+        ({"z_kp_a": {"type": "float", "low": 0.0, "high": 1.0, "log": True}}, "low > 0"),
+        ({"z_kp_a": {"type": "categorical", "choices": []}}, "non-empty list"),
+    ],
+)
+def test_bad_search_space_is_rejected(entry: dict[str, Any], message: str, tmp_path: Path) -> None:
+    path = tmp_path / "spaces.yml"
+    path.write_text(yaml.safe_dump({"pid": entry}))
+    with pytest.raises(ValueError, match=message):
+        load_space("pid", path)
+    with pytest.raises(ValueError, match="no search space for 'td3'"):
+        load_space("td3", path)
+
+
+# ------------------------------------------------------------------------------------------------ the spaces
+def test_shipped_spaces_load_and_contain_the_current_settings() -> None:
+    from agents.sb3 import read_hyperparams
+    from agents.sweep import _pid_baseline, _rl_baseline
+
+    for algo in ("sac", "td3", "ppo"):
+        space = load_space(algo)
+        base = _rl_baseline(space, read_hyperparams(algo, "lathe_env/TurningRandom-v0"))
+        assert base is not None, algo  # --baseline queues the file's values
+    pid = _pid_baseline(load_space("pid"))
+    assert dataclasses.asdict(pid_gains_from(pid)) == pytest.approx(dataclasses.asdict(default_gains()))
+
+
+def test_rl_hyperparams_apply_sampled_values() -> None:
+    from agents.sb3 import setup_from_hyperparams
+
+    base = {
+        "learning_rate": "lin_3e-4",
+        "gamma": 0.99,
+        "env_kwargs": {"history": 16},
+        "policy_kwargs": "dict(net_arch=[64, 64], log_std_init=-1.0)",
+    }
+    hp = rl_hyperparams(
+        base,
+        {"learning_rate": 1e-3, "gamma": 0.95, "net_width": 32, "env_kwargs.effort_weight": 10.0,
+         "policy_kwargs.log_std_init": -2.0},
+    )  # fmt: skip
+    assert hp["learning_rate"] == "lin_0.001" and hp["gamma"] == 0.95
+    assert hp["env_kwargs"] == {"history": 16, "effort_weight": 10.0}
+    assert hp["policy_kwargs"] == "dict(net_arch=[32, 32], log_std_init=-2.0)"
+    assert base["env_kwargs"] == {"history": 16}  # the base entry is not changed
+    setup = setup_from_hyperparams("ppo", "lathe_env/TurningRandom-v0", hp)
+    assert setup.algo_kwargs["policy_kwargs"] == {"net_arch": [32, 32], "log_std_init": -2.0}
+
+
+# ------------------------------------------------------------------------------------------------ an RL sweep
+def test_tiny_ppo_sweep_writes_a_loadable_hyperparameter_file(tmp_path: Path) -> None:
+    pytest.importorskip("stable_baselines3")
+    from agents.sb3 import read_hyperparams, setup_from_hyperparams
+
+    env_id = "lathe_env/TurningRandom-v0"
+    conf = tmp_path / "ppo_tiny.yml"
+    conf.write_text(
+        yaml.safe_dump(
+            {
+                env_id: {
+                    "n_envs": 2,
+                    "n_timesteps": 100000,
+                    "policy": "MlpPolicy",
+                    "normalize": "dict(norm_obs=True, norm_reward=True)",
+                    "env_kwargs": {"action_volts": 0.05},
+                    "n_steps": 32,
+                    "batch_size": 32,
+                    "n_epochs": 1,
+                    "learning_rate": "lin_3e-4",
+                    "policy_kwargs": "dict(net_arch=[16, 16])",
+                }
+            }
+        )
+    )
+    spaces = tmp_path / "spaces.yml"
+    spaces.write_text(
+        yaml.safe_dump(
+            {
+                "ppo": {
+                    "learning_rate": {"type": "float", "low": 1e-4, "high": 1e-3, "log": True},
+                    "net_width": {"type": "categorical", "choices": [8, 16]},
+                }
+            }
+        )
+    )
+    cfg = SweepConfig(
+        algo="ppo", trials=2, study="p", out=str(tmp_path), timesteps=64, eval_freq=32, conf_file=str(conf),
+        spaces=str(spaces), progress=False, heartbeat=1,
+    )  # fmt: skip
+    lines: list[str] = []
+    res = run_sweep(cfg, command="test", log=lines.append)
+    assert res.n_finished == 2 and res.trials_run == 2
+    assert res.baseline_value is not None  # trial 0: the file's values
+    trials = study_trials(f"sqlite:///{tmp_path / 'p.db'}", "p")
+    assert all(t.intermediate_values for t in trials)  # held-out evaluations were reported to the pruner
+    assert (tmp_path / "p" / "trial_0000").is_dir()
+    hp = read_hyperparams("ppo", env_id, tmp_path / "p_best.yml")
+    assert hp["n_timesteps"] == 100000  # the file's budget, not the trial's
+    setup = setup_from_hyperparams("ppo", env_id, hp)
+    assert setup.algo_kwargs["policy_kwargs"]["net_arch"] == [res.best_params["net_width"]] * 2
+    assert setup.algo_kwargs["learning_rate"](1.0) == pytest.approx(res.best_params["learning_rate"])
+    assert sum(line.startswith("trial ") for line in lines) == 2
+
+
+def test_pid_objective_is_the_tuners(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The sweep scores gains exactly as agents.pid.tune does (its objective is caught from its _search call)."""
+    import agents.pid as pid
+
+    caught: dict[str, Any] = {}
+
+    def fake_search(objective: Any, n_trials: int, seed: int, *args: Any, **kwargs: Any) -> Any:
+        caught["objective"] = objective
+        return default_gains(), 0.0, 0
+
+    monkeypatch.setattr(pid, "_search", fake_search)
+    monkeypatch.setattr(pid, "score", lambda *args, **kwargs: 0.0)  # the simulated report: not needed here
+    pid.tune(n_trials=1, seed=3, out=tmp_path / "gains.json", progress=False, n_conditions=2)
+    ours = pid.TuneObjective(n_conditions=2, seed=3)
+    for gains in (default_gains(), pid_gains_from({"z_kp_a": 0.1, "log10_kp_i": 1.6})):
+        assert ours(gains) == caught["objective"](gains)
