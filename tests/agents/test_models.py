@@ -13,7 +13,7 @@ import pytest
 from agents.sb3 import load_policy
 from lathe_env.evaluation import evaluate
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 MODELS = sorted((ROOT / "models").glob("*.zip"))
 RUNS_CSV = ROOT / "results" / "benchmark_runs.csv"
 
@@ -55,3 +55,19 @@ def test_model_reproduces_its_benchmark_rows(path: Path) -> None:
         for key in ("rms_um", "peak_um", "u_rms_V", "settling_s"):
             assert math.isclose(run[key], float(row[key]), rel_tol=1e-6, abs_tol=1e-12), (key, run[key], row[key])
         assert run["chatter"] == (row["chatter"] == "True")
+
+
+def test_a_bare_model_file_needs_its_env_options(tmp_path: Path) -> None:
+    # without its record the env options are not guessed from the observation shape: a clear error, or the
+    # options passed explicitly
+    from lathe_env.envs.config import EnvConfig
+
+    src = next(m for m in MODELS if m.stem.startswith("sac_"))
+    bare = tmp_path / src.name
+    bare.write_bytes(src.read_bytes())
+    with pytest.raises(ValueError, match="no model record"):
+        load_policy(bare)
+    record = json.loads(src.with_suffix(".json").read_text())
+    policy = load_policy(bare, env_config=EnvConfig(**record["env_kwargs"]))
+    assert policy.env_config.history == record["env_kwargs"]["history"]
+    assert policy.normalization is None

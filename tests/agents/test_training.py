@@ -25,9 +25,10 @@ from agents.pid import CascadePID
 from agents.sb3 import SB3Policy, load_policy, make_training_env, normalization_stats
 from agents.training import HELD_OUT, checkpoint_dirs, latest_checkpoint, run_name
 from lathe_env.evaluation import record_episode
+from lathe_env.envs.config import EnvConfig, RandomConditions
 from lathe_env.params import default_params
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 ENV = "lathe_env/TurningRandom-v0"
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 NET = "dict(net_arch=[16, 16])"
@@ -285,7 +286,10 @@ def test_train_writes_run_and_policy(algo: str, tmp_path: Path) -> None:
     # the policy file: raw observations in, the model on the normalised ones out
     model_path = run_dir / f"{name}.zip"
     policy = load_policy(model_path)
-    assert policy.algo == algo and policy.name == name and policy.env_kwargs == ENV_KWARGS
+    assert policy.algo == algo and policy.name == name
+    # the record carries every env option: the id's own (TurningRandom-v0 draws conditions) and the run's
+    assert policy.env_config == EnvConfig(randomize=RandomConditions(), **ENV_KWARGS)
+    assert EnvConfig.from_dict(meta["env_config"]) == policy.env_config
     assert policy.residual_volts is None
     obs = raw_observations()
     assert obs.shape == (6, OBS_DIM)
