@@ -21,6 +21,7 @@ test: setup
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy lathe_env agents bench train.py
+	$(BIN)/lint-imports
 	$(BIN)/pytest -q -n 2
 
 # the slow oracle checks are cheap enough to run in `make test` too; this target runs them alone
@@ -30,12 +31,13 @@ test-slow: setup
 demo: setup
 	$(BIN)/python train.py benchmark --out results
 	$(BIN)/python train.py lobes --out results
-	$(BIN)/python -m lathe_env.demo --out results
+	$(BIN)/python train.py demo --out results
 
 lint: setup
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy lathe_env agents bench train.py
+	$(BIN)/lint-imports
 
 format: setup
 	$(BIN)/ruff format .

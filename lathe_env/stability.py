@@ -2,7 +2,7 @@
 
 The analytic relative FRF and lobes for the passive system and for linear controllers
 (:mod:`lathe_env.analysis.frequency`), the semi-discretisation (:mod:`lathe_env.analysis.semidiscretisation`),
-and the simulation-based stability maps for any policy (:mod:`lathe_env.evaluation.stability_map`), with the
+and the simulation-based stability maps for any policy (:mod:`lathe_env.evaluation.stability_maps`), with the
 growth-rate estimator they share (:mod:`lathe_env.evaluation.metrics`). This module only re-exports: it sits
 above the evaluation layer, and nothing inside the package imports it.
 
@@ -22,7 +22,7 @@ from lathe_env.analysis.frequency import (
 )
 from lathe_env.analysis.semidiscretisation import sd_b_lim, sd_spectral_radius, semi_discretisation_map, spectral_radius
 from lathe_env.evaluation.metrics import growth_rate
-from lathe_env.evaluation.stability_map import StabilityMap, simulated_growth_rate, stability_map
+from lathe_env.evaluation.stability_maps import StabilityMap, simulated_growth_rate, stability_map
 
 __all__ = [
     "LinearController",

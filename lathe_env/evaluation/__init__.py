@@ -4,14 +4,14 @@
 * :mod:`~lathe_env.evaluation.rollout`: any policy with SB3's ``predict`` on many lathes at once;
 * :mod:`~lathe_env.evaluation.metrics`: RMS, peak, growth rate, envelope, dominant frequency, settling time;
 * :mod:`~lathe_env.evaluation.scoring`: :func:`evaluate`, the per-run metrics and the chatter rule;
-* :mod:`~lathe_env.evaluation.stability_map`: the simulated stability boundary of any policy;
+* :mod:`~lathe_env.evaluation.stability_maps`: the simulated stability boundary of any policy;
 * :mod:`~lathe_env.evaluation.tables`: the benchmark's Markdown tables and CSV.
 """
 
 from lathe_env.evaluation.protocol import EvalProtocol, default_protocol
 from lathe_env.evaluation.rollout import PassivePolicy, Policy, record_episode, run_lockstep
 from lathe_env.evaluation.scoring import CHATTER_GROWTH, CHATTER_RMS_UM, METRICS, EvalResult, evaluate
-from lathe_env.evaluation.stability_map import StabilityMap, simulated_growth_rate, stability_map
+from lathe_env.evaluation.stability_maps import StabilityMap, simulated_growth_rate, stability_map
 
 __all__ = [
     "CHATTER_GROWTH",
