@@ -34,8 +34,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from lathe_env.atomic import atomic_write
 from lathe_env import stability
+from lathe_env.atomic import atomic_write
 from lathe_env.envs.batch import ACC_SCALE
 from lathe_env.envs.config import RandomConditions
 from lathe_env.evaluation import run_lockstep

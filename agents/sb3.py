@@ -46,11 +46,12 @@ __all__ = [
     "SB3Policy",
     "Setup",
     "algo_class",
-    "env_kwargs_for",
+    "env_config_for",
     "load_policy",
     "make_training_env",
     "normalization_stats",
     "read_hyperparams",
+    "record_env_config",
     "save_policy",
     "setup_from_hyperparams",
 ]

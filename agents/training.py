@@ -38,8 +38,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from agents.sb3 import (
     OFF_POLICY,
     SB3Policy,
@@ -56,6 +54,7 @@ from agents.sb3 import (
 )
 from lathe_env.atomic import atomic_output, atomic_write
 from lathe_env.evaluation import EvalProtocol, evaluate
+from lathe_env.figures import plot_learning_curve
 
 __all__ = ["HELD_OUT", "TrainConfig", "TrainResult", "latest_checkpoint", "run_name", "train"]
 
@@ -304,29 +303,6 @@ def read_evaluations(path: Path) -> list[dict[str, float]]:
         return []
     with path.open() as fh:
         return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
-
-
-def plot_learning_curve(rows: list[dict[str, float]], path: Path, title: str) -> None:
-    """Held-out RMS vibration and chatter-free fraction against training steps (PNG)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=110)
-    steps = np.array([r["step"] for r in rows])
-    ax.semilogy(steps, [max(r["rms_um"], 1e-3) for r in rows], "o-", color="C0", label="RMS vibration")
-    ax.set_xlabel("training steps")
-    ax.set_ylabel("held-out RMS vibration [um]", color="C0")
-    ax2 = ax.twinx()
-    ax2.plot(steps, [100 * r["no_chatter"] for r in rows], "s--", color="C3", label="no chatter")
-    ax2.set_ylabel("runs without chatter [%]", color="C3")
-    ax2.set_ylim(-5, 105)
-    ax.set_title(title, fontsize=9)
-    ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    atomic_output(path, lambda tmp: fig.savefig(tmp, format="png"), suffix=".png")
-    plt.close(fig)
 
 
 # ------------------------------------------------------------------------------------------------------ train

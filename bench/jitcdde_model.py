@@ -2,15 +2,15 @@
 
 Run with ``OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/jitcdde_model.py`` (needs ``.venv/bin/pip install
 jitcdde`` and a C compiler). The variable matters only for our core's figure on a loaded machine: each
-:func:`~lathe_env.dynamics.simulate` call builds its matrix exponentials, and a multi-threaded BLAS competing for
+:func:`~lathe_env.plant.core.simulate` call builds its matrix exponentials, and a multi-threaded BLAS competing for
 busy cores turned that 0.4 ms into about 14 ms (our rate then reads ~30 instead of ~100 simulated s per wall s).
 
 This is the model as a researcher without ``lathe_env`` would write it: the twelve first-order equations typed in
 from the physical parameters (paper eqs. 2-14, symmetric holder-jaw spring, see the docstring of
-:mod:`lathe_env.dynamics`), handed to jitcdde as symbolic expressions, compiled to C and integrated with jitcdde's
-adaptive Bogacki-Shampine 3(2) pair and its cubic Hermite interpolation of the past. Nothing of ``lathe_env`` is
-used to build the equations; ``lathe_env`` only supplies the parameter values, the static equilibrium for the
-initial condition, and the reference to compare with.
+:mod:`lathe_env.plant.turning`), handed to jitcdde as symbolic expressions, compiled to C and integrated with
+jitcdde's adaptive Bogacki-Shampine 3(2) pair and its cubic Hermite interpolation of the past. Nothing of
+``lathe_env`` is used to build the equations; ``lathe_env`` only supplies the parameter values, the static
+equilibrium for the initial condition, and the reference to compare with.
 
 Choices, all meant to be fair to jitcdde:
 
@@ -43,8 +43,8 @@ import symengine
 from jitcdde import jitcdde, t, y
 from numpy.typing import NDArray
 
-from lathe_env.dynamics import OUT, linear_model, simulate, static_equilibrium
 from lathe_env.params import TurningParams, default_params
+from lathe_env.plant import OUT, linear_model, simulate, static_equilibrium
 
 FloatArray = NDArray[np.float64]
 
@@ -93,8 +93,9 @@ def jacobian_check(p: TurningParams) -> float:
     J = np.array([[float(symengine.diff(fi, xj)) for xj in xs] for fi in f])
     Jd = np.array([float(symengine.diff(fi, dd)) for fi in f])
     lm = linear_model(p)
+    b_f, c = lm.b("F_mp"), lm.c("d")
     kc = p.cut.b0 * p.cut.k_s
-    ref = np.concatenate([lm.A - kc * np.outer(lm.b_f, lm.c), (kc * lm.b_f)[:, None]], axis=1)
+    ref = np.concatenate([lm.A - kc * np.outer(b_f, c), (kc * b_f)[:, None]], axis=1)
     got = np.concatenate([J, Jd[:, None]], axis=1)
     if np.any((ref == 0.0) != (got == 0.0)):
         return math.inf

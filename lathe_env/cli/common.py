@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.sb3 import load_policy as load_sb3_policy
+from lathe_env.envs import EnvConfig
 from lathe_env.evaluation import EvalProtocol, EvalResult, PassivePolicy, Policy, default_protocol, evaluate
 
 __all__ = [
@@ -168,7 +169,10 @@ def load_sb3(path: Path) -> LoadedPolicy:
         pol = load_sb3_policy(path)
     except ValueError as exc:
         raise CLIError(str(exc), code=1) from exc
-    opts = f", env options {pol.env_kwargs}" if pol.env_kwargs else ""
+    # the options that differ from the defaults; randomize only draws training conditions (the protocol sets them)
+    defaults = EnvConfig().to_kwargs()
+    changed = {k: v for k, v in pol.env_kwargs.items() if k != "randomize" and v != defaults[k]}
+    opts = f", env options {changed}" if changed else ""
     norm = ", observations normalised as in training" if pol.normalization is not None else ""
     residual = f", residual on the PID (+-{pol.residual_volts * 1e3:g} mV)" if pol.residual_volts else ""
     desc = f"SB3 {pol.algo.upper()} model `{path}`{opts}{norm}{residual}"

@@ -59,7 +59,9 @@ def run(cfg: ValveSweepArgs, argv: Sequence[str]) -> int:
         lines.append("| " + " | ".join(cells) + " |")
     table = "\n".join(lines[-(len(rows) + 2) :])
     atomic_write(Path(cfg.out) / "valve_sweep.md", "\n".join(lines) + "\n")
-    plot_valve_sweep([r["valve_hz"] for r in rows], [r["stability_gain"] for r in rows], Path(cfg.out) / "valve_sweep.png")
+    plot_valve_sweep(
+        [r["valve_hz"] for r in rows], [r["stability_gain"] for r in rows], Path(cfg.out) / "valve_sweep.png"
+    )
     print(table)
     print(f"\nwrote {Path(cfg.out).resolve()}/valve_sweep.md, valve_sweep.png ({time.perf_counter() - t0:.0f} s)")
     return 0

@@ -179,7 +179,8 @@ class EnvConfig:
         d = dict(data)
         rnd = d.get("randomize")
         if isinstance(rnd, Mapping):
-            d["randomize"] = RandomConditions(**{k: tuple(v) if isinstance(v, list) else v for k, v in rnd.items()})
+            fields: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in rnd.items()}
+            d["randomize"] = RandomConditions(**fields)
         return cls().replace(**d)
 
     def to_kwargs(self) -> dict[str, Any]:

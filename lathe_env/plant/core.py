@@ -269,8 +269,9 @@ class TurningCore:
         n = self.n_envs
         np.clip(u, -self._u_max, self._u_max, out=self.u)
         args = (
-            self._dims, self.x, self.F, self.w_in, self.buf, self.k, self.t, self.PhiT, self.G, self.probe_C, self.probe_D,
-            self.lim_state, self.lim_rate, self.lim_lo, self.lim_hi, self.d_states, self.pars, self.u, self.out,
+            self._dims, self.x, self.F, self.w_in, self.buf, self.k, self.t, self.PhiT, self.G, self.probe_C,
+            self.probe_D, self.lim_state, self.lim_rate, self.lim_lo, self.lim_hi, self.d_states, self.pars, self.u,
+            self.out,
         )  # fmt: skip
         if self.parallel is False or (self.parallel is None and n < PARALLEL_MIN_ENVS):
             kernel.step_serial(*args)

@@ -60,7 +60,11 @@ def _interp(buf: FloatArray, e: int, j: int, n: int, w: FloatArray) -> float:
     the force hold.
     """
     L = buf.shape[1]
-    i0 = (j - n - 2) % L  # node m - 1; one modulo, the other three nodes wrap by a comparison (cheaper)
+    # node m - 1; the buffer holds at least n + 4 sub-steps, so one wrap by a comparison is enough (an integer
+    # modulo here cost about 10 % of the whole sub-step)
+    i0 = j - n - 2
+    if i0 < 0:
+        i0 += L
     i1 = i0 + 1 if i0 + 1 < L else 0
     i2 = i1 + 1 if i1 + 1 < L else 0
     i3 = i2 + 1 if i2 + 1 < L else 0

@@ -162,5 +162,5 @@ def discretise(p: TurningParams, plant: Plant) -> Discretisation:
         limit_hi=np.array([q.hi for q in clamps]),
         x_eq=x_eq,
         d_eq=d_eq,
-        scalars=rec[()],
+        scalars=rec[()],  # type: ignore[arg-type]  # numpy types a 0-d record's item as an array
     )

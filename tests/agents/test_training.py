@@ -24,8 +24,8 @@ pytest.importorskip("stable_baselines3")
 from agents.pid import CascadePID
 from agents.sb3 import SB3Policy, load_policy, make_training_env, normalization_stats
 from agents.training import HELD_OUT, checkpoint_dirs, latest_checkpoint, run_name
-from lathe_env.evaluation import record_episode
 from lathe_env.envs.config import EnvConfig, RandomConditions
+from lathe_env.evaluation import record_episode
 from lathe_env.params import default_params
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from conftest import load_script
 
-from lathe_env.dynamics import OUT, simulate, static_equilibrium
 from lathe_env.params import TurningParams
+from lathe_env.plant import OUT, simulate, static_equilibrium
 
 pytest.importorskip("jitcdde")
 

@@ -1,0 +1,356 @@
+"""The command line (:mod:`lathe_env.cli`) through its real entry point ``main([...])`` on the reduced protocol,
+into temporary folders; the documented ``python train.py`` shim and the ``lathe-env`` console script; the tables of
+:mod:`lathe_env.evaluation.tables`."""
+
+from __future__ import annotations
+
+import csv
+import importlib
+import json
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import pytest
+from conftest import load_script
+
+from lathe_env.cli import main
+from lathe_env.cli.common import REDUCED_PROTOCOL
+from lathe_env.evaluation import METRICS, EvalResult, PassivePolicy, evaluate
+from lathe_env.evaluation.tables import TABLE_METRICS, protocol_text, runs_csv, seed_groups, seed_table, summary_table
+
+ROOT = Path(__file__).resolve().parents[2]
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+BENCH_FILES = {"benchmark.md", "benchmark_runs.csv", "fig8.png", "benchmark_bars.png"}
+DEMO_FILES = {"lobes_passive.png", "fig8_passive.png", "summary.md"}
+
+
+def read_csv(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="", encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
+def table_rows(md: str) -> dict[str, list[str]]:
+    """The rows of the Markdown tables in ``md`` by their first cell."""
+    rows = {}
+    for line in md.splitlines():
+        if line.startswith("| ") and not line.startswith("|---"):
+            cells = [c.strip() for c in line.strip().strip("|").split("|")]
+            rows[cells[0]] = cells[1:]
+    return rows
+
+
+# -------------------------------------------------------------------------------------------------- evaluate
+def test_evaluate_passive_writes_csv(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["evaluate", "--policy", "passive", "--reduced", "--out", str(tmp_path)]) == 0
+    assert {p.name for p in tmp_path.iterdir()} == {"eval_passive.csv"}  # no temporary file left behind
+    rows = read_csv(tmp_path / "eval_passive.csv")
+    assert len(rows) == 4  # 2 speeds x 2 widths of cut x 1 seed
+    expected = evaluate(PassivePolicy(), REDUCED_PROTOCOL, name="passive").runs
+    assert list(rows[0]) == list(expected[0])  # every key of EvalResult.runs, in order
+    assert {"policy", "rpm", "b_ratio", "b0", "b_lim", "seed", *METRICS, "chatter"} <= set(rows[0])
+    for row, run in zip(rows, expected, strict=True):
+        assert row["policy"] == "passive"
+        for key in ("rpm", "b0", *METRICS):
+            assert float(row[key]) == run[key]  # written at full precision
+        assert row["chatter"] == str(run["chatter"])
+    out = capsys.readouterr().out
+    assert "| passive | 4 |" in out
+    assert "eval_passive.csv" in out
+
+
+def test_evaluate_is_deterministic(tmp_path: Path) -> None:
+    for k in (1, 2):
+        assert main(["evaluate", "--policy", "passive", "--reduced", "--out", str(tmp_path / f"r{k}")]) == 0
+    a, b = (read_csv(tmp_path / f"r{k}" / "eval_passive.csv") for k in (1, 2))
+    assert a == b
+    assert (tmp_path / "r1" / "eval_passive.csv").read_bytes() == (tmp_path / "r2" / "eval_passive.csv").read_bytes()
+
+
+@pytest.mark.parametrize("bad", ["bogus", "PPO", "passive2"])
+def test_unknown_policy_exits_2(bad: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rc: int | str | None
+    try:
+        rc = main(["evaluate", "--policy", bad, "--reduced", "--out", str(tmp_path)])
+    except SystemExit as exc:  # argparse style is accepted too
+        rc = exc.code
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert repr(bad) in err or bad in err
+    assert "error" in err
+    assert not any(tmp_path.iterdir())
+
+
+def test_missing_model_file_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    missing = tmp_path / "ppo_missing.zip"
+    assert main(["evaluate", "--policy", str(missing), "--reduced", "--out", str(tmp_path)]) == 2
+    assert "ppo_missing.zip" in capsys.readouterr().err
+
+
+def test_missing_required_option_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["evaluate"])
+    assert exc.value.code == 2
+    assert "--policy" in capsys.readouterr().err
+
+
+def test_help_shows_the_field_docstrings(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["benchmark", "--help"])
+    assert exc.value.code == 0
+    out = " ".join(capsys.readouterr().out.split())
+    assert "folder searched (recursively) for SB3 model .zip files" in out
+    assert "(default: results)" in out
+    with pytest.raises(SystemExit):
+        main(["evaluate", "--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert "'passive' (valve voltage 0)" in out
+
+
+def test_sb3_model_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    gym = pytest.importorskip("gymnasium")
+    sb3 = pytest.importorskip("stable_baselines3")
+    model = sb3.PPO("MlpPolicy", gym.make("lathe_env/Turning-v0"), n_steps=64, batch_size=32, seed=0)
+    model.learn(total_timesteps=64)
+    path = tmp_path / "ppo_test.zip"
+    model.save(path)
+    out = tmp_path / "out"
+    # a bare SB3 file does not say which env options it was trained with: exit 1, nothing written
+    assert main(["evaluate", "--policy", str(path), "--reduced", "--out", str(out)]) == 1
+    assert "no model record (ppo_test.json)" in capsys.readouterr().err
+    assert not out.exists()
+    # with a record of its env (here the options of Turning-v0, the env it was trained on) it is scored
+    record = json.dumps({"env_id": "lathe_env/Turning-v0", "env_kwargs": {}})
+    path.with_suffix(".json").write_text(record)
+    assert main(["evaluate", "--policy", str(path), "--reduced", "--out", str(out)]) == 0
+    rows = read_csv(out / "eval_ppo_test.csv")
+    assert len(rows) == 4
+    assert {r["policy"] for r in rows} == {"ppo_test"}
+    # without an algorithm prefix (in the file name or the record) the loader tries PPO, SAC, TD3 in turn
+    anon = tmp_path / "mymodel.zip"
+    anon.write_bytes(path.read_bytes())
+    anon.with_suffix(".json").write_text(record)
+    assert main(["evaluate", "--policy", str(anon), "--reduced", "--out", str(out)]) == 0
+    assert read_csv(out / "eval_mymodel.csv") == [{**r, "policy": "mymodel"} for r in rows]
+
+
+# ------------------------------------------------------------------------------------------------- benchmark
+@pytest.fixture(scope="module")
+def bench(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    root = tmp_path_factory.mktemp("bench")
+    models = root / "models"
+    models.mkdir()
+    out = root / "out"
+    rc = main(["benchmark", "--reduced", "--out", str(out), "--models", str(models)])
+    return {"rc": rc, "out": out}
+
+
+def test_benchmark_writes_its_files(bench: dict[str, Any]) -> None:
+    out: Path = bench["out"]
+    assert bench["rc"] == 0
+    assert {p.name for p in out.iterdir()} == BENCH_FILES  # and no temporary file left behind
+    for name in ("fig8.png", "benchmark_bars.png"):
+        data = (out / name).read_bytes()
+        assert data[:8] == PNG_MAGIC, name
+        assert len(data) > 10_000, name
+
+
+def test_benchmark_table_and_runs(bench: dict[str, Any]) -> None:
+    out: Path = bench["out"]
+    md = (out / "benchmark.md").read_text(encoding="utf-8")
+    rows = table_rows(md)
+    assert "passive" in rows
+    assert rows["passive"][0] == "4"  # runs
+    assert rows["passive"][-1] == "reference"
+    assert "python train.py benchmark --reduced" in md  # the command that produced it
+    assert "1300, 1900 rpm" in md and "0.3 s" in md  # the protocol
+    runs = read_csv(out / "benchmark_runs.csv")
+    assert sum(r["policy"] == "passive" for r in runs) == 4
+    assert len(runs) == 4 * len({r["policy"] for r in runs})
+
+    pytest.importorskip("agents.pid")
+    assert "pid" in rows
+    assert rows["pid"][0] == "4"
+    assert rows["pid"][-1].endswith("%")
+    assert sum(r["policy"] == "pid" for r in runs) == 4
+
+
+def test_tune_pid_calls_the_tuner(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    pid = pytest.importorskip("agents.pid")
+    calls: list[dict[str, Any]] = []
+
+    def fake_tune(**kwargs: Any) -> Any:
+        calls.append(kwargs)
+        return pid.PIDGains()
+
+    monkeypatch.setattr(pid, "tune", fake_tune)
+    out = tmp_path / "gains.json"
+    assert main(["tune-pid", "--method", "de", "--trials", "7", "--seed", "3", "--out", str(out)]) == 0
+    assert calls == [{"n_trials": 7, "seed": 3, "out": str(out), "progress": True}]
+    printed = capsys.readouterr().out
+    for name in pid.PIDGains.__dataclass_fields__:
+        assert f"| {name} |" in printed
+
+
+def test_tune_pid_is_a_sweep_by_default(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    pid = pytest.importorskip("agents.pid")
+    sweep = pytest.importorskip("agents.sweep")
+    seen: list[Any] = []
+
+    def fake_run_sweep(cfg: Any, command: str = "") -> Any:
+        seen.append(cfg)
+        pid.PIDGains().save(cfg.gains_out, {})
+        return None
+
+    monkeypatch.setattr(sweep, "run_sweep", fake_run_sweep)
+    out = tmp_path / "gains.json"
+    assert main(["tune-pid", "--trials", "5", "--seed", "2", "--out", str(out)]) == 0
+    (cfg,) = seen
+    assert (cfg.algo, cfg.trials, cfg.seed, cfg.gains_out, cfg.study) == ("pid", 5, 2, str(out), "tune-pid_seed2")
+    assert "| kp_a |" in capsys.readouterr().out
+    assert main(["tune-pid", "--method", "newton"]) == 2
+    assert main(["tune-pid", "--method", "de", "--storage", "sqlite:///x.db"]) == 2
+
+
+def test_lobes_writes_diagram_and_gain(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(["lobes", "--out", str(tmp_path), "--n-rpm", "41"])
+    assert code == 0
+    assert (tmp_path / "lobes_pid.png").read_bytes()[:8] == PNG_MAGIC
+    out = capsys.readouterr().out
+    gain = float(out.split("stability gain (min over 1200-2000 rpm, PID / passive):")[1].split()[0])
+    assert gain > 1.5  # the issue's goal for the tuned PID
+    rows = table_rows(out)
+    assert float(rows["1600"][1]) > float(rows["1600"][0])  # PID limit above the passive one there
+
+
+def test_lobes_rejects_bad_range(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["lobes", "--out", str(tmp_path), "--rpm-min", "2000", "--rpm-max", "1000"]) == 2
+    assert "rpm-min" in capsys.readouterr().err
+
+
+def test_valve_sweep_runs_and_reports(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(["valve-sweep", "--out", str(tmp_path), "--freqs", "150,300", "--trials", "2"])
+    assert code == 0
+    assert (tmp_path / "valve_sweep.png").read_bytes()[:8] == PNG_MAGIC
+    rows = table_rows((tmp_path / "valve_sweep.md").read_text())
+    assert {"150", "300"} <= set(rows)
+    assert all(float(rows[f][0]) > 0 for f in ("150", "300"))
+
+
+@pytest.mark.parametrize("freqs", ["abc", "-5", ""])
+def test_valve_sweep_rejects_bad_freqs(freqs: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["valve-sweep", "--out", str(tmp_path), "--freqs", freqs]) == 2
+    assert "--freqs" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------------------------------------------ demo
+def test_demo_through_train_py(tmp_path: Path) -> None:
+    """``python train.py demo --out OUT`` (the Makefile's command): the two figures and the summary."""
+    proc = subprocess.run(
+        [sys.executable, "train.py", "demo", "--out", str(tmp_path)], cwd=ROOT, capture_output=True, text=True
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert {p.name for p in tmp_path.iterdir()} == DEMO_FILES  # and no temporary file left behind
+    for name in ("lobes_passive.png", "fig8_passive.png"):
+        data = (tmp_path / name).read_bytes()
+        assert data[:8] == PNG_MAGIC, name
+        assert len(data) > 10_000, name
+    md = (tmp_path / "summary.md").read_text(encoding="utf-8")
+    rows = table_rows(md)
+    assert {"default (Turning-v0)", "stable 0.8 x b_lim", "default, 2.0 s", "stable 0.8 x b_lim, 2.0 s"} <= set(rows)
+    growth = {k: float(rows[k][4]) for k in ("default, 2.0 s", "stable 0.8 x b_lim, 2.0 s")}
+    assert growth["default, 2.0 s"] > 0 > growth["stable 0.8 x b_lim, 2.0 s"]  # 1.3 x b_lim chatters, 0.8 decays
+    assert 140.0 < float(rows["default, 2.0 s"][5]) < 155.0  # the chatter frequency, near the 147 Hz mode
+    assert md.split("\n\n", 1)[1] in proc.stdout  # printed as written (without the title)
+
+
+# ------------------------------------------------------------------------------------------ entry points
+def test_console_script_entry_runs_help(capsys: pytest.CaptureFixture[str]) -> None:
+    scripts = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["project"]["scripts"]
+    module, _, attr = scripts["lathe-env"].partition(":")
+    entry = getattr(importlib.import_module(module), attr)
+    assert entry is main
+    with pytest.raises(SystemExit) as exc:
+        entry(["--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    for command in ("evaluate", "benchmark", "train", "tune-pid", "lobes", "valve-sweep", "sweep", "demo"):
+        assert command in out
+
+
+def test_train_py_is_the_cli() -> None:
+    """The shim re-exports ``main`` (the other tests load it as a module) and only runs it as a script."""
+    assert load_script("train.py", "train").main is main
+
+
+def test_help_imports_no_heavy_dependency() -> None:
+    code = (
+        "import sys\n"
+        "from lathe_env.cli import build_parser\n"
+        "build_parser().format_help()\n"
+        "print(sorted(m for m in ('torch', 'stable_baselines3', 'optuna', 'matplotlib', 'sqlalchemy')"
+        " if m in sys.modules))\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
+    assert proc.stdout.strip() == "[]"
+
+
+# ---------------------------------------------------------------------------------------------------- tables
+def fake_result(name: str, rms_um: list[float], chatter: list[bool]) -> EvalResult:
+    """An EvalResult with the given RMS and chatter flags; the other metrics 0.5 (mean) ± 0 (std)."""
+    runs = [
+        {"policy": name, "rpm": 1500.0, **{m: 0.5 for m in METRICS}, "rms_um": r, "chatter": c}
+        for r, c in zip(rms_um, chatter, strict=True)
+    ]
+    return EvalResult(name, runs)
+
+
+def test_summary_table_header_and_numbers() -> None:
+    passive = fake_result("passive", [2.0, 4.0], [True, True])
+    pid = fake_result("pid", [0.3, 0.9], [False, True])
+    md = summary_table([passive, pid], reference=passive)
+    header = md.splitlines()[0]
+    assert header == "| " + " | ".join(["policy", "runs", *(h for _, h, _ in TABLE_METRICS)]) + (
+        " | no chatter | RMS vs passive |"
+    )
+    rows = table_rows(md)
+    assert rows["passive"][0] == "2" and rows["passive"][-1] == "reference"
+    assert rows["passive"][1] == "3.00 ± 1.00"  # mean ± std of 2 and 4, 2 decimals
+    assert rows["pid"][1] == f"{0.6:.3f} ± {0.3:.3f}"  # below 1: three significant digits
+    assert rows["pid"][-2] == "50.0 %"  # one of two runs without chatter
+    assert rows["pid"][-1] == f"{100 * (0.6 / 3.0 - 1):+.1f} %"  # -80.0 %
+    # the reference column is named after the reference
+    assert summary_table([passive, pid], reference=pid).splitlines()[0].endswith("| RMS vs pid |")
+    assert "RMS vs" not in summary_table([pid])
+
+
+def test_seed_table_groups_the_training_seeds() -> None:
+    pid = fake_result("pid", [0.5, 0.5], [False, False])
+    seeds = [fake_result(f"sac_X_seed{k}", [r, r], [False, False]) for k, r in enumerate((0.1, 0.3))]
+    assert list(seed_groups([pid, *seeds])) == ["sac_X"]
+    md = seed_table([pid, *seeds], pid)
+    assert md.splitlines()[0].startswith("| policy | seeds | RMS [um] |") and "RMS vs pid" in md
+    row = table_rows(md)["sac_X"]
+    assert row[0] == "2"
+    assert row[1] == f"{0.2:.3f} ± {0.1:.3f}"  # mean and std over the seeds of the seeds' mean RMS
+    assert row[4] == f"{100 * (0.2 / 0.5 - 1):+.1f} %"
+
+
+def test_runs_csv_keeps_every_key_in_order() -> None:
+    res = fake_result("passive", [1.0, 2.0], [True, False])
+    lines = runs_csv(res.runs).splitlines()
+    assert lines[0].split(",") == list(res.runs[0])
+    assert len(lines) == 3
+    assert list(csv.DictReader(lines))[1]["rms_um"] == "2.0"  # full precision (repr of the float)
+
+
+def test_protocol_text_describes_the_grid() -> None:
+    text = protocol_text(REDUCED_PROTOCOL, reduced=True)
+    assert "the same 4 runs" in text and "1300, 1900 rpm" in text and "0.3 s" in text
+    assert "reduced protocol" in text
