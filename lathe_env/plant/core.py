@@ -36,6 +36,8 @@ PARALLEL_MIN_ENVS = 16
 _PROBE_EVERY = 64
 #: Consecutive steps of a timing burst of the other kernel.
 _PROBE_BURST = 6
+#: The serial and the threaded kernel.
+_KERNELS = (kernel.step_serial, kernel.step_parallel)
 
 
 def out_columns(plant: Plant, params: TurningParams) -> tuple[str, ...]:
@@ -101,6 +103,7 @@ class TurningCore:
         self._burst_kernel = 0  # the kernel being timed in a burst of _burst_left more steps
         self._burst_left = 0
         self._burst_s: list[float] = []
+        self._compiled = [False, False]  # kernel.compile_kernel done for the serial, the threaded kernel
         self._cache: OrderedDict[TurningParams, Discretisation] = OrderedDict()
         plist = params if isinstance(params, list) else [params] * n_envs
         if len(plist) != n_envs:
@@ -274,12 +277,19 @@ class TurningCore:
             self.out,
         )  # fmt: skip
         if self.parallel is False or (self.parallel is None and n < PARALLEL_MIN_ENVS):
-            kernel.step_serial(*args)
+            self._kernel(0, args)(*args)
         elif self.parallel:
-            kernel.step_parallel(*args)
+            self._kernel(1, args)(*args)
         else:
             self._auto_step(args)
         return self.out
+
+    def _kernel(self, which: int, args: tuple[Any, ...]) -> Any:
+        """The serial (0) or threaded (1) kernel, compiled for these arguments before its first use."""
+        if not self._compiled[which]:
+            kernel.compile_kernel(_KERNELS[which], args)
+            self._compiled[which] = True
+        return _KERNELS[which]
 
     def _auto_step(self, args: tuple[Any, ...]) -> None:
         """One step with the kernel that has been faster lately, or with the other to re-time it.
@@ -297,8 +307,9 @@ class TurningCore:
                 self._next_probe = self._calls + int(_PROBE_EVERY * min(64.0, max(1.0, ratio)))
                 self._burst_kernel, self._burst_left, self._burst_s = 1 - best, _PROBE_BURST, []
         which = self._burst_kernel if self._burst_left else best
+        step = self._kernel(which, args)
         t0 = time.perf_counter()
-        (kernel.step_parallel if which else kernel.step_serial)(*args)
+        step(*args)
         dt = time.perf_counter() - t0
         if self._burst_left:
             self._burst_s.append(dt)
