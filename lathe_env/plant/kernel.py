@@ -306,12 +306,13 @@ def _slp_vectorizer() -> Iterator[None]:
     """LLVM's superword-level-parallelism vectoriser on for the compilations inside (numba leaves it off by
     default, and reads the setting at each compilation). It packs the four row accumulators of
     :func:`_apply_map` into one vector register: the same IEEE operations per row, so the same numbers."""
-    old = numba.core.config.SLP_VECTORIZE
-    numba.core.config.SLP_VECTORIZE = 1
+    config: Any = numba.core.config  # its settings are made at run time, so mypy does not see them
+    old = config.SLP_VECTORIZE
+    config.SLP_VECTORIZE = 1
     try:
         yield
     finally:
-        numba.core.config.SLP_VECTORIZE = old
+        config.SLP_VECTORIZE = old
 
 
 def compile_kernel(kernel: Any, args: tuple[Any, ...]) -> None:
