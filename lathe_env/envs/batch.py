@@ -60,48 +60,98 @@ STEP_INFO_KEYS = (
 # output columns as module ints (numba reads globals as compile-time constants, not class attributes)
 _ACC_W, _MSV, _MAX_ABS_V, _D, _F_MP, _F_EXT = OUT.ACC_W, OUT.MSV, OUT.MAX_ABS_V, OUT.D, OUT.F_MP, OUT.F_EXT
 _IN_CUT, _CUT_FRACTION, _SPOOL_SAT, _PRESSURE_SAT = OUT.IN_CUT, OUT.CUT_FRACTION, OUT.SPOOL_SAT, OUT.PRESSURE_SAT
-_BOOL_INFO = frozenset({"in_cut", "action_clipped", "spool_saturated", "pressure_saturated"})
+#: ... as numbers and as flags, in the row order of :func:`_fill_info`
+_NUM_INFO = (
+    "x_w", "x_ct", "d", "vibration", "d_eq", "F_mp", "F_ext", "u", "i", "x_v", "P_L", "cut_fraction", "t", "rpm", "b0",
+)  # fmt: skip
+_FLAG_INFO = ("in_cut", "action_clipped", "spool_saturated", "pressure_saturated")
+assert sorted(_NUM_INFO + _FLAG_INFO) == sorted(STEP_INFO_KEYS)
 
 
 @numba.njit(cache=True, inline="always")
-def _observe_env(
+def _clip_obs(e: int, obs: NDArray[np.float64], obs32: NDArray[np.float32]) -> None:
+    """Write env ``e``'s observation clipped to ``+-OBS_BOUND`` to ``obs32``."""
+    for j in range(obs.shape[1]):
+        obs32[e, j] = min(max(obs[e, j], -OBS_BOUND), OBS_BOUND)
+
+
+@numba.njit(cache=True, inline="always")
+def _observe_measured(
     e: int,
-    measured: bool,
     obs: NDArray[np.float64],
     x: NDArray[np.float64],
-    x_eq: NDArray[np.float64],
     acc_w: float,
     nz_acc: float,
     nz_cur: float,
     i_scale: float,
+    obs32: NDArray[np.float32],
+) -> None:
+    """Shift env ``e``'s measured history by one step (newest first), put ``(x_w'' + noise) / ACC_SCALE`` and
+    ``(i + noise) / i_scale`` in front, and write it clipped to ``obs32``.
+
+    Both histories shift as they are and only the two new values are clipped (the older ones were when they were
+    new): the same numbers as clipping the whole history again, and 6 x faster (a clip loop over the row just
+    shifted ran at 90 ns per env, measured)."""
+    for j in range(obs.shape[1] - 1, 1, -1):
+        obs[e, j] = obs[e, j - 2]
+        obs32[e, j] = obs32[e, j - 2]
+    a = (acc_w + nz_acc) / ACC_SCALE
+    c = (x[e, I_COIL] + nz_cur) / i_scale
+    obs[e, 0] = a
+    obs[e, 1] = c
+    obs32[e, 0] = min(max(a, -OBS_BOUND), OBS_BOUND)
+    obs32[e, 1] = min(max(c, -OBS_BOUND), OBS_BOUND)
+
+
+@numba.njit(cache=True, inline="always")
+def _observe_full(
+    e: int,
+    obs: NDArray[np.float64],
+    x: NDArray[np.float64],
+    x_eq: NDArray[np.float64],
     full_scale: NDArray[np.float64],
     s_del: float,
     d_eq: float,
     obs32: NDArray[np.float32],
 ) -> None:
-    """Update the observation of env ``e`` in ``obs`` (history, unclipped) and write it clipped to ``obs32``.
+    """Env ``e``'s full observation: the state about the equilibrium, stroke and piston speed relative to the
+    holder, and ``s(t - tau) - d_eq``, divided by ``full_scale``; written clipped to ``obs32``."""
+    for j in range(N_STATES):
+        obs[e, j] = x[e, j] - x_eq[e, j]
+    obs[e, X_E] = x[e, X_E] - x[e, X_B]
+    obs[e, X_E + 4] = x[e, X_E + 4] - x[e, X_B + 4]
+    obs[e, N_STATES] = s_del - d_eq
+    for j in range(obs.shape[1]):
+        obs[e, j] /= full_scale[e, j]
+    _clip_obs(e, obs, obs32)
 
-    measured: shift the history by one step (newest first) and put ``(x_w'' + noise) / ACC_SCALE`` and
-    ``(i + noise) / i_scale`` in front; full: the state about the equilibrium, stroke and piston speed relative
-    to the holder, and ``s(t - tau) - d_eq``, divided by ``full_scale``.
-    """
-    n_obs = obs.shape[1]
-    if measured:
-        for j in range(n_obs - 1, 1, -1):
-            obs[e, j] = obs[e, j - 2]
-        obs[e, 0] = (acc_w + nz_acc) / ACC_SCALE
-        obs[e, 1] = (x[e, I_COIL] + nz_cur) / i_scale
-    else:
-        for j in range(N_STATES):
-            obs[e, j] = x[e, j] - x_eq[e, j]
-        obs[e, X_E] = x[e, X_E] - x[e, X_B]
-        obs[e, X_E + 4] = x[e, X_E + 4] - x[e, X_B + 4]
-        obs[e, N_STATES] = s_del - d_eq
-        for j in range(n_obs):
-            obs[e, j] /= full_scale[e, j]
-    for j in range(n_obs):
-        v = obs[e, j]
-        obs32[e, j] = min(max(v, -OBS_BOUND), OBS_BOUND)
+
+@numba.njit(cache=True, inline="always")
+def _reward_env(
+    e: int,
+    out: NDArray[np.float64],
+    steps: NDArray[np.int64],
+    max_steps: NDArray[np.int64],
+    a: NDArray[np.float64],
+    inv_dref2: float,
+    r_cap: float,
+    effort_weight: float,
+    damage_limit: float,
+    log_floor: float,
+    reward: NDArray[np.float64],
+    terminated: NDArray[np.bool_],
+    truncated: NDArray[np.bool_],
+) -> None:
+    """Reward and end flags of env ``e`` after its step (the terms are documented on ``TurningEnv``)."""
+    r = -min(out[e, _MSV] * inv_dref2, r_cap) - effort_weight * a[e] * a[e]
+    term = out[e, _MAX_ABS_V] > damage_limit
+    if term:
+        r -= r_cap * (max_steps[e] - steps[e])
+    if log_floor > 0.0:
+        r = -math.log(log_floor - r)  # reward="log" (r <= 0 always)
+    reward[e] = r
+    terminated[e] = term
+    truncated[e] = steps[e] >= max_steps[e] and not term
 
 
 @numba.njit(cache=True)
@@ -152,34 +202,26 @@ def _post_step(
     terminated: NDArray[np.bool_],
     truncated: NDArray[np.bool_],
 ) -> None:
-    """After a core step: observations, rewards and end flags of every env (see ``TurningEnv`` for the terms)."""
-    for e in range(x.shape[0]):
-        steps[e] += 1
-        row = min(steps[e], max_steps[e])
-        _observe_env(
-            e,
-            measured,
-            obs,
-            x,
-            x_eq,
-            out[e, _ACC_W],
-            noise[row, e, 0],
-            noise[row, e, 1],
-            i_scale[e],
-            full_scale,
-            s_del[e],
-            d_eq[e],
-            obs32,
-        )
-        r = -min(out[e, _MSV] * inv_dref2, r_cap) - effort_weight * a[e] * a[e]
-        term = out[e, _MAX_ABS_V] > damage_limit
-        if term:
-            r -= r_cap * (max_steps[e] - steps[e])
-        if log_floor > 0.0:
-            r = -math.log(log_floor - r)  # reward="log" (r <= 0 always)
-        reward[e] = r
-        terminated[e] = term
-        truncated[e] = steps[e] >= max_steps[e] and not term
+    """After a core step: observations, rewards and end flags of every env (see ``TurningEnv`` for the terms).
+
+    One loop per observation kind: a loop that holds both kinds' code runs about a third slower (measured)."""
+    if measured:
+        for e in range(x.shape[0]):
+            steps[e] += 1
+            row = min(steps[e], max_steps[e])
+            _observe_measured(e, obs, x, out[e, _ACC_W], noise[row, e, 0], noise[row, e, 1], i_scale[e], obs32)
+            _reward_env(
+                e, out, steps, max_steps, a, inv_dref2, r_cap, effort_weight, damage_limit, log_floor, reward,
+                terminated, truncated,
+            )  # fmt: skip
+    else:
+        for e in range(x.shape[0]):
+            steps[e] += 1
+            _observe_full(e, obs, x, x_eq, full_scale, s_del[e], d_eq[e], obs32)
+            _reward_env(
+                e, out, steps, max_steps, a, inv_dref2, r_cap, effort_weight, damage_limit, log_floor, reward,
+                terminated, truncated,
+            )  # fmt: skip
 
 
 class EnvBatch:
@@ -287,22 +329,13 @@ class EnvBatch:
         s_del = float(self.core.delayed_surface(e))
         measured = self.obs_mode == "measured"
         core = self.core
-        for _ in range(self.history if measured else 1):  # fill the history with the initial measurement
-            _observe_env(
-                e,
-                measured,
-                self.obs,
-                core.x,
-                core.x_eq,
-                acc_w,
-                self.noise[0, e, 0],
-                self.noise[0, e, 1],
-                self.i_scale[e],
-                self.full_scale,
-                s_del,
-                self.d_eq[e],
-                self.obs32,
-            )
+        if measured:
+            for _ in range(self.history):  # fill the history with the initial measurement
+                _observe_measured(
+                    e, self.obs, core.x, acc_w, self.noise[0, e, 0], self.noise[0, e, 1], self.i_scale[e], self.obs32
+                )
+        else:
+            _observe_full(e, self.obs, core.x, core.x_eq, self.full_scale, s_del, float(self.d_eq[e]), self.obs32)
         x = core.x[e]
         d = float(x[X_W] - x[X_CT])
         d_eq = float(self.d_eq[e])
@@ -380,11 +413,14 @@ class EnvBatch:
 
     def batched_info(self, out: NDArray[np.float64]) -> dict[str, NDArray[Any]]:
         """The step infos of all envs as arrays ``(n,)`` keyed as :meth:`info` (Gymnasium's batched info, without
-        the masks). One numba call fills them all (building 19 arrays one by one costs more than the physics
-        step of a few hundred envs)."""
-        res = np.empty((len(STEP_INFO_KEYS), self.n))
-        _fill_info(self.core.x, out, self.d_eq, self.u, self.core.t, self.clipped, self.rpm, self.b0, res)
-        return {key: (res[j] > 0.0 if key in _BOOL_INFO else res[j]) for j, key in enumerate(STEP_INFO_KEYS)}
+        the masks). One numba call fills them all, numbers and flags (building 19 arrays one by one costs more
+        than the physics step of a few hundred envs); each key gets a row of one fresh block."""
+        num = np.empty((len(_NUM_INFO), self.n))
+        flag = np.empty((len(_FLAG_INFO), self.n), dtype=np.bool_)
+        _fill_info(self.core.x, out, self.d_eq, self.u, self.core.t, self.clipped, self.rpm, self.b0, num, flag)
+        info = dict(zip(_NUM_INFO, num, strict=True))
+        info.update(zip(_FLAG_INFO, flag, strict=True))
+        return info
 
 
 @numba.njit(cache=True)
@@ -397,26 +433,27 @@ def _fill_info(
     clipped: NDArray[np.bool_],
     rpm: NDArray[np.float64],
     b0: NDArray[np.float64],
-    res: NDArray[np.float64],
+    num: NDArray[np.float64],
+    flag: NDArray[np.bool_],
 ) -> None:
-    """Rows of ``res`` in the order of ``STEP_INFO_KEYS`` (flags as 1.0 / 0.0)."""
+    """Rows of ``num`` in the order of ``_NUM_INFO``, of ``flag`` in the order of ``_FLAG_INFO``."""
     for e in range(x.shape[0]):
-        res[0, e] = x[e, X_W]
-        res[1, e] = x[e, X_CT]
-        res[2, e] = out[e, _D]
-        res[3, e] = out[e, _D] - d_eq[e]
-        res[4, e] = d_eq[e]
-        res[5, e] = out[e, _F_MP]
-        res[6, e] = out[e, _F_EXT]
-        res[7, e] = u[e]
-        res[8, e] = x[e, I_COIL]
-        res[9, e] = x[e, X_V]
-        res[10, e] = x[e, P_L]
-        res[11, e] = out[e, _IN_CUT]
-        res[12, e] = out[e, _CUT_FRACTION]
-        res[13, e] = t[e]
-        res[14, e] = 1.0 if clipped[e] else 0.0
-        res[15, e] = out[e, _SPOOL_SAT]
-        res[16, e] = out[e, _PRESSURE_SAT]
-        res[17, e] = rpm[e]
-        res[18, e] = b0[e]
+        num[0, e] = x[e, X_W]
+        num[1, e] = x[e, X_CT]
+        num[2, e] = out[e, _D]
+        num[3, e] = out[e, _D] - d_eq[e]
+        num[4, e] = d_eq[e]
+        num[5, e] = out[e, _F_MP]
+        num[6, e] = out[e, _F_EXT]
+        num[7, e] = u[e]
+        num[8, e] = x[e, I_COIL]
+        num[9, e] = x[e, X_V]
+        num[10, e] = x[e, P_L]
+        num[11, e] = out[e, _CUT_FRACTION]
+        num[12, e] = t[e]
+        num[13, e] = rpm[e]
+        num[14, e] = b0[e]
+        flag[0, e] = out[e, _IN_CUT] > 0.0
+        flag[1, e] = clipped[e]
+        flag[2, e] = out[e, _SPOOL_SAT] > 0.0
+        flag[3, e] = out[e, _PRESSURE_SAT] > 0.0

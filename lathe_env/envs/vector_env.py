@@ -100,6 +100,10 @@ class TurningVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
         self._rngs: list[np.random.Generator | None] = [None] * n
         self._autoreset = np.zeros(n, dtype=bool)
         self._actions = np.zeros(n)
+        self._mask_keys = ["_" + key for key in STEP_INFO_KEYS]
+        all_true = np.ones((len(STEP_INFO_KEYS), n), dtype=bool)
+        all_true.flags.writeable = False
+        self._all_reported = dict(zip(self._mask_keys, all_true, strict=True))
         self._ready = False  # every sub-env has been reset once
 
     # ------------------------------------------------------------------ access
@@ -165,9 +169,9 @@ class TurningVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
         """Step all sub-envs with ``actions`` ``(N, 1)`` or ``(N,)`` (fractions of ``u_max``; clipped to [-1, 1],
         non-finite values raise ``ValueError``)."""
         n = self.num_envs
-        a = np.asarray(actions, dtype=np.float64)
-        if a.shape not in ((n, 1), (n,)):
-            raise ValueError(f"actions must have shape ({n}, 1) or ({n},), got {a.shape}")
+        shape = np.shape(actions)
+        if shape not in ((n, 1), (n,)):
+            raise ValueError(f"actions must have shape ({n}, 1) or ({n},), got {shape}")
         if not self._ready:
             raise gym.error.ResetNeeded("call reset() before step()")
         b = self._batch
@@ -179,17 +183,18 @@ class TurningVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
             raise RuntimeError(
                 f"sub-env {e} ended and autoreset_mode is DISABLED: reset it with options={{'reset_mask': mask}}"
             )
-        self._actions[:] = a.reshape(n)
+        self._actions[:] = np.reshape(actions, n)
         if resetting is not None:
             self._actions[resetting] = 0.0  # ignored: these sub-envs are reset below (may be NaN, say)
         b.set_actions(self._actions)
         out = b.step()
-        step_info = b.batched_info(out)
-        infos: dict[str, Any] = {}
-        masks = np.ones((len(STEP_INFO_KEYS), n), dtype=bool)  # one allocation; each key gets its own row
-        for j, key in enumerate(STEP_INFO_KEYS):
-            infos[key] = step_info[key]
-            infos["_" + key] = masks[j]
+        infos: dict[str, Any] = b.batched_info(out)
+        if resetting is None and self.autoreset_mode != AutoresetMode.SAME_STEP:
+            # every sub-env reports every key: the masks are all True, one read-only block shared by the steps
+            infos.update(self._all_reported)
+        else:
+            masks = np.ones((len(STEP_INFO_KEYS), n), dtype=bool)  # this step's own: resets clear rows of it
+            infos.update(zip(self._mask_keys, masks, strict=True))
         reward = b.reward.copy()
         terminated = b.terminated.copy()
         truncated = b.truncated.copy()

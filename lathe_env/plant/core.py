@@ -129,11 +129,12 @@ class TurningCore:
         self.lim_hi = np.zeros((N, len(clamps)))
         self.d_states = np.array(plant.d_states, dtype=np.int64)
         self.pars = np.zeros(N, dtype=KERNEL_SCALARS)
-        self._u_max = np.zeros(N)  # a contiguous copy of pars["u_max"] for the clip of every step
+        self._u_max = np.zeros(N)  # a contiguous copy of pars["u_max"] (the batch checks actions against it)
         self.x_eq = np.zeros((N, ns))
         self.u = np.zeros(N)
         self.out = np.zeros((N, len(out_columns(plant, plist[0]))))
         self.params: list[TurningParams] = list(plist)
+        self._set_head()
         for e, pe in enumerate(plist):
             self.set_params(e, pe)
 
@@ -184,6 +185,7 @@ class TurningCore:
                 new[i] = self._unrolled_history(i, need)
             self.buf = new
             self.k[:] = need - 1
+            self._set_head()
 
     def _unrolled_history(self, e: int, length: int) -> FloatArray:
         """The last ``length`` stored surface values of env ``e``, oldest first (zero-padded)."""
@@ -265,17 +267,16 @@ class TurningCore:
         return res
 
     def step(self, u: FloatArray) -> FloatArray:
-        """Advance all envs one control step with voltages ``u`` (n,) [V], clipped to ``+-u_max``.
+        """Advance all envs one control step with voltages ``u`` (n,) [V], clipped to ``+-u_max`` (the voltages
+        applied are in ``self.u`` after the call).
 
         Returns the output array (n, ``n_columns``) (:class:`OUT`; a view reused by the next call: copy to keep).
         """
         n = self.n_envs
-        np.clip(u, -self._u_max, self._u_max, out=self.u)
-        args = (
-            self._dims, self.x, self.F, self.w_in, self.buf, self.k, self.t, self.PhiT, self.G, self.probe_C,
-            self.probe_D, self.lim_state, self.lim_rate, self.lim_lo, self.lim_hi, self.d_states, self.pars, self.u,
-            self.out,
-        )  # fmt: skip
+        u_in = np.asarray(u, dtype=np.float64)
+        if u_in.shape != (n,):
+            raise ValueError(f"u must have shape ({n},), got {u_in.shape}")
+        args = (*self._head, u_in, self.u, self.out)  # the arrays are fixed; only the voltages change per call
         if self.parallel is False or (self.parallel is None and n < PARALLEL_MIN_ENVS):
             self._kernel(0, args)(*args)
         elif self.parallel:
@@ -283,6 +284,13 @@ class TurningCore:
         else:
             self._auto_step(args)
         return self.out
+
+    def _set_head(self) -> None:
+        """The kernel's arguments before the voltages (rebuilt when an array is replaced: the ring buffer grows)."""
+        self._head = (
+            self._dims, self.x, self.F, self.w_in, self.buf, self.k, self.t, self.PhiT, self.G, self.probe_C,
+            self.probe_D, self.lim_state, self.lim_rate, self.lim_lo, self.lim_hi, self.d_states, self.pars,
+        )  # fmt: skip
 
     def _kernel(self, which: int, args: tuple[Any, ...]) -> Any:
         """The serial (0) or threaded (1) kernel, compiled for these arguments before its first use."""

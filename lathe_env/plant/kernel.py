@@ -136,11 +136,13 @@ def _step_env(
     d_states: IntArray,
     pars: NDArray[np.void],
     u: FloatArray,
+    u_out: FloatArray,
     out: FloatArray,
     y: FloatArray,
 ) -> None:
-    """Advance env ``e`` by one control step (``pars[e].nsub`` sub-steps) with the voltage ``u[e]`` [V] held;
-    ``y`` is scratch space of length ``len(dims)``."""
+    """Advance env ``e`` by one control step (``pars[e].nsub`` sub-steps) with the voltage ``u[e]`` [V] held,
+    clipped to the amplifier's ``+-u_max`` (the voltage applied goes to ``u_out[e]``); ``y`` is scratch space of
+    length ``len(dims)``."""
     n = len(dims)  # a compile-time constant (module docstring)
     L = buf.shape[1]
     pe = pars[e]
@@ -159,7 +161,8 @@ def _step_env(
     base = N_BASE_COLUMNS
     for q in range(n_lim):
         out[e, base + n_probe + q] = 0.0
-    ue = u[e]
+    ue = min(max(u[e], -pe.u_max), pe.u_max)  # the amplifier saturates
+    u_out[e] = ue
     msv = 0.0
     maxv = 0.0
     n_cut = 0
@@ -258,6 +261,7 @@ def step_serial(
     d_states: IntArray,
     pars: NDArray[np.void],
     u: FloatArray,
+    u_out: FloatArray,
     out: FloatArray,
 ) -> None:
     """Advance every env by one control step, one after the other (the fastest for a few envs)."""
@@ -265,7 +269,7 @@ def step_serial(
     for e in range(x.shape[0]):
         _step_env(
             e, dims, x, F, w_in, buf, k, t, PhiT, G, probe_C, probe_D, lim_state, lim_rate, lim_lo, lim_hi,
-            d_states, pars, u, out, y,
+            d_states, pars, u, u_out, out, y,
         )  # fmt: skip
 
 
@@ -289,6 +293,7 @@ def step_parallel(
     d_states: IntArray,
     pars: NDArray[np.void],
     u: FloatArray,
+    u_out: FloatArray,
     out: FloatArray,
 ) -> None:
     """:func:`step_serial` with the envs spread over numba's threads (for large batches; the envs are
@@ -297,7 +302,7 @@ def step_parallel(
         y = np.empty(len(dims))
         _step_env(
             e, dims, x, F, w_in, buf, k, t, PhiT, G, probe_C, probe_D, lim_state, lim_rate, lim_lo, lim_hi,
-            d_states, pars, u, out, y,
+            d_states, pars, u, u_out, out, y,
         )  # fmt: skip
 
 
