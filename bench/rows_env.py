@@ -4,6 +4,10 @@ vector env (env-steps/s at each N against CartPole's vector env, lathe seconds p
 from __future__ import annotations
 
 import functools
+import os
+import subprocess
+import sys
+import time
 from typing import Any
 
 import gymnasium as gym
@@ -16,13 +20,17 @@ import lathe_env  # noqa: F401  (registers lathe_env/Turning-v0 and lathe_env/Tu
 #: Absolute target for the single Turning-v0 env [steps/s].
 TARGET_RATE = 50_000.0
 #: Target for the ratio Turning-v0 / CartPole-v1 of single-env step rates.
-TARGET_RATIO = 0.3
+TARGET_RATIO = 0.5
 #: Number of envs at which the vector targets apply.
 VEC_TARGET_N = 256
 #: Absolute target for the vector env at :data:`VEC_TARGET_N` envs [env-steps/s].
 TARGET_VEC_RATE = 1_500_000.0
-#: Target for the ratio of vector env-steps/s, Turning / CartPole, at :data:`VEC_TARGET_N` envs.
+#: Target for the ratio of vector env-steps/s, Turning with numba on ONE thread / CartPole (numpy, one thread
+#: too), at :data:`VEC_TARGET_N` envs: the same hardware on both sides.
 TARGET_VEC_RATIO = 0.3
+#: Under load (both cores busy with other processes) the automatic kernel choice must not be slower than the
+#: serial kernel; the ratio is measured, so it gets the noise of the measurement as slack.
+TARGET_LOAD_RATIO = 0.95
 #: Numbers of envs of the vector rows.
 VEC_SIZES = (1, 16, 256, 1024)
 
@@ -105,7 +113,7 @@ def vector_rows(b: Budget, dt_control: float) -> list[Row]:
             functools.partial(vector_steps_per_second, turning, a_t, n_steps),
             functools.partial(vector_steps_per_second, cartpole, a_c, n_steps),
         ]
-        if at_target:  # diagnostic: the same env with numba's parallel kernel on one thread
+        if at_target:  # the target is on one core: numba's kernels on one thread, as numpy's CartPole runs
             measures.append(functools.partial(one_thread, vector_steps_per_second, turning, a_t, n_steps))
         rate_t, rate_c, *rate_1 = medians(measures, b.repeats)
         turning.close()
@@ -113,31 +121,49 @@ def vector_rows(b: Budget, dt_control: float) -> list[Row]:
         mem_t = peak_kb_per_env(make_t, a_t, b.mem_steps)
         mem_c = peak_kb_per_env(make_c, a_c, b.mem_steps)
         ratio = rate_t / rate_c
-        rates.append(
-            Row(
-                f"vector env-steps/s, N={n}, Turning-v0 vs CartPole-v1",
-                fmt_rate(rate_t),
-                fmt_rate(rate_c),
-                fmt_ratio(ratio),
-                f">= {TARGET_VEC_RATIO}x" if at_target else "-",
-                pass_miss(ratio >= TARGET_VEC_RATIO) if at_target else "info",
-            )
-        )
         if at_target:
+            ratio_1 = rate_1[0] / rate_c
             rates.append(
                 Row(
-                    f"vector env-steps/s, N={n}, Turning-v0 absolute",
+                    f"vector env-steps/s, N={n}, Turning-v0 with numba on 1 thread vs CartPole-v1 (numpy, 1 thread)",
+                    fmt_rate(rate_1[0]),
+                    fmt_rate(rate_c),
+                    fmt_ratio(ratio_1),
+                    f">= {TARGET_VEC_RATIO}x",
+                    pass_miss(ratio_1 >= TARGET_VEC_RATIO),
+                )
+            )
+            rates.append(
+                Row(
+                    f"vector env-steps/s, N={n}, Turning-v0 all threads (automatic kernel choice) vs CartPole-v1",
+                    fmt_rate(rate_t),
+                    fmt_rate(rate_c),
+                    fmt_ratio(ratio),
+                )
+            )
+            rates.append(
+                Row(
+                    f"vector env-steps/s, N={n}, Turning-v0: what the other threads add (all vs 1)",
+                    fmt_rate(rate_t),
+                    fmt_rate(rate_1[0]),
+                    fmt_ratio(rate_t / rate_1[0]),
+                )
+            )
+            rates.append(
+                Row(
+                    f"vector env-steps/s, N={n}, Turning-v0 absolute (all threads)",
                     fmt_rate(rate_t),
                     target=f">= {TARGET_VEC_RATE:,.0f}",
                     status=pass_miss(rate_t >= TARGET_VEC_RATE),
                 )
             )
+        else:
             rates.append(
                 Row(
-                    f"vector env-steps/s, N={n}, Turning-v0: numba forced to 1 thread vs default",
-                    fmt_rate(rate_1[0]),
+                    f"vector env-steps/s, N={n}, Turning-v0 vs CartPole-v1",
                     fmt_rate(rate_t),
-                    fmt_ratio(rate_1[0] / rate_t),
+                    fmt_rate(rate_c),
+                    fmt_ratio(ratio),
                 )
             )
         sims.append(Row(f"lathe s per wall s, N={n}, Turning-v0 vector env", fmt_rate(rate_t * dt_control)))
@@ -150,3 +176,53 @@ def vector_rows(b: Budget, dt_control: float) -> list[Row]:
             )
         )
     return rates + sims + mems
+
+
+#: A process that keeps one core busy for a bounded time [s] (the load of :func:`under_load_rows`).
+_BURN = "import sys, time\nend = time.perf_counter() + float(sys.argv[1])\nwhile time.perf_counter() < end:\n    pass\n"
+
+
+def under_load_rows(b: Budget) -> list[Row]:
+    """The automatic kernel choice against the serial kernel while other processes keep every core busy.
+
+    One busy process per core, bounded in time, started after the warm-up and stopped after the measurement; the
+    two modes alternate so both see the same load.
+    """
+    n = VEC_TARGET_N
+    n_steps = min(b.vec_max_steps, max(b.vec_min_steps, b.vec_env_steps // n))
+    a_t = np.zeros((n, 1), np.float32)
+    envs = {}
+    for mode in (None, False):
+        env = gym.make_vec("lathe_env/Turning-v0", num_envs=n, vectorization_mode="vector_entry_point")
+        env.reset(seed=0)
+        env.unwrapped.batch.core.parallel = mode  # type: ignore[attr-defined]
+        vector_steps_per_second(env, a_t, max(1, n_steps // 5))
+        envs[mode] = env
+    budget_s = 60.0 + 10.0 * b.repeats  # the burners end by themselves even if this process dies
+    burners = [subprocess.Popen([sys.executable, "-c", _BURN, str(budget_s)]) for _ in range(os.cpu_count() or 1)]
+    try:
+        time.sleep(0.5)  # let the load settle
+        rate_auto, rate_serial = medians(
+            [
+                functools.partial(vector_steps_per_second, envs[None], a_t, n_steps),
+                functools.partial(vector_steps_per_second, envs[False], a_t, n_steps),
+            ],
+            b.repeats,
+        )
+    finally:
+        for p in burners:
+            p.terminate()
+            p.wait()
+        for env in envs.values():
+            env.close()
+    ratio = rate_auto / rate_serial
+    return [
+        Row(
+            f"vector env-steps/s, N={n}, every core busy with another process: automatic choice vs serial kernel",
+            fmt_rate(rate_auto),
+            fmt_rate(rate_serial),
+            fmt_ratio(ratio),
+            f">= {TARGET_LOAD_RATIO}x",
+            pass_miss(ratio >= TARGET_LOAD_RATIO),
+        )
+    ]

@@ -77,7 +77,7 @@ _HERE = str(Path(__file__).resolve().parent)
 if _HERE not in sys.path:
     sys.path.insert(0, _HERE)
 
-from rows_env import single_env_rows, vector_rows  # noqa: E402
+from rows_env import single_env_rows, under_load_rows, vector_rows  # noqa: E402
 from rows_sb3 import SB3_ENVS, SB3_N_STEPS, sb3_rows  # noqa: E402
 from rows_sim import TARGET_ERROR, accuracy_rows, jitcdde_rows, load_jitcdde_model  # noqa: E402
 from table import Budget, Row, header_lines, render  # noqa: E402
@@ -109,6 +109,7 @@ def main(argv: list[str] | None = None) -> int:
     p = lathe_env.default_params()
     rows = single_env_rows(b)
     rows += vector_rows(b, p.sim.dt_control)
+    rows += under_load_rows(b)
 
     jm = None if args.skip_jitcdde else load_jitcdde_model()
     if jm is not None:
@@ -133,8 +134,10 @@ def main(argv: list[str] | None = None) -> int:
         "against our core with 8x the sub-steps. Integration only on both sides (set-up row apart).",
         "- accuracy rows: the reference is the error with 2x the sub-steps, so the ratio is the gain of halving the "
         "sub-step (2^p for a method of order p).",
-        "- numba-1-thread row: about 1 when the core's choice of kernel is right for the load of the moment; well "
-        "above 1 means the threaded kernel was used while other load competed for the cores.",
+        "- vector rows at N=256: the target compares one core with one core (numba's kernels on 1 thread, CartPole's "
+        "numpy vector env); 'what the other threads add' is the automatic choice on all threads over 1 thread; the "
+        "under-load row keeps every core busy with another process and compares the automatic choice with the serial "
+        "kernel.",
         f"- total wall time of this run: {time.perf_counter() - t_start:.0f} s",
     ]
     text = render(header, rows, notes)

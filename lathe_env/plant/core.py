@@ -9,6 +9,7 @@ stability maps all step a :class:`TurningCore`. It does not know which plant it 
 from __future__ import annotations
 
 import math
+import statistics
 import time
 from collections import OrderedDict
 from typing import Any, Literal, overload
@@ -30,12 +31,18 @@ StartMode = Literal["entry", "steady"]
 #: Batches at least this large may be stepped on all of numba's threads (``numba.set_num_threads``); smaller ones
 #: run on one, where waking the threads costs more than it saves. Either way the result is the same bit for bit.
 PARALLEL_MIN_ENVS = 16
-#: In ``parallel=None`` (auto) mode the slower kernel is re-timed once every this many steps, times how much
-#: slower it was (capped at 64x), so that a kernel which became faster (the other cores went idle) is noticed
-#: and a much slower one costs little to watch.
+#: In ``parallel=None`` (auto) mode the kernel not in use is re-timed in a burst of steps every this many steps
+#: at least, so that a kernel which became faster (the other cores went idle) is noticed ...
 _PROBE_EVERY = 64
+#: ... and at most as often as keeps the bursts' cost to this share of the stepping time, so that watching a
+#: much slower kernel (the threads on busy cores) costs little.
+_PROBE_SHARE = 0.02
+#: A burst ends early when a warm step of it takes this many times the other kernel's step.
+_ABORT_FACTOR = 3.0
 #: Consecutive steps of a timing burst of the other kernel.
-_PROBE_BURST = 6
+_PROBE_BURST = 8
+#: The threaded kernel is used only when its time per step is below this fraction of the serial kernel's.
+_THREADED_MARGIN = 0.9
 #: The serial and the threaded kernel.
 _KERNELS = (kernel.step_serial, kernel.step_parallel)
 
@@ -302,17 +309,18 @@ class TurningCore:
     def _auto_step(self, args: tuple[Any, ...]) -> None:
         """One step with the kernel that has been faster lately, or with the other to re-time it.
 
-        The other kernel is timed over a burst of :data:`_PROBE_BURST` consecutive steps and judged by its fastest
-        warm step: a thread pool woken for one isolated step pays its wake-up (hundreds of microseconds), which
-        says nothing about its speed in use.
+        The other kernel is timed over a burst of :data:`_PROBE_BURST` consecutive steps and judged by the median
+        of its warm steps (the first two left out: a thread pool woken for one isolated step pays its wake-up,
+        hundreds of microseconds, which says nothing about its speed in use; the median, not the fastest, because
+        on a loaded machine the threaded kernel has rare fast steps between many slow ones). The threaded kernel
+        must be faster by :data:`_THREADED_MARGIN` to be chosen: a wrong choice of it costs far more (a step waits
+        for its slowest thread) than a wrong choice of the serial one.
         """
         t = self._kernel_s
-        best = 0 if t[0] <= t[1] else 1
+        best = 1 if t[1] < _THREADED_MARGIN * t[0] else 0
         if not self._burst_left:
             self._calls += 1
             if math.isinf(t[1 - best]) or self._calls >= self._next_probe:
-                ratio = t[1 - best] / t[best] if math.isfinite(t[1 - best]) and math.isfinite(t[best]) else 1.0
-                self._next_probe = self._calls + int(_PROBE_EVERY * min(64.0, max(1.0, ratio)))
                 self._burst_kernel, self._burst_left, self._burst_s = 1 - best, _PROBE_BURST, []
         which = self._burst_kernel if self._burst_left else best
         step = self._kernel(which, args)
@@ -320,10 +328,19 @@ class TurningCore:
         step(*args)
         dt = time.perf_counter() - t0
         if self._burst_left:
-            self._burst_s.append(dt)
+            burst = self._burst_s
+            burst.append(dt)
             self._burst_left -= 1
-            if not self._burst_left:  # burst done: its fastest step after the first two (the warm-up)
-                t[which] = min(self._burst_s[2:])
+            other = t[1 - which]
+            if len(burst) > 2 and dt > _ABORT_FACTOR * other:
+                self._burst_left = 0  # already far slower than the kernel in use: no need to see more
+            if not self._burst_left:  # burst done: the median of its steps after the first two (the warm-up)
+                t[which] = statistics.median(burst[2:]) if len(burst) > 2 else max(burst)
+                # the next burst waits until the kernel in use has run long enough for this one's cost to be a
+                # small share of the time (a slow kernel is probed rarely, a close one often)
+                fast = min(t)
+                wait = math.ceil(sum(burst) / (_PROBE_SHARE * fast)) if math.isfinite(fast) and fast > 0 else 0
+                self._next_probe = self._calls + max(_PROBE_EVERY, wait)
         else:
             t[which] = dt if math.isinf(t[which]) else 0.8 * t[which] + 0.2 * dt
 

@@ -59,8 +59,10 @@ def test_header_and_single_file(table) -> None:
         (("reset [ms]",), False),
         (("vector env-steps/s", "N=1,", "vs CartPole"), False),
         (("vector env-steps/s", "N=16,", "vs CartPole"), False),
-        (("vector env-steps/s", "N=256,", "vs CartPole"), True),
-        (("vector env-steps/s", "N=256,", "1 thread"), False),
+        (("vector env-steps/s", "N=256,", "on 1 thread vs CartPole"), True),
+        (("vector env-steps/s", "N=256,", "all threads (automatic kernel choice) vs CartPole"), False),
+        (("vector env-steps/s", "N=256,", "what the other threads add"), False),
+        (("vector env-steps/s", "N=256,", "every core busy", "vs serial kernel"), True),
         (("vector env-steps/s", "N=1024,", "vs CartPole"), False),
         (("rel. L2 error", "steady"), True),
         (("rel. L2 error", "entry"), True),
@@ -93,7 +95,9 @@ def test_vector_rows_at_each_n(table, n: int) -> None:
     assert _number(sim[0]) > 0
     mem = _find(rows, "peak memory per env", f"N={n},")
     assert _number(mem[0]) > 0 and _number(mem[1]) > 0
-    rate = _number(_find(rows, "vector env-steps/s", f"N={n},", "vs CartPole")[0])
+    # the lathe seconds are those of the env as it runs by default (all threads, the automatic kernel choice)
+    parts = ("all threads", "vs CartPole") if n == 256 else ("vs CartPole",)
+    rate = _number(_find(rows, "vector env-steps/s", f"N={n},", *parts)[0])
     dt = lathe_env.default_params().sim.dt_control
     assert _number(sim[0]) == pytest.approx(rate * dt, rel=0.02)  # env-steps/s x the control period
 
