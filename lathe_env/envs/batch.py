@@ -209,7 +209,7 @@ def _post_step(
         for e in range(x.shape[0]):
             steps[e] += 1
             row = min(steps[e], max_steps[e])
-            _observe_measured(e, obs, x, out[e, _ACC_W], noise[row, e, 0], noise[row, e, 1], i_scale[e], obs32)
+            _observe_measured(e, obs, x, out[e, _ACC_W], noise[e, row, 0], noise[e, row, 1], i_scale[e], obs32)
             _reward_env(
                 e, out, steps, max_steps, a, inv_dref2, r_cap, effort_weight, damage_limit, log_floor, reward,
                 terminated, truncated,
@@ -257,9 +257,9 @@ class EnvBatch:
         self.obs32 = np.zeros((n, self.n_obs), dtype=np.float32)
         self.steps = np.zeros(n, dtype=np.int64)
         self.max_steps = np.array([q.sim.max_steps for q in plist], dtype=np.int64)
-        # sensor noise of every step of the episode, (step, env, channel): step-major, so that a step of the batch
-        # reads one contiguous row (env-major it was a cache miss per env, 100 ns of the 130 of the post-step)
-        self.noise = np.zeros((int(self.max_steps.max()) + 1, n, 2))
+        # sensor noise of every step of the episode, (env, step, channel): env-major, so that a reset writes one
+        # contiguous block (step-major, the reset of an env wrote 2001 cache lines: 95 us instead of 10)
+        self.noise = np.zeros((n, int(self.max_steps.max()) + 1, 2))
         self.i_scale = np.zeros(n)
         self.full_scale = np.zeros((n, N_STATES + 1))
         self.d_eq = np.zeros(n)
@@ -317,12 +317,12 @@ class EnvBatch:
         self.steps[e] = 0
         sp = self.params[e].sensor
         m = int(self.max_steps[e]) + 1
-        if m > self.noise.shape[0]:
-            self.noise = np.concatenate([self.noise, np.zeros((m - self.noise.shape[0], self.n, 2))], axis=0)
+        if m > self.noise.shape[1]:
+            self.noise = np.concatenate([self.noise, np.zeros((self.n, m - self.noise.shape[1], 2))], axis=1)
         if sp.acc_noise > 0 or sp.current_noise > 0:
-            self.noise[:m, e] = rng.normal(size=(m, 2)) * np.array([sp.acc_noise, sp.current_noise])
+            self.noise[e, :m] = rng.normal(size=(m, 2)) * np.array([sp.acc_noise, sp.current_noise])
         else:
-            self.noise[:, e] = 0.0
+            self.noise[e] = 0.0
         self.obs[e] = 0.0
         # acceleration at t = 0 from the model (the cutting force of the entry acts at once)
         acc_w = float(self.core.workpiece_acceleration(e))
@@ -332,7 +332,7 @@ class EnvBatch:
         if measured:
             for _ in range(self.history):  # fill the history with the initial measurement
                 _observe_measured(
-                    e, self.obs, core.x, acc_w, self.noise[0, e, 0], self.noise[0, e, 1], self.i_scale[e], self.obs32
+                    e, self.obs, core.x, acc_w, self.noise[e, 0, 0], self.noise[e, 0, 1], self.i_scale[e], self.obs32
                 )
         else:
             _observe_full(e, self.obs, core.x, core.x_eq, self.full_scale, s_del, float(self.d_eq[e]), self.obs32)

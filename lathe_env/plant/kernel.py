@@ -89,15 +89,19 @@ def delayed_all(buf: FloatArray, k: IntArray, pars: NDArray[np.void], res: Float
 
 
 @numba.njit(cache=True, inline="always")
-def _apply_map(PhiT: FloatArray, e: int, m: int, x: FloatArray, y: FloatArray, n: int) -> None:
-    """``y += Phi_m x_e`` (``PhiT`` holds the maps transposed), four rows at a time in registers; each ``y[r]``
-    adds its terms in the order ``c = 0, 1, ...``, so the result is that of the plain loop, bit for bit."""
+def _apply_map(
+    PhiT: FloatArray, G: FloatArray, e: int, m: int, x: FloatArray, y: FloatArray, n: int,
+    r0w: int, w0: float, r1w: int, w1: float, r2w: int, w2: float, r3w: int, w3: float,
+) -> None:  # fmt: skip
+    """``y = G[r0w] w0 + G[r1w] w1 + G[r2w] w2 + G[r3w] w3 + Phi_m x_e`` of env ``e`` (``PhiT`` holds the maps
+    transposed, ``G`` the input maps), four rows at a time in registers; every ``y[r]`` adds its terms in the
+    order of the plain loop (the inputs, then ``c = 0, 1, ...``), so the result is that loop's, bit for bit."""
     nb = n - n % 4
     for r0 in range(0, nb, 4):
-        a0 = y[r0]
-        a1 = y[r0 + 1]
-        a2 = y[r0 + 2]
-        a3 = y[r0 + 3]
+        a0 = G[e, r0w, r0] * w0 + G[e, r1w, r0] * w1 + G[e, r2w, r0] * w2 + G[e, r3w, r0] * w3
+        a1 = G[e, r0w, r0 + 1] * w0 + G[e, r1w, r0 + 1] * w1 + G[e, r2w, r0 + 1] * w2 + G[e, r3w, r0 + 1] * w3
+        a2 = G[e, r0w, r0 + 2] * w0 + G[e, r1w, r0 + 2] * w1 + G[e, r2w, r0 + 2] * w2 + G[e, r3w, r0 + 2] * w3
+        a3 = G[e, r0w, r0 + 3] * w0 + G[e, r1w, r0 + 3] * w1 + G[e, r2w, r0 + 3] * w2 + G[e, r3w, r0 + 3] * w3
         for c in range(n):
             xc = x[e, c]
             a0 += PhiT[e, m, c, r0] * xc
@@ -109,7 +113,7 @@ def _apply_map(PhiT: FloatArray, e: int, m: int, x: FloatArray, y: FloatArray, n
         y[r0 + 2] = a2
         y[r0 + 3] = a3
     for r in range(nb, n):
-        a = y[r]
+        a = G[e, r0w, r] * w0 + G[e, r1w, r] * w1 + G[e, r2w, r] * w2 + G[e, r3w, r] * w3
         for c in range(n):
             a += PhiT[e, m, c, r] * x[e, c]
         y[r] = a
@@ -179,14 +183,7 @@ def _step_env(
         w1 = kc * (a0 + s_del)
         wm = kc * (a0 + _interp(buf, e, j, mn, mw))
         # in-cut trial: exact map with the cutting stiffness inside, w quadratic across the sub-step
-        for r in range(n):
-            y[r] = (
-                G[e, MAP_ROWS.guc, r] * ue
-                + G[e, MAP_ROWS.gw0, r] * wk
-                + G[e, MAP_ROWS.gwm, r] * wm
-                + G[e, MAP_ROWS.gw1, r] * w1
-            )
-        _apply_map(PhiT, e, 1, x, y, n)
+        _apply_map(PhiT, G, e, 1, x, y, n, MAP_ROWS.guc, ue, MAP_ROWS.gw0, wk, MAP_ROWS.gwm, wm, MAP_ROWS.gw1, w1)
         chip = a0 - (y[dp] - y[dm]) + s_del
         if chip > 0.0 and kc > 0.0:
             Fn = kc * chip
@@ -194,9 +191,8 @@ def _step_env(
         else:
             # the tool left the cut within the sub-step: the force ramps down to 0 on the passive map
             Fn = 0.0
-            for r in range(n):
-                y[r] = G[e, MAP_ROWS.gu, r] * ue + G[e, MAP_ROWS.g01, r] * Fk
-            _apply_map(PhiT, e, 0, x, y, n)
+            # (two inputs: the other two slots carry zero weights, which add exactly nothing)
+            _apply_map(PhiT, G, e, 0, x, y, n, MAP_ROWS.gu, ue, MAP_ROWS.g01, Fk, MAP_ROWS.g01, 0.0, MAP_ROWS.g01, 0.0)
         for r in range(n):
             x[e, r] = y[r]
         wk = w1
