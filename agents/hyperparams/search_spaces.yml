@@ -1,4 +1,4 @@
-# Optuna search spaces of `python train.py sweep --algo ALGO` (agents/sweep.py), one mapping per algorithm:
+# Optuna search spaces of `python train.py sweep --algo ALGO` (agents/sweep/), one mapping per algorithm:
 #
 #     name: {type: float, low: L, high: H, log: false, step: null}   # trial.suggest_float
 #     name: {type: int, low: L, high: H, log: false, step: 1}        # trial.suggest_int

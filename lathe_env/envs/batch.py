@@ -227,8 +227,8 @@ def _post_step(
 class EnvBatch:
     """``n`` environments on one :class:`TurningCore`: resets, one batched step, and their infos.
 
-    ``params`` is one :class:`TurningParams` per env (the base of the draw when ``randomize`` is set). The other
-    arguments are those of :class:`lathe_env.env.TurningEnv`, validated here. Random draws (the cutting
+    ``params`` is one :class:`TurningParams` per env (the base of the draw when ``config.randomize`` is set);
+    ``config`` the env options (:class:`~lathe_env.envs.config.EnvConfig`). Random draws (the cutting
     condition and the sensor noise) come from the generator passed to :meth:`reset`, so an env's episode depends
     only on its own generator, whatever batch it runs in.
     """

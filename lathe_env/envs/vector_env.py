@@ -26,11 +26,11 @@ __all__ = ["TurningVectorEnv"]
 
 
 class TurningVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[Any]]):
-    """``num_envs`` copies of :class:`lathe_env.env.TurningEnv` advanced in lockstep by one physics call per step.
+    """``num_envs`` copies of :class:`lathe_env.envs.env.TurningEnv` advanced in lockstep by one physics call per step.
 
     Every sub-env is exactly the single env with the same seed: the same observations, rewards, flags and infos
     step by step, bit for bit (tested against Gymnasium's ``SyncVectorEnv`` over ``TurningEnv``), because both run
-    the same code, :class:`lathe_env.batch.EnvBatch`, on batches of ``N`` and of 1.
+    the same code, :class:`lathe_env.envs.batch.EnvBatch`, on batches of ``N`` and of 1.
 
     Arguments: ``num_envs``; ``params`` (one :class:`TurningParams` for all, or a sequence of ``num_envs``, one
     per sub-env: e.g. a grid of cutting conditions); ``autoreset_mode`` (Gymnasium's

@@ -12,6 +12,7 @@ from lathe_env.evaluation.protocol import EvalProtocol, default_protocol
 from lathe_env.evaluation.rollout import PassivePolicy, Policy, record_episode, run_lockstep
 from lathe_env.evaluation.scoring import CHATTER_GROWTH, CHATTER_RMS_UM, METRICS, EvalResult, evaluate
 from lathe_env.evaluation.stability_maps import StabilityMap, simulated_growth_rate, stability_map
+from lathe_env.evaluation.tables import runs_csv, seed_table, summary_table
 
 __all__ = [
     "CHATTER_GROWTH",
@@ -26,6 +27,9 @@ __all__ = [
     "evaluate",
     "record_episode",
     "run_lockstep",
+    "runs_csv",
+    "seed_table",
     "simulated_growth_rate",
     "stability_map",
+    "summary_table",
 ]
