@@ -40,10 +40,19 @@ __all__ = [
 
 #: Largest delay buffer (in physics sub-steps) a parameter set may ask for: 2e7 samples are 160 MB per env.
 MAX_DELAY_SUBSTEPS = 20_000_000
+#: Longest episode [control steps]: an env draws its episode's sensor noise at reset (16 bytes a step), so 2e6
+#: steps (1000 s at 2 kHz) are 32 MB per env.
+MAX_EPISODE_STEPS = 2_000_000
+
+#: The ranges in which the lumped model of a lathe means something, by unit: a mass of 0.1 g to 100 t, a
+#: stiffness of 1 N/m to 1e15 N/m (a rigid tool is 1e12), a damping up to 1e9 N s/m. Values decades outside
+#: (a workpiece of 1e-100 kg) give matrices whose exponential is not finite, so they are refused by name.
+_RANGES = {"kg": (1e-4, 1e5), "N/m": (1.0, 1e15), "N s/m": (0.0, 1e9)}
 
 
 def _p(default: float, unit: str, source: str, check: str = ">0") -> Any:
-    """A dataclass field with unit, source and range check (``>0``, ``>=0`` or ``finite``)."""
+    """A dataclass field with unit, source and range check (``>0``, ``>=0`` or ``finite``; masses, stiffnesses
+    and dampings also within their range of :data:`_RANGES`)."""
     return field(default=default, metadata={"unit": unit, "source": source, "check": check})
 
 
@@ -68,6 +77,14 @@ class _Group:
                 raise ValueError(f"{name} must be >= 0, got {value!r}")
             if check == "int>=1" and (not fv.is_integer() or fv < 1):
                 raise ValueError(f"{name} must be a whole number >= 1, got {value!r}")
+            unit = f.metadata.get("unit", "")
+            if unit in _RANGES and fv != 0.0:  # 0 is an allowed "absent" (no spring, no damper) where check allows
+                lo, hi = _RANGES[unit]
+                if not (lo <= fv <= hi):
+                    raise ValueError(
+                        f"{name} = {value!r} {unit} is outside the range in which the lathe model means something "
+                        f"({lo:g} to {hi:g} {unit})"
+                    )
             # numpy scalars are welcome; store plain Python numbers so that hashing and equality are exact
             object.__setattr__(self, f.name, int(fv) if check == "int>=1" else fv)
         self._check()
@@ -197,6 +214,14 @@ class SimParams(_Group):
     def max_steps(self) -> int:
         """Control steps per episode (truncation)."""
         return max(1, round(self.episode_s * self.control_hz))
+
+    def _check(self) -> None:
+        if self.max_steps > MAX_EPISODE_STEPS:
+            raise ValueError(
+                f"sim.episode_s = {self.episode_s!r} s at sim.control_hz = {self.control_hz!r} Hz is "
+                f"{self.max_steps} control steps, more than the {MAX_EPISODE_STEPS} an episode may have (its sensor "
+                f"noise is drawn at reset: 16 bytes a step per env)"
+            )
 
 
 @dataclass(frozen=True)

@@ -399,3 +399,36 @@ def test_default_sim() -> None:
     sim = TurningParams().sim
     assert sim.max_steps == 2000
     assert sim.dt == pytest.approx(5e-5, rel=1e-15)
+
+
+@pytest.mark.parametrize(
+    ("group", "field", "value"),
+    [("mech", "m_w", 1e-100), ("mech", "m_e", 1e9), ("mech", "k_ws", 1e-3), ("mech", "k_ct", 1e20),
+     ("mech", "h_w", 1e12)],
+)  # fmt: skip
+def test_values_decades_from_a_lathe_rejected_by_name(group: str, field: str, value: float) -> None:
+    # a workpiece of 1e-100 kg made NaN observations for a whole episode: now a one-line error naming the field
+    p = lathe_env.default_params()
+    with pytest.raises(ValueError, match=rf"{group}\.{field} = .* outside the range"):
+        p.replace(**{group: getattr(p, group).replace(**{field: value})})
+
+
+def test_an_absent_spring_or_damper_stays_allowed() -> None:
+    p = lathe_env.default_params()
+    q = p.replace(mech=p.mech.replace(k_w=0.0, h_w=0.0, h_e=0.0))
+    assert q.mech.k_w == 0.0
+
+
+def test_an_episode_longer_than_memory_allows_rejected() -> None:
+    p = lathe_env.default_params()
+    with pytest.raises(ValueError, match=r"sim\.episode_s = 10000000.0 s .* more than the 2000000"):
+        p.replace(sim=p.sim.replace(episode_s=1e7))
+    assert p.replace(sim=p.sim.replace(episode_s=1000.0)).sim.max_steps == 2_000_000
+
+
+def test_a_width_of_cut_that_overflows_the_maps_rejected() -> None:
+    # b0 has no natural upper bound, but b0 k_s overflowing makes the exact maps infinite: refused, not NaN
+    p = lathe_env.default_params()
+    q = p.replace(cut=p.cut.replace(b0=1e300))
+    with pytest.raises(ValueError, match="map of these parameters is not finite"):
+        lathe_env.TurningEnv(q)

@@ -54,6 +54,7 @@ STEP_INFO_KEYS = (
     "action_clipped",
     "spool_saturated",
     "pressure_saturated",
+    "non_finite",
     "rpm",
     "b0",
 )
@@ -64,7 +65,7 @@ _IN_CUT, _CUT_FRACTION, _SPOOL_SAT, _PRESSURE_SAT = OUT.IN_CUT, OUT.CUT_FRACTION
 _NUM_INFO = (
     "x_w", "x_ct", "d", "vibration", "d_eq", "F_mp", "F_ext", "u", "i", "x_v", "P_L", "cut_fraction", "t", "rpm", "b0",
 )  # fmt: skip
-_FLAG_INFO = ("in_cut", "action_clipped", "spool_saturated", "pressure_saturated")
+_FLAG_INFO = ("in_cut", "action_clipped", "spool_saturated", "pressure_saturated", "non_finite")
 assert sorted(_NUM_INFO + _FLAG_INFO) == sorted(STEP_INFO_KEYS)
 
 
@@ -127,8 +128,31 @@ def _observe_full(
 
 
 @numba.njit(cache=True, inline="always")
+def _zero_obs(e: int, obs: NDArray[np.float64], obs32: NDArray[np.float32]) -> None:
+    """A zero observation for env ``e`` (its state is not finite: nothing true to observe)."""
+    for j in range(obs.shape[1]):
+        obs[e, j] = 0.0
+        obs32[e, j] = 0.0
+
+
+@numba.njit(cache=True, inline="always")
+def _non_finite(e: int, x: NDArray[np.float64], out: NDArray[np.float64]) -> bool:
+    """True when a state or an output of env ``e`` is NaN or infinite (the model left its numerical range).
+
+    One sum of them all, tested once: a NaN or an infinity anywhere makes it non-finite (so would a sum past
+    1e308, which no state of a lathe reaches), and a branch-free sum costs a few nanoseconds."""
+    total = 0.0
+    for j in range(x.shape[1]):
+        total += x[e, j]
+    for j in range(out.shape[1]):
+        total += out[e, j]
+    return not math.isfinite(total)
+
+
+@numba.njit(cache=True, inline="always")
 def _reward_env(
     e: int,
+    bad: bool,
     out: NDArray[np.float64],
     steps: NDArray[np.int64],
     max_steps: NDArray[np.int64],
@@ -142,11 +166,17 @@ def _reward_env(
     terminated: NDArray[np.bool_],
     truncated: NDArray[np.bool_],
 ) -> None:
-    """Reward and end flags of env ``e`` after its step (the terms are documented on ``TurningEnv``)."""
-    r = -min(out[e, _MSV] * inv_dref2, r_cap) - effort_weight * a[e] * a[e]
-    term = out[e, _MAX_ABS_V] > damage_limit
-    if term:
-        r -= r_cap * (max_steps[e] - steps[e])
+    """Reward and end flags of env ``e`` after its step (the terms are documented on ``TurningEnv``); ``bad``: a
+    state went non-finite, which ends the episode as the damage limit does (its reward for this and every step
+    left), so that no NaN reaches a reward and diverging never pays."""
+    if bad:
+        r = -r_cap * (max_steps[e] - steps[e] + 1)
+        term = True
+    else:
+        r = -min(out[e, _MSV] * inv_dref2, r_cap) - effort_weight * a[e] * a[e]
+        term = out[e, _MAX_ABS_V] > damage_limit
+        if term:
+            r -= r_cap * (max_steps[e] - steps[e])
     if log_floor > 0.0:
         r = -math.log(log_floor - r)  # reward="log" (r <= 0 always)
     reward[e] = r
@@ -201,26 +231,39 @@ def _post_step(
     reward: NDArray[np.float64],
     terminated: NDArray[np.bool_],
     truncated: NDArray[np.bool_],
+    non_finite: NDArray[np.bool_],
 ) -> None:
     """After a core step: observations, rewards and end flags of every env (see ``TurningEnv`` for the terms).
 
-    One loop per observation kind: a loop that holds both kinds' code runs about a third slower (measured)."""
+    An env whose state went non-finite gets ``non_finite[e]``, a zero observation and the damage-limit ending,
+    in a second pass over the envs: folded into the first loop, the test slowed it from 12 to 85 ns per env
+    (measured), and one loop per observation kind keeps the first pass at its speed.
+    """
     if measured:
         for e in range(x.shape[0]):
             steps[e] += 1
             row = min(steps[e], max_steps[e])
-            _observe_measured(e, obs, x, out[e, _ACC_W], noise[e, row, 0], noise[e, row, 1], i_scale[e], obs32)
+            _observe_measured(e, obs, x, out[e, _ACC_W], noise[row, e, 0], noise[row, e, 1], i_scale[e], obs32)
             _reward_env(
-                e, out, steps, max_steps, a, inv_dref2, r_cap, effort_weight, damage_limit, log_floor, reward,
-                terminated, truncated,
+                e, False, out, steps, max_steps, a, inv_dref2, r_cap, effort_weight, damage_limit, log_floor,
+                reward, terminated, truncated,
             )  # fmt: skip
     else:
         for e in range(x.shape[0]):
             steps[e] += 1
             _observe_full(e, obs, x, x_eq, full_scale, s_del[e], d_eq[e], obs32)
             _reward_env(
-                e, out, steps, max_steps, a, inv_dref2, r_cap, effort_weight, damage_limit, log_floor, reward,
-                terminated, truncated,
+                e, False, out, steps, max_steps, a, inv_dref2, r_cap, effort_weight, damage_limit, log_floor,
+                reward, terminated, truncated,
+            )  # fmt: skip
+    for e in range(x.shape[0]):
+        bad = _non_finite(e, x, out)
+        non_finite[e] = bad
+        if bad:
+            _zero_obs(e, obs, obs32)
+            _reward_env(
+                e, True, out, steps, max_steps, a, inv_dref2, r_cap, effort_weight, damage_limit, log_floor,
+                reward, terminated, truncated,
             )  # fmt: skip
 
 
@@ -259,7 +302,12 @@ class EnvBatch:
         self.max_steps = np.array([q.sim.max_steps for q in plist], dtype=np.int64)
         # sensor noise of every step of the episode, (env, step, channel): env-major, so that a reset writes one
         # contiguous block (step-major, the reset of an env wrote 2001 cache lines: 95 us instead of 10)
-        self.noise = np.zeros((n, int(self.max_steps.max()) + 1, 2))
+        # sensor noise of every step of the episode, (step, env, channel): step-major, so that a step reads one
+        # contiguous row (env-major it was a cache miss per env and step, 40 ns of a 50 ns post-step). A reset draws
+        # its env's column into _pending_noise and the next step writes all pending columns at once (a column
+        # written alone touches a cache line per step of the episode: 95 us per env)
+        self.noise = np.zeros((int(self.max_steps.max()) + 1, n, 2))
+        self._pending_noise: dict[int, NDArray[np.float64]] = {}
         self.i_scale = np.zeros(n)
         self.full_scale = np.zeros((n, N_STATES + 1))
         self.d_eq = np.zeros(n)
@@ -272,6 +320,7 @@ class EnvBatch:
         self.clipped = np.zeros(n, dtype=bool)
         self.reward = np.zeros(n)
         self.terminated = np.zeros(n, dtype=bool)
+        self.non_finite = np.zeros(n, dtype=bool)  # the last step left the numerical range (ends the episode)
         self.truncated = np.zeros(n, dtype=bool)
         self._s_del = np.zeros(n)
         for e in range(n):
@@ -315,14 +364,16 @@ class EnvBatch:
         self._set_scales(e)
         self.core.reset(e, start, perturbation)
         self.steps[e] = 0
+        self.non_finite[e] = False
         sp = self.params[e].sensor
         m = int(self.max_steps[e]) + 1
-        if m > self.noise.shape[1]:
-            self.noise = np.concatenate([self.noise, np.zeros((self.n, m - self.noise.shape[1], 2))], axis=1)
+        if m > self.noise.shape[0]:
+            self.noise = np.concatenate([self.noise, np.zeros((m - self.noise.shape[0], self.n, 2))], axis=0)
         if sp.acc_noise > 0 or sp.current_noise > 0:
-            self.noise[e, :m] = rng.normal(size=(m, 2)) * np.array([sp.acc_noise, sp.current_noise])
+            draws = rng.normal(size=(m, 2)) * np.array([sp.acc_noise, sp.current_noise])
         else:
-            self.noise[e] = 0.0
+            draws = np.zeros((m, 2))
+        self._pending_noise[e] = draws
         self.obs[e] = 0.0
         # acceleration at t = 0 from the model (the cutting force of the entry acts at once)
         acc_w = float(self.core.workpiece_acceleration(e))
@@ -331,9 +382,7 @@ class EnvBatch:
         core = self.core
         if measured:
             for _ in range(self.history):  # fill the history with the initial measurement
-                _observe_measured(
-                    e, self.obs, core.x, acc_w, self.noise[e, 0, 0], self.noise[e, 0, 1], self.i_scale[e], self.obs32
-                )
+                _observe_measured(e, self.obs, core.x, acc_w, draws[0, 0], draws[0, 1], self.i_scale[e], self.obs32)
         else:
             _observe_full(e, self.obs, core.x, core.x_eq, self.full_scale, s_del, float(self.d_eq[e]), self.obs32)
         x = core.x[e]
@@ -341,6 +390,15 @@ class EnvBatch:
         d_eq = float(self.d_eq[e])
         info = {"d_eq": d_eq, "d": d, "vibration": d - d_eq, "t": 0.0, **self.conditions[e]}
         return self.obs32[e].copy(), info
+
+    def _flush_noise(self) -> None:
+        """Write the noise columns drawn by the resets since the last step, those of one length at once."""
+        by_len: dict[int, list[int]] = {}
+        for e, draws in self._pending_noise.items():
+            by_len.setdefault(draws.shape[0], []).append(e)
+        for m, idx in by_len.items():
+            self.noise[:m, idx] = np.stack([self._pending_noise[e] for e in idx], axis=1)
+        self._pending_noise.clear()
 
     def set_actions(self, actions: NDArray[np.float64]) -> None:
         """Validate the normalised actions ``(n,)`` (finite; clipped to [-1, 1]) and set the voltages."""
@@ -352,6 +410,8 @@ class EnvBatch:
         """Advance every env one control step with the voltages of :meth:`set_actions`; returns the core's
         output (n, ``OUT.N``); observations, rewards and flags are in ``obs32``, ``reward``, ``terminated``,
         ``truncated``."""
+        if self._pending_noise:
+            self._flush_noise()
         core = self.core
         cfg = self.config
         out = core.step(self.u)
@@ -381,6 +441,7 @@ class EnvBatch:
             self.reward,
             self.terminated,
             self.truncated,
+            self.non_finite,
         )
         return out
 
@@ -407,6 +468,7 @@ class EnvBatch:
             "action_clipped": bool(self.clipped[e]),
             "spool_saturated": bool(o[OUT.SPOOL_SAT] > 0.0),
             "pressure_saturated": bool(o[OUT.PRESSURE_SAT] > 0.0),
+            "non_finite": bool(self.non_finite[e]),
             "rpm": float(self.rpm[e]),
             "b0": float(self.b0[e]),
         }
@@ -417,7 +479,10 @@ class EnvBatch:
         than the physics step of a few hundred envs); each key gets a row of one fresh block."""
         num = np.empty((len(_NUM_INFO), self.n))
         flag = np.empty((len(_FLAG_INFO), self.n), dtype=np.bool_)
-        _fill_info(self.core.x, out, self.d_eq, self.u, self.core.t, self.clipped, self.rpm, self.b0, num, flag)
+        _fill_info(
+            self.core.x, out, self.d_eq, self.u, self.core.t, self.clipped, self.non_finite, self.rpm, self.b0, num,
+            flag,
+        )  # fmt: skip
         info = dict(zip(_NUM_INFO, num, strict=True))
         info.update(zip(_FLAG_INFO, flag, strict=True))
         return info
@@ -431,6 +496,7 @@ def _fill_info(
     u: NDArray[np.float64],
     t: NDArray[np.float64],
     clipped: NDArray[np.bool_],
+    non_finite: NDArray[np.bool_],
     rpm: NDArray[np.float64],
     b0: NDArray[np.float64],
     num: NDArray[np.float64],
@@ -457,3 +523,4 @@ def _fill_info(
         flag[1, e] = clipped[e]
         flag[2, e] = out[e, _SPOOL_SAT] > 0.0
         flag[3, e] = out[e, _PRESSURE_SAT] > 0.0
+        flag[4, e] = non_finite[e]

@@ -20,7 +20,19 @@ from lathe_env.analysis.frequency import b_lim
 from lathe_env.params import TurningParams
 from lathe_env.plant import N_STATES
 
-__all__ = ["EnvConfig", "ObsMode", "RandomConditions", "RewardKind", "StartMode", "parse_reset_options"]
+__all__ = [
+    "MAX_PERTURBATION",
+    "EnvConfig",
+    "ObsMode",
+    "RandomConditions",
+    "RewardKind",
+    "StartMode",
+    "parse_reset_options",
+]
+
+#: Largest initial displacement of the workpiece a steady start accepts [m]: 1 cm, forty times the default
+#: damage limit; beyond it a lumped model of the bar means nothing.
+MAX_PERTURBATION = 1e-2
 
 ObsMode = Literal["measured", "full"]
 StartMode = Literal["entry", "steady"]
@@ -203,6 +215,8 @@ def parse_reset_options(options: dict[str, Any] | None, default_start: str = "en
     if start not in ("entry", "steady"):
         raise ValueError(f"options['start'] must be 'entry' or 'steady', got {start!r}")
     raw = options.get("perturbation", 1e-6 if start == "steady" else 0.0)
-    if not _real(raw) or not math.isfinite(float(raw)):
-        raise ValueError(f"options['perturbation'] must be a finite number [m], got {raw!r}")
+    if not _real(raw) or not math.isfinite(float(raw)) or abs(float(raw)) > MAX_PERTURBATION:
+        raise ValueError(
+            f"options['perturbation'] must be a finite number [m] within +-{MAX_PERTURBATION:g}, got {raw!r}"
+        )
     return cast(StartMode, start), float(raw)

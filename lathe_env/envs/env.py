@@ -88,15 +88,17 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     ``a0`` at ``t = 0``); the structure then vibrates about the equilibrium.
 
     ## Episode End
-    Terminated when ``|e|`` exceeds ``damage_limit`` (default 0.25 mm, 2.5 chip thicknesses) in any sub-step.
+    Terminated when ``|e|`` exceeds ``damage_limit`` (default 0.25 mm, 2.5 chip thicknesses) in any sub-step, or
+    the moment a state is no longer finite (``info["non_finite"]``; the observation is then zeros and the reward
+    that of the damage limit, so no NaN reaches an observation or a reward).
     Truncated after ``params.sim.episode_s`` (1 s, 2000 steps at 2 kHz). The voltage, spool and pressure
     limits saturate as on a real rig and never end an episode; ``info`` reports them.
 
     ## Info
     At every step, SI units: ``x_w, x_ct, d, F_mp, F_ext, u, i, x_v, P_L, in_cut, t``, and ``vibration``
     (``d - d_eq``), ``d_eq``, ``cut_fraction`` (of the sub-steps), ``action_clipped``, ``spool_saturated``,
-    ``pressure_saturated``, ``rpm``, ``b0``. ``reset`` also returns ``b_lim`` (the passive limit at this speed,
-    when randomised) and ``b_ratio``.
+    ``pressure_saturated``, ``non_finite``, ``rpm``, ``b0``. ``reset`` also returns ``b_lim`` (the passive limit at
+    this speed, when randomised) and ``b_ratio``.
 
     ## Arguments
     ``params`` (:class:`TurningParams`, default :func:`lathe_env.default_params`); the env options as one

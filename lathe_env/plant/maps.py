@@ -128,9 +128,18 @@ def discretise(p: TurningParams, plant: Plant) -> Discretisation:
     h = p.sim.dt
     kc = p.cut.b0 * p.cut.k_s
     b_u, b_f, c = lm.b("u"), lm.b("F_mp"), lm.c("d")
-    Phi, g_u, g_0, g_1, _ = hold_maps(lm.A, b_u, b_f, h, plant.state_scale)
-    Phi_c, g_uc, g_c0, g_c1, g_c2 = hold_maps(lm.A - kc * np.outer(b_f, c), b_u, b_f, h, plant.state_scale)
-    x_eq, d_eq = plant.equilibrium(p)
+    # parameters far outside a lathe's range overflow here: the maps are checked below, by name, instead of
+    # letting numpy's overflow warnings (or NaN maps) through
+    with np.errstate(all="ignore"):
+        Phi, g_u, g_0, g_1, _ = hold_maps(lm.A, b_u, b_f, h, plant.state_scale)
+        Phi_c, g_uc, g_c0, g_c1, g_c2 = hold_maps(lm.A - kc * np.outer(b_f, c), b_u, b_f, h, plant.state_scale)
+        x_eq, d_eq = plant.equilibrium(p)
+    for name, arr in (("out of cut", Phi), ("in cut", Phi_c), ("in-cut input", g_c0), ("equilibrium", x_eq)):
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(
+                f"the {name} map of these parameters is not finite: the model is numerically meaningless here "
+                "(check the masses, stiffnesses and the width of cut b0)"
+            )
     delay = p.cut.tau / h
     rec = np.zeros((), dtype=KERNEL_SCALARS)
     rec["kc"] = kc

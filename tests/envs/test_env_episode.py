@@ -3,6 +3,9 @@ observations (the API and the contract are in test_env.py)."""
 
 from __future__ import annotations
 
+import math
+from typing import Any
+
 import numpy as np
 import pytest
 from envtools import (  # noqa: F401  (shared by the env tests)
@@ -244,3 +247,41 @@ def test_measured_history_is_shifted(history: int) -> None:
         obs, *_ = env.step(a)
         np.testing.assert_array_equal(obs[2:], prev[:-2])  # newest first
         prev = obs
+
+
+@pytest.mark.parametrize("obs", OBS_MODES)
+def test_a_non_finite_state_ends_the_episode_without_nan(obs: str) -> None:
+    # a state that left the numerical range (injected: valid parameters do not get there) ends the episode at
+    # once, with a zero observation and the damage limit's reward, never a NaN
+    env = make(obs=obs)
+    env.reset(seed=0)
+    env.step(act(0.0))
+    core = env.unwrapped.core
+    core.x[0, 1] = math.nan
+    ob, reward, terminated, truncated, info = env.step(act(0.0))
+    assert terminated and not truncated and info["non_finite"]
+    assert np.all(ob == 0.0) and math.isfinite(reward)
+    cfg = env.unwrapped.config
+    steps_left = env.unwrapped.params.sim.max_steps - 2 + 1
+    assert reward == pytest.approx(-((cfg.damage_limit / cfg.d_ref) ** 2) * steps_left)
+    ob, info = env.reset(seed=1)
+    assert np.all(np.isfinite(ob))
+    _, _, terminated, _, info = env.step(act(0.0))
+    assert not terminated and not info["non_finite"]
+
+
+def test_a_non_finite_state_in_a_vector_env_ends_that_sub_env_only() -> None:
+    venv = lathe_env.TurningVectorEnv(3)
+    venv.reset(seed=0)
+    venv.batch.core.x[1, 5] = math.inf
+    ob, reward, terminated, _, info = venv.step(np.zeros((3, 1), np.float32))
+    assert terminated.tolist() == [False, True, False]
+    assert info["non_finite"].tolist() == [False, True, False]
+    assert np.all(np.isfinite(ob)) and np.all(np.isfinite(reward))
+
+
+@pytest.mark.parametrize("perturbation", [1e305, -0.02, None, [1e-6], "1e-6"])
+def test_perturbation_out_of_bounds_or_not_a_number_rejected(perturbation: Any) -> None:
+    env = make()
+    with pytest.raises(ValueError, match="perturbation"):
+        env.reset(seed=0, options={"start": "steady", "perturbation": perturbation})
