@@ -440,26 +440,99 @@ def record_env_config(meta: dict[str, Any], where: str) -> EnvConfig | None:
     return None
 
 
+def read_record(path: Path) -> dict[str, Any]:
+    """The JSON record ``path`` of a model, or ``{}`` when there is none; a file that is not a JSON object is a
+    ``ValueError`` naming it."""
+    if not path.is_file():
+        return {}
+    try:
+        meta = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: unreadable model record: {exc}") from None
+    if not isinstance(meta, dict):
+        raise ValueError(f"{path}: a model record must be a JSON object, got {type(meta).__name__}")
+    return meta
+
+
+def _positive_number(v: Any) -> bool:
+    """A finite real number > 0 (not a bool)."""
+    return not isinstance(v, bool) and isinstance(v, int | float) and math.isfinite(v) and v > 0
+
+
+def check_normalization(norm: Any, n_obs: int, where: str) -> dict[str, Any] | None:
+    """The observation statistics of a record, checked: ``mean`` and ``var`` finite of length ``n_obs`` with
+    ``var > 0``, ``clip_obs`` and ``epsilon`` finite and > 0. ``None`` passes (no normalisation)."""
+    if norm is None:
+        return None
+    if not isinstance(norm, dict):
+        raise ValueError(f"{where}: normalization must be an object or null, got {type(norm).__name__}")
+    for key in ("mean", "var", "clip_obs", "epsilon"):
+        if key not in norm:
+            raise ValueError(f"{where}: normalization.{key} is missing")
+    for key in ("mean", "var"):
+        try:
+            arr = np.asarray(norm[key], dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"{where}: normalization.{key} must be a list of numbers") from None
+        if arr.shape != (n_obs,):
+            raise ValueError(f"{where}: normalization.{key} has shape {arr.shape}, the observations ({n_obs},)")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{where}: normalization.{key} must be finite")
+        if key == "var" and not np.all(arr > 0):
+            raise ValueError(f"{where}: normalization.var must be > 0 everywhere, got {arr.min():g}")
+    for key in ("clip_obs", "epsilon"):
+        v = norm[key]
+        if not _positive_number(v):
+            raise ValueError(f"{where}: normalization.{key} must be a finite number > 0, got {v!r}")
+    return norm
+
+
+def check_spaces(model: Any, cfg: EnvConfig, where: str) -> None:
+    """The model's spaces must be a lathe_env policy's under ``cfg``: observations ``Box((cfg.n_obs,))``, actions
+    ``Box(-1, 1, (1,))``; a model of another env (or of other options) is refused, not scored."""
+    from gymnasium import spaces
+
+    obs_space, act_space = model.observation_space, model.action_space
+    if not isinstance(obs_space, spaces.Box) or tuple(obs_space.shape) != (cfg.n_obs,):
+        raise ValueError(
+            f"{where}: the model observes {obs_space}, but its env options give observations of shape ({cfg.n_obs},)"
+            f" (obs={cfg.obs!r}, history={cfg.history})"
+        )
+    if (
+        not isinstance(act_space, spaces.Box)
+        or tuple(act_space.shape) != (1,)
+        or not (np.all(act_space.low == -1.0) and np.all(act_space.high == 1.0))
+    ):
+        raise ValueError(f"{where}: the model acts in {act_space}, a lathe_env policy in Box(-1.0, 1.0, (1,))")
+
+
 def load_policy(path: str | Path, env_config: EnvConfig | None = None) -> SB3Policy:
     """The policy stored at ``path`` (a .zip with its .json record) as an :class:`SB3Policy`.
 
-    The algorithm, the env options (:class:`EnvConfig`) and the normalisation come from the record. A bare SB3
-    file (no record) gets its algorithm from the file name prefix (``ppo_``, ``sac_``, ...; without one PPO,
-    SAC and TD3 are tried) and no normalisation, and needs its env options as ``env_config``: they are not
-    guessed from the observation shape (a wrong guess scores a policy on observations it never saw). Errors
-    are ``ValueError``.
+    The algorithm, the env options (:class:`EnvConfig`) and the normalisation come from the record, and are
+    checked against the model (:func:`check_spaces`, :func:`check_normalization`). A bare SB3 file (no record)
+    gets its algorithm from the file name prefix (``ppo_``, ``sac_``, ...; without one PPO, SAC and TD3 are
+    tried) and no normalisation, and needs its env options as ``env_config``: they are not guessed from the
+    observation shape (a wrong guess scores a policy on observations it never saw). Errors are one-line
+    ``ValueError`` naming the file and the field.
+
+    Loading unpickles the model's objects: load model files from trusted sources only.
     """
     p = Path(path)
     if not p.is_file():
         raise ValueError(f"no such model file: {str(p)!r}")
     meta_path = p.with_suffix(".json")
-    meta: dict[str, Any] = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
+    meta = read_record(meta_path)
     cfg = env_config if env_config is not None else record_env_config(meta, str(meta_path))
     if cfg is None:
-        raise ValueError(
-            f"{p}: no model record ({meta_path.name}) with its env options beside it; pass env_config=EnvConfig(...)"
-        )
+        what = "no model record" if not meta else "a model record without env options"
+        raise ValueError(f"{p}: {what} ({meta_path.name}); pass env_config=EnvConfig(...)")
+    residual = meta.get("residual_volts")
+    if residual is not None and not _positive_number(residual):
+        raise ValueError(f"{meta_path}: residual_volts must be a finite number > 0 or null, got {residual!r}")
     algo = str(meta.get("algo", "")).lower()
+    if algo and algo not in ALGOS:
+        raise ValueError(f"{meta_path}: algo must be one of {sorted(ALGOS)}, got {algo!r}")
     if not algo:
         algo = next((a for a in sorted(ALGOS, key=len, reverse=True) if p.stem.lower().startswith(a + "_")), "")
     candidates = [algo] if algo else ["ppo", "sac", "td3"]
@@ -471,5 +544,7 @@ def load_policy(path: str | Path, env_config: EnvConfig | None = None) -> SB3Pol
         except Exception as exc:  # a file of another algorithm fails in many ways
             errors.append(f"{name}: {type(exc).__name__}: {exc}")
             continue
-        return SB3Policy(model, meta.get("normalization"), cfg, p.stem, name, residual_volts=meta.get("residual_volts"))
-    raise ValueError(f"{p}: cannot load as {' / '.join(candidates)}:\n  " + "\n  ".join(errors))
+        check_spaces(model, cfg, str(p))
+        norm = check_normalization(meta.get("normalization"), cfg.n_obs, str(meta_path))
+        return SB3Policy(model, norm, cfg, p.stem, name, residual_volts=residual)
+    raise ValueError(f"{p}: cannot load as {' / '.join(candidates)}: " + "; ".join(errors))

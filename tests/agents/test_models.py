@@ -7,6 +7,7 @@ import csv
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -71,3 +72,48 @@ def test_a_bare_model_file_needs_its_env_options(tmp_path: Path) -> None:
     policy = load_policy(bare, env_config=EnvConfig(**record["env_kwargs"]))
     assert policy.env_config.history == record["env_kwargs"]["history"]
     assert policy.normalization is None
+
+
+def _copy_with_record(tmp_path: Path, edit: Any) -> Path:
+    """A copy of the shipped SAC model whose record went through ``edit`` (dict -> dict, or a raw string)."""
+    src = next(m for m in MODELS if m.stem.startswith("sac_"))
+    dst = tmp_path / src.name
+    dst.write_bytes(src.read_bytes())
+    record = json.loads(src.with_suffix(".json").read_text())
+    out = edit(record)
+    dst.with_suffix(".json").write_text(out if isinstance(out, str) else json.dumps(out))
+    return dst
+
+
+def _set(record: dict[str, Any], path: str, value: Any) -> dict[str, Any]:
+    *keys, last = path.split(".")
+    d = record
+    for k in keys:
+        d = d[k]
+    d[last] = value
+    return record
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda r: "{not json", "unreadable model record"),
+        (lambda r: "[1, 2]", "must be a JSON object"),
+        (lambda r: {}, "no model record"),
+        (lambda r: {"algo": "sac"}, "without env options"),
+        (lambda r: _set(r, "env_kwargs.history", 4), r"observations of shape \(8,\)"),
+        (lambda r: _set(r, "env_kwargs.histroy", 4), r"unknown env options \['histroy'\]"),
+        (lambda r: _set(r, "env_kwargs.action_volts", -1.0), "action_volts must be"),
+        (lambda r: _set(r, "normalization.var", [-1.0] * 32), "normalization.var must be > 0"),
+        (lambda r: _set(r, "normalization.mean", [0.0] * 8), r"normalization.mean has shape \(8,\)"),
+        (lambda r: _set(r, "normalization.clip_obs", float("nan")), "normalization.clip_obs must be"),
+        (lambda r: _set(r, "algo", "dqn"), "algo must be one of"),
+        (lambda r: _set(r, "residual_volts", "big"), "residual_volts must be"),
+    ],
+)
+def test_bad_model_records_are_refused_by_name(tmp_path: Path, edit: Any, message: str) -> None:
+    # each one scored as a lathe policy before (266.8 um RMS with `{}`), or gave a traceback
+    path = _copy_with_record(tmp_path, edit)
+    with pytest.raises(ValueError, match=message) as err:
+        load_policy(path)
+    assert str(path.parent) in str(err.value) and "\n" not in str(err.value)
