@@ -10,11 +10,13 @@ it)::
     checkpoints/step_<N>/       model.zip, vecnormalize.pkl, replay_buffer.pkl (off-policy), state.json
     <algo>_<env>_seed<S>.zip    the final model, with .json (config, normalisation, evaluation) and _curve.png
 
-Checkpoints: every ``checkpoint_freq`` steps a new ``step_<N>/`` folder is written, file by file through
-temporary names, and ``state.json`` is written last: a folder without it is incomplete and ignored. Older
-complete checkpoints are then removed. A killed run therefore loses at most one checkpoint interval, and
-``--resume`` restarts from the newest complete checkpoint with its step counter, its observation normaliser and
-(for SAC and TD3) its replay buffer. The resumed run draws fresh episodes (its env seeds are offset by the step
+Checkpoints (:mod:`agents.checkpoints`): every ``checkpoint_freq`` steps a ``step_<N>/`` folder is written
+whole or not at all (into a temporary folder, renamed into place; ``state.json`` lists every file with its size
+and SHA-256), the previous one is kept, older ones are removed after. A killed run therefore loses at most one
+checkpoint interval, and ``--resume`` restarts from the newest checkpoint that verifies and loads, with its step
+counter, its observation normaliser and (for SAC and TD3) its replay buffer, falling back to the one before with
+a one-line warning, and refusing (naming each checkpoint and what is wrong) when none is whole. A finished run is
+not started anew without ``--force``. The resumed run draws fresh episodes (its env seeds are offset by the step
 count), so it is not bit-identical to an uninterrupted one.
 
 Evaluation during training runs the policy deterministically on held-out conditions (:data:`HELD_OUT`: speeds
@@ -32,12 +34,14 @@ import json
 import math
 import platform
 import shutil
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from agents.checkpoints import CheckpointError, checkpoint_dirs, latest_checkpoint, load_newest, write_checkpoint
 from agents.sb3 import (
     OFF_POLICY,
     SB3Policy,
@@ -48,7 +52,6 @@ from agents.sb3 import (
     make_training_env,
     normalization_stats,
     read_hyperparams,
-    save_model_atomic,
     save_policy,
     setup_from_hyperparams,
 )
@@ -56,7 +59,17 @@ from lathe_env.atomic import atomic_output, atomic_write
 from lathe_env.evaluation import EvalProtocol, evaluate
 from lathe_env.figures import plot_learning_curve
 
-__all__ = ["HELD_OUT", "TrainConfig", "TrainResult", "latest_checkpoint", "run_name", "train"]
+__all__ = [
+    "HELD_OUT",
+    "CheckpointError",
+    "TrainConfig",
+    "TrainResult",
+    "checkpoint_dirs",
+    "latest_checkpoint",
+    "run_name",
+    "train",
+    "write_checkpoint",
+]
 
 #: Conditions of the evaluation during training: between the benchmark grid's speeds (1200, 1400, ... 2000) and
 #: depths (0.7, 1.2, 1.6, 2.0 x the passive floor), with other seeds, so that model selection never sees the
@@ -92,6 +105,8 @@ class TrainConfig:
     """write a checkpoint every this many steps (0: none)"""
     resume: bool = False
     """continue the run in OUT from its newest complete checkpoint (step counter, normaliser, replay buffer)"""
+    force: bool = False
+    """start the run in OUT anew although it holds one (its checkpoints and model are replaced)"""
     progress: bool = True
     """show a progress bar"""
     tensorboard: bool = True
@@ -140,52 +155,6 @@ def _validate(cfg: TrainConfig) -> None:
             raise ValueError(f"{name} must be >= 0, got {getattr(cfg, name)}")
     if cfg.torch_threads < 1:
         raise ValueError(f"torch_threads must be >= 1, got {cfg.torch_threads}")
-
-
-# ------------------------------------------------------------------------------------------------ checkpoints
-def checkpoint_dirs(run_dir: Path) -> list[tuple[int, Path]]:
-    """Complete checkpoints of ``run_dir`` (those with ``state.json``), oldest first, as ``(step, folder)``."""
-    root = run_dir / "checkpoints"
-    found = []
-    if root.is_dir():
-        for d in root.iterdir():
-            if d.is_dir() and d.name.startswith("step_") and (d / "state.json").is_file():
-                try:
-                    found.append((int(d.name[5:]), d))
-                except ValueError:
-                    continue
-    return sorted(found)
-
-
-def latest_checkpoint(run_dir: Path) -> Path | None:
-    """The newest complete checkpoint folder of ``run_dir``, or None."""
-    dirs = checkpoint_dirs(run_dir)
-    return dirs[-1][1] if dirs else None
-
-
-def write_checkpoint(model: Any, run_dir: Path, algo: str, extra: dict[str, Any] | None = None) -> Path:
-    """Write ``checkpoints/step_<N>/`` (model, normaliser, replay buffer, then ``state.json``); prune older ones."""
-    from stable_baselines3.common.vec_env import VecNormalize, unwrap_vec_wrapper
-
-    step = int(model.num_timesteps)
-    d = run_dir / "checkpoints" / f"step_{step:012d}"
-    if d.exists():
-        shutil.rmtree(d)
-    d.mkdir(parents=True)
-    save_model_atomic(model, d / "model.zip")
-    vn = unwrap_vec_wrapper(model.get_env(), VecNormalize)
-    if vn is not None:
-        atomic_output(d / "vecnormalize.pkl", lambda tmp: vn.save(str(tmp)))
-    if algo in OFF_POLICY:
-        atomic_output(d / "replay_buffer.pkl", lambda tmp: model.save_replay_buffer(tmp), suffix=".pkl")
-    state = {"num_timesteps": step, "time": time.time(), **(extra or {})}
-    if algo in OFF_POLICY:
-        state["replay_buffer_size"] = int(model.replay_buffer.size())
-    atomic_json(d / "state.json", state)  # last: marks the checkpoint complete
-    for s, old in checkpoint_dirs(run_dir):
-        if s < step:
-            shutil.rmtree(old, ignore_errors=True)
-    return d
 
 
 # -------------------------------------------------------------------------------------------------- callbacks
@@ -338,37 +307,55 @@ def train(
     cls = algo_class(cfg.algo)
     algo = cfg.algo.lower()
     run_dir = Path(cfg.out) / run_name(algo, cfg.env, cfg.seed)
-    ckpt = latest_checkpoint(run_dir) if cfg.resume else None
-    if cfg.resume and ckpt is None:
-        raise ValueError(f"--resume: no complete checkpoint in {run_dir}/checkpoints")
-    if not cfg.resume and latest_checkpoint(run_dir) is not None:
-        raise ValueError(f"{run_dir} already holds a run; pass --resume to continue it or choose another --out")
-    run_dir.mkdir(parents=True, exist_ok=True)
+    name = run_name(algo, cfg.env, cfg.seed)
+    model_path = run_dir / f"{name}.zip"
+    if cfg.resume and cfg.force:
+        raise ValueError("--resume and --force exclude each other (continue the run, or start it anew)")
+    if not cfg.resume and (latest_checkpoint(run_dir) is not None or model_path.exists()):
+        if not cfg.force:
+            raise ValueError(
+                f"{run_dir} already holds a run; pass --resume to continue it, --force to start it anew (its "
+                "checkpoints and model are replaced), or choose another --out"
+            )
+        shutil.rmtree(run_dir / "checkpoints", ignore_errors=True)
+    if not cfg.resume:  # a resume needs the run's folder: a wrong --out must not create one
+        run_dir.mkdir(parents=True, exist_ok=True)
 
     torch.set_num_threads(cfg.torch_threads)
     set_random_seed(cfg.seed)  # python, numpy, torch: the one place where the run is seeded
-    history: list[dict[str, float]] = read_evaluations(run_dir / "evaluations.csv") if ckpt else []
+    history: list[dict[str, float]] = read_evaluations(run_dir / "evaluations.csv") if cfg.resume else []
     resumed_from: int | None = None
     tb = str(run_dir / "tb") if cfg.tensorboard else None
-    if ckpt is not None:
-        state = json.loads((ckpt / "state.json").read_text())
-        resumed_from = int(state["num_timesteps"])
+    ckpt: Path | None = None
+    if cfg.resume:
+
+        def load(folder: Path) -> Any:
+            """The run's model and env from checkpoint ``folder``; every part its state.json lists is required
+            (a normaliser or replay buffer that went missing is a damaged checkpoint, never silently dropped)."""
+            state = json.loads((folder / "state.json").read_text())
+            step = int(state["num_timesteps"])
+            if setup.normalize is not None and "vecnormalize.pkl" not in state["files"]:
+                raise ValueError("the run normalises observations but the checkpoint has no vecnormalize.pkl")
+            if algo in OFF_POLICY and "replay_buffer.pkl" not in state["files"]:
+                raise ValueError("an off-policy run's checkpoint without replay_buffer.pkl")
+            # fresh episodes after the resume: offset the env seeds by the step count
+            env = make_training_env(
+                cfg.env, setup.n_envs, cfg.seed + step, setup.env_kwargs, None, setup.residual_volts
+            )
+            try:
+                if "vecnormalize.pkl" in state["files"]:
+                    env = VecNormalize.load(str(folder / "vecnormalize.pkl"), env)
+                    env.training = True
+                m = cls.load(folder / "model.zip", env=env, device="cpu", tensorboard_log=tb)
+                if algo in OFF_POLICY:
+                    m.load_replay_buffer(folder / "replay_buffer.pkl")
+            except BaseException:
+                env.close()
+                raise
+            return step, env, m
+
+        ckpt, (resumed_from, venv, model) = load_newest(run_dir, load, lambda msg: print(msg, file=sys.stderr))
         history = [h for h in history if h["step"] <= resumed_from]
-        # fresh episodes after the resume: offset the env seeds by the step count
-        venv = make_training_env(
-            cfg.env,
-            setup.n_envs,
-            cfg.seed + resumed_from,
-            setup.env_kwargs,
-            None,
-            setup.residual_volts,
-        )
-        if (ckpt / "vecnormalize.pkl").is_file():
-            venv = VecNormalize.load(str(ckpt / "vecnormalize.pkl"), venv)
-            venv.training = True
-        model = cls.load(ckpt / "model.zip", env=venv, device="cpu", tensorboard_log=tb)
-        if algo in OFF_POLICY and (ckpt / "replay_buffer.pkl").is_file():
-            model.load_replay_buffer(ckpt / "replay_buffer.pkl")
     else:
         venv = make_training_env(
             cfg.env,
@@ -426,8 +413,6 @@ def train(
         evaluator.model = model
         evaluator.evaluate_now()
     wall = time.perf_counter() - t0
-    name = run_name(algo, cfg.env, cfg.seed)
-    model_path = run_dir / f"{name}.zip"
     final = {
         **config,
         "num_timesteps": int(model.num_timesteps),

@@ -212,7 +212,8 @@ def test_kill_and_resume_sac(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert state["replay_buffer_size"] >= killed["replay_buffer_size"]
     # the killed run's transitions were carried over: (step + 300) / 2 env steps in all
     assert state["replay_buffer_size"] - killed["replay_buffer_size"] == 150
-    assert [s for s, _ in checkpoint_dirs(run_dir)] == [step + 300]  # older complete ones pruned
+    # the newest and the one before are kept (the fallback if the newest is damaged), older ones pruned
+    assert [s for s, _ in checkpoint_dirs(run_dir)] == [step, step + 300]
     rows = read_csv(run_dir / "evaluations.csv")
     assert [float(r["step"]) for r in rows] == [step + 300]
 
