@@ -70,7 +70,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Parse ``argv`` (default: ``sys.argv[1:]``), run the command; 0 on success, 2 on a bad value."""
+    """Parse ``argv`` (default: ``sys.argv[1:]``), run the command; 0 on success, 2 on a bad value or a file that
+    cannot be read or written (``error: <path>: <reason>``), 1 on a missing optional part (matplotlib)."""
     args = sys.argv[1:] if argv is None else list(argv)
     ns = build_parser().parse_args(args)
     cls, run = COMMANDS[ns.command]
@@ -80,3 +81,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CLIError as exc:
         print(f"python train.py {ns.command}: error: {exc}", file=sys.stderr)
         return exc.code
+    except OSError as exc:  # a full or read-only disk, a missing folder: the path and the reason, not a traceback
+        where = exc.filename if exc.filename is not None else "(no path)"
+        print(f"python train.py {ns.command}: error: {where}: {exc.strerror or exc}", file=sys.stderr)
+        return 2

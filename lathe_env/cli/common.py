@@ -168,7 +168,7 @@ def load_sb3(path: Path) -> LoadedPolicy:
     try:
         pol = load_sb3_policy(path)
     except ValueError as exc:
-        raise CLIError(str(exc), code=1) from exc
+        raise CLIError(str(exc)) from exc
     # the options that differ from the defaults; randomize only draws training conditions (the protocol sets them)
     defaults = EnvConfig().to_kwargs()
     changed = {k: v for k, v in pol.env_kwargs.items() if k != "randomize" and v != defaults[k]}

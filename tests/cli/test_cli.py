@@ -117,8 +117,8 @@ def test_sb3_model_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     path = tmp_path / "ppo_test.zip"
     model.save(path)
     out = tmp_path / "out"
-    # a bare SB3 file does not say which env options it was trained with: exit 1, nothing written
-    assert main(["evaluate", "--policy", str(path), "--reduced", "--out", str(out)]) == 1
+    # a bare SB3 file does not say which env options it was trained with: exit 2, nothing written
+    assert main(["evaluate", "--policy", str(path), "--reduced", "--out", str(out)]) == 2
     assert "no model record (ppo_test.json)" in capsys.readouterr().err
     assert not out.exists()
     # with a record of its env (here the options of Turning-v0, the env it was trained on) it is scored
@@ -354,3 +354,14 @@ def test_protocol_text_describes_the_grid() -> None:
     text = protocol_text(REDUCED_PROTOCOL, reduced=True)
     assert "the same 4 runs" in text and "1300, 1900 rpm" in text and "0.3 s" in text
     assert "reduced protocol" in text
+
+
+def test_an_unwritable_output_is_one_line_naming_the_path(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # a read-only or full disk used to give a raw OSError traceback
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    out = blocker / "results"
+    assert main(["evaluate", "--policy", "passive", "--reduced", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    last = err.strip().splitlines()[-1]  # (the progress bar writes above it)
+    assert str(blocker) in last and "error:" in last and "Not a directory" in last and "Traceback" not in err
