@@ -42,15 +42,20 @@ def _open_study(cfg: SweepConfig, name: str, storage: Any, space: list[ParamSpec
     if study.direction != optuna.study.StudyDirection.MINIMIZE:
         raise ValueError(f"study {name!r} exists and maximises; a sweep minimises (choose another --study)")
     ident = _identity(cfg, space)
+
+    def check(have: dict[str, Any], present_only: bool) -> None:
+        diff = [k for k in _IDENTITY if k in ident and (k in have or not present_only) and have.get(k) != ident[k]]
+        if diff:
+            detail = "; ".join(f"{k}: study {have.get(k)!r}, this worker {ident[k]!r}" for k in diff)
+            raise ValueError(f"study {name!r} exists with another objective ({detail}); choose another --study")
+
+    # what the study says already is checked before anything is written: a rejected worker writes nothing
     have = study.user_attrs
+    check(have, present_only=True)
     for k, v in ident.items():
         if k not in have:
             study.set_user_attr(k, v)
-    have = study.user_attrs
-    diff = [k for k in _IDENTITY if k in ident and have.get(k) != ident[k]]
-    if diff:
-        detail = "; ".join(f"{k}: study {have.get(k)!r}, this worker {ident[k]!r}" for k in diff)
-        raise ValueError(f"study {name!r} exists with another objective ({detail}); choose another --study")
+    check(study.user_attrs, present_only=False)  # again: another worker may have written in between
     return study, created
 
 

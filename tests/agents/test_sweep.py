@@ -138,10 +138,18 @@ def test_two_workers_share_one_study_on_the_default_storage(tmp_path: Path) -> N
 def test_a_joining_worker_with_another_objective_is_rejected(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    import optuna
+
     assert train.main(["sweep", *sweep_args("s", tmp_path, 1, "--no-progress", "--no-baseline")]) == 0
+    url = f"sqlite:///{tmp_path / 's.db'}"
+    before = dict(optuna.load_study(study_name="s", storage=url).user_attrs)
     code = train.main(["sweep", *sweep_args("s", tmp_path, 2, "--no-progress", "--seed", "1")])
     assert code == 2
     assert "another objective" in capsys.readouterr().err
+    # a worker of an RL algorithm brings keys the PID study does not have: rejected, it writes none of them
+    code = train.main(["sweep", "--algo", "sac", "--trials", "2", "--study", "s", "--out", str(tmp_path)])
+    assert code == 2 and "another objective" in capsys.readouterr().err
+    assert dict(optuna.load_study(study_name="s", storage=url).user_attrs) == before
 
 
 # -------------------------------------------------------------------------------------------------- bad input
