@@ -43,6 +43,7 @@ from typing import Any
 
 from agents.checkpoints import CheckpointError, checkpoint_dirs, latest_checkpoint, load_newest, write_checkpoint
 from agents.sb3 import (
+    ALGOS,
     OFF_POLICY,
     SB3Policy,
     Setup,
@@ -85,7 +86,7 @@ class TrainConfig:
     """Train an SB3 agent (PPO, SAC, TD3, RecurrentPPO) on a lathe_env environment, with TensorBoard logs,
     held-out evaluations, atomic checkpoints and --resume."""
 
-    algo: str = "sac"
+    algo: str = dataclasses.field(default="sac", metadata={"choices": tuple(ALGOS)})
     """algorithm: ppo, sac, td3, a2c or recurrentppo (sb3-contrib)"""
     env: str = "lathe_env/TurningRandom-v0"
     """environment id (its entry in the hyperparameter file is used)"""
@@ -107,8 +108,8 @@ class TrainConfig:
     """continue the run in OUT from its newest complete checkpoint (step counter, normaliser, replay buffer)"""
     force: bool = False
     """start the run in OUT anew although it holds one (its checkpoints and model are replaced)"""
-    progress: bool = True
-    """show a progress bar"""
+    progress: bool | None = None
+    """show a progress bar (default: when stderr is a terminal, not into a log file)"""
     tensorboard: bool = True
     """write TensorBoard logs to the run's tb/ folder"""
     save_to: str | None = None
@@ -406,7 +407,7 @@ def train(
             remaining,
             callback=callbacks,
             reset_num_timesteps=ckpt is None,
-            progress_bar=cfg.progress,
+            progress_bar=sys.stderr.isatty() if cfg.progress is None else cfg.progress,
             tb_log_name="run",
         )
     if not history or history[-1]["step"] < model.num_timesteps:

@@ -23,7 +23,7 @@ class SweepConfig:
     """Optuna sweep of RL hyperparameters (sac, td3, ppo) or PID gains (pid) on TurningRandom-v0, scored on
     held-out conditions; run the same command on several machines with one --storage to share the study."""
 
-    algo: str
+    algo: str = field(metadata={"choices": ("sac", "td3", "ppo", "pid")})
     """what to tune: sac, td3 or ppo (SB3 hyperparameters, a training run per trial) or pid (cascade PID gains,
     agents.pid.tune's objective)"""
     trials: int = 20
@@ -41,8 +41,8 @@ class SweepConfig:
     """RL: held-out evaluation (reported to the pruner) every this many steps (0: only at the end)"""
     out: str = "runs/sweeps"
     """output folder: the default storage, <study>_best.yml or <study>_best.json, plots, trials CSV, RL runs"""
-    progress: bool = True
-    """show a progress bar (finished trials of the study)"""
+    progress: bool | None = None
+    """show a progress bar of the finished trials (default: when stderr is a terminal, not into a log file)"""
     env: str = "lathe_env/TurningRandom-v0"
     """RL: environment id to train on (its entry of the hyperparameter file is the base of every trial)"""
     spaces: str | None = None

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import socket
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -79,8 +80,9 @@ def run_sweep(cfg: SweepConfig, command: str = "", log: Callable[[str], None] | 
     worker = f"{socket.gethostname()}:{os.getpid()}"
     finished = (TrialState.COMPLETE, TrialState.PRUNED)
     n_done = len(study.get_trials(deepcopy=False, states=finished))
-    bar = tqdm(total=cfg.trials, initial=min(n_done, cfg.trials), desc=f"sweep {name}", disable=not cfg.progress)
-    emit = log if log is not None else (lambda s: tqdm.write(s) if cfg.progress else print(s, flush=True))
+    show = sys.stderr.isatty() if cfg.progress is None else cfg.progress
+    bar = tqdm(total=cfg.trials, initial=min(n_done, cfg.trials), desc=f"sweep {name}", disable=not show)
+    emit = log if log is not None else (lambda s: tqdm.write(s) if show else print(s, flush=True))
     emit(
         f"sweep {name!r} ({algo}) on {shown}: {'created' if created else 'joined'}, {n_done} of {cfg.trials} trials "
         f"finished; worker {worker}"

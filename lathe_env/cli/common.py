@@ -6,10 +6,14 @@ from __future__ import annotations
 import argparse
 import ast
 import dataclasses
+import importlib
 import importlib.util
 import inspect
 import itertools
+import json
+import math
 import shlex
+import sys
 import textwrap
 import types
 import typing
@@ -30,13 +34,17 @@ __all__ = [
     "command_line",
     "field_docs",
     "import_pid",
+    "load_attr",
     "load_pid",
     "load_policy",
     "load_sb3",
+    "parse_env_kwargs",
     "protocol",
     "require_pid",
     "require_plotting",
     "run_evaluation",
+    "show_progress",
+    "whole_number",
 ]
 
 #: The reduced protocol of ``--reduced`` (tests and quick checks): 2 speeds x 2 widths of cut x 1 seed, 0.3 s.
@@ -102,18 +110,36 @@ def add_dataclass_arguments(parser: argparse.ArgumentParser, cls: type) -> None:
         kwargs: dict[str, Any] = {"dest": f.name, "help": help_text.replace("%", "%%")}
         if not required:
             kwargs["default"] = f.default
+        if isinstance(typ, types.UnionType) or typing.get_origin(typ) is typing.Union:
+            args = [a for a in typing.get_args(typ) if a is not type(None)]
+            if len(args) != 1:
+                raise TypeError(f"{cls.__name__}.{f.name}: unsupported type {typ}")
+            typ = args[0]
         if typ is bool:
             kwargs["action"] = "store_true" if f.default is False else argparse.BooleanOptionalAction
         else:
-            if isinstance(typ, types.UnionType) or typing.get_origin(typ) is typing.Union:
-                args = [a for a in typing.get_args(typ) if a is not type(None)]
-                if len(args) != 1:
-                    raise TypeError(f"{cls.__name__}.{f.name}: unsupported type {typ}")
-                typ = args[0]
-            kwargs["type"] = typ
-            kwargs["metavar"] = f.name.upper()
+            kwargs["type"] = whole_number if typ is int else typ
+            choices = f.metadata.get("choices")
+            # the choices are shown, not enforced by argparse: the command checks them with a one-line error
+            kwargs["metavar"] = "{" + ",".join(choices) + "}" if choices else f.name.upper()
             kwargs["required"] = required
         parser.add_argument(flag, **kwargs)
+
+
+def whole_number(text: str) -> int:
+    """An integer option: ``20000``, ``2e4`` or ``2_0000``; a fraction is refused (argparse prints the message)."""
+    try:
+        value = float(text.replace("_", ""))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if not (math.isfinite(value) and value.is_integer()):
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}")
+    return int(value)
+
+
+def show_progress(flag: bool | None) -> bool:
+    """Progress bars: as asked, or by default only when stderr is a terminal (never into a log file)."""
+    return sys.stderr.isatty() if flag is None else flag
 
 
 # --------------------------------------------------------------------------------------------------- policies
@@ -161,14 +187,60 @@ def load_pid() -> LoadedPolicy:
     return LoadedPolicy("pid", pid, f"`agents.pid.CascadePID()`, the paper's cascade PID with the {source}")
 
 
-def load_sb3(path: Path) -> LoadedPolicy:
-    """An SB3 model from ``path`` through :func:`agents.sb3.load_policy` (sidecar, or name prefix)."""
+def parse_env_kwargs(text: str | None) -> EnvConfig | None:
+    """``--env-kwargs`` (a JSON object of env options, e.g. '{"history": 16, "action_volts": 0.01}') as an
+    :class:`EnvConfig`; None when not given. Bad JSON or options are a :class:`CLIError`."""
+    if text is None:
+        return None
+    try:
+        raw = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise CLIError(f"--env-kwargs: not JSON ({exc.msg} at character {exc.pos})") from None
+    if not isinstance(raw, dict):
+        raise CLIError(f"--env-kwargs must be a JSON object of env options, got {type(raw).__name__}")
+    try:
+        return EnvConfig.from_dict(raw)
+    except (ValueError, TypeError) as exc:
+        raise CLIError(f"--env-kwargs: {exc}") from None
+
+
+def load_attr(spec: str, env_config: EnvConfig | None) -> LoadedPolicy:
+    """``module:attr``: a policy object with ``predict``, or a class or factory that makes one when called
+    without arguments (your own controller, scored like the PID). Its env options: ``env_config`` or the
+    defaults."""
+    mod_name, _, attr = spec.partition(":")
+    try:
+        module = importlib.import_module(mod_name)
+    except ImportError as exc:
+        raise CLIError(f"--policy {spec!r}: cannot import {mod_name!r} ({exc})") from None
+    if not hasattr(module, attr):
+        raise CLIError(f"--policy {spec!r}: module {mod_name!r} has no attribute {attr!r}")
+    obj = getattr(module, attr)
+    if not hasattr(obj, "predict") or inspect.isclass(obj):
+        if not callable(obj):
+            raise CLIError(f"--policy {spec!r}: {attr!r} has no predict and is not a class or factory")
+        try:
+            obj = obj()
+        except Exception as exc:  # the user's constructor: any failure is reported in one line
+            raise CLIError(f"--policy {spec!r}: {attr}() failed: {type(exc).__name__}: {exc}") from None
+    if not callable(getattr(obj, "predict", None)):
+        raise CLIError(f"--policy {spec!r}: {type(obj).__name__} has no predict(observation, state, episode_start)")
+    cfg = env_config or EnvConfig()
+    return LoadedPolicy(attr, obj, f"`{spec}` (your own policy)", cfg.to_kwargs())
+
+
+def load_sb3(path: Path, env_config: EnvConfig | None = None) -> LoadedPolicy:
+    """An SB3 model from ``path`` through :func:`agents.sb3.load_policy` (its record; ``env_config`` for a
+    bare model)."""
     if not path.is_file():
         raise CLIError(f"--policy {str(path)!r}: no such model file")
     try:
-        pol = load_sb3_policy(path)
+        pol = load_sb3_policy(path, env_config=env_config)
     except ValueError as exc:
-        raise CLIError(str(exc)) from exc
+        msg = str(exc)
+        if "no model record" in msg:
+            msg += " (on the command line: --env-kwargs '{\"history\": ...}')"
+        raise CLIError(msg) from exc
     # the options that differ from the defaults; randomize only draws training conditions (the protocol sets them)
     defaults = EnvConfig().to_kwargs()
     changed = {k: v for k, v in pol.env_kwargs.items() if k != "randomize" and v != defaults[k]}
@@ -179,8 +251,10 @@ def load_sb3(path: Path) -> LoadedPolicy:
     return LoadedPolicy(pol.name, pol, desc, pol.env_kwargs)
 
 
-def load_policy(spec: str) -> LoadedPolicy:
-    """``passive``, ``pid`` or the path of an SB3 model ``.zip``; anything else is a :class:`CLIError`."""
+def load_policy(spec: str, env_config: EnvConfig | None = None) -> LoadedPolicy:
+    """``passive``, ``pid``, the path of an SB3 model ``.zip`` or ``module:attr``; anything else is a
+    :class:`CLIError`. ``env_config`` (``--env-kwargs``) gives the env options of a bare model or your own
+    policy."""
     if spec == "passive":
         return LoadedPolicy(
             "passive", PassivePolicy(), "valve voltage 0 at every step (the oil column is a closed hydraulic spring)"
@@ -189,10 +263,14 @@ def load_policy(spec: str) -> LoadedPolicy:
         return load_pid()
     path = Path(spec)
     if path.suffix.lower() == ".zip":
-        return load_sb3(path)
-    raise CLIError(f"unknown --policy {spec!r}: expected 'passive', 'pid' or the path of an SB3 model .zip")
+        return load_sb3(path, env_config)
+    if ":" in spec and not path.exists():
+        return load_attr(spec, env_config)
+    raise CLIError(
+        f"unknown --policy {spec!r}: expected 'passive', 'pid', the path of an SB3 model .zip or module:attr"
+    )
 
 
-def run_evaluation(lp: LoadedPolicy, proto: EvalProtocol) -> EvalResult:
-    """:func:`lathe_env.evaluation.evaluate` with a progress bar, under the policy's name."""
-    return evaluate(lp.policy, proto, name=lp.name, progress=True, env_kwargs=lp.env_kwargs or None)
+def run_evaluation(lp: LoadedPolicy, proto: EvalProtocol, progress: bool | None = None) -> EvalResult:
+    """:func:`lathe_env.evaluation.evaluate` under the policy's name (a progress bar on a terminal)."""
+    return evaluate(lp.policy, proto, name=lp.name, progress=show_progress(progress), env_kwargs=lp.env_kwargs or None)

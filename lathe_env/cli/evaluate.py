@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from lathe_env.atomic import atomic_write
-from lathe_env.cli.common import load_policy, protocol, run_evaluation
+from lathe_env.cli.common import load_policy, parse_env_kwargs, protocol, run_evaluation
 from lathe_env.evaluation.tables import runs_csv, summary_table
 
 
@@ -17,26 +17,37 @@ class EvaluateArgs:
     """Score one policy on the evaluation protocol (lathe_env.evaluation) and write OUT/eval_<name>.csv."""
 
     policy: str
-    """'passive' (valve voltage 0), 'pid' (agents.pid.CascadePID with the tuned gains) or the path of a
-    Stable-Baselines3 model .zip (algorithm from the file name prefix ppo_/sac_/td3_/a2c_/recurrentppo_, else
-    PPO, SAC, TD3 are tried; the policy's name is the file stem)"""
-    out: str = "results"
-    """output folder"""
+    """'passive' (valve voltage 0), 'pid' (agents.pid.CascadePID with the tuned gains), the path of a
+    Stable-Baselines3 model .zip (with its .json record; algorithm from the record or the file name prefix
+    ppo_/sac_/td3_/a2c_/recurrentppo_; the policy's name is the file stem) or module:attr (your own policy object
+    with predict, or a class or factory that makes one)"""
+    out: str = "runs/evaluate"
+    """output folder (the tracked results/ folder only when asked for)"""
+    env_kwargs: str | None = None
+    """JSON object of env options for a model without a record or for module:attr, e.g. '{"history": 16}'"""
+    progress: bool | None = None
+    """show a progress bar (default: when stderr is a terminal)"""
     reduced: bool = False
     """use the reduced protocol (1300, 1900 rpm x b0 = 0.7, 1.6 x the passive floor x seed 0, 0.3 s: 4 runs)
     instead of the default one (60 runs), for tests"""
 
 
 def run(cfg: EvaluateArgs, argv: Sequence[str]) -> int:
-    """Score one policy, write ``OUT/eval_<name>.csv``, print the summary table."""
-    lp = load_policy(cfg.policy)
+    """Score one policy beside the passive holder and the PID, write ``OUT/eval_<name>.csv``, print the table."""
+    lp = load_policy(cfg.policy, parse_env_kwargs(cfg.env_kwargs))
     t0 = time.perf_counter()
-    res = run_evaluation(lp, protocol(cfg.reduced))
+    proto = protocol(cfg.reduced)
+    res = run_evaluation(lp, proto, cfg.progress)
+    # the rows a reader compares with, on the same protocol (the PID is the baseline of the "vs" column)
+    baselines = [
+        run_evaluation(load_policy(name), proto, cfg.progress) for name in ("passive", "pid") if name != lp.name
+    ]
     path = Path(cfg.out) / f"eval_{lp.name}.csv"
     atomic_write(path, runs_csv(res.runs))
     print()
     print(f"{lp.name}: {lp.description}")
     print()
-    print(summary_table([res]))
+    rows = [*baselines, res]
+    print(summary_table(rows, reference=next(r for r in rows if r.name == "pid")))
     print(f"wrote {path} ({len(res.runs)} runs, {time.perf_counter() - t0:.1f} s)")
     return 0

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lathe_env.cli.common import CLIError, load_policy, require_pid, require_plotting
+from lathe_env.cli.common import CLIError, load_policy, require_pid, require_plotting, show_progress
 from lathe_env.figures import plot_controller_lobes
 from lathe_env.params import default_params
 from lathe_env.stability import b_lim, lobes, stability_map
@@ -64,7 +64,7 @@ def run(cfg: LobesArgs, argv: Sequence[str]) -> int:
         mrpm = np.linspace(max(cfg.rpm_min, BAND[0]), min(cfg.rpm_max, BAND[1]), 40)
         mb = np.linspace(0.05e-3, cfg.map_b_max * 1e-3, 30)
         t0 = time.perf_counter()
-        smap = stability_map(lp.policy, p, mrpm, mb, progress=True, env_kwargs=lp.env_kwargs)
+        smap = stability_map(lp.policy, p, mrpm, mb, progress=show_progress(None), env_kwargs=lp.env_kwargs)
         print(f"stability map of {lp.name}: 30 x 40 points in {time.perf_counter() - t0:.1f} s")
         edge = smap.boundary()
         if np.all(np.isfinite(edge)):

@@ -7,10 +7,11 @@ import dataclasses
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import agents.sweep
-from lathe_env.cli.common import CLIError, command_line, require_pid
+from lathe_env.cli.common import CLIError, command_line, require_pid, show_progress
 
 
 @dataclass
@@ -22,9 +23,12 @@ class TunePidArgs:
     """objective evaluations (default: 100 trials of the sweep; the default of agents.pid.tune with --method de)"""
     seed: int = 0
     """seed of the training conditions and the optimiser"""
-    out: str = "agents/pid_gains.json"
-    """gains file to write (CascadePID() reads agents/pid_gains.json)"""
-    method: str = "optuna"
+    out: str = "runs/tune-pid/pid_gains.json"
+    """gains file to write; CascadePID() reads the shipped agents/pid_gains.json, which is replaced only with
+    --out agents/pid_gains.json --force"""
+    force: bool = False
+    """replace an existing gains file (the shipped baseline everyone is compared with, say)"""
+    method: str = dataclasses.field(default="optuna", metadata={"choices": ("optuna", "de")})
     """'optuna': `train.py sweep --algo pid` (the space of agents/hyperparams/search_spaces.yml, resumable, and
     shared by workers with --storage); 'de': scipy's differential evolution over the tuner's full bounds (how the
     shipped agents/pid_gains.json was made; the sweep starts from its gains)"""
@@ -39,6 +43,8 @@ def run(cfg: TunePidArgs, argv: Sequence[str]) -> int:
         raise CLIError(f"--method must be 'optuna' or 'de', got {cfg.method!r}")
     if cfg.trials is not None and cfg.trials < 1:
         raise CLIError(f"--trials must be >= 1, got {cfg.trials}")
+    if Path(cfg.out).exists() and not cfg.force:
+        raise CLIError(f"--out {cfg.out}: the file exists (the shipped baseline?); pass --force to replace it")
     t0 = time.perf_counter()
     if cfg.method == "optuna":
         sweep = agents.sweep.SweepConfig(
@@ -57,7 +63,7 @@ def run(cfg: TunePidArgs, argv: Sequence[str]) -> int:
     else:
         if cfg.storage is not None:
             raise CLIError("--storage is for --method optuna")
-        kwargs: dict[str, Any] = {"seed": cfg.seed, "out": cfg.out, "progress": True}
+        kwargs: dict[str, Any] = {"seed": cfg.seed, "out": cfg.out, "progress": show_progress(None)}
         if cfg.trials is not None:
             kwargs["n_trials"] = cfg.trials
         gains = mod.tune(**kwargs)

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from lathe_env.atomic import atomic_write
-from lathe_env.cli.common import CLIError, command_line, require_pid, require_plotting
+from lathe_env.cli.common import CLIError, command_line, require_pid, require_plotting, show_progress
 from lathe_env.figures import plot_valve_sweep
 
 
@@ -36,7 +36,7 @@ def run(cfg: ValveSweepArgs, argv: Sequence[str]) -> int:
         raise CLIError(f"--freqs must be > 0 and --trials >= 1, got {cfg.freqs!r}, {cfg.trials}")
     require_plotting("valve-sweep")
     t0 = time.perf_counter()
-    rows = mod.valve_sweep(freqs, n_trials=cfg.trials, progress=True)
+    rows = mod.valve_sweep(freqs, n_trials=cfg.trials, progress=show_progress(None))
     lines = [
         "# Stability gain of the cascade PID against the servovalve bandwidth",
         "",

@@ -190,7 +190,7 @@ def test_tune_pid_calls_the_tuner(
     monkeypatch.setattr(pid, "tune", fake_tune)
     out = tmp_path / "gains.json"
     assert main(["tune-pid", "--method", "de", "--trials", "7", "--seed", "3", "--out", str(out)]) == 0
-    assert calls == [{"n_trials": 7, "seed": 3, "out": str(out), "progress": True}]
+    assert calls == [{"n_trials": 7, "seed": 3, "out": str(out), "progress": False}]  # no terminal under pytest: no bar
     printed = capsys.readouterr().out
     for name in pid.PIDGains.__dataclass_fields__:
         assert f"| {name} |" in printed
@@ -365,3 +365,90 @@ def test_an_unwritable_output_is_one_line_naming_the_path(tmp_path: Path, capsys
     err = capsys.readouterr().err
     last = err.strip().splitlines()[-1]  # (the progress bar writes above it)
     assert str(blocker) in last and "error:" in last and "Not a directory" in last and "Traceback" not in err
+
+
+# ------------------------------------------------------------------------------------------------ CLI manners
+def test_whole_numbers_accept_exponents_and_refuse_fractions() -> None:
+    from lathe_env.cli import build_parser
+
+    ns = build_parser().parse_args(["train", "--timesteps", "1e4", "--seed", "2_000"])
+    assert (ns.timesteps, ns.seed) == (10_000, 2000)
+    with pytest.raises(SystemExit) as exc:
+        build_parser().parse_args(["train", "--timesteps", "1.5e0"])
+    assert exc.value.code == 2
+
+
+def test_choices_are_shown_in_help(capsys: pytest.CaptureFixture[str]) -> None:
+    from lathe_env.cli import build_parser
+
+    cases = (
+        (["train", "--help"], "{ppo,sac,td3,a2c,recurrentppo}"),
+        (["sweep", "--help"], "{sac,td3,ppo,pid}"),
+        (["tune-pid", "--help"], "{optuna,de}"),
+    )
+    for argv, shown in cases:
+        with pytest.raises(SystemExit):
+            build_parser().parse_args(argv)
+        assert shown in capsys.readouterr().out
+
+
+def test_progress_bars_only_on_a_terminal() -> None:
+    from lathe_env.cli.common import show_progress
+
+    assert show_progress(None) is sys.stderr.isatty()  # under pytest: not a terminal, so no bar in the log
+    assert show_progress(True) and not show_progress(False)
+
+
+def test_your_own_policy_is_scored_beside_passive_and_pid(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # module:attr: a hand-written controller (here the valve held shut, so it must score exactly as passive)
+    (tmp_path / "my_controller.py").write_text(
+        "import numpy as np\n\n"
+        "class Shut:\n"
+        "    def predict(self, observation, state=None, episode_start=None, deterministic=True):\n"
+        "        return np.zeros((np.asarray(observation).shape[0], 1), np.float32), state\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    out = tmp_path / "out"
+    assert main(["evaluate", "--policy", "my_controller:Shut", "--reduced", "--out", str(out)]) == 0
+    rows = table_rows(capsys.readouterr().out)
+    assert {"passive", "pid", "Shut"} <= set(rows)
+    assert rows["Shut"][1:3] == rows["passive"][1:3]  # RMS and peak: the same runs
+    assert rows["pid"][-1] == "reference"
+    assert (out / "eval_Shut.csv").is_file()
+
+
+@pytest.mark.parametrize(
+    ("spec", "message"),
+    [("no_such_module_xyz:P", "cannot import"), ("json:NoSuchThing", "has no attribute"), ("math:pi", "not a class")],
+)
+def test_bad_module_policies_are_one_line(spec: str, message: str, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["evaluate", "--policy", spec, "--reduced", "--out", "/nonexistent/never-written"]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_evaluate_writes_to_runs_by_default() -> None:
+    from lathe_env.cli.evaluate import EvaluateArgs
+
+    assert EvaluateArgs(policy="pid").out == "runs/evaluate"  # not the tracked results/ folder
+
+
+def test_a_bare_model_scores_with_its_env_options_given(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    src = ROOT / "models" / "sac_TurningRandom-v0_seed0.zip"
+    bare = tmp_path / src.name
+    bare.write_bytes(src.read_bytes())
+    kwargs = json.loads(src.with_suffix(".json").read_text())["env_kwargs"]
+    args = ["evaluate", "--policy", str(bare), "--reduced", "--out", str(tmp_path / "out")]
+    assert main(args) == 2
+    assert "--env-kwargs" in capsys.readouterr().err  # the line says what to pass
+    assert main([*args, "--env-kwargs", json.dumps(kwargs)]) == 0
+    assert main([*args, "--env-kwargs", "{history: 3}"]) == 2
+    assert "--env-kwargs: not JSON" in capsys.readouterr().err
+
+
+def test_tune_pid_never_replaces_a_gains_file_without_force(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    shipped = tmp_path / "pid_gains.json"
+    shipped.write_text('{"kept": true}')
+    assert main(["tune-pid", "--method", "de", "--trials", "1", "--out", str(shipped)]) == 2
+    assert "pass --force" in capsys.readouterr().err and shipped.read_text() == '{"kept": true}'
