@@ -174,27 +174,42 @@ def plot_bars(results: Sequence[EvalResult], path: str | os.PathLike[str], title
     """Bar chart per policy: mean RMS and peak vibration, RMS voltage and chatter-free runs, error bars = std."""
     names = [r.name for r in results]
     colors = policy_colors(names)
-    panels: list[tuple[str, str, Callable[[dict[str, Any]], float], float | None]] = [
-        ("RMS vibration, 2nd half", "[µm]", lambda r: float(r["rms_um"]), None),
-        ("peak vibration, 2nd half", "[µm]", lambda r: float(r["peak_um"]), None),
-        ("RMS servovalve voltage", "[V]", lambda r: float(r["u_rms_V"]), None),
-        ("chatter-free runs", "[%]", lambda r: 0.0 if r["chatter"] else 100.0, 100.0),
+    # (label, unit, value of a run, top of the range, log scale): the vibrations and the voltage span decades
+    # between the passive holder and a good controller, so they are drawn on log axes
+    panels: list[tuple[str, str, Callable[[dict[str, Any]], float], float | None, bool]] = [
+        ("RMS vibration, 2nd half", "[µm], log scale", lambda r: float(r["rms_um"]), None, True),
+        ("peak vibration, 2nd half", "[µm], log scale", lambda r: float(r["peak_um"]), None, True),
+        ("RMS servovalve voltage", "[V], log scale", lambda r: float(r["u_rms_V"]), None, True),
+        ("chatter-free runs", "[%]", lambda r: 0.0 if r["chatter"] else 100.0, 100.0, False),
     ]
     fig = new_figure(max(10.0, 2.0 * (0.65 * len(results) + 1.2)), 7.0)
     axes = fig.subplots(2, 2)
     x = np.arange(len(results))
-    for ax, (label, unit, get, top) in zip(axes.flat, panels, strict=True):
+    for ax, (label, unit, get, top, log) in zip(axes.flat, panels, strict=True):
         vals = [np.array([get(run) for run in res.runs], dtype=float) for res in results]
         mean = np.array([float(np.mean(v)) for v in vals])
         std = np.array([float(np.std(v)) for v in vals])
         lower = np.minimum(std, mean)  # the quantities are >= 0: clip the bars at the physical range
         upper = std if top is None else np.minimum(std, top - mean)
+        positive = mean[mean > 0]
+        log = log and positive.size > 0
+        if log:
+            lower = np.minimum(std, 0.9 * mean)  # a log axis has no 0: the lower bar stops at a tenth of the mean
+            floor = float(np.min(positive)) / 5.0
+            ax.set_yscale("log")
         ax.bar(x, mean, color=colors, alpha=0.85, yerr=np.vstack([lower, upper]), capsize=5, ecolor="black")
         y_max = float(np.max(mean + upper)) if len(mean) else 1.0
-        y_max = top * 1.12 if top is not None else (y_max * 1.15 if y_max > 0 else 1.0)
-        for xi, m, up in zip(x, mean, upper, strict=True):
-            ax.text(xi, m + up + 0.015 * y_max, f"{m:.3g}", ha="center", va="bottom", fontsize=8)
-        ax.set_ylim(0.0, y_max)
+        if log:
+            for xi, m, up in zip(x, mean, upper, strict=True):
+                # a zero (the passive holder's voltage) has no bar on a log axis: its value is written at the floor
+                y_text = (m + up) * 1.15 if m > 0 else floor * 1.3
+                ax.text(xi, y_text, f"{m:.3g}", ha="center", va="bottom", fontsize=8)
+            ax.set_ylim(floor, y_max * 3.0)
+        else:
+            y_max = top * 1.12 if top is not None else (y_max * 1.15 if y_max > 0 else 1.0)
+            for xi, m, up in zip(x, mean, upper, strict=True):
+                ax.text(xi, m + up + 0.015 * y_max, f"{m:.3g}", ha="center", va="bottom", fontsize=8)
+            ax.set_ylim(0.0, y_max)
         ax.set_title(label, fontsize=10)
         ax.set_ylabel(unit)
         ax.set_xticks(x)
@@ -307,7 +322,8 @@ def plot_controller_lobes(
     ax.plot(rpm, controlled.b_lim * 1e3, color="C0", lw=1.6, label=controller_label)
     ax.fill_between(rpm, 0, controlled.b_lim * 1e3, color="C0", alpha=0.12)
     ax.fill_between(rpm, 0, passive.b_lim * 1e3, color="C3", alpha=0.12)
-    ax.axvspan(*band, color="0.5", alpha=0.06, lw=0)
+    band_label = f"{band[0]:.0f}-{band[1]:.0f} rpm: where the stability gain is taken"
+    ax.axvspan(*band, color="0.5", alpha=0.06, lw=0, label=band_label)
     ax.plot(p.cut.rpm, p.cut.b0 * 1e3, "ko", ms=5, label="Turning-v0 default")
     ax.set_xlabel("spindle speed [rpm]")
     ax.set_ylabel("width (depth) of cut $b_0$ [mm]")

@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 
 from lathe_env.envs.batch import ACC_SCALE, OBS_BOUND, POS_SCALE, STROKE_SCALE, VEL_SCALE, EnvBatch
 from lathe_env.envs.config import EnvConfig, RandomConditions
-from lathe_env.envs.render import render_traces
+from lathe_env.envs.render import TraceRenderer
 from lathe_env.params import TurningParams, default_params
 from lathe_env.plant import OUT, TurningCore
 
@@ -147,6 +147,7 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.action_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (n_obs,), dtype=np.float32)
         self._trace: NDArray[np.float64] = np.zeros((0, 4))
+        self._renderer: TraceRenderer | None = None  # one per episode (made at its first frame)
 
     @property
     def params(self) -> TurningParams:
@@ -166,6 +167,7 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         obs, info = self._batch.reset(0, self.np_random, options)
         if self.render_mode is not None:
             self._trace = np.full((self.params.sim.max_steps + 1, 4), np.nan)
+            self._renderer = None
             self._trace[0] = (0.0, info["vibration"], self.core.F[0], 0.0)
         return obs, info
 
@@ -193,4 +195,7 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         n = max(1, int(self._batch.steps[0]) + 1)
         keep = max(2, math.ceil(self.render_revs * self.params.cut.tau * self.params.sim.control_hz))
         tr = self._trace[max(0, n - keep) : n]
-        return render_traces(tr, title=f"{self.params.cut.rpm:.0f} rpm, b0 = {self.params.cut.b0 * 1e3:.3f} mm")
+        if self._renderer is None:
+            title = f"{self.params.cut.rpm:.0f} rpm, b0 = {self.params.cut.b0 * 1e3:.3f} mm"
+            self._renderer = TraceRenderer(title, (keep - 1) * self.params.sim.dt_control)
+        return self._renderer.frame(tr)

@@ -18,7 +18,19 @@ from lathe_env.envs.config import EnvConfig
 from lathe_env.envs.vector_env import TurningVectorEnv
 from lathe_env.params import TurningParams
 
-__all__ = ["PassivePolicy", "Policy", "record_episode", "run_lockstep"]
+__all__ = ["PassivePolicy", "Policy", "progress_bar", "record_episode", "run_lockstep"]
+
+
+def progress_bar(show: bool, total: int, desc: str) -> Any:
+    """A tqdm bar of ``total`` steps when ``show`` and tqdm is installed (the sb3 extra has it); otherwise
+    ``None``: a core install evaluates without a bar rather than failing on the import."""
+    if not show:
+        return None
+    try:
+        from tqdm.auto import tqdm  # optional dependency: imported when a bar is asked for
+    except ImportError:
+        return None
+    return tqdm(total=total, desc=desc, unit="step")
 
 
 class Policy(Protocol):

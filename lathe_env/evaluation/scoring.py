@@ -43,7 +43,7 @@ from numpy.typing import NDArray
 from lathe_env.envs.config import EnvConfig
 from lathe_env.evaluation.metrics import growth_rate, settling_time
 from lathe_env.evaluation.protocol import EvalProtocol, default_protocol
-from lathe_env.evaluation.rollout import Policy, run_lockstep
+from lathe_env.evaluation.rollout import Policy, progress_bar, run_lockstep
 from lathe_env.params import TurningParams
 
 __all__ = ["CHATTER_GROWTH", "CHATTER_RMS_UM", "METRICS", "EvalResult", "evaluate"]
@@ -108,11 +108,7 @@ def evaluate(
     proto = default_protocol() if protocol is None else protocol
     runs = proto.conditions(params)
     plist = [r["params"] for r in runs]
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm  # optional dependency (the sb3 extra): imported when used
-
-        bar = tqdm(total=max(q.sim.max_steps for q in plist), desc=f"evaluate {name}", unit="step")
+    bar = progress_bar(progress, max(q.sim.max_steps for q in plist), f"evaluate {name}")
     on_step = (lambda _k: bar.update(1)) if bar else None
     rec = run_lockstep(policy, plist, [r["seed"] for r in runs], {"start": proto.start}, on_step, env_kwargs)
     if bar is not None:

@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from lathe_env.envs.config import EnvConfig
 from lathe_env.evaluation.metrics import dominant_frequency, growth_rate
-from lathe_env.evaluation.rollout import Policy, run_lockstep
+from lathe_env.evaluation.rollout import Policy, progress_bar, run_lockstep
 from lathe_env.params import TurningParams
 from lathe_env.plant import OUT, simulate
 
@@ -98,11 +98,7 @@ def stability_map(
         base = base.replace(sensor=base.sensor.replace(acc_noise=0.0, current_noise=0.0))
     points = [(i, j, s) for i in range(bs.size) for j in range(rpm.size) for s in seeds]
     plist = [base.replace(cut=base.cut.replace(rpm=float(rpm[j]), b0=float(bs[i]))) for i, j, _ in points]
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm  # optional dependency (the sb3 extra): imported when used
-
-        bar = tqdm(total=base.sim.max_steps, desc=f"stability map {bs.size} x {rpm.size}", unit="step")
+    bar = progress_bar(progress, base.sim.max_steps, f"stability map {bs.size} x {rpm.size}")
     rec = run_lockstep(
         policy,
         plist,

@@ -3,6 +3,7 @@ observations (the API and the contract are in test_env.py)."""
 
 from __future__ import annotations
 
+import itertools
 import math
 from typing import Any
 
@@ -285,3 +286,27 @@ def test_perturbation_out_of_bounds_or_not_a_number_rejected(perturbation: Any) 
     env = make()
     with pytest.raises(ValueError, match="perturbation"):
         env.reset(seed=0, options={"start": "steady", "perturbation": perturbation})
+
+
+def test_nice_limits_are_1_2_5_steps() -> None:
+    from lathe_env.envs.render import nice_limit
+
+    assert [nice_limit(v) for v in (0.7, 1.0, 1.01, 3.0, 7.5, 12.0, -40.0, 0.0)] == [1, 1, 2, 5, 10, 20, 50, 1e-3]
+
+
+def test_render_axes_stay_fixed_and_only_grow_within_an_episode() -> None:
+    env = make(render_mode="rgb_array")
+    env.reset(seed=0)
+    frames, limits = [], []
+    for _ in range(300):
+        env.step(act(0.0))
+        frames.append(env.render())
+        limits.append(list(env.unwrapped._renderer._limits))
+    assert all(f.shape == frames[0].shape and f.dtype == np.uint8 for f in frames)
+    for a, b in itertools.pairwise(limits):
+        assert all(y >= x for x, y in zip(a, b, strict=True))  # never shrink: a video does not jitter
+    lo, hi = env.unwrapped._renderer.axes[-1].get_xlim()  # time relative to now over a fixed window
+    tau_ms = 1e3 * env.unwrapped.params.cut.tau
+    assert hi == 0.0 and lo == pytest.approx(-3 * tau_ms, rel=0.02)
+    env.reset(seed=1)
+    assert env.unwrapped._renderer is None  # a new episode starts with new axes

@@ -281,3 +281,19 @@ def test_run_record_does_not_depend_on_the_batch() -> None:
     for key in ("vibration", "u", "sat", "in_cut", "F_mp"):
         np.testing.assert_array_equal(alone[key][:, 0], pair[key][:, 0])
     assert alone["vibration"].shape[0] == base.sim.max_steps
+
+
+def test_a_core_install_evaluates_without_tqdm(monkeypatch: pytest.MonkeyPatch) -> None:
+    # tqdm comes with the sb3 extra; without it a progress bar is skipped, not an ImportError
+    import builtins
+
+    real_import = builtins.__import__
+
+    def no_tqdm(name: str, *args: Any, **kwargs: Any) -> Any:
+        if name.startswith("tqdm"):
+            raise ImportError("No module named 'tqdm'")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_tqdm)
+    res = evaluate(PassivePolicy(), REDUCED, progress=True)
+    assert len(res.runs) == 4
