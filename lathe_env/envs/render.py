@@ -4,7 +4,7 @@ canvas, imported when the first frame is drawn: install the ``plot`` extra).
 A :class:`TraceRenderer` keeps one figure per episode. Its axes stay fixed while the episode runs: time relative to
 now over a window of fixed length, and y-limits on a 1-2-5 scale that only grow (so a recorded video does not
 jitter); the axes are drawn once and each frame redraws only the three lines onto the saved background (blitting).
-A frame costs about 5 ms against 110 ms when the whole figure was drawn anew for every frame.
+A frame costs about 2.5 ms against 100 ms when the whole figure was drawn anew for every frame (measured).
 """
 
 from __future__ import annotations
