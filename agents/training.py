@@ -42,18 +42,20 @@ from pathlib import Path
 from typing import Any
 
 from agents.checkpoints import CheckpointError, checkpoint_dirs, latest_checkpoint, load_newest, write_checkpoint
+from agents.policy_files import (
+    SB3Policy,
+    atomic_json,
+    env_config_for,
+    normalization_stats,
+    save_policy,
+)
 from agents.sb3 import (
     ALGOS,
     OFF_POLICY,
-    SB3Policy,
     Setup,
     algo_class,
-    atomic_json,
-    env_config_for,
     make_training_env,
-    normalization_stats,
     read_hyperparams,
-    save_policy,
     setup_from_hyperparams,
 )
 from lathe_env.atomic import atomic_output, atomic_write

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from agents.sb3 import load_policy as load_sb3_policy
+from agents.policy_files import load_policy as load_sb3_policy
 from lathe_env.envs import EnvConfig
 from lathe_env.evaluation import EvalProtocol, EvalResult, PassivePolicy, Policy, default_protocol, evaluate
 
@@ -229,13 +229,13 @@ def load_attr(spec: str, env_config: EnvConfig | None) -> LoadedPolicy:
     return LoadedPolicy(attr, obj, f"`{spec}` (your own policy)", cfg.to_kwargs())
 
 
-def load_sb3(path: Path, env_config: EnvConfig | None = None) -> LoadedPolicy:
-    """An SB3 model from ``path`` through :func:`agents.sb3.load_policy` (its record; ``env_config`` for a
+def load_sb3(path: Path, env_config: EnvConfig | None = None, vecnormalize: str | None = None) -> LoadedPolicy:
+    """An SB3 model from ``path`` through :func:`agents.policy_files.load_policy` (its record; ``env_config`` for a
     bare model)."""
-    if not path.is_file():
-        raise CLIError(f"--policy {str(path)!r}: no such model file")
+    if not path.exists():
+        raise CLIError(f"--policy {str(path)!r}: no such model file or run folder")
     try:
-        pol = load_sb3_policy(path, env_config=env_config)
+        pol = load_sb3_policy(path, env_config=env_config, vecnormalize=vecnormalize)
     except ValueError as exc:
         msg = str(exc)
         if "no model record" in msg:
@@ -248,10 +248,12 @@ def load_sb3(path: Path, env_config: EnvConfig | None = None) -> LoadedPolicy:
     norm = ", observations normalised as in training" if pol.normalization is not None else ""
     residual = f", residual on the PID (+-{pol.residual_volts * 1e3:g} mV)" if pol.residual_volts else ""
     desc = f"SB3 {pol.algo.upper()} model `{path}`{opts}{norm}{residual}"
+    if vecnormalize is not None:
+        desc += f" (normaliser: {vecnormalize})"
     return LoadedPolicy(pol.name, pol, desc, pol.env_kwargs)
 
 
-def load_policy(spec: str, env_config: EnvConfig | None = None) -> LoadedPolicy:
+def load_policy(spec: str, env_config: EnvConfig | None = None, vecnormalize: str | None = None) -> LoadedPolicy:
     """``passive``, ``pid``, the path of an SB3 model ``.zip`` or ``module:attr``; anything else is a
     :class:`CLIError`. ``env_config`` (``--env-kwargs``) gives the env options of a bare model or your own
     policy."""
@@ -262,8 +264,8 @@ def load_policy(spec: str, env_config: EnvConfig | None = None) -> LoadedPolicy:
     if spec == "pid":
         return load_pid()
     path = Path(spec)
-    if path.suffix.lower() == ".zip":
-        return load_sb3(path, env_config)
+    if path.suffix.lower() == ".zip" or path.is_dir():  # a model file, or an rl-zoo3 run folder
+        return load_sb3(path, env_config, vecnormalize)
     if ":" in spec and not path.exists():
         return load_attr(spec, env_config)
     raise CLIError(

@@ -25,6 +25,9 @@ class EvaluateArgs:
     """output folder (the tracked results/ folder only when asked for)"""
     env_kwargs: str | None = None
     """JSON object of env options for a model without a record or for module:attr, e.g. '{"history": 16}'"""
+    vecnormalize: str | None = None
+    """the VecNormalize file (VecNormalize.save) of a model trained with observation normalisation but saved
+    without our record; an rl-zoo3 run folder (or its <env>.zip) is read whole without it"""
     progress: bool | None = None
     """show a progress bar (default: when stderr is a terminal)"""
     reduced: bool = False
@@ -34,7 +37,7 @@ class EvaluateArgs:
 
 def run(cfg: EvaluateArgs, argv: Sequence[str]) -> int:
     """Score one policy beside the passive holder and the PID, write ``OUT/eval_<name>.csv``, print the table."""
-    lp = load_policy(cfg.policy, parse_env_kwargs(cfg.env_kwargs))
+    lp = load_policy(cfg.policy, parse_env_kwargs(cfg.env_kwargs), cfg.vecnormalize)
     t0 = time.perf_counter()
     proto = protocol(cfg.reduced)
     res = run_evaluation(lp, proto, cfg.progress)

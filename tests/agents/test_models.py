@@ -11,7 +11,7 @@ from typing import Any
 
 import pytest
 
-from agents.sb3 import load_policy
+from agents.policy_files import load_policy
 from lathe_env.evaluation import evaluate
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -14,6 +14,7 @@ import types
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import yaml
@@ -22,7 +23,8 @@ from conftest import load_script
 pytest.importorskip("stable_baselines3")
 
 from agents.pid import CascadePID
-from agents.sb3 import SB3Policy, load_policy, make_training_env, normalization_stats
+from agents.policy_files import SB3Policy, load_policy, normalization_stats
+from agents.sb3 import make_training_env
 from agents.training import HELD_OUT, checkpoint_dirs, latest_checkpoint, run_name
 from lathe_env.envs.config import EnvConfig, RandomConditions
 from lathe_env.evaluation import record_episode
@@ -153,6 +155,43 @@ def test_rl_zoo3_trains_from_our_hyperparameter_file(tmp_path: Path) -> None:
     entry = yaml.safe_load((ROOT / "agents/hyperparams/sac.yml").read_text())["lathe_env/Turning-v0"]
     line = next(ln for ln in proc.stdout.splitlines() if ln.startswith("env_kwargs="))
     assert ast.literal_eval(line.removeprefix("env_kwargs=")) == entry["env_kwargs"]
+
+    # the run folder is scored as trained: its env options from config.yml, its normaliser from vecnormalize.pkl
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    run = zips[0].parent
+    policy = load_policy(run)
+    assert policy.algo == "sac"
+    assert policy.env_config == EnvConfig(**entry["env_kwargs"])
+    obs = raw_observations(env_id="lathe_env/Turning-v0", **entry["env_kwargs"])
+    dummy = DummyVecEnv([lambda: gym.make("lathe_env/Turning-v0", **entry["env_kwargs"])])
+    vn = VecNormalize.load(str(run / "lathe_env-Turning-v0" / "vecnormalize.pkl"), dummy)
+    np.testing.assert_allclose(policy.normalize(obs), vn.normalize_obs(obs), rtol=1e-6, atol=1e-6)
+
+
+def test_a_plain_sb3_model_is_scored_through_its_own_normaliser(tmp_path: Path) -> None:
+    # trained outside this project: SB3's make_vec_env and VecNormalize, saved the SB3 way (no record)
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    kwargs = {"action_volts": 0.05}
+    venv = VecNormalize(make_vec_env("lathe_env/Turning-v0", n_envs=2, seed=0, env_kwargs=kwargs))
+    model = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, n_epochs=1, policy_kwargs={"net_arch": [8]})
+    model.learn(128)
+    model.save(tmp_path / "mine.zip")
+    venv.save(str(tmp_path / "vecnormalize.pkl"))
+    with pytest.raises(ValueError, match="no model record"):
+        load_policy(tmp_path / "mine.zip")  # options and normaliser unknown: refused, not scored wrongly
+    policy = load_policy(
+        tmp_path / "mine.zip", env_config=EnvConfig(**kwargs), vecnormalize=tmp_path / "vecnormalize.pkl"
+    )
+    obs = raw_observations(env_id="lathe_env/Turning-v0", **kwargs)
+    np.testing.assert_allclose(policy.normalize(obs), venv.normalize_obs(obs), rtol=1e-6, atol=1e-6)
+    # and from the command line
+    args = ["evaluate", "--policy", str(tmp_path / "mine.zip"), "--reduced", "--out", str(tmp_path / "out"),
+            "--env-kwargs", '{"action_volts": 0.05}', "--vecnormalize", str(tmp_path / "vecnormalize.pkl")]  # fmt: skip
+    assert train.main(args) == 0
 
 
 # ------------------------------------------------------------------------------------------ kill and resume

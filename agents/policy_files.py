@@ -1,0 +1,385 @@
+r"""Trained policies on disk: the model file, its record, and loading either back as a policy with ``predict``.
+
+A trained policy is stored as ``<algo>_<env>_seed<S>.zip`` (the SB3 model) beside ``<same stem>.json``: the
+algorithm, env id and env options, the observation normalisation statistics (``mean``, ``var``, ``clip_obs``,
+``epsilon`` of ``VecNormalize``, as ``obs_n = clip((obs - mean) / sqrt(var + epsilon), +-clip_obs)``), the
+hyperparameters, seed, budget and the command that trained it. :func:`load_policy` returns an object with SB3's
+``predict`` that applies that normalisation, so a shipped model is evaluated exactly like the PID
+(:func:`lathe_env.evaluation.evaluate` with the model's ``env_kwargs``).
+Records written elsewhere are read too: an rl-zoo3 run folder (``config.yml``, ``args.yml``,
+``vecnormalize.pkl``), or a bare SB3 model with its env options and a ``VecNormalize.save`` file passed along.
+Loading unpickles the model's objects (SB3's format): load model files from trusted sources only.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from numpy.typing import NDArray
+
+from agents.sb3 import ALGOS, algo_class
+from lathe_env.atomic import atomic_output, atomic_write
+from lathe_env.envs.config import EnvConfig
+
+__all__ = [
+    "SB3Policy",
+    "atomic_json",
+    "check_normalization",
+    "check_spaces",
+    "env_config_for",
+    "load_policy",
+    "normalization_from_vecnormalize",
+    "normalization_stats",
+    "read_record",
+    "record_env_config",
+    "save_model_atomic",
+    "save_policy",
+    "zoo_record",
+]
+
+
+def normalization_stats(venv: Any) -> dict[str, Any] | None:
+    """The observation statistics of a ``VecNormalize`` in ``venv``'s wrapper chain (JSON-able), or None."""
+    from stable_baselines3.common.vec_env import VecNormalize, unwrap_vec_wrapper
+
+    vn = unwrap_vec_wrapper(venv, VecNormalize) if venv is not None else None
+    if vn is None or not isinstance(vn, VecNormalize) or not vn.norm_obs:
+        return None
+    rms: Any = vn.obs_rms  # a RunningMeanStd for Box observations
+    return {
+        "mean": np.asarray(rms.mean, dtype=np.float64).tolist(),
+        "var": np.asarray(rms.var, dtype=np.float64).tolist(),
+        "count": float(rms.count),
+        "clip_obs": float(vn.clip_obs),
+        "epsilon": float(vn.epsilon),
+    }
+
+
+class SB3Policy:
+    """A trained SB3 model with its observation normalisation, behind SB3's ``predict``.
+
+    ``predict(observation, state, episode_start, deterministic)`` normalises the raw env observations as
+    ``VecNormalize`` did in training and calls the model (recurrent models get ``state`` and ``episode_start``).
+    ``env_config`` holds the env options the model was trained with (observation history, action range; the
+    evaluation draws no conditions itself, so its ``randomize`` does not matter there).
+    """
+
+    def __init__(
+        self,
+        model: Any,
+        norm: dict[str, Any] | None,
+        env_config: EnvConfig | dict[str, Any],
+        name: str,
+        algo: str,
+        residual_volts: float | None = None,
+    ) -> None:
+        self.model = model
+        self.residual_volts = residual_volts
+        self._pid: Any = None
+        if residual_volts is not None:
+            from agents.pid import CascadePID
+
+            self._pid = CascadePID()
+        self.name = name
+        self.algo = algo
+        self.env_config = EnvConfig.from_kwargs(env_config)
+        self._norm = norm
+        if norm is not None:
+            self._mean = np.asarray(norm["mean"], dtype=np.float64)
+            self._scale = 1.0 / np.sqrt(np.asarray(norm["var"], dtype=np.float64) + norm["epsilon"])
+            self._clip = float(norm["clip_obs"])
+            shape = getattr(model.observation_space, "shape", None)
+            if shape is not None and tuple(shape) != self._mean.shape:
+                raise ValueError(
+                    f"{name}: normalisation statistics of shape {self._mean.shape} for observations {shape}"
+                )
+
+    @property
+    def env_kwargs(self) -> dict[str, Any]:
+        """The env options as keyword arguments (``gym.make``, :func:`lathe_env.evaluation.evaluate`)."""
+        return self.env_config.to_kwargs()
+
+    @property
+    def normalization(self) -> dict[str, Any] | None:
+        """The observation statistics applied by :meth:`normalize` (None: observations pass unchanged)."""
+        return self._norm
+
+    def normalize(self, observation: NDArray[Any]) -> NDArray[np.float32]:
+        """``clip((obs - mean) / sqrt(var + epsilon), +-clip_obs)`` (identity without statistics)."""
+        obs = np.asarray(observation, dtype=np.float64)
+        if self._norm is None:
+            return obs.astype(np.float32)
+        return np.clip((obs - self._mean) * self._scale, -self._clip, self._clip).astype(np.float32)
+
+    def predict(
+        self,
+        observation: NDArray[Any],
+        state: Any = None,
+        episode_start: NDArray[np.bool_] | None = None,
+        deterministic: bool = True,
+    ) -> tuple[NDArray[Any], Any]:
+        """SB3's interface on raw TurningEnv observations ``(n_envs, obs_dim)``; a residual policy's ``state`` is
+        the pair (PID memory, model state)."""
+        if self._pid is None:
+            return self.model.predict(
+                self.normalize(observation), state=state, episode_start=episode_start, deterministic=deterministic
+            )
+        pid_state, model_state = (None, None) if state is None else state
+        base, pid_state = self._pid.predict(observation, pid_state, episode_start)
+        act, model_state = self.model.predict(
+            self.normalize(observation), state=model_state, episode_start=episode_start, deterministic=deterministic
+        )
+        k = float(self.residual_volts or 0.0) / self._pid.u_max
+        return base + k * np.asarray(act, dtype=np.float32).reshape(base.shape), (pid_state, model_state)
+
+
+def atomic_json(path: Path, data: dict[str, Any]) -> None:
+    """Write ``data`` as indented JSON to ``path`` atomically."""
+    text = json.dumps(data, indent=2, sort_keys=False, default=_json_default) + "\n"
+    atomic_write(path, text)
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    return str(obj)
+
+
+def save_model_atomic(model: Any, path: Path) -> None:
+    """``model.save`` to ``path`` (a .zip) through a temporary file and a rename."""
+    # SB3 appends .zip to names without it: the temporary name must end in .zip itself
+    atomic_output(path, lambda tmp: model.save(tmp), suffix=".zip")
+
+
+def save_policy(model: Any, path: str | Path, config: dict[str, Any], venv: Any = None) -> Path:
+    """Write the model ``path`` (.zip) and its sidecar ``path.with_suffix('.json')``: ``config`` plus the
+    observation normalisation statistics of ``venv``. Both atomically, the model first."""
+    p = Path(path)
+    if p.suffix != ".zip":
+        raise ValueError(f"model path must end in .zip, got {str(p)!r}")
+    save_model_atomic(model, p)
+    meta = {**config, "normalization": normalization_stats(venv)}
+    atomic_json(p.with_suffix(".json"), meta)
+    return p
+
+
+def env_config_for(env_id: str, env_kwargs: dict[str, Any] | None = None) -> EnvConfig:
+    """The full env configuration of ``env_id`` (its registered options) with ``env_kwargs`` on top."""
+    import gymnasium as gym
+
+    spec = gym.spec(env_id)
+    return EnvConfig.from_kwargs(dict(spec.kwargs), **(env_kwargs or {}))
+
+
+def record_env_config(meta: dict[str, Any], where: str) -> EnvConfig | None:
+    """The env configuration a model record stores: ``env_config`` (every option), or for records written before
+    it existed ``env_id`` + ``env_kwargs`` (the registered options of the id with the run's on top); ``None``
+    when the record has neither."""
+    try:
+        if "env_config" in meta:
+            return EnvConfig.from_dict(meta["env_config"])
+        if "env_kwargs" in meta:
+            return env_config_for(str(meta.get("env_id", "lathe_env/Turning-v0")), dict(meta["env_kwargs"]))
+    except (ValueError, TypeError) as exc:
+        raise ValueError(f"{where}: bad env options in the model record: {exc}") from None
+    return None
+
+
+def read_record(path: Path) -> dict[str, Any]:
+    """The JSON record ``path`` of a model, or ``{}`` when there is none; a file that is not a JSON object is a
+    ``ValueError`` naming it."""
+    if not path.is_file():
+        return {}
+    try:
+        meta = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: unreadable model record: {exc}") from None
+    if not isinstance(meta, dict):
+        raise ValueError(f"{path}: a model record must be a JSON object, got {type(meta).__name__}")
+    return meta
+
+
+def _positive_number(v: Any) -> bool:
+    """A finite real number > 0 (not a bool)."""
+    return not isinstance(v, bool) and isinstance(v, int | float) and math.isfinite(v) and v > 0
+
+
+def check_normalization(norm: Any, n_obs: int, where: str) -> dict[str, Any] | None:
+    """The observation statistics of a record, checked: ``mean`` and ``var`` finite of length ``n_obs`` with
+    ``var > 0``, ``clip_obs`` and ``epsilon`` finite and > 0. ``None`` passes (no normalisation)."""
+    if norm is None:
+        return None
+    if not isinstance(norm, dict):
+        raise ValueError(f"{where}: normalization must be an object or null, got {type(norm).__name__}")
+    for key in ("mean", "var", "clip_obs", "epsilon"):
+        if key not in norm:
+            raise ValueError(f"{where}: normalization.{key} is missing")
+    for key in ("mean", "var"):
+        try:
+            arr = np.asarray(norm[key], dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"{where}: normalization.{key} must be a list of numbers") from None
+        if arr.shape != (n_obs,):
+            raise ValueError(f"{where}: normalization.{key} has shape {arr.shape}, the observations ({n_obs},)")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{where}: normalization.{key} must be finite")
+        if key == "var" and not np.all(arr > 0):
+            raise ValueError(f"{where}: normalization.var must be > 0 everywhere, got {arr.min():g}")
+    for key in ("clip_obs", "epsilon"):
+        v = norm[key]
+        if not _positive_number(v):
+            raise ValueError(f"{where}: normalization.{key} must be a finite number > 0, got {v!r}")
+    return norm
+
+
+def check_spaces(model: Any, cfg: EnvConfig, where: str) -> None:
+    """The model's spaces must be a lathe_env policy's under ``cfg``: observations ``Box((cfg.n_obs,))``, actions
+    ``Box(-1, 1, (1,))``; a model of another env (or of other options) is refused, not scored."""
+    from gymnasium import spaces
+
+    obs_space, act_space = model.observation_space, model.action_space
+    if not isinstance(obs_space, spaces.Box) or tuple(obs_space.shape) != (cfg.n_obs,):
+        raise ValueError(
+            f"{where}: the model observes {obs_space}, but its env options give observations of shape ({cfg.n_obs},)"
+            f" (obs={cfg.obs!r}, history={cfg.history})"
+        )
+    if (
+        not isinstance(act_space, spaces.Box)
+        or tuple(act_space.shape) != (1,)
+        or not (np.all(act_space.low == -1.0) and np.all(act_space.high == 1.0))
+    ):
+        raise ValueError(f"{where}: the model acts in {act_space}, a lathe_env policy in Box(-1.0, 1.0, (1,))")
+
+
+class _ZooLoader(yaml.SafeLoader):
+    """rl-zoo3's ``config.yml``/``args.yml`` with their ``OrderedDict`` tags read as plain dicts (no code runs)."""
+
+
+def _ordered_dict(loader: yaml.SafeLoader, node: yaml.Node) -> dict[str, Any]:
+    pairs = loader.construct_sequence(node.value[0], deep=True) if isinstance(node, yaml.SequenceNode) else []
+    return {k: v for k, v in pairs}
+
+
+_ZooLoader.add_constructor("tag:yaml.org,2002:python/object/apply:collections.OrderedDict", _ordered_dict)
+
+
+def _zoo_yaml(path: Path) -> dict[str, Any]:
+    try:
+        data = yaml.load(path.read_text(encoding="utf-8"), Loader=_ZooLoader)
+    except (OSError, yaml.YAMLError) as exc:
+        raise ValueError(f"{path}: unreadable rl-zoo3 file: {str(exc).splitlines()[0]}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a mapping, got {type(data).__name__}")
+    return data
+
+
+def normalization_from_vecnormalize(path: Path) -> dict[str, Any] | None:
+    """The observation statistics of a ``VecNormalize`` saved by SB3 or rl-zoo3 (``vecnormalize.pkl``), as the
+    record's ``normalization``; None when it does not normalise observations. Unpickles: trusted files only."""
+    import pickle
+
+    try:
+        with path.open("rb") as fh:
+            vn = pickle.load(fh)
+    except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError) as exc:
+        raise ValueError(f"{path}: not a VecNormalize file ({type(exc).__name__}: {exc})") from None
+    rms = getattr(vn, "obs_rms", None)
+    if rms is None or not hasattr(rms, "mean"):
+        raise ValueError(f"{path}: not a VecNormalize of a Box observation space")
+    if not getattr(vn, "norm_obs", True):
+        return None
+    return {
+        "mean": np.asarray(rms.mean, dtype=np.float64).tolist(),
+        "var": np.asarray(rms.var, dtype=np.float64).tolist(),
+        "count": float(rms.count),
+        "clip_obs": float(vn.clip_obs),
+        "epsilon": float(vn.epsilon),
+    }
+
+
+def zoo_record(model_path: Path) -> dict[str, Any]:
+    """The record of a model saved by rl-zoo3 (``<run>/<env>.zip`` beside ``<run>/<env>/`` with ``config.yml``,
+    ``args.yml`` and ``vecnormalize.pkl``): algorithm, env id, env options (the hyperparameter entry's, then
+    the command line's) and normalisation; ``{}`` when ``model_path`` is not in such a run folder."""
+    stats = model_path.with_suffix("")
+    if not (stats / "config.yml").is_file():
+        return {}
+    config = _zoo_yaml(stats / "config.yml")
+    args = _zoo_yaml(stats / "args.yml") if (stats / "args.yml").is_file() else {}
+    record: dict[str, Any] = {"source": f"rl-zoo3 run {model_path.parent}"}
+    if args.get("algo"):
+        record["algo"] = str(args["algo"]).lower()
+    env_id = args.get("env")
+    env_kwargs = {**(config.get("env_kwargs") or {}), **(args.get("env_kwargs") or {})}
+    if env_id:
+        record["env_id"] = str(env_id)
+        record["env_kwargs"] = env_kwargs
+    if (stats / "vecnormalize.pkl").is_file():
+        record["normalization"] = normalization_from_vecnormalize(stats / "vecnormalize.pkl")
+    return record
+
+
+def _model_file(path: Path) -> Path:
+    """The model ``.zip`` of ``path``: the file itself, or in an rl-zoo3 run folder its ``<env>.zip``."""
+    if path.is_dir():
+        zips = sorted(z for z in path.glob("*.zip") if (z.with_suffix("") / "config.yml").is_file())
+        if len(zips) != 1:
+            raise ValueError(f"{path}: a run folder must hold one model <env>.zip beside its <env>/config.yml")
+        return zips[0]
+    return path
+
+
+def load_policy(
+    path: str | Path, env_config: EnvConfig | None = None, vecnormalize: str | Path | None = None
+) -> SB3Policy:
+    """The policy stored at ``path`` (a .zip with its .json record) as an :class:`SB3Policy`.
+
+    The algorithm, the env options (:class:`EnvConfig`) and the normalisation come from the record (ours, or an
+    rl-zoo3 run's ``config.yml``, ``args.yml`` and ``vecnormalize.pkl``; ``path`` may be the run folder), and are
+    checked against the model (:func:`check_spaces`, :func:`check_normalization`). A bare SB3 file (no record)
+    gets its algorithm from the file name prefix (``ppo_``, ``sac_``, ...; without one PPO, SAC and TD3 are
+    tried), its normalisation from ``vecnormalize`` (a ``VecNormalize.save`` file) and its env options from
+    ``env_config``: they are not guessed from the observation shape (a wrong guess scores a policy on
+    observations it never saw). Errors are one-line ``ValueError`` naming the file and the field.
+
+    Loading unpickles the model's objects: load model files from trusted sources only.
+    """
+    p = _model_file(Path(path))
+    if not p.is_file():
+        raise ValueError(f"no such model file: {str(p)!r}")
+    meta_path = p.with_suffix(".json")
+    meta = read_record(meta_path) or zoo_record(p)
+    if vecnormalize is not None:  # the normaliser a bare model was trained with, saved by SB3's VecNormalize.save
+        meta = {**meta, "normalization": normalization_from_vecnormalize(Path(vecnormalize))}
+    cfg = env_config if env_config is not None else record_env_config(meta, str(meta_path))
+    if cfg is None:
+        what = "no model record" if not meta else "a model record without env options"
+        raise ValueError(f"{p}: {what} ({meta_path.name}); pass env_config=EnvConfig(...)")
+    residual = meta.get("residual_volts")
+    if residual is not None and not _positive_number(residual):
+        raise ValueError(f"{meta_path}: residual_volts must be a finite number > 0 or null, got {residual!r}")
+    algo = str(meta.get("algo", "")).lower()
+    if algo and algo not in ALGOS:
+        raise ValueError(f"{meta_path}: algo must be one of {sorted(ALGOS)}, got {algo!r}")
+    if not algo:
+        algo = next((a for a in sorted(ALGOS, key=len, reverse=True) if p.stem.lower().startswith(a + "_")), "")
+    candidates = [algo] if algo else ["ppo", "sac", "td3"]
+    errors = []
+    for name in candidates:
+        cls = algo_class(name)
+        try:
+            model = cls.load(p, device="cpu")
+        except Exception as exc:  # a file of another algorithm fails in many ways
+            errors.append(f"{name}: {type(exc).__name__}: {exc}")
+            continue
+        check_spaces(model, cfg, str(p))
+        norm = check_normalization(meta.get("normalization"), cfg.n_obs, str(meta_path))
+        return SB3Policy(model, norm, cfg, p.stem, name, residual_volts=residual)
+    raise ValueError(f"{p}: cannot load as {' / '.join(candidates)}: " + "; ".join(errors))
