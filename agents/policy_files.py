@@ -50,7 +50,12 @@ def normalization_stats(venv: Any) -> dict[str, Any] | None:
     vn = unwrap_vec_wrapper(venv, VecNormalize) if venv is not None else None
     if vn is None or not isinstance(vn, VecNormalize) or not vn.norm_obs:
         return None
-    rms: Any = vn.obs_rms  # a RunningMeanStd for Box observations
+    return _stats_of(vn)
+
+
+def _stats_of(vn: Any) -> dict[str, Any]:
+    """The observation statistics of a ``VecNormalize`` (its ``obs_rms`` a RunningMeanStd of Box observations)."""
+    rms: Any = vn.obs_rms
     return {
         "mean": np.asarray(rms.mean, dtype=np.float64).tolist(),
         "var": np.asarray(rms.var, dtype=np.float64).tolist(),
@@ -295,13 +300,7 @@ def normalization_from_vecnormalize(path: Path) -> dict[str, Any] | None:
         raise ValueError(f"{path}: not a VecNormalize of a Box observation space")
     if not getattr(vn, "norm_obs", True):
         return None
-    return {
-        "mean": np.asarray(rms.mean, dtype=np.float64).tolist(),
-        "var": np.asarray(rms.var, dtype=np.float64).tolist(),
-        "count": float(rms.count),
-        "clip_obs": float(vn.clip_obs),
-        "epsilon": float(vn.epsilon),
-    }
+    return _stats_of(vn)
 
 
 def zoo_record(model_path: Path) -> dict[str, Any]:
