@@ -38,7 +38,7 @@ from lathe_env import stability
 from lathe_env.atomic import atomic_write
 from lathe_env.envs.batch import ACC_SCALE
 from lathe_env.envs.config import RandomConditions
-from lathe_env.evaluation import run_lockstep
+from lathe_env.evaluation import metrics, run_lockstep
 from lathe_env.params import TurningParams, default_params
 from lathe_env.statespace import StateSpace
 
@@ -211,7 +211,7 @@ def score(gains: PIDGains, conditions: list[TurningParams], episode_s: float = 0
     plist = [c.replace(sim=c.sim.replace(episode_s=episode_s)) for c in conditions]
     rec = run_lockstep(CascadePID(conditions[0], gains), plist, [seed + k for k in range(len(plist))])
     v = rec["vibration"]
-    rms = np.sqrt(np.mean(v[v.shape[0] // 2 :] ** 2, axis=0)) * 1e6
+    rms = np.asarray(metrics.rms(v[v.shape[0] // 2 :])) * 1e6
     rms = np.where(rec["terminated"], 1e4, rms)  # a run that hit the damage limit is as bad as it gets
     return float(np.mean(rms))
 

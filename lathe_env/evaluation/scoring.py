@@ -41,7 +41,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from lathe_env.envs.config import EnvConfig
-from lathe_env.evaluation.metrics import growth_rate, settling_time
+from lathe_env.evaluation.metrics import growth_rate, peak, rms, settling_time
 from lathe_env.evaluation.protocol import EvalProtocol, default_protocol
 from lathe_env.evaluation.rollout import Policy, progress_bar, run_lockstep
 from lathe_env.params import TurningParams
@@ -86,10 +86,10 @@ def _run_metrics(v: NDArray[np.float64], u: NDArray[np.float64], sat: NDArray[np
     except ValueError:
         sigma = float("nan")
     return {
-        "rms_um": float(np.sqrt(np.mean(half**2)) * 1e6),
-        "peak_um": float(np.max(np.abs(half)) * 1e6),
+        "rms_um": float(rms(half)) * 1e6,
+        "peak_um": float(peak(half)) * 1e6,
         "settling_s": float(settling),
-        "u_rms_V": float(np.sqrt(np.mean(u**2))),
+        "u_rms_V": float(rms(u)),
         "sat_frac": float(np.mean(sat)),
         "growth": sigma,
     }

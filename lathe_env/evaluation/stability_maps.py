@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from lathe_env.envs.config import EnvConfig
-from lathe_env.evaluation.metrics import dominant_frequency, growth_rate
+from lathe_env.evaluation.metrics import dominant_frequency, growth_rate, rms
 from lathe_env.evaluation.rollout import Policy, progress_bar, run_lockstep
 from lathe_env.params import TurningParams
 from lathe_env.plant import OUT, simulate
@@ -117,7 +117,7 @@ def stability_map(
     left = ~rec["in_cut"].all(axis=0) | rec["terminated"]
     # the vibration is d - d_eq with d_eq ~ 1e-5 m: a decayed run reaches the round-off floor (~1e-20 m), where
     # its "growth" fit is about zero; such a run is stable
-    decayed = np.sqrt(np.mean(half[-max(1, half.shape[0] // 4) :] ** 2, axis=0)) < 1e-6 * abs(perturbation)
+    decayed = np.asarray(rms(half[-max(1, half.shape[0] // 4) :])) < 1e-6 * abs(perturbation)
     shape = (bs.size, rpm.size, len(seeds))
     growth = np.asarray(sigma).reshape(shape).mean(axis=2)
     left_cut = np.asarray(left.reshape(shape).any(axis=2), dtype=bool)

@@ -115,7 +115,7 @@ class TurningCore:
         plist = params if isinstance(params, list) else [params] * n_envs
         if len(plist) != n_envs:
             raise ValueError(f"got {len(plist)} parameter sets for {n_envs} envs")
-        N = n_envs
+        N = n_envs  # rows of every per-env array
         ns = plant.n_states
         self._dims = (0,) * ns  # its length is the kernel's compile-time state count
         n_probe = len(plant.probes)
@@ -136,7 +136,6 @@ class TurningCore:
         self.lim_hi = np.zeros((N, len(clamps)))
         self.d_states = np.array(plant.d_states, dtype=np.int64)
         self.pars = np.zeros(N, dtype=KERNEL_SCALARS)
-        self._u_max = np.zeros(N)  # a contiguous copy of pars["u_max"] (the batch checks actions against it)
         self.x_eq = np.zeros((N, ns))
         self.u = np.zeros(N)
         self.out = np.zeros((N, len(out_columns(plant, plist[0]))))
@@ -148,7 +147,7 @@ class TurningCore:
     @property
     def u_max(self) -> FloatArray:
         """Amplifier limit of each env [V], shape (n_envs,)."""
-        return self._u_max
+        return np.asarray(self.pars["u_max"])  # a view of the kernel's scalars (derived, not a second copy)
 
     def discretisation(self, p: TurningParams) -> Discretisation:
         """The (cached) discretisation of ``p``."""
@@ -182,7 +181,6 @@ class TurningCore:
         self.lim_lo[e] = disc.limit_lo
         self.lim_hi[e] = disc.limit_hi
         self.pars[e] = disc.scalars
-        self._u_max[e] = p.valve.u_max
         self.x_eq[e] = disc.x_eq
         need = int(disc.scalars["delay_n"]) + 4
         if need > self.buf.shape[1]:
