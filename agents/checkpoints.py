@@ -9,7 +9,7 @@ its size and SHA-256. Writing (:func:`write_checkpoint`):
    complete or absent;
 3. only then are the complete checkpoints beyond the newest :data:`KEEP` removed, each first renamed to
    ``.deleting.step_<N>`` so that a half-removed folder never looks like a checkpoint; leftovers of a killed write
-   or prune (``.step_*.partial``, ``.deleting.*``) are removed by the next write.
+   or prune (``.step_*.partial``, ``.deleting.*``) are removed when the next write starts.
 
 A kill at any moment therefore leaves the previous complete checkpoint in place. Resuming
 (:func:`load_newest`) verifies the newest checkpoint against its ``state.json`` (every part present, sizes and
@@ -115,14 +115,12 @@ def clean_orphans(run_dir: Path) -> list[Path]:
     return removed
 
 
-def _write_file(path: Path, write: Callable[[Path], Any], suffix: str) -> Path:
-    """``write`` into the temporary folder and fsync; SB3 appends ``suffix`` to names without it, so the name has
-    it already. Returns the path written."""
+def _write_file(path: Path, write: Callable[[Path], Any]) -> Path:
+    """``write`` the file ``path`` in the temporary folder (its name has the suffix SB3 would add) and fsync it."""
     write(path)
-    real = path if path.exists() else path.with_name(path.name + suffix)
-    with real.open("rb+") as fh:
+    with path.open("rb+") as fh:
         os.fsync(fh.fileno())
-    return real
+    return path
 
 
 def write_checkpoint(
@@ -146,15 +144,15 @@ def write_checkpoint(
     tmp = root / f".{final.name}{_PARTIAL}"
     tmp.mkdir()
     stage("folder")
-    files = [_write_file(tmp / "model.zip", lambda p: model.save(p), ".zip")]
+    files = [_write_file(tmp / "model.zip", lambda p: model.save(p))]
     stage("model.zip")
     vn = unwrap_vec_wrapper(model.get_env(), VecNormalize)
     if vn is not None:
-        files.append(_write_file(tmp / "vecnormalize.pkl", lambda p: vn.save(str(p)), ""))
+        files.append(_write_file(tmp / "vecnormalize.pkl", lambda p: vn.save(str(p))))
         stage("vecnormalize.pkl")
     state: dict[str, Any] = {"num_timesteps": step, **(extra or {})}
     if algo in OFF_POLICY:
-        files.append(_write_file(tmp / "replay_buffer.pkl", lambda p: model.save_replay_buffer(p), ".pkl"))
+        files.append(_write_file(tmp / "replay_buffer.pkl", lambda p: model.save_replay_buffer(p)))
         state["replay_buffer_size"] = int(model.replay_buffer.size())
         stage("replay_buffer.pkl")
     state["files"] = {f.name: {"bytes": f.stat().st_size, "sha256": _sha256(f)} for f in files}
@@ -172,9 +170,8 @@ def write_checkpoint(
         doomed = root / f"{_DELETING}{old.name}"
         old.rename(doomed)  # first out of sight, then removed: a kill here leaves no half checkpoint
         stage("prune-renamed")
-        shutil.rmtree(doomed, ignore_errors=True)
+        shutil.rmtree(doomed, ignore_errors=True)  # what stays (a kill, a busy file) the next write removes
         stage("pruned")
-    clean_orphans(run_dir)
     return final
 
 

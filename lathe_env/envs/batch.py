@@ -19,7 +19,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from lathe_env.envs.config import EnvConfig, ObsMode, StartMode, parse_reset_options
+from lathe_env.envs.config import EnvConfig, parse_reset_options
 from lathe_env.params import TurningParams
 from lathe_env.plant import OUT, TurningCore
 from lathe_env.plant.turning import I_COIL, N_STATES, P_L, X_B, X_CT, X_E, X_V, X_W
@@ -289,10 +289,6 @@ class EnvBatch:
         self.config = cfg
         self.base_params = plist
         self.params = list(plist)
-        self.obs_mode: ObsMode = cfg.obs
-        self.history = cfg.history
-        self.randomize = cfg.randomize
-        self.start: StartMode = cfg.start
         self.r_cap = (cfg.damage_limit / cfg.d_ref) ** 2
         self.core = TurningCore(n, plist)
         self.n_obs = cfg.n_obs
@@ -356,8 +352,8 @@ class EnvBatch:
         ``perturbation`` [m].
         """
         start, perturbation = parse_reset_options(options, self.config.start)
-        if self.randomize is not None:
-            self.params[e], self.conditions[e] = self.randomize.draw(self.base_params[e], rng)
+        if self.config.randomize is not None:
+            self.params[e], self.conditions[e] = self.config.randomize.draw(self.base_params[e], rng)
             self.core.set_params(e, self.params[e])
         else:
             self.conditions[e] = {"rpm": self.params[e].cut.rpm, "b0": self.params[e].cut.b0}
@@ -378,10 +374,10 @@ class EnvBatch:
         # acceleration at t = 0 from the model (the cutting force of the entry acts at once)
         acc_w = float(self.core.workpiece_acceleration(e))
         s_del = float(self.core.delayed_surface(e))
-        measured = self.obs_mode == "measured"
+        measured = self.config.obs == "measured"
         core = self.core
         if measured:
-            for _ in range(self.history):  # fill the history with the initial measurement
+            for _ in range(self.config.history):  # fill the history with the initial measurement
                 _observe_measured(e, self.obs, core.x, acc_w, draws[0, 0], draws[0, 1], self.i_scale[e], self.obs32)
         else:
             _observe_full(e, self.obs, core.x, core.x_eq, self.full_scale, s_del, float(self.d_eq[e]), self.obs32)
@@ -415,7 +411,7 @@ class EnvBatch:
         core = self.core
         cfg = self.config
         out = core.step(self.u)
-        measured = self.obs_mode == "measured"
+        measured = self.config.obs == "measured"
         if not measured:
             self._s_del[:] = core.delayed_surface()
         _post_step(
