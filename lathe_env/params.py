@@ -34,6 +34,7 @@ __all__ = [
     "SensorParams",
     "SimParams",
     "TurningParams",
+    "VERSIONS",
     "ValveParams",
     "default_params",
 ]
@@ -77,6 +78,12 @@ class _Group:
                 raise ValueError(f"{name} must be >= 0, got {value!r}")
             if check == "int>=1" and (not fv.is_integer() or fv < 1):
                 raise ValueError(f"{name} must be a whole number >= 1, got {value!r}")
+            if check == "int>=0" and (not fv.is_integer() or fv < 0):
+                raise ValueError(f"{name} must be a whole number >= 0, got {value!r}")
+            if check == "fraction" and not 0 <= fv < 1:
+                raise ValueError(f"{name} must be a fraction of rated current in [0, 1), got {value!r}")
+            if check == "signed fraction" and not -1 < fv < 1:
+                raise ValueError(f"{name} must be a fraction of rated current in (-1, 1), got {value!r}")
             unit = f.metadata.get("unit", "")
             if unit in _RANGES and fv != 0.0:  # 0 is an allowed "absent" (no spring, no damper) where check allows
                 lo, hi = _RANGES[unit]
@@ -86,7 +93,7 @@ class _Group:
                         f"({lo:g} to {hi:g} {unit})"
                     )
             # numpy scalars are welcome; store plain Python numbers so that hashing and equality are exact
-            object.__setattr__(self, f.name, int(fv) if check == "int>=1" else fv)
+            object.__setattr__(self, f.name, int(fv) if check in ("int>=1", "int>=0") else fv)
         self._check()
 
     def _check(self) -> None:
@@ -136,6 +143,13 @@ class ValveParams(_Group):
     omega_n: float = _p(2 * math.pi * 150.0, "rad/s", "estimate: -90 deg phase at 100-200 Hz for this class")
     zeta: float = _p(0.6, "1", "estimate: spool damping ratio")
     u_max: float = _p(10.0, "V", "servo amplifier range")
+    # The servovalve's nonidealities (Turning-v1), fractions of the rated current i_max, between the coil current
+    # and the spool command (lathe_env.plant.turning): 0 is the paper's ideal valve (Turning-v0).
+    threshold: float = _p(0.0, "1", "dead band half-width, fraction of i_max (v1: V1_THRESHOLD)", "fraction")
+    hysteresis: float = _p(0.0, "1", "width of the play loop, fraction of i_max (v1: V1_HYSTERESIS)", "fraction")
+    null_bias: float = _p(
+        0.0, "1", "null shift, fraction of i_max; zero flow at i = -null_bias i_max", "signed fraction"
+    )
 
 
 @dataclass(frozen=True)
@@ -151,6 +165,10 @@ class HydraulicParams(_Group):
     V0: float = _p(2.0e-5, "m^3", "estimate: both chambers together, V_A = V_B = V0/2")
     beta: float = _p(1.4e9, "Pa", "mineral oil, effective bulk modulus (1.2-2 GPa)")
     P_s: float = _p(21.0e6, "Pa", "supply pressure, 210 bar")
+    # Cylinder end stops (Turning-v1): 0 is no stop (the paper's model, Turning-v0).
+    stroke_max: float = _p(0.0, "m", "half stroke of the cylinder, |x_e - x_b| at the stops; 0: none (v0)", ">=0")
+    k_stop: float = _p(1.0e8, "N/m", "estimate: end cushion contact stiffness (contact mode about 920 Hz)")
+    h_stop: float = _p(1.73e4, "N s/m", "estimate: end cushion damping, zeta = 0.5 of the contact mode", ">=0")
 
     @property
     def k_h(self) -> float:
@@ -187,6 +205,10 @@ class SensorParams(_Group):
     _group = "sensor"
     acc_noise: float = _p(0.05, "m/s^2", "estimate: accelerometer plus cutting noise", ">=0")
     current_noise: float = _p(1e-5, "A", "estimate: coil current sense", ">=0")
+    stroke_noise: float = _p(1e-6, "m", "estimate: LVDT on the eliminator stroke, 0.01 % of a 10 mm range", ">=0")
+    aa_cutoff_hz: float = _p(
+        0.0, "Hz", "anti-aliasing filter of the accelerometer, 2nd-order Butterworth corner; 0: none (v0)", ">=0"
+    )
 
 
 @dataclass(frozen=True)
@@ -198,6 +220,12 @@ class SimParams(_Group):
     substeps: int = _p(10, "1", "physics sub-steps per control step; halving changes d(t) < 1e-3", "int>=1")
     episode_s: float = _p(
         1.0, "s", "episode length: 2000 control steps, about 1.75 e-foldings of the default passive chatter"
+    )
+    latency_steps: int = _p(
+        0,
+        "1",
+        "control periods between measurement and actuation (v1: 1, the DAC written at the next sample)",
+        "int>=0",
     )
 
     @property
@@ -224,11 +252,28 @@ class SimParams(_Group):
             )
 
 
+#: Rig versions (DESIGN section 6): 0 the paper's idealised rig, 1 the realistic rig.
+VERSIONS = (0, 1)
+
+#: The fields only the realistic rig models, with the value that means "absent" (the paper's ideal rig, v0).
+_V1_ONLY = {
+    ("valve", "threshold"): 0.0,
+    ("valve", "hysteresis"): 0.0,
+    ("valve", "null_bias"): 0.0,
+    ("hydraulic", "stroke_max"): 0.0,
+    ("sensor", "aa_cutoff_hz"): 0.0,
+}
+
+
 @dataclass(frozen=True)
 class TurningParams:
-    """All parameters of the model, in groups ``mech``, ``valve``, ``hydraulic``, ``cut``, ``sensor``, ``sim``.
+    """All parameters of the model, in groups ``mech``, ``valve``, ``hydraulic``, ``cut``, ``sensor``, ``sim``,
+    and the rig ``version`` (0: the paper's idealised rig, ``Turning-v0``; 1: the realistic rig, ``Turning-v1``,
+    see :func:`default_params`).
 
-    Frozen; change with :meth:`replace` (or :func:`dataclasses.replace`), which validates again.
+    Frozen; change with :meth:`replace` (or :func:`dataclasses.replace`), which validates again. Version 0 has
+    no servovalve nonidealities, end stops or anti-aliasing filter: setting one of them on it raises
+    ``ValueError`` (use ``default_params(version=1)``), so that nothing is silently ignored.
     """
 
     mech: MechParams = field(default_factory=MechParams)
@@ -237,8 +282,12 @@ class TurningParams:
     cut: CutParams = field(default_factory=CutParams)
     sensor: SensorParams = field(default_factory=SensorParams)
     sim: SimParams = field(default_factory=SimParams)
+    version: int = 0
 
     def __post_init__(self) -> None:
+        if isinstance(self.version, bool) or self.version not in VERSIONS:
+            raise ValueError(f"version must be one of {VERSIONS}, got {self.version!r}")
+        object.__setattr__(self, "version", int(self.version))
         types = {
             "mech": MechParams,
             "valve": ValveParams,
@@ -264,17 +313,79 @@ class TurningParams:
                 f"{self.sim.substeps!r} gives a delay of {delay_steps:.3g} sub-steps, more than the "
                 f"{MAX_DELAY_SUBSTEPS} the delay buffer allows"
             )
+        if self.version == 0:
+            for (group, name), absent in _V1_ONLY.items():
+                if getattr(getattr(self, group), name) != absent:
+                    raise ValueError(
+                        f"{group}.{name} is modelled by the realistic rig only (version 1); the paper's ideal rig "
+                        f"(version 0) has {absent!r}: use lathe_env.default_params(version=1)"
+                    )
+        else:
+            if self.hydraulic.stroke_max <= 0:
+                raise ValueError(f"hydraulic.stroke_max must be > 0 on version 1, got {self.hydraulic.stroke_max!r}")
+            if not self.sensor.aa_cutoff_hz > 0:
+                raise ValueError(f"sensor.aa_cutoff_hz must be > 0 on version 1, got {self.sensor.aa_cutoff_hz!r}")
+            geometric = self.hydraulic.V0 / (2.0 * self.hydraulic.A_p)
+            if self.hydraulic.stroke_max >= geometric:
+                raise ValueError(
+                    f"hydraulic.stroke_max = {self.hydraulic.stroke_max!r} m must be below the oil column's length "
+                    f"V0 / (2 A_p) = {geometric:.4g} m (each chamber keeps some oil at its stop)"
+                )
 
     def replace(self, **changes: Any) -> TurningParams:
         """A copy with whole groups replaced, e.g. ``p.replace(cut=p.cut.replace(b0=1e-4))``."""
         return dataclasses.replace(self, **changes)
 
 
-def default_params() -> TurningParams:
-    """The default parameter set: the paper's rig with the default cutting condition of ``Turning-v0``.
+# ---------------------------------------------------------------------------------------- the realistic rig (v1)
+# Sources: shared/PARAMETERS.md, "The realistic rig (v1)". The passive machine is v0's (valve closed, same oil
+# column), so the passive lobes are the same; what changes is the valve's size, its nonidealities, the stops, the
+# sensor chain and the controller's timing.
 
-    Default condition: 1500 rpm (cutting speed 188 m/min at D = 40 mm) and a width of cut of 0.2447 mm, which is
+#: Flow gain at full spool [m^3/s]: 0.66 L/min no-load at 210 bar, a micro servovalve rated 0.38 L/min at 70 bar
+#: valve drop (Moog 30 series class: up to 12 L/min at 210 bar, smaller ratings available), scaled by
+#: sqrt(210/70). 50 x below v0's 19 L/min valve, whose 1 m/s of no-load piston speed put every controller at
+#: 0.1 % of rated current, below any valve's threshold (valve makers warn that oversizing the flow capacity
+#: needlessly reduces accuracy).
+V1_K_Q = 1.1e-5
+#: Amplifier range [V] = R i_max: the action range maps to the rated current at DC (v0's 10 V gave 50 mA of
+#: steady current, 3.3 x rated, so 70 % of its range only drove the spool into its stop).
+V1_U_MAX = 3.0
+#: Dead band half-width, fraction of rated current: Vickers SA4 data (deadband 0.2 %); Moog 760 class < 0.5 %.
+V1_THRESHOLD = 0.002
+#: Width of the hysteresis loop, fraction of rated current: Vickers SA4 data (< 2 %); Moog 760 class < 3 %.
+V1_HYSTERESIS = 0.02
+#: Half stroke [m]: a 32 mm bore compact cylinder of 20 mm stroke (estimate; the oil column V0 / (2 A_p) is
+#: 18.2 mm per chamber at mid-stroke, so each chamber keeps 8 mm of oil at its stop).
+V1_STROKE_MAX = 0.010
+#: Anti-aliasing corner [Hz]: a 2nd-order Butterworth at a quarter of the 2 kHz sampling rate (estimate; the
+#: usual choice of a fixed analogue filter before the ADC, -12 dB at the Nyquist frequency).
+V1_AA_CUTOFF_HZ = 500.0
+#: Control periods between a measurement and its actuation: the controller writes its DAC at the next sample.
+V1_LATENCY_STEPS = 1
+
+
+def default_params(version: int = 0) -> TurningParams:
+    """The default parameter set of rig ``version`` at the default cutting condition.
+
+    ``version=0``: the paper's idealised rig (``Turning-v0``): an ideal, oversized valve, no stops, no sensor
+    filter, no latency. ``version=1``: the realistic rig (``Turning-v1``, the recommended one): the same passive
+    machine with a micro servovalve sized for micrometre vibration (:data:`V1_K_Q`, :data:`V1_U_MAX`), its
+    threshold and hysteresis, cylinder end stops, the accelerometer's anti-aliasing filter and one control period
+    of latency (the ``V1_*`` constants name their sources).
+
+    Default condition (both): 1500 rpm (cutting speed 188 m/min at D = 40 mm) and a width of cut of 0.2447 mm,
     1.3 x the analytic passive stability limit b_lim(1500 rpm) = 0.1882 mm, so the passive system chatters and a
     good controller has room to stabilise it (``lathe_env.stability.b_lim``).
     """
-    return TurningParams()
+    if isinstance(version, bool) or version not in VERSIONS:
+        raise ValueError(f"version must be one of {VERSIONS}, got {version!r}")
+    if version == 0:
+        return TurningParams()
+    return TurningParams(
+        valve=ValveParams(u_max=V1_U_MAX, threshold=V1_THRESHOLD, hysteresis=V1_HYSTERESIS),
+        hydraulic=HydraulicParams(K_q=V1_K_Q, stroke_max=V1_STROKE_MAX),
+        sensor=SensorParams(aa_cutoff_hz=V1_AA_CUTOFF_HZ),
+        sim=SimParams(latency_steps=V1_LATENCY_STEPS),
+        version=1,
+    )

@@ -42,10 +42,23 @@ ZERO_ALLOWED = {
     ("cut", "b0"),
     ("sensor", "acc_noise"),
     ("sensor", "current_noise"),
+    ("sensor", "stroke_noise"),
+    ("sensor", "aa_cutoff_hz"),  # 0: no filter (v0)
+    ("hydraulic", "stroke_max"),  # 0: no end stop (v0)
+    ("hydraulic", "h_stop"),
+}
+#: Fields with a check of their own (fractions of rated current, a whole number that may be 0), tested below.
+OWN_CHECK = {
+    ("valve", "threshold"),
+    ("valve", "hysteresis"),
+    ("valve", "null_bias"),
+    ("sim", "latency_steps"),
 }
 
 ALL_FIELDS = [(g, f.name) for g, cls in GROUPS.items() for f in dataclasses.fields(cls)]
-STRICTLY_POSITIVE = [gf for gf in ALL_FIELDS if gf not in ZERO_ALLOWED and gf != ("sim", "substeps")]
+STRICTLY_POSITIVE = [
+    gf for gf in ALL_FIELDS if gf not in ZERO_ALLOWED and gf not in OWN_CHECK and gf != ("sim", "substeps")
+]
 
 
 def make_group(group: str, **changes: Any) -> Any:
@@ -60,8 +73,8 @@ def field_error(group: str, name: str, text: str) -> str:
 
 # ------------------------------------------------------------------------------------------- metadata
 def test_group_list_is_complete() -> None:
-    assert [f.name for f in dataclasses.fields(TurningParams)] == list(GROUPS)
-    assert len(ALL_FIELDS) == 13 + 6 + 5 + 4 + 2 + 3
+    assert [f.name for f in dataclasses.fields(TurningParams)] == [*GROUPS, "version"]
+    assert len(ALL_FIELDS) == 13 + 9 + 8 + 4 + 4 + 4
 
 
 @pytest.mark.parametrize(("group", "name"), ALL_FIELDS)
@@ -78,7 +91,7 @@ def test_defaults_are_finite_numbers(group: str, name: str) -> None:
     value = getattr(make_group(group), name)
     assert isinstance(value, int | float) and not isinstance(value, bool)
     assert math.isfinite(value)
-    assert value > 0 or (group, name) in ZERO_ALLOWED
+    assert value > 0 or (group, name) in ZERO_ALLOWED | OWN_CHECK
 
 
 # ----------------------------------------------------------------------------------------- validation
@@ -432,3 +445,76 @@ def test_a_width_of_cut_that_overflows_the_maps_rejected() -> None:
     q = p.replace(cut=p.cut.replace(b0=1e300))
     with pytest.raises(ValueError, match="map of these parameters is not finite"):
         lathe_env.TurningEnv(q)
+
+
+# ------------------------------------------------------------------------------ rig versions (Turning-v1)
+@pytest.mark.parametrize("name", ["threshold", "hysteresis"])
+@pytest.mark.parametrize("value", [-0.01, 1.0, 2.0])
+def test_valve_fractions_are_checked(name: str, value: float) -> None:
+    with pytest.raises(ValueError, match=re.escape(f"valve.{name} must be a fraction of rated current in [0, 1)")):
+        ValveParams(**{name: value})
+
+
+@pytest.mark.parametrize("value", [-1.0, 1.0, 5.0])
+def test_null_bias_is_a_signed_fraction(value: float) -> None:
+    with pytest.raises(ValueError, match=re.escape("valve.null_bias must be a fraction of rated current in (-1, 1)")):
+        ValveParams(null_bias=value)
+    assert ValveParams(null_bias=-0.02).null_bias == -0.02
+
+
+@pytest.mark.parametrize("value", [-1, 0.5])
+def test_latency_is_a_whole_number(value: float) -> None:
+    with pytest.raises(ValueError, match=re.escape("sim.latency_steps must be a whole number >= 0")):
+        SimParams(latency_steps=value)
+    assert SimParams(latency_steps=0).latency_steps == 0
+
+
+@pytest.mark.parametrize(
+    ("group", "changes"),
+    [
+        ("valve", {"threshold": 0.002}),
+        ("valve", {"hysteresis": 0.02}),
+        ("valve", {"null_bias": 0.01}),
+        ("hydraulic", {"stroke_max": 0.01}),
+        ("sensor", {"aa_cutoff_hz": 500.0}),
+    ],
+)
+def test_v0_refuses_what_only_v1_models(group: str, changes: dict[str, float]) -> None:
+    """The ideal rig does not model the nonidealities: setting one there is an error, never silently ignored."""
+    p = lathe_env.default_params(version=0)
+    name = next(iter(changes))
+    with pytest.raises(ValueError, match=re.escape(f"{group}.{name} is modelled by the realistic rig only")):
+        p.replace(**{group: getattr(p, group).replace(**changes)})
+    # ... and v1 takes it
+    p1 = lathe_env.default_params(version=1)
+    p1.replace(**{group: getattr(p1, group).replace(**changes)})
+
+
+def test_v1_defaults_and_their_passive_machine() -> None:
+    p0, p1 = lathe_env.default_params(0), lathe_env.default_params(1)
+    assert (p0.version, p1.version) == (0, 1)
+    assert p0 == TurningParams()
+    # the passive machine is v0's: masses, cut, oil column
+    assert p1.mech == p0.mech and p1.cut == p0.cut
+    assert p1.hydraulic.k_h == p0.hydraulic.k_h
+    # the action range maps to the rated current at DC
+    assert p1.valve.u_max == pytest.approx(p1.valve.R * p1.valve.i_max)
+    # a valve 50 x smaller: 0.66 L/min at no load
+    assert p1.hydraulic.K_q * 60e3 == pytest.approx(0.66)
+    assert p1.sim.latency_steps == 1
+
+
+@pytest.mark.parametrize("version", [2, -1, True, "1"])
+def test_unknown_version_is_refused(version: Any) -> None:
+    with pytest.raises(ValueError, match="version must be one of"):
+        TurningParams(version=version)
+    with pytest.raises(ValueError, match="version must be one of"):
+        lathe_env.default_params(version=version)
+
+
+def test_v1_needs_stops_inside_the_cylinder() -> None:
+    p1 = lathe_env.default_params(1)
+    with pytest.raises(ValueError, match=re.escape("hydraulic.stroke_max must be > 0 on version 1")):
+        p1.replace(hydraulic=p1.hydraulic.replace(stroke_max=0.0))
+    with pytest.raises(ValueError, match=re.escape("must be below the oil column's length")):
+        p1.replace(hydraulic=p1.hydraulic.replace(stroke_max=0.02))

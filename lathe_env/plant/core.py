@@ -21,7 +21,7 @@ from lathe_env.params import TurningParams
 from lathe_env.plant import kernel
 from lathe_env.plant.maps import KERNEL_SCALARS, Discretisation, discretise
 from lathe_env.plant.rules import Plant
-from lathe_env.plant.turning import PLANT
+from lathe_env.plant.turning import PLANT, plant_for
 
 __all__ = ["OUT", "PARALLEL_MIN_ENVS", "StartMode", "TurningCore", "out_columns", "simulate"]
 
@@ -54,8 +54,8 @@ def out_columns(plant: Plant, params: TurningParams) -> tuple[str, ...]:
 
 
 class OUT:
-    """Columns of the per-control-step output of :meth:`TurningCore.step` for the default plant (values at the end
-    of the step unless said otherwise); ``out[:, OUT.D]`` is the column of all envs."""
+    """Columns of the per-control-step output of :meth:`TurningCore.step`, the same for both rig versions (values at
+    the end of the step unless said otherwise); ``out[:, OUT.D]`` is the column of all envs."""
 
     D = kernel.BASE_COLUMNS.d  #: relative displacement d = x_w - x_ct [m]
     F_MP = kernel.BASE_COLUMNS.F_mp  #: cutting force [N]
@@ -66,16 +66,22 @@ class OUT:
     S = kernel.BASE_COLUMNS.s  #: surface just cut s(t) [m]
     ACC_W = kernel.N_BASE_COLUMNS + PLANT.probes.index("a_w")  #: workpiece acceleration x_w'' [m/s^2]
     F_EXT = kernel.N_BASE_COLUMNS + PLANT.probes.index("F_ext")  #: actuator force A_p P_L [N]
+    ACC_MEAS = kernel.N_BASE_COLUMNS + PLANT.probes.index("a_meas")  #: what the accelerometer reads [m/s^2]
+    STROKE = kernel.N_BASE_COLUMNS + PLANT.probes.index("stroke")  #: eliminator stroke x_e - x_b [m]
     SPOOL_SAT = kernel.N_BASE_COLUMNS + len(PLANT.probes)  #: 1.0 if the spool hit its stop in any sub-step
     PRESSURE_SAT = SPOOL_SAT + 1  #: 1.0 if the relief valve limited P_L in any sub-step
-    N = PRESSURE_SAT + 1
+    AT_END_STOP = PRESSURE_SAT + 1  #: 1.0 if the eliminator was on a cylinder end stop in any sub-step (v1)
+    N = AT_END_STOP + 1
 
 
 class TurningCore:
     """``n_envs`` independent machines advanced together (batch-first state ``x[env, state]``).
 
     Each env has its own :class:`TurningParams` (set with :meth:`set_params`); discretisations are cached per
-    parameter set, so switching between a few conditions costs one matrix exponential each, once.
+    parameter set, so switching between a few conditions costs one matrix exponential each, once. All envs of a
+    core run the same rig version (its plant, :func:`lathe_env.plant.turning.plant_for`, unless ``plant`` is
+    given). With ``sim.latency_steps = L`` the voltage given to :meth:`step` acts ``L`` control steps later (the
+    DAC is written at the next sample); until then the amplifier holds the earlier commands (0 after a reset).
 
     Attributes (all arrays have ``n_envs`` rows): ``x`` (n, n_states) state, ``F`` (n,) cutting force at the
     current time [N], ``w_in`` (n,) the in-cut input ``k_c (a0 + s(t - tau))`` now [N], ``buf`` (n, L) ring
@@ -91,13 +97,23 @@ class TurningCore:
         n_envs: int,
         params: TurningParams | list[TurningParams],
         parallel: bool | None = None,
-        plant: Plant = PLANT,
+        plant: Plant | None = None,
     ) -> None:
         if n_envs < 1:
             raise ValueError(f"n_envs must be >= 1, got {n_envs}")
         if parallel not in (None, True, False):
             raise ValueError(f"parallel must be None (auto), True or False, got {parallel!r}")
         self.n_envs = n_envs
+        plist = params if isinstance(params, list) else [params] * n_envs
+        if len(plist) != n_envs:
+            raise ValueError(f"got {len(plist)} parameter sets for {n_envs} envs")
+        for q in plist:
+            if not isinstance(q, TurningParams):
+                raise ValueError(f"params must be a TurningParams, got {type(q).__name__}")
+        versions = sorted({q.version for q in plist})
+        if len(versions) > 1:
+            raise ValueError(f"all envs of a batch must run the same rig version, got versions {versions}")
+        plant = plant_for(plist[0]) if plant is None else plant
         self.plant = plant
         #: ``True``: step on numba's threads; ``False``: on one; ``None`` (auto, for ``n_envs >=
         #: PARALLEL_MIN_ENVS``): time both and use the faster. On a machine whose cores are busy with other work,
@@ -112,12 +128,19 @@ class TurningCore:
         self._burst_s: list[float] = []
         self._compiled = [False, False]  # kernel.compile_kernel done for the serial, the threaded kernel
         self._cache: OrderedDict[TurningParams, Discretisation] = OrderedDict()
-        plist = params if isinstance(params, list) else [params] * n_envs
-        if len(plist) != n_envs:
-            raise ValueError(f"got {len(plist)} parameter sets for {n_envs} envs")
         N = n_envs  # rows of every per-env array
         ns = plant.n_states
         self._dims = (0,) * ns  # its length is the kernel's compile-time state count
+        # ... and these: the states the trailing (sensor) states do not drive, and whether the plant has nonlinear
+        # stages (a valve input stage, end stops)
+        self._core_dims = (0,) * (ns if plant.n_core is None else plant.n_core)
+        valve, stop = plant.valve(plist[0]), plant.stop(plist[0])
+        self._ext: tuple[int, ...] = (0,) if (valve is not None or stop is not None) else ()
+        self.ext_idx = np.array(
+            [valve.source if valve else 0, stop.a if stop else 0, stop.b if stop else 0], dtype=np.int64
+        )
+        #: the valve's play state (the spool command before the dead band, fraction of rated current) per env
+        self.play = np.zeros(N)
         n_probe = len(plant.probes)
         clamps = plant.limits(plist[0])
         self.x = np.zeros((N, ns))
@@ -126,8 +149,9 @@ class TurningCore:
         self.k = np.zeros(N, dtype=np.int64)
         self.t = np.zeros(N)
         self.buf = np.zeros((N, 4))
-        self.PhiT = np.zeros((N, 2, ns, ns))
-        self.G = np.zeros((N, kernel.N_MAP_ROWS, ns))
+        n_maps, n_rows = (4, 2 * kernel.N_EXT_ROWS) if self._ext else (2, kernel.N_MAP_ROWS)
+        self.PhiT = np.zeros((N, n_maps, ns, ns))
+        self.G = np.zeros((N, n_rows, ns))
         self.probe_C = np.zeros((N, n_probe, ns))
         self.probe_D = np.zeros((N, n_probe))
         self.lim_state = np.array([q.state for q in clamps], dtype=np.int64)
@@ -138,6 +162,10 @@ class TurningCore:
         self.pars = np.zeros(N, dtype=KERNEL_SCALARS)
         self.x_eq = np.zeros((N, ns))
         self.u = np.zeros(N)
+        #: commands waiting for the DAC, oldest first (n, latency_steps) [V]
+        self.pending = np.zeros((N, max(q.sim.latency_steps for q in plist)))
+        self._latency = np.array([q.sim.latency_steps for q in plist], dtype=np.int64)
+        self._u_now = np.zeros(N)
         self.out = np.zeros((N, len(out_columns(plant, plist[0]))))
         self.params: list[TurningParams] = list(plist)
         self._set_head()
@@ -165,17 +193,33 @@ class TurningCore:
         """Give env ``e`` the parameters ``p`` (takes effect now; call :meth:`reset` after)."""
         if not isinstance(p, TurningParams):
             raise ValueError(f"params must be a TurningParams, got {type(p).__name__}")
+        if p.version != self.params[e].version:
+            raise ValueError(
+                f"env {e} runs rig version {self.params[e].version}; parameters of version {p.version} need a "
+                "batch of their own"
+            )
+        if p.sim.latency_steps > self.pending.shape[1]:
+            grown = np.zeros((self.n_envs, p.sim.latency_steps))
+            grown[:, : self.pending.shape[1]] = self.pending
+            self.pending = grown
+        self._latency[e] = p.sim.latency_steps
         disc = self.discretisation(p)
         self.params[e] = p
-        rows = kernel.MAP_ROWS
-        self.PhiT[e, 0] = disc.Phi.T
-        self.PhiT[e, 1] = disc.Phi_c.T
-        self.G[e, rows.gu] = disc.g_u
-        self.G[e, rows.g01] = disc.g_0 - disc.g_1
-        self.G[e, rows.guc] = disc.g_uc
-        self.G[e, rows.gw0] = disc.g_c0 - 3.0 * disc.g_c1 + 2.0 * disc.g_c2
-        self.G[e, rows.gwm] = 4.0 * disc.g_c1 - 4.0 * disc.g_c2
-        self.G[e, rows.gw1] = -disc.g_c1 + 2.0 * disc.g_c2
+        if self._ext:
+            rows = kernel.EXT_ROWS
+            for b, maps in enumerate(disc.blocks):
+                self.PhiT[e, 2 * b] = maps.Phi.T
+                self.PhiT[e, 2 * b + 1] = maps.Phi_c.T
+                r = b * kernel.N_EXT_ROWS
+                self.G[e, r + rows.gcmd] = maps.g_cmd
+                self.G[e, r + rows.gcmd_c] = maps.g_cmd_c
+                self.G[e, r + rows.gstop] = maps.g_stop
+                self.G[e, r + rows.gstop_c] = maps.g_stop_c
+                self._set_input_rows(e, r, maps)
+        else:
+            self.PhiT[e, 0] = disc.Phi.T
+            self.PhiT[e, 1] = disc.Phi_c.T
+            self._set_input_rows(e, 0, disc)
         self.probe_C[e] = disc.probe_C
         self.probe_D[e] = disc.probe_D
         self.lim_lo[e] = disc.limit_lo
@@ -191,6 +235,18 @@ class TurningCore:
             self.buf = new
             self.k[:] = need - 1
             self._set_head()
+
+    def _set_input_rows(self, e: int, r: int, m: Any) -> None:
+        """Env ``e``'s six input rows from row ``r`` on (:data:`lathe_env.plant.kernel.MAP_ROWS`), from the maps
+        ``m`` (a :class:`Discretisation` or one of its contact blocks): the quadratic hold of the delayed input as
+        the weights of its three samples."""
+        rows = kernel.MAP_ROWS
+        self.G[e, r + rows.gu] = m.g_u
+        self.G[e, r + rows.g01] = m.g_0 - m.g_1
+        self.G[e, r + rows.guc] = m.g_uc
+        self.G[e, r + rows.gw0] = m.g_c0 - 3.0 * m.g_c1 + 2.0 * m.g_c2
+        self.G[e, r + rows.gwm] = 4.0 * m.g_c1 - 4.0 * m.g_c2
+        self.G[e, r + rows.gw1] = -m.g_c1 + 2.0 * m.g_c2
 
     def _unrolled_history(self, e: int, length: int) -> FloatArray:
         """The last ``length`` stored surface values of env ``e``, oldest first (zero-padded)."""
@@ -226,6 +282,8 @@ class TurningCore:
             raise ValueError(f"perturbation must be finite, got {perturbation!r}")
         pe = self.pars[e]
         self.t[e] = 0.0
+        self.play[e] = 0.0
+        self.pending[e] = 0.0
         L = self.buf.shape[1]
         self.k[e] = L - 1
         if start == "entry":
@@ -273,7 +331,7 @@ class TurningCore:
 
     def step(self, u: FloatArray) -> FloatArray:
         """Advance all envs one control step with voltages ``u`` (n,) [V], clipped to ``+-u_max`` (the voltages
-        applied are in ``self.u`` after the call).
+        applied are in ``self.u`` after the call: with latency, the commands of ``sim.latency_steps`` steps ago).
 
         Returns the output array (n, ``n_columns``) (:class:`OUT`; a view reused by the next call: copy to keep).
         """
@@ -281,6 +339,8 @@ class TurningCore:
         u_in = np.asarray(u, dtype=np.float64)
         if u_in.shape != (n,):
             raise ValueError(f"u must have shape ({n},), got {u_in.shape}")
+        if self.pending.shape[1]:
+            u_in = self._delay(u_in)
         args = (*self._head, u_in, self.u, self.out)  # the arrays are fixed; only the voltages change per call
         if self.parallel is False or (self.parallel is None and n < PARALLEL_MIN_ENVS):
             self._kernel(0, args)(*args)
@@ -290,11 +350,17 @@ class TurningCore:
             self._auto_step(args)
         return self.out
 
+    def _delay(self, u: FloatArray) -> FloatArray:
+        """The voltages that reach the amplifier now: each env's command of ``latency_steps`` steps ago."""
+        kernel.delay_commands(u, self.pending, self._latency, self._u_now)
+        return self._u_now
+
     def _set_head(self) -> None:
         """The kernel's arguments before the voltages (rebuilt when an array is replaced: the ring buffer grows)."""
         self._head = (
-            self._dims, self.x, self.F, self.w_in, self.buf, self.k, self.t, self.PhiT, self.G, self.probe_C,
-            self.probe_D, self.lim_state, self.lim_rate, self.lim_lo, self.lim_hi, self.d_states, self.pars,
+            self._dims, self._core_dims, self._ext, self.x, self.F, self.w_in, self.buf, self.k, self.t, self.PhiT,
+            self.G, self.probe_C, self.probe_D, self.lim_state, self.lim_rate, self.lim_lo, self.lim_hi,
+            self.d_states, self.ext_idx, self.pars, self.play,
         )  # fmt: skip
 
     def _kernel(self, which: int, args: tuple[Any, ...]) -> Any:

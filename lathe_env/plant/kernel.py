@@ -36,7 +36,17 @@ import numba.core.config
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["BASE_COLUMNS", "MAP_ROWS", "compile_kernel", "delayed_all", "delayed_one", "step_parallel", "step_serial"]
+__all__ = [
+    "BASE_COLUMNS",
+    "EXT_ROWS",
+    "MAP_ROWS",
+    "compile_kernel",
+    "delay_commands",
+    "delayed_all",
+    "delayed_one",
+    "step_parallel",
+    "step_serial",
+]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -46,6 +56,15 @@ IntArray = NDArray[np.int64]
 _MapRows = namedtuple("_MapRows", "gu g01 guc gw0 gwm gw1")
 MAP_ROWS = _MapRows(0, 1, 2, 3, 4, 5)
 N_MAP_ROWS = len(MAP_ROWS)
+#: Plants with nonlinear stages (a valve input stage, end stops) have two blocks of input rows, free of the stops
+#: and in contact, each these rows: the six above, then the held spool command out of cut and in cut, and the
+#: held stop preload out of cut and in cut. Block ``b`` starts at row ``b * N_EXT_ROWS``; its maps are
+#: ``PhiT[env, 2 b]`` (out of cut) and ``PhiT[env, 2 b + 1]`` (in cut).
+_ExtRows = namedtuple("_ExtRows", "gu g01 guc gw0 gwm gw1 gcmd gcmd_c gstop gstop_c")
+EXT_ROWS = _ExtRows(*range(10))
+N_EXT_ROWS = len(EXT_ROWS)
+#: Indices into the kernel's ``ext_idx`` argument: the valve's source state, the stop's two states.
+EXT_SOURCE, EXT_STOP_A, EXT_STOP_B = 0, 1, 2
 
 #: The first columns of the per-control-step output, the same for every plant; the plant's probes and limit
 #: flags follow (:class:`lathe_env.plant.core.TurningCore` names them all).
@@ -88,6 +107,22 @@ def delayed_all(buf: FloatArray, k: IntArray, pars: NDArray[np.void], res: Float
         res[e] = _interp(buf, e, k[e], pars[e].delay_n, pars[e].delay_w)
 
 
+@numba.njit(cache=True)
+def delay_commands(u: FloatArray, pending: FloatArray, lag: IntArray, now: FloatArray) -> None:
+    """The controller's latency: ``now[e]`` is env ``e``'s command of ``lag[e]`` control steps ago (``u[e]`` itself
+    when ``lag[e] = 0``); ``pending[e, :lag[e]]`` holds its commands not yet applied, oldest first, and takes
+    ``u[e]`` at its end."""
+    for e in range(u.shape[0]):
+        L = lag[e]
+        if L == 0:
+            now[e] = u[e]
+            continue
+        now[e] = pending[e, 0]
+        for j in range(L - 1):
+            pending[e, j] = pending[e, j + 1]
+        pending[e, L - 1] = u[e]
+
+
 @numba.njit(cache=True, inline="always")
 def _apply_map(
     PhiT: FloatArray, G: FloatArray, e: int, m: int, x: FloatArray, y: FloatArray, n: int,
@@ -120,9 +155,49 @@ def _apply_map(
 
 
 @numba.njit(cache=True, inline="always")
+def _apply_map6(
+    PhiT: FloatArray, G: FloatArray, e: int, m: int, x: FloatArray, y: FloatArray, n: int, nc: int,
+    r0w: int, w0: float, r1w: int, w1: float, r2w: int, w2: float,
+    r3w: int, w3: float, r4w: int, w4: float, r5w: int, w5: float,
+) -> None:  # fmt: skip
+    """:func:`_apply_map` with six inputs, for plants with nonlinear stages; the rows of the first ``nc`` states
+    read only those states (the trailing ones, sensor filters, drive none of them: their block of the map is zero,
+    checked where the maps are made), the trailing rows read all ``n``."""
+    nb = nc - nc % 4
+    for r0 in range(0, nb, 4):
+        a0 = G[e, r0w, r0] * w0 + G[e, r1w, r0] * w1 + G[e, r2w, r0] * w2
+        a1 = G[e, r0w, r0 + 1] * w0 + G[e, r1w, r0 + 1] * w1 + G[e, r2w, r0 + 1] * w2
+        a2 = G[e, r0w, r0 + 2] * w0 + G[e, r1w, r0 + 2] * w1 + G[e, r2w, r0 + 2] * w2
+        a3 = G[e, r0w, r0 + 3] * w0 + G[e, r1w, r0 + 3] * w1 + G[e, r2w, r0 + 3] * w2
+        a0 += G[e, r3w, r0] * w3 + G[e, r4w, r0] * w4 + G[e, r5w, r0] * w5
+        a1 += G[e, r3w, r0 + 1] * w3 + G[e, r4w, r0 + 1] * w4 + G[e, r5w, r0 + 1] * w5
+        a2 += G[e, r3w, r0 + 2] * w3 + G[e, r4w, r0 + 2] * w4 + G[e, r5w, r0 + 2] * w5
+        a3 += G[e, r3w, r0 + 3] * w3 + G[e, r4w, r0 + 3] * w4 + G[e, r5w, r0 + 3] * w5
+        for c in range(nc):
+            xc = x[e, c]
+            a0 += PhiT[e, m, c, r0] * xc
+            a1 += PhiT[e, m, c, r0 + 1] * xc
+            a2 += PhiT[e, m, c, r0 + 2] * xc
+            a3 += PhiT[e, m, c, r0 + 3] * xc
+        y[r0] = a0
+        y[r0 + 1] = a1
+        y[r0 + 2] = a2
+        y[r0 + 3] = a3
+    for r in range(nb, n):
+        a = G[e, r0w, r] * w0 + G[e, r1w, r] * w1 + G[e, r2w, r] * w2
+        a += G[e, r3w, r] * w3 + G[e, r4w, r] * w4 + G[e, r5w, r] * w5
+        nr = nc if r < nc else n
+        for c in range(nr):
+            a += PhiT[e, m, c, r] * x[e, c]
+        y[r] = a
+
+
+@numba.njit(cache=True, inline="always")
 def _step_env(
     e: int,
     dims: tuple[int, ...],
+    core_dims: tuple[int, ...],
+    ext: tuple[int, ...],
     x: FloatArray,
     F: FloatArray,
     w_in: FloatArray,
@@ -138,7 +213,9 @@ def _step_env(
     lim_lo: FloatArray,
     lim_hi: FloatArray,
     d_states: IntArray,
+    ext_idx: IntArray,
     pars: NDArray[np.void],
+    play: FloatArray,
     u: FloatArray,
     u_out: FloatArray,
     out: FloatArray,
@@ -146,8 +223,15 @@ def _step_env(
 ) -> None:
     """Advance env ``e`` by one control step (``pars[e].nsub`` sub-steps) with the voltage ``u[e]`` [V] held,
     clipped to the amplifier's ``+-u_max`` (the voltage applied goes to ``u_out[e]``); ``y`` is scratch space of
-    length ``len(dims)``."""
+    length ``len(dims)``.
+
+    ``ext`` is ``(0,)`` for a plant with nonlinear stages (its length, like that of ``dims``, is a compile-time
+    constant: a linear plant compiles without them and runs the code it ran before they existed): then each
+    sub-step first computes the spool command from the valve's input stage (play state ``play[e]``) and picks the
+    contact block from the stroke ``x[a] - x[b]`` at the start of the sub-step (:mod:`lathe_env.plant.maps`)."""
     n = len(dims)  # a compile-time constant (module docstring)
+    nc = len(core_dims)
+    has_ext = len(ext) > 0
     L = buf.shape[1]
     pe = pars[e]
     kc = pe.kc
@@ -163,13 +247,18 @@ def _step_env(
     n_probe = probe_C.shape[1]
     n_lim = lim_state.shape[0]
     base = N_BASE_COLUMNS
-    for q in range(n_lim):
+    for q in range(n_lim + 1):  # the limits' flags and the end stops' contact flag
         out[e, base + n_probe + q] = 0.0
     ue = min(max(u[e], -pe.u_max), pe.u_max)  # the amplifier saturates
     u_out[e] = ue
     msv = 0.0
     maxv = 0.0
     n_cut = 0
+    in_stop = 0.0
+    blk = 0
+    rb = 0
+    cmd = 0.0
+    fst = 0.0
     Fk = F[e]
     wk = w_in[e]
     d = 0.0
@@ -182,8 +271,31 @@ def _step_env(
         s_del = _interp(buf, e, j, dn, dw)
         w1 = kc * (a0 + s_del)
         wm = kc * (a0 + _interp(buf, e, j, mn, mw))
-        # in-cut trial: exact map with the cutting stiffness inside, w quadratic across the sub-step
-        _apply_map(PhiT, G, e, 1, x, y, n, MAP_ROWS.guc, ue, MAP_ROWS.gw0, wk, MAP_ROWS.gwm, wm, MAP_ROWS.gw1, w1)
+        if has_ext:
+            # the valve's input stage: m = mean coil current over the sub-step / rated + null bias; play; dead band
+            mi = (pe.v_alpha * x[e, ext_idx[EXT_SOURCE]] + pe.v_beta * ue) * pe.v_inv_scale + pe.v_bias
+            yp = min(max(play[e], mi - pe.v_half_play), mi + pe.v_half_play)
+            play[e] = yp
+            th = pe.v_threshold
+            cmd = yp - th if yp > th else (yp + th if yp < -th else 0.0)
+            # the end stops: the contact block from the stroke at the start of the sub-step
+            st = x[e, ext_idx[EXT_STOP_A]] - x[e, ext_idx[EXT_STOP_B]]
+            blk = 0
+            fst = 0.0
+            if st > pe.st_limit:
+                blk, fst = 1, pe.st_preload
+            elif st < -pe.st_limit:
+                blk, fst = 1, -pe.st_preload
+            if blk:
+                in_stop = 1.0
+            rb = blk * N_EXT_ROWS
+            _apply_map6(
+                PhiT, G, e, 2 * blk + 1, x, y, n, nc, rb + EXT_ROWS.guc, ue, rb + EXT_ROWS.gcmd_c, cmd,
+                rb + EXT_ROWS.gstop_c, fst, rb + EXT_ROWS.gw0, wk, rb + EXT_ROWS.gwm, wm, rb + EXT_ROWS.gw1, w1,
+            )  # fmt: skip
+        else:
+            # in-cut trial: exact map with the cutting stiffness inside, w quadratic across the sub-step
+            _apply_map(PhiT, G, e, 1, x, y, n, MAP_ROWS.guc, ue, MAP_ROWS.gw0, wk, MAP_ROWS.gwm, wm, MAP_ROWS.gw1, w1)
         chip = a0 - (y[dp] - y[dm]) + s_del
         if chip > 0.0 and kc > 0.0:
             Fn = kc * chip
@@ -191,8 +303,16 @@ def _step_env(
         else:
             # the tool left the cut within the sub-step: the force ramps down to 0 on the passive map
             Fn = 0.0
-            # (two inputs: the other two slots carry zero weights, which add exactly nothing)
-            _apply_map(PhiT, G, e, 0, x, y, n, MAP_ROWS.gu, ue, MAP_ROWS.g01, Fk, MAP_ROWS.g01, 0.0, MAP_ROWS.g01, 0.0)
+            if has_ext:
+                _apply_map6(
+                    PhiT, G, e, 2 * blk, x, y, n, nc, rb + EXT_ROWS.gu, ue, rb + EXT_ROWS.g01, Fk,
+                    rb + EXT_ROWS.gcmd, cmd, rb + EXT_ROWS.gstop, fst, rb + EXT_ROWS.g01, 0.0, rb + EXT_ROWS.g01, 0.0,
+                )  # fmt: skip
+            else:
+                # (two inputs: the other two slots carry zero weights, which add exactly nothing)
+                _apply_map(
+                    PhiT, G, e, 0, x, y, n, MAP_ROWS.gu, ue, MAP_ROWS.g01, Fk, MAP_ROWS.g01, 0.0, MAP_ROWS.g01, 0.0
+                )
         for r in range(n):
             x[e, r] = y[r]
         wk = w1
@@ -230,6 +350,7 @@ def _step_env(
     out[e, BASE_COLUMNS.cut_fraction] = n_cut / nsub
     out[e, BASE_COLUMNS.max_abs_v] = maxv
     out[e, BASE_COLUMNS.s] = s
+    out[e, base + n_probe + n_lim] = in_stop
     for q in range(n_probe):
         val = Fk * probe_D[e, q]
         for c in range(n):
@@ -240,6 +361,8 @@ def _step_env(
 @numba.njit(cache=True)
 def step_serial(
     dims: tuple[int, ...],
+    core_dims: tuple[int, ...],
+    ext: tuple[int, ...],
     x: FloatArray,
     F: FloatArray,
     w_in: FloatArray,
@@ -255,7 +378,9 @@ def step_serial(
     lim_lo: FloatArray,
     lim_hi: FloatArray,
     d_states: IntArray,
+    ext_idx: IntArray,
     pars: NDArray[np.void],
+    play: FloatArray,
     u: FloatArray,
     u_out: FloatArray,
     out: FloatArray,
@@ -264,14 +389,16 @@ def step_serial(
     y = np.empty(len(dims))
     for e in range(x.shape[0]):
         _step_env(
-            e, dims, x, F, w_in, buf, k, t, PhiT, G, probe_C, probe_D, lim_state, lim_rate, lim_lo, lim_hi,
-            d_states, pars, u, u_out, out, y,
+            e, dims, core_dims, ext, x, F, w_in, buf, k, t, PhiT, G, probe_C, probe_D, lim_state, lim_rate, lim_lo,
+            lim_hi, d_states, ext_idx, pars, play, u, u_out, out, y,
         )  # fmt: skip
 
 
 @numba.njit(cache=True, parallel=True)
 def step_parallel(
     dims: tuple[int, ...],
+    core_dims: tuple[int, ...],
+    ext: tuple[int, ...],
     x: FloatArray,
     F: FloatArray,
     w_in: FloatArray,
@@ -287,7 +414,9 @@ def step_parallel(
     lim_lo: FloatArray,
     lim_hi: FloatArray,
     d_states: IntArray,
+    ext_idx: IntArray,
     pars: NDArray[np.void],
+    play: FloatArray,
     u: FloatArray,
     u_out: FloatArray,
     out: FloatArray,
@@ -297,8 +426,8 @@ def step_parallel(
     for e in numba.prange(x.shape[0]):
         y = np.empty(len(dims))
         _step_env(
-            e, dims, x, F, w_in, buf, k, t, PhiT, G, probe_C, probe_D, lim_state, lim_rate, lim_lo, lim_hi,
-            d_states, pars, u, u_out, out, y,
+            e, dims, core_dims, ext, x, F, w_in, buf, k, t, PhiT, G, probe_C, probe_D, lim_state, lim_rate, lim_lo,
+            lim_hi, d_states, ext_idx, pars, play, u, u_out, out, y,
         )  # fmt: skip
 
 

@@ -30,7 +30,15 @@ from numpy.typing import NDArray
 from lathe_env.params import TurningParams
 from lathe_env.plant.rules import Plant
 
-__all__ = ["KERNEL_SCALARS", "Discretisation", "discretise", "hold_maps", "interpolation_weights", "step_maps"]
+__all__ = [
+    "KERNEL_SCALARS",
+    "ContactMaps",
+    "Discretisation",
+    "discretise",
+    "hold_maps",
+    "interpolation_weights",
+    "step_maps",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -48,6 +56,17 @@ KERNEL_SCALARS = np.dtype(
         ("d_eq", "f8"),  # static relative displacement of steady cutting [m]
         ("nsub", "i8"),  # physics sub-steps per control step
         ("u_max", "f8"),  # amplifier limit [V]
+        # the valve's input stage (plants with a ValveInput; lathe_env.plant.rules): the sub-step mean of the
+        # source is v_alpha * x[source] + v_beta * u; then m = mean / scale + null_bias, the play, the dead band
+        ("v_alpha", "f8"),
+        ("v_beta", "f8"),
+        ("v_inv_scale", "f8"),  # 1 / scale [1/A]
+        ("v_bias", "f8"),  # null bias [1]
+        ("v_half_play", "f8"),  # hysteresis / 2 [1]
+        ("v_threshold", "f8"),  # dead band half-width [1]
+        # the end stops (plants with an EndStop): |x[a] - x[b]| <= st_limit, contact preload k_stop * st_limit [N]
+        ("st_limit", "f8"),
+        ("st_preload", "f8"),
     ]
 )
 
@@ -101,6 +120,27 @@ def hold_maps(
 
 
 @dataclass(frozen=True)
+class ContactMaps:
+    """The maps of one contact state of a plant with nonlinear stages (:class:`Discretisation.blocks`): the maps
+    of :class:`Discretisation` for that linear part, and the responses to the held spool command ``c`` and the
+    held end-stop preload (a unit force on the stop's input) out of cut and in cut."""
+
+    Phi: FloatArray
+    g_u: FloatArray
+    g_0: FloatArray
+    g_1: FloatArray
+    Phi_c: FloatArray
+    g_uc: FloatArray
+    g_c0: FloatArray
+    g_c1: FloatArray
+    g_c2: FloatArray
+    g_cmd: FloatArray  #: (n,) held spool command, out of cut [state/1]
+    g_cmd_c: FloatArray  #: (n,) ... in cut
+    g_stop: FloatArray  #: (n,) held stop force, out of cut [state/N]
+    g_stop_c: FloatArray  #: (n,) ... in cut
+
+
+@dataclass(frozen=True)
 class Discretisation:
     """Exact sub-step maps of the linear part (module docstring), the probes, the limits and the kernel scalars."""
 
@@ -120,6 +160,23 @@ class Discretisation:
     x_eq: FloatArray  #: (n,) static equilibrium of steady cutting
     d_eq: float  #: static relative displacement G(0) b0 k_s a0 [m]
     scalars: np.void  #: one record of :data:`KERNEL_SCALARS`
+    #: plants with a valve stage or end stops: the maps free of the stops and in contact (``(free, contact)``;
+    #: without stops both are the free maps); empty for a purely linear plant
+    blocks: tuple[ContactMaps, ...] = ()
+
+
+def _maps(A: FloatArray, b_u: FloatArray, b_f: FloatArray, c: FloatArray, kc: float, h: float, scale: FloatArray,
+          held: FloatArray | None) -> tuple[FloatArray, ...]:  # fmt: skip
+    """Out-of-cut and in-cut maps of one linear part (module docstring), and, when ``held`` (n, 2) is given,
+    the responses to its two held inputs out of cut and in cut."""
+    Phi, g_u, g_0, g_1, _ = hold_maps(A, b_u, b_f, h, scale)
+    Ac = A - kc * np.outer(b_f, c)
+    Phi_c, g_uc, g_c0, g_c1, g_c2 = hold_maps(Ac, b_u, b_f, h, scale)
+    if held is None:
+        return Phi, g_u, g_0, g_1, Phi_c, g_uc, g_c0, g_c1, g_c2
+    _, H0 = step_maps(A, held, h, scale)
+    _, H1 = step_maps(Ac, held, h, scale)
+    return Phi, g_u, g_0, g_1, Phi_c, g_uc, g_c0, g_c1, g_c2, H0[:, 0], H1[:, 0], H0[:, 1], H1[:, 1]
 
 
 def discretise(p: TurningParams, plant: Plant) -> Discretisation:
@@ -130,11 +187,25 @@ def discretise(p: TurningParams, plant: Plant) -> Discretisation:
     b_u, b_f, c = lm.b("u"), lm.b("F_mp"), lm.c("d")
     # parameters far outside a lathe's range overflow here: the maps are checked below, by name, instead of
     # letting numpy's overflow warnings (or NaN maps) through
+    valve, stop = plant.valve(p), plant.stop(p)
+    blocks: list[ContactMaps] = []
     with np.errstate(all="ignore"):
-        Phi, g_u, g_0, g_1, _ = hold_maps(lm.A, b_u, b_f, h, plant.state_scale)
-        Phi_c, g_uc, g_c0, g_c1, g_c2 = hold_maps(lm.A - kc * np.outer(b_f, c), b_u, b_f, h, plant.state_scale)
+        Phi, g_u, g_0, g_1, Phi_c, g_uc, g_c0, g_c1, g_c2 = _maps(lm.A, b_u, b_f, c, kc, h, plant.state_scale, None)
         x_eq, d_eq = plant.equilibrium(p)
-    for name, arr in (("out of cut", Phi), ("in cut", Phi_c), ("in-cut input", g_c0), ("equilibrium", x_eq)):
+        if valve is not None or stop is not None:
+            n = lm.n_states
+            b_cmd = lm.b(valve.command) if valve is not None else np.zeros(n)
+            b_stop = lm.b(stop.force) if stop is not None else np.zeros(n)
+            held = np.column_stack([b_cmd, b_stop])
+            blocks.append(ContactMaps(*_maps(lm.A, b_u, b_f, c, kc, h, plant.state_scale, held)))
+            A_s = lm.A
+            if stop is not None:
+                # in contact: F = -k s - h_s s' (+ the preload k limit sign(s), a held input) through the stop's input
+                A_s = lm.A - np.outer(b_stop, stop.stiffness * lm.c(stop.coordinate) + stop.damping * lm.c(stop.rate))
+            blocks.append(ContactMaps(*_maps(A_s, b_u, b_f, c, kc, h, plant.state_scale, held)))
+    checks = [("out of cut", Phi), ("in cut", Phi_c), ("in-cut input", g_c0), ("equilibrium", x_eq)]
+    checks += [(f"{kind} contact", b.Phi_c) for kind, b in zip(("free", "in"), blocks, strict=False)]
+    for name, arr in checks:
         if not np.all(np.isfinite(arr)):
             raise ValueError(
                 f"the {name} map of these parameters is not finite: the model is numerically meaningless here "
@@ -154,6 +225,26 @@ def discretise(p: TurningParams, plant: Plant) -> Discretisation:
     rec["d_eq"] = d_eq
     rec["nsub"] = p.sim.substeps
     rec["u_max"] = p.valve.u_max
+    if valve is not None:
+        # the source's sub-step mean is exact only if its row of A couples it to itself alone (a coil: L i' + R i = u)
+        row = lm.A[valve.source].copy()
+        a = row[valve.source]
+        row[valve.source] = 0.0
+        if np.any(row != 0.0) or np.any(lm.B[valve.source, 1:] != 0.0):
+            raise ValueError(f"{plant.name}: the valve's source state must be driven by itself and the voltage only")
+        b = lm.b("u")[valve.source]
+        if a != 0.0:
+            alpha = math.expm1(a * h) / (a * h)  # mean of e^{a t} over [0, h]
+            rec["v_alpha"], rec["v_beta"] = alpha, (alpha - 1.0) * b / a
+        else:
+            rec["v_alpha"], rec["v_beta"] = 1.0, 0.5 * b * h
+        rec["v_inv_scale"] = 1.0 / valve.scale
+        rec["v_bias"] = valve.null_bias
+        rec["v_half_play"] = 0.5 * valve.hysteresis
+        rec["v_threshold"] = valve.threshold
+    if stop is not None:
+        rec["st_limit"] = stop.limit
+        rec["st_preload"] = stop.stiffness * stop.limit
     clamps = plant.limits(p)
     return Discretisation(
         Phi=Phi,
@@ -172,4 +263,5 @@ def discretise(p: TurningParams, plant: Plant) -> Discretisation:
         x_eq=x_eq,
         d_eq=d_eq,
         scalars=rec[()],  # type: ignore[arg-type]  # numpy types a 0-d record's item as an array
+        blocks=tuple(blocks),
     )

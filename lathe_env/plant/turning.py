@@ -40,21 +40,34 @@ removed) and the relief valve holds ``|P_L| <= P_s``; the amplifier limit ``|u| 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
 from lathe_env.params import TurningParams
-from lathe_env.plant.rules import Clamp, Plant
+from lathe_env.plant.rules import Clamp, EndStop, Plant, ValveInput
 from lathe_env.statespace import StateSpace
 
 __all__ = [
     "N_STATES",
+    "N_STATES_V1",
     "PLANT",
+    "PLANTS",
+    "PLANT_V1",
+    "PROBES",
     "STATE_NAMES",
+    "STATE_NAMES_V1",
     "STATE_SCALE",
+    "STATE_SCALE_V1",
+    "analysis_model_v1",
     "energy",
     "limits",
     "linear_model",
+    "linear_model_v1",
+    "plant_for",
+    "stop_v1",
+    "valve_v1",
     "mechanical_matrices",
     "static_equilibrium",
 ]
@@ -64,10 +77,16 @@ FloatArray = NDArray[np.float64]
 N_STATES = 12
 STATE_NAMES = ("x_ct", "x_w", "x_b", "x_e", "v_ct", "v_w", "v_b", "v_e", "P_L", "i", "x_v", "xdot_v")
 X_CT, X_W, X_B, X_E, V_CT, V_W, V_B, V_E, P_L, I_COIL, X_V, XD_V = range(N_STATES)
+#: The realistic rig (version 1) appends the accelerometer's anti-aliasing filter: its output [m/s^2] and rate.
+N_STATES_V1 = 14
+STATE_NAMES_V1 = (*STATE_NAMES, "a_f", "adot_f")
+ACC_F, ACC_FD = N_STATES, N_STATES + 1
 
 #: Typical size of each state (10 um, 1 cm/s, 1 MPa, 10 mA, full spool, its rate): the similarity scaling that
 #: makes the matrix exponential well conditioned (P_L in Pa and x in m are 11 orders of magnitude apart).
 STATE_SCALE = np.array([1e-5] * 4 + [1e-2] * 4 + [1e6, 1e-2, 1.0, 1e3])
+#: ... and of the realistic rig's filter states (100 m/s^2, and that at about 500 Hz).
+STATE_SCALE_V1 = np.concatenate([STATE_SCALE, [1e2, 3e5]])
 
 
 def mechanical_matrices(p: TurningParams) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -98,16 +117,36 @@ def mechanical_matrices(p: TurningParams) -> tuple[FloatArray, FloatArray, Float
 
 
 def linear_model(p: TurningParams) -> StateSpace:
-    """The linear part ``x' = A x + b_u u + b_f F_mp`` of the 12-state model (module docstring).
+    """The linear part ``x' = A x + b_u u + b_f F_mp`` of the 12-state model of rig version 0 (module docstring).
 
     Inputs ``("u", "F_mp")`` [V], [N] (the force acts ``+F`` on the workpiece and ``-F`` on the tool); outputs
-    ``d = x_w - x_ct`` [m], the measured workpiece acceleration ``a_w = x_w''`` [m/s^2] (with the feedthrough
-    ``F_mp / m_w``), the coil current ``i`` [A] and the actuator force ``F_ext = A_p P_L`` [N].
+    ``d = x_w - x_ct`` [m], the workpiece acceleration ``a_w = x_w''`` [m/s^2] (with the feedthrough
+    ``F_mp / m_w``), the coil current ``i`` [A], the actuator force ``F_ext = A_p P_L`` [N], what the
+    accelerometer measures ``a_meas`` (here ``a_w``: no filter), the stroke ``x_e - x_b`` [m] and its rate [m/s].
     """
+    return _linear_model(p, realistic=False)
+
+
+def linear_model_v1(p: TurningParams) -> StateSpace:
+    """The linear part of the realistic rig (version 1, 14 states): v0's with the spool driven by the input ``c``
+    (the spool command, fraction of rated current, from the valve's input stage :func:`valve_v1`) instead of
+    ``i / i_max``, the end-stop contact force ``F_stop`` (+ on the eliminator, - on the holder) as an input, and the
+    accelerometer's anti-aliasing filter (2nd-order Butterworth of corner ``sensor.aa_cutoff_hz``)::
+
+        a_f'' + sqrt(2) w_f a_f' + w_f^2 a_f = w_f^2 a_w,      w_f = 2 pi aa_cutoff_hz
+
+    whose output ``a_f`` is ``a_meas``. The filter states follow the 12 of v0 and drive none of them.
+    """
+    return _linear_model(p, realistic=True)
+
+
+def _linear_model(p: TurningParams, realistic: bool) -> StateSpace:
+    """The state-space model of either rig (:func:`linear_model`, :func:`linear_model_v1`)."""
     M, H, K = mechanical_matrices(p)
     Minv = np.diag(1.0 / np.diag(M))
     v, hy = p.valve, p.hydraulic
-    A = np.zeros((N_STATES, N_STATES))
+    n = N_STATES_V1 if realistic else N_STATES
+    A = np.zeros((n, n))
     A[0:4, 4:8] = np.eye(4)
     A[4:8, 0:4] = -Minv @ K
     A[4:8, 4:8] = -Minv @ H
@@ -122,19 +161,51 @@ def linear_model(p: TurningParams) -> StateSpace:
     A[X_V, XD_V] = 1.0  # eq. 4
     A[XD_V, X_V] = -(v.omega_n**2)
     A[XD_V, XD_V] = -2.0 * v.zeta * v.omega_n
-    A[XD_V, I_COIL] = v.omega_n**2 / v.i_max
-    B = np.zeros((N_STATES, 2))
+    inputs = ("u", "F_mp", "c", "F_stop") if realistic else ("u", "F_mp")
+    B = np.zeros((n, len(inputs)))
     B[I_COIL, 0] = 1.0 / v.L
     B[V_CT, 1] = -1.0 / p.mech.m_ct
     B[V_W, 1] = +1.0 / p.mech.m_w
-    C = np.zeros((4, N_STATES))
+    if realistic:
+        B[XD_V, 2] = v.omega_n**2  # the spool command c is already a fraction of rated current
+        B[V_E, 3] = +1.0 / p.mech.m_e
+        B[V_B, 3] = -1.0 / p.mech.m_b
+    else:
+        A[XD_V, I_COIL] = v.omega_n**2 / v.i_max
+    a_row, a_feed = A[V_W].copy(), 1.0 / p.mech.m_w  # x_w'' = a_row x + F_mp / m_w
+    if realistic:
+        w_f = 2.0 * math.pi * p.sensor.aa_cutoff_hz
+        A[ACC_F, ACC_FD] = 1.0
+        A[ACC_FD, ACC_F] = -(w_f**2)
+        A[ACC_FD, ACC_FD] = -math.sqrt(2.0) * w_f
+        A[ACC_FD] += w_f**2 * a_row
+        B[ACC_FD, 1] = w_f**2 * a_feed
+    outputs = ("d", "a_w", "i", "F_ext", "a_meas", "stroke", "stroke_rate")
+    C = np.zeros((len(outputs), n))
+    D = np.zeros((len(outputs), len(inputs)))
     C[0, X_W], C[0, X_CT] = 1.0, -1.0
-    C[1] = A[V_W]
+    C[1] = a_row
+    D[1, 1] = a_feed
     C[2, I_COIL] = 1.0
     C[3, P_L] = hy.A_p
-    D = np.zeros((4, 2))
-    D[1, 1] = 1.0 / p.mech.m_w
-    return StateSpace(A, B, C, D, inputs=("u", "F_mp"), outputs=("d", "a_w", "i", "F_ext"), states=STATE_NAMES)
+    if realistic:
+        C[4, ACC_F] = 1.0
+    else:
+        C[4], D[4, 1] = a_row, a_feed
+    C[5, X_E], C[5, X_B] = 1.0, -1.0
+    C[6, V_E], C[6, V_B] = 1.0, -1.0
+    names = STATE_NAMES_V1 if realistic else STATE_NAMES
+    return StateSpace(A, B, C, D, inputs=inputs, outputs=outputs, states=names)
+
+
+def analysis_model_v1(p: TurningParams) -> StateSpace:
+    """The linear part of the realistic rig as the analysis sees it (inputs ``("u", "F_mp")``): the valve's input
+    stage replaced by its linear part ``c = i / i_max`` (threshold, hysteresis and null bias are nonlinear; the
+    simulated stability maps measure them) and the end stops open (a linear analysis lives about mid-stroke)."""
+    lm = linear_model_v1(p)
+    A = lm.A + np.outer(lm.b("c"), np.eye(lm.n_states)[I_COIL]) / p.valve.i_max
+    keep = [lm.inputs.index("u"), lm.inputs.index("F_mp")]
+    return StateSpace(A, lm.B[:, keep], lm.C, lm.D[:, keep], inputs=("u", "F_mp"), outputs=lm.outputs, states=lm.states)
 
 
 def static_equilibrium(p: TurningParams) -> tuple[FloatArray, float]:
@@ -146,13 +217,15 @@ def static_equilibrium(p: TurningParams) -> tuple[FloatArray, float]:
     _, _, K = mechanical_matrices(p)
     F0 = p.cut.b0 * p.cut.k_s * p.cut.a0
     q = np.linalg.solve(K[:3, :3], np.array([-F0, F0, 0.0]))
-    x = np.zeros(N_STATES)
+    x = np.zeros(N_STATES_V1 if p.version == 1 else N_STATES)  # the filter of v1 reads 0: no acceleration
     x[X_CT], x[X_W], x[X_B], x[X_E] = q[0], q[1], q[2], q[2]
     return x, float(q[1] - q[0])
 
 
 def energy(p: TurningParams, x: FloatArray) -> FloatArray:
-    """Stored energy [J] of states ``x`` (..., 12): kinetic + elastic + oil column ``V0 P_L^2 / (8 beta)``.
+    """Stored energy [J] of states ``x`` (..., n_states): kinetic + elastic + oil column ``V0 P_L^2 / (8 beta)``,
+    and on the realistic rig the end stops' ``k_stop (|s| - stroke_max)^2 / 2`` while a stop is compressed (the
+    sensor filter's states are signals, not energy).
 
     With no cutting and no valve flow this never grows: the dampers only dissipate, and the oil column exchanges
     ``A_p P_L (x_e' - x_b')`` with the masses without loss (eq. 12).
@@ -162,7 +235,11 @@ def energy(p: TurningParams, x: FloatArray) -> FloatArray:
     kin = 0.5 * np.einsum("...i,ij,...j->...", v, M, v)
     pot = 0.5 * np.einsum("...i,ij,...j->...", q, K, q)
     oil = p.hydraulic.V0 * x[..., P_L] ** 2 / (8.0 * p.hydraulic.beta)
-    return np.asarray(kin + pot + oil)
+    stop = 0.0
+    if p.version == 1:
+        pen = np.maximum(np.abs(x[..., X_E] - x[..., X_B]) - p.hydraulic.stroke_max, 0.0)
+        stop = 0.5 * p.hydraulic.k_stop * pen**2
+    return np.asarray(kin + pot + oil + stop)
 
 
 def limits(p: TurningParams) -> tuple[Clamp, ...]:
@@ -175,7 +252,29 @@ def limits(p: TurningParams) -> tuple[Clamp, ...]:
     )
 
 
-#: The plant as the integrator and the kernel see it.
+def valve_v1(p: TurningParams) -> ValveInput:
+    """The realistic rig's servovalve input stage: dead band, play and null bias between coil current and spool
+    command (:class:`~lathe_env.plant.rules.ValveInput`), fractions of the rated current ``i_max``."""
+    v = p.valve
+    return ValveInput(
+        source=I_COIL, command="c", scale=v.i_max, threshold=v.threshold, hysteresis=v.hysteresis, null_bias=v.null_bias
+    )
+
+
+def stop_v1(p: TurningParams) -> EndStop:
+    """The realistic rig's cylinder end stops at ``|x_e - x_b| = stroke_max`` (:class:`~lathe_env.plant.rules.EndStop`):
+    an end cushion of stiffness ``k_stop`` and damping ``h_stop``."""
+    hy = p.hydraulic
+    return EndStop(
+        a=X_E, b=X_B, force="F_stop", coordinate="stroke", rate="stroke_rate", limit=hy.stroke_max,
+        stiffness=hy.k_stop, damping=hy.h_stop,
+    )  # fmt: skip
+
+
+#: What every plant measures at each control instant, in this order (the output columns after the kernel's own).
+PROBES = ("a_w", "F_ext", "a_meas", "stroke")
+
+#: The paper's idealised rig (version 0) as the integrator and the kernel see it.
 PLANT = Plant(
     name="hydraulic-holder-v0",
     state_names=STATE_NAMES,
@@ -184,5 +283,29 @@ PLANT = Plant(
     equilibrium=static_equilibrium,
     limits=limits,
     d_states=(X_W, X_CT),
-    probes=("a_w", "F_ext"),
+    probes=PROBES,
 )
+
+#: The realistic rig (version 1): a sized valve with its input stage, end stops, the accelerometer's filter.
+PLANT_V1 = Plant(
+    name="hydraulic-holder-v1",
+    state_names=STATE_NAMES_V1,
+    state_scale=STATE_SCALE_V1,
+    linear_model=linear_model_v1,
+    equilibrium=static_equilibrium,
+    limits=limits,
+    d_states=(X_W, X_CT),
+    probes=PROBES,
+    valve=valve_v1,
+    stop=stop_v1,
+    n_core=N_STATES,
+    analysis_model=analysis_model_v1,
+)
+
+#: The plant of each rig version.
+PLANTS = {0: PLANT, 1: PLANT_V1}
+
+
+def plant_for(p: TurningParams) -> Plant:
+    """The plant of the rig version of ``p`` (:attr:`TurningParams.version`)."""
+    return PLANTS[p.version]
