@@ -1,7 +1,7 @@
 """lathe_env: chatter in turning a slender workpiece with a hydraulic active holder, as Gymnasium environments.
 
 >>> import gymnasium as gym, lathe_env
->>> env = gym.make("lathe_env/Turning-v0")
+>>> env = gym.make("lathe_env/Turning-v1")
 >>> obs, info = env.reset(seed=0)
 """
 
@@ -24,6 +24,7 @@ from lathe_env.params import (
 __version__ = "0.1.0"
 
 __all__ = [
+    "RANDOM_V1",
     "CutParams",
     "EnvConfig",
     "HydraulicParams",
@@ -44,8 +45,19 @@ _ENTRY = "lathe_env.envs.env:TurningEnv"
 _VECTOR = "lathe_env.envs.vector_env:TurningVectorEnv"
 
 
+#: What ``lathe_env/TurningRandom-v1`` draws at each reset: v0's draw and the valve's null shift in +-2 % of rated
+#: current (Moog 760-class catalogue: null shift up to 2 % with temperature and supply pressure).
+RANDOM_V1 = RandomConditions(null_bias_range=(-0.02, 0.02))
+
+
 def register_envs() -> None:
-    """Register ``lathe_env/Turning-v0`` and ``lathe_env/TurningRandom-v0`` (idempotent).
+    """Register ``lathe_env/Turning-v1``, ``lathe_env/TurningRandom-v1`` (the realistic rig, recommended),
+    ``lathe_env/Turning-v0`` and ``lathe_env/TurningRandom-v0`` (the paper's idealised rig) (idempotent).
+
+    ``Turning-v1``: the realistic rig (:func:`lathe_env.default_params` with ``version=1``: a micro servovalve
+    with threshold and hysteresis, cylinder end stops, the accelerometer's anti-aliasing filter, one control
+    period of latency) at the default cutting condition. ``TurningRandom-v1``: ``TurningRandom-v0``'s draw and a
+    null bias of the valve uniform in +-2 % of rated current (:data:`RANDOM_V1`).
 
     ``Turning-v0``: the default cutting condition, 1500 rpm and b0 = 0.2447 mm = 1.3 x the passive limit there
     (the passive system chatters). ``TurningRandom-v0``: each reset draws rpm in 1200-2000, the modal parameters
@@ -54,6 +66,15 @@ def register_envs() -> None:
     have the native vector env :class:`lathe_env.envs.vector_env.TurningVectorEnv` as their ``vector_entry_point``:
     ``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``.
     """
+    if "lathe_env/Turning-v1" not in registry:
+        register(id="lathe_env/Turning-v1", entry_point=_ENTRY, vector_entry_point=_VECTOR, kwargs={"version": 1})
+    if "lathe_env/TurningRandom-v1" not in registry:
+        register(
+            id="lathe_env/TurningRandom-v1",
+            entry_point=_ENTRY,
+            vector_entry_point=_VECTOR,
+            kwargs={"version": 1, "randomize": RANDOM_V1},
+        )
     if "lathe_env/Turning-v0" not in registry:
         register(id="lathe_env/Turning-v0", entry_point=_ENTRY, vector_entry_point=_VECTOR)
     if "lathe_env/TurningRandom-v0" not in registry:

@@ -28,13 +28,13 @@ from typing import Any, Self
 import numpy as np
 
 __all__ = [
+    "VERSIONS",
     "CutParams",
     "HydraulicParams",
     "MechParams",
     "SensorParams",
     "SimParams",
     "TurningParams",
-    "VERSIONS",
     "ValveParams",
     "default_params",
 ]

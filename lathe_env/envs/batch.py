@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from lathe_env.envs.config import EnvConfig, parse_reset_options
 from lathe_env.params import TurningParams
 from lathe_env.plant import OUT, TurningCore
-from lathe_env.plant.turning import I_COIL, N_STATES, P_L, X_B, X_CT, X_E, X_V, X_W
+from lathe_env.plant.turning import ACC_F, ACC_FD, I_COIL, N_STATES, P_L, X_B, X_CT, X_E, X_V, X_W
 
 __all__ = ["ACC_SCALE", "OBS_BOUND", "POS_SCALE", "STEP_INFO_KEYS", "STROKE_SCALE", "VEL_SCALE", "EnvBatch"]
 
@@ -31,6 +31,7 @@ ACC_SCALE = 100.0  # m/s^2
 POS_SCALE = 1e-5  # m (10 um)
 VEL_SCALE = 1e-2  # m/s (10 um at about 160 Hz)
 STROKE_SCALE = 1e-3  # m: the eliminator drifts on the oil column whenever the valve is open
+PLAY_SCALE = 0.1  # the valve's play state (spool command before the dead band), fraction of rated current
 #: Scaled observations are clipped to +-OBS_BOUND so the Box is finite; for the vibration signals that is 1 mm or
 #: 1e4 m/s^2, beyond the damage limit.
 OBS_BOUND = 100.0
@@ -54,6 +55,8 @@ STEP_INFO_KEYS = (
     "action_clipped",
     "spool_saturated",
     "pressure_saturated",
+    "at_end_stop",
+    "stroke",
     "non_finite",
     "rpm",
     "b0",
@@ -61,11 +64,17 @@ STEP_INFO_KEYS = (
 # output columns as module ints (numba reads globals as compile-time constants, not class attributes)
 _ACC_W, _MSV, _MAX_ABS_V, _D, _F_MP, _F_EXT = OUT.ACC_W, OUT.MSV, OUT.MAX_ABS_V, OUT.D, OUT.F_MP, OUT.F_EXT
 _IN_CUT, _CUT_FRACTION, _SPOOL_SAT, _PRESSURE_SAT = OUT.IN_CUT, OUT.CUT_FRACTION, OUT.SPOOL_SAT, OUT.PRESSURE_SAT
+_ACC_MEAS, _STROKE, _AT_END_STOP = OUT.ACC_MEAS, OUT.STROKE, OUT.AT_END_STOP
 #: ... as numbers and as flags, in the row order of :func:`_fill_info`
 _NUM_INFO = (
     "x_w", "x_ct", "d", "vibration", "d_eq", "F_mp", "F_ext", "u", "i", "x_v", "P_L", "cut_fraction", "t", "rpm", "b0",
+    "stroke",
 )  # fmt: skip
-_FLAG_INFO = ("in_cut", "action_clipped", "spool_saturated", "pressure_saturated", "non_finite")
+_FLAG_INFO = ("in_cut", "action_clipped", "spool_saturated", "pressure_saturated", "non_finite", "at_end_stop")
+#: The observation kinds of :func:`_post_step`: (version 0, version 1) x (measured, full).
+OBS_MEASURED, OBS_FULL, OBS_MEASURED_V1, OBS_FULL_V1 = 0, 1, 2, 3
+#: Sensor channels with noise: acceleration and current (v0); and the stroke (v1).
+N_NOISE = (2, 3)
 assert sorted(_NUM_INFO + _FLAG_INFO) == sorted(STEP_INFO_KEYS)
 
 
@@ -102,6 +111,64 @@ def _observe_measured(
     obs[e, 1] = c
     obs32[e, 0] = min(max(a, -OBS_BOUND), OBS_BOUND)
     obs32[e, 1] = min(max(c, -OBS_BOUND), OBS_BOUND)
+
+
+@numba.njit(cache=True, inline="always")
+def _observe_measured_v1(
+    e: int,
+    obs: NDArray[np.float64],
+    x: NDArray[np.float64],
+    acc: float,
+    stroke: float,
+    nz_acc: float,
+    nz_cur: float,
+    nz_stroke: float,
+    i_scale: float,
+    action: float,
+    obs32: NDArray[np.float32],
+) -> None:
+    """The realistic rig's measured history (newest first, four channels a step): the filtered acceleration,
+    the coil current, the stroke (LVDT), each with its noise and scale, and the action just sent (which, with
+    latency, has not acted yet: the observation holds what the problem needs to stay Markov)."""
+    for j in range(obs.shape[1] - 1, 3, -1):
+        obs[e, j] = obs[e, j - 4]
+        obs32[e, j] = obs32[e, j - 4]
+    obs[e, 0] = (acc + nz_acc) / ACC_SCALE
+    obs[e, 1] = (x[e, I_COIL] + nz_cur) / i_scale
+    obs[e, 2] = (stroke + nz_stroke) / STROKE_SCALE
+    obs[e, 3] = action
+    for j in range(4):
+        obs32[e, j] = min(max(obs[e, j], -OBS_BOUND), OBS_BOUND)
+
+
+@numba.njit(cache=True, inline="always")
+def _observe_full_v1(
+    e: int,
+    obs: NDArray[np.float64],
+    x: NDArray[np.float64],
+    x_eq: NDArray[np.float64],
+    full_scale: NDArray[np.float64],
+    s_del: float,
+    d_eq: float,
+    play: float,
+    action: float,
+    obs32: NDArray[np.float32],
+) -> None:
+    """The realistic rig's full observation: v0's 13 values, the sensor filter's two states, the valve's play
+    state, then the actions of the last ``history`` steps (newest first); written clipped to ``obs32``."""
+    n_fixed = N_STATES + 4
+    for j in range(obs.shape[1] - 1, n_fixed, -1):
+        obs[e, j] = obs[e, j - 1]
+    obs[e, n_fixed] = action
+    for j in range(N_STATES):
+        obs[e, j] = (x[e, j] - x_eq[e, j]) / full_scale[e, j]
+    obs[e, X_E] = (x[e, X_E] - x[e, X_B]) / full_scale[e, X_E]
+    obs[e, X_E + 4] = (x[e, X_E + 4] - x[e, X_B + 4]) / full_scale[e, X_E + 4]
+    obs[e, N_STATES] = (s_del - d_eq) / full_scale[e, N_STATES]
+    obs[e, N_STATES + 1] = x[e, ACC_F] / full_scale[e, N_STATES + 1]
+    obs[e, N_STATES + 2] = x[e, ACC_FD] / full_scale[e, N_STATES + 2]
+    obs[e, N_STATES + 3] = play / full_scale[e, N_STATES + 3]
+    _clip_obs(e, obs, obs32)
 
 
 @numba.njit(cache=True, inline="always")
@@ -192,9 +259,11 @@ def _set_actions(
     u_per_action: NDArray[np.float64],
     u_max: NDArray[np.float64],
     u: NDArray[np.float64],
+    act: NDArray[np.float64],
 ) -> int:
-    """``clipped`` where ``|actions| > 1``, ``u = clip(actions, -1, 1) u_per_action`` [V] and ``a = u / u_max`` (what
-    the effort term of the reward weighs); the index of the first non-finite action (nothing set), or -1."""
+    """``clipped`` where ``|actions| > 1``, ``act = clip(actions, -1, 1)``, ``u = act u_per_action`` [V] and ``a = u /
+    u_max`` (what the effort term of the reward weighs); the index of the first non-finite action (nothing set),
+    or -1."""
     for e in range(a.shape[0]):
         if not math.isfinite(actions[e]):
             return e
@@ -202,6 +271,7 @@ def _set_actions(
         v = actions[e]
         clipped[e] = v > 1.0 or v < -1.0
         v = min(max(v, -1.0), 1.0)
+        act[e] = v
         u[e] = v * u_per_action[e]
         a[e] = v if u_per_action[e] == u_max[e] else u[e] / u_max[e]
     return -1
@@ -209,7 +279,7 @@ def _set_actions(
 
 @numba.njit(cache=True)
 def _post_step(
-    measured: bool,
+    kind: int,
     obs: NDArray[np.float64],
     x: NDArray[np.float64],
     x_eq: NDArray[np.float64],
@@ -222,6 +292,8 @@ def _post_step(
     s_del: NDArray[np.float64],
     d_eq: NDArray[np.float64],
     a: NDArray[np.float64],
+    act: NDArray[np.float64],
+    play: NDArray[np.float64],
     inv_dref2: float,
     r_cap: float,
     effort_weight: float,
@@ -239,11 +311,31 @@ def _post_step(
     in a second pass over the envs: folded into the first loop, the test slowed it from 12 to 85 ns per env
     (measured), and one loop per observation kind keeps the first pass at its speed.
     """
-    if measured:
+    if kind == OBS_MEASURED:
         for e in range(x.shape[0]):
             steps[e] += 1
             row = min(steps[e], max_steps[e])
             _observe_measured(e, obs, x, out[e, _ACC_W], noise[row, e, 0], noise[row, e, 1], i_scale[e], obs32)
+            _reward_env(
+                e, False, out, steps, max_steps, a, inv_dref2, r_cap, effort_weight, damage_limit, log_floor,
+                reward, terminated, truncated,
+            )  # fmt: skip
+    elif kind == OBS_MEASURED_V1:
+        for e in range(x.shape[0]):
+            steps[e] += 1
+            row = min(steps[e], max_steps[e])
+            _observe_measured_v1(
+                e, obs, x, out[e, _ACC_MEAS], out[e, _STROKE], noise[row, e, 0], noise[row, e, 1], noise[row, e, 2],
+                i_scale[e], act[e], obs32,
+            )  # fmt: skip
+            _reward_env(
+                e, False, out, steps, max_steps, a, inv_dref2, r_cap, effort_weight, damage_limit, log_floor,
+                reward, terminated, truncated,
+            )  # fmt: skip
+    elif kind == OBS_FULL_V1:
+        for e in range(x.shape[0]):
+            steps[e] += 1
+            _observe_full_v1(e, obs, x, x_eq, full_scale, s_del[e], d_eq[e], play[e], act[e], obs32)
             _reward_env(
                 e, False, out, steps, max_steps, a, inv_dref2, r_cap, effort_weight, damage_limit, log_floor,
                 reward, terminated, truncated,
@@ -302,10 +394,15 @@ class EnvBatch:
         # contiguous row (env-major it was a cache miss per env and step, 40 ns of a 50 ns post-step). A reset draws
         # its env's column into _pending_noise and the next step writes all pending columns at once (a column
         # written alone touches a cache line per step of the episode: 95 us per env)
-        self.noise = np.zeros((int(self.max_steps.max()) + 1, n, 2))
+        self.version = cfg.version
+        self.n_noise = N_NOISE[cfg.version]
+        self.obs_kind = {("measured", 0): OBS_MEASURED, ("full", 0): OBS_FULL, ("measured", 1): OBS_MEASURED_V1}.get(
+            (cfg.obs, cfg.version), OBS_FULL_V1
+        )
+        self.noise = np.zeros((int(self.max_steps.max()) + 1, n, self.n_noise))
         self._pending_noise: dict[int, NDArray[np.float64]] = {}
         self.i_scale = np.zeros(n)
-        self.full_scale = np.zeros((n, N_STATES + 1))
+        self.full_scale = np.zeros((n, N_STATES + 4))
         self.d_eq = np.zeros(n)
         self.rpm = np.zeros(n)
         self.b0 = np.zeros(n)
@@ -313,6 +410,7 @@ class EnvBatch:
         self.a = np.zeros(n)
         self.u_per_action = np.zeros(n)  # [V] the voltage of action 1.0
         self.u = np.zeros(n)
+        self.act = np.zeros(n)  # the action clipped to [-1, 1]
         self.clipped = np.zeros(n, dtype=bool)
         self.reward = np.zeros(n)
         self.terminated = np.zeros(n, dtype=bool)
@@ -341,6 +439,9 @@ class EnvBatch:
         s[10] = 1.0
         s[11] = p.valve.omega_n
         s[12] = POS_SCALE
+        s[13] = ACC_SCALE  # v1: the sensor filter's output, its rate, the valve's play state
+        s[14] = ACC_SCALE * 2.0 * math.pi * max(p.sensor.aa_cutoff_hz, 1.0)
+        s[15] = PLAY_SCALE
 
     def reset(
         self, e: int, rng: np.random.Generator, options: dict[str, Any] | None = None
@@ -363,24 +464,34 @@ class EnvBatch:
         self.non_finite[e] = False
         sp = self.params[e].sensor
         m = int(self.max_steps[e]) + 1
+        nn = self.n_noise
         if m > self.noise.shape[0]:
-            self.noise = np.concatenate([self.noise, np.zeros((m - self.noise.shape[0], self.n, 2))], axis=0)
-        if sp.acc_noise > 0 or sp.current_noise > 0:
-            draws = rng.normal(size=(m, 2)) * np.array([sp.acc_noise, sp.current_noise])
-        else:
-            draws = np.zeros((m, 2))
+            self.noise = np.concatenate([self.noise, np.zeros((m - self.noise.shape[0], self.n, nn))], axis=0)
+        sigma = np.array([sp.acc_noise, sp.current_noise, sp.stroke_noise][:nn])
+        draws = rng.normal(size=(m, nn)) * sigma if np.any(sigma > 0) else np.zeros((m, nn))
         self._pending_noise[e] = draws
         self.obs[e] = 0.0
+        self.act[e] = 0.0
         # acceleration at t = 0 from the model (the cutting force of the entry acts at once)
-        acc_w = float(self.core.workpiece_acceleration(e))
+        acc = self.core.probe("a_meas", e)
         s_del = float(self.core.delayed_surface(e))
-        measured = self.config.obs == "measured"
         core = self.core
-        if measured:
+        kind = self.obs_kind
+        if kind in (OBS_MEASURED, OBS_MEASURED_V1):
             for _ in range(self.config.history):  # fill the history with the initial measurement
-                _observe_measured(e, self.obs, core.x, acc_w, draws[0, 0], draws[0, 1], self.i_scale[e], self.obs32)
-        else:
+                if kind == OBS_MEASURED:
+                    _observe_measured(e, self.obs, core.x, acc, draws[0, 0], draws[0, 1], self.i_scale[e], self.obs32)
+                else:
+                    _observe_measured_v1(
+                        e, self.obs, core.x, acc, core.probe("stroke", e), draws[0, 0], draws[0, 1], draws[0, 2],
+                        self.i_scale[e], 0.0, self.obs32,
+                    )  # fmt: skip
+        elif kind == OBS_FULL:
             _observe_full(e, self.obs, core.x, core.x_eq, self.full_scale, s_del, float(self.d_eq[e]), self.obs32)
+        else:
+            _observe_full_v1(
+                e, self.obs, core.x, core.x_eq, self.full_scale, s_del, float(self.d_eq[e]), 0.0, 0.0, self.obs32
+            )
         x = core.x[e]
         d = float(x[X_W] - x[X_CT])
         d_eq = float(self.d_eq[e])
@@ -398,7 +509,7 @@ class EnvBatch:
 
     def set_actions(self, actions: NDArray[np.float64]) -> None:
         """Validate the normalised actions ``(n,)`` (finite; clipped to [-1, 1]) and set the voltages."""
-        bad = _set_actions(actions, self.a, self.clipped, self.u_per_action, self.core.u_max, self.u)
+        bad = _set_actions(actions, self.a, self.clipped, self.u_per_action, self.core.u_max, self.u, self.act)
         if bad >= 0:
             raise ValueError(f"actions must be finite, got {float(actions[bad])!r} for env {bad}")
 
@@ -411,11 +522,10 @@ class EnvBatch:
         core = self.core
         cfg = self.config
         out = core.step(self.u)
-        measured = self.config.obs == "measured"
-        if not measured:
+        if self.obs_kind in (OBS_FULL, OBS_FULL_V1):
             self._s_del[:] = core.delayed_surface()
         _post_step(
-            measured,
+            self.obs_kind,
             self.obs,
             core.x,
             core.x_eq,
@@ -428,6 +538,8 @@ class EnvBatch:
             self._s_del,
             self.d_eq,
             self.a,
+            self.act,
+            core.play,
             1.0 / cfg.d_ref**2,
             self.r_cap,
             cfg.effort_weight,
@@ -464,6 +576,8 @@ class EnvBatch:
             "action_clipped": bool(self.clipped[e]),
             "spool_saturated": bool(o[OUT.SPOOL_SAT] > 0.0),
             "pressure_saturated": bool(o[OUT.PRESSURE_SAT] > 0.0),
+            "at_end_stop": bool(o[OUT.AT_END_STOP] > 0.0),
+            "stroke": float(o[OUT.STROKE]),
             "non_finite": bool(self.non_finite[e]),
             "rpm": float(self.rpm[e]),
             "b0": float(self.b0[e]),
@@ -515,8 +629,10 @@ def _fill_info(
         num[12, e] = t[e]
         num[13, e] = rpm[e]
         num[14, e] = b0[e]
+        num[15, e] = out[e, _STROKE]
         flag[0, e] = out[e, _IN_CUT] > 0.0
         flag[1, e] = clipped[e]
         flag[2, e] = out[e, _SPOOL_SAT] > 0.0
         flag[3, e] = out[e, _PRESSURE_SAT] > 0.0
         flag[4, e] = non_finite[e]
+        flag[5, e] = out[e, _AT_END_STOP] > 0.0

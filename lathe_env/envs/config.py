@@ -17,7 +17,7 @@ from typing import Any, Literal, Self, cast
 import numpy as np
 
 from lathe_env.analysis.frequency import b_lim
-from lathe_env.params import TurningParams
+from lathe_env.params import VERSIONS, TurningParams
 from lathe_env.plant import N_STATES
 
 __all__ = [
@@ -55,9 +55,12 @@ class RandomConditions:
     rpm_range: tuple[float, float] = (1200.0, 2000.0)
     b_ratio_range: tuple[float, float] = (0.5, 2.0)
     modal_spread: float = 0.1
+    #: the servovalve's null shift, uniform in this range [fraction of rated current] (realistic rig only:
+    #: ``lathe_env/TurningRandom-v1`` draws it in +-2 %, the Moog 760-class catalogue figure)
+    null_bias_range: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self) -> None:
-        for name in ("rpm_range", "b_ratio_range"):
+        for name in ("rpm_range", "b_ratio_range", "null_bias_range"):
             val = getattr(self, name)
             if not (isinstance(val, tuple | list) and len(val) == 2 and all(_real(v) for v in val)):
                 raise ValueError(f"randomize.{name} must be a pair of numbers, got {val!r}")
@@ -70,6 +73,9 @@ class RandomConditions:
             raise ValueError(f"randomize.b_ratio_range must satisfy 0 <= lo <= hi, got {self.b_ratio_range}")
         if not (_real(self.modal_spread) and 0 <= self.modal_spread < 1):
             raise ValueError(f"randomize.modal_spread must be in [0, 1), got {self.modal_spread!r}")
+        lo, hi = self.null_bias_range
+        if not (math.isfinite(lo) and math.isfinite(hi) and -1 < lo <= hi < 1):
+            raise ValueError(f"randomize.null_bias_range must satisfy -1 < lo <= hi < 1, got {self.null_bias_range}")
 
     def draw(self, base: TurningParams, rng: np.random.Generator) -> tuple[TurningParams, dict[str, float]]:
         """A new parameter set drawn from ``rng`` around ``base``, and the drawn condition."""
@@ -82,7 +88,14 @@ class RandomConditions:
         limit = float(b_lim(p, rpm, df_hz=0.1))  # 2e-4 relative, 3 ms
         ratio = float(rng.uniform(*self.b_ratio_range))
         p = p.replace(cut=p.cut.replace(b0=ratio * limit))
-        return p, {"rpm": rpm, "b0": ratio * limit, "b_lim": limit, "b_ratio": ratio}
+        drawn = {"rpm": rpm, "b0": ratio * limit, "b_lim": limit, "b_ratio": ratio}
+        if self.null_bias_range != (0.0, 0.0):
+            if base.version == 0:
+                raise ValueError("randomize.null_bias_range needs the realistic rig (version 1): v0's valve is ideal")
+            bias = float(rng.uniform(*self.null_bias_range))
+            p = p.replace(valve=p.valve.replace(null_bias=bias))
+            drawn["null_bias"] = bias
+        return p, drawn
 
 
 @dataclass(frozen=True)
@@ -113,8 +126,13 @@ class EnvConfig:
     reward: RewardKind = "quadratic"
     #: the floor of the log reward
     log_floor: float = 1e-4
+    #: rig version (0: the paper's idealised rig, 1: the realistic one); the parameters must be of this version
+    version: int = 0
 
     def __post_init__(self) -> None:
+        if isinstance(self.version, bool) or self.version not in VERSIONS:
+            raise ValueError(f"version must be one of {VERSIONS}, got {self.version!r}")
+        object.__setattr__(self, "version", int(self.version))
         if self.obs not in ("measured", "full"):
             raise ValueError(f"obs must be 'measured' or 'full', got {self.obs!r}")
         h = self.history
@@ -168,10 +186,22 @@ class EnvConfig:
         return dataclasses.replace(self, **changes)
 
     def check_params(self, params: list[TurningParams]) -> None:
-        """The checks that need the parameters: ``action_volts <= valve.u_max`` of every env."""
+        """The checks that need the parameters: their rig version is the config's, ``action_volts <= valve.u_max``
+        of every env, and on the realistic rig a history at least as long as the latency (so that the observation
+        holds every command not yet applied and the problem stays Markov)."""
         for q in params:
             if not isinstance(q, TurningParams):
                 raise ValueError(f"params must be a TurningParams, got {type(q).__name__}")
+            if q.version != self.version:
+                raise ValueError(
+                    f"params are of rig version {q.version} but the env is version {self.version} (pass "
+                    f"version={q.version}, or lathe_env.default_params(version={self.version}))"
+                )
+            if q.version == 1 and q.sim.latency_steps > self.history:
+                raise ValueError(
+                    f"history = {self.history} is shorter than sim.latency_steps = {q.sim.latency_steps}: the "
+                    "observation must hold every command not yet applied"
+                )
         if self.action_volts is not None:
             u_max = min(q.valve.u_max for q in params)
             if self.action_volts > u_max:
@@ -201,8 +231,10 @@ class EnvConfig:
 
     @property
     def n_obs(self) -> int:
-        """Length of the observation vector."""
-        return 2 * self.history if self.obs == "measured" else N_STATES + 1
+        """Length of the observation vector (:class:`lathe_env.envs.env.TurningEnv` documents the layouts)."""
+        if self.version == 0:
+            return 2 * self.history if self.obs == "measured" else N_STATES + 1
+        return 4 * self.history if self.obs == "measured" else N_STATES + 4 + self.history
 
 
 def parse_reset_options(options: dict[str, Any] | None, default_start: str = "entry") -> tuple[StartMode, float]:

@@ -128,14 +128,14 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         render_revs: float = 3.0,
         **options: Any,
     ) -> None:
-        base = default_params() if params is None else params
-        if not isinstance(base, TurningParams):
-            raise ValueError(f"params must be a TurningParams, got {type(base).__name__}")
         if not (math.isfinite(render_revs) and render_revs > 0):
             raise ValueError(f"render_revs must be finite and > 0, got {render_revs!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         cfg = EnvConfig.from_kwargs(config, **options)
+        base = default_params(cfg.version) if params is None else params
+        if not isinstance(base, TurningParams):
+            raise ValueError(f"params must be a TurningParams, got {type(base).__name__}")
         # All the env logic lives in the batch (shared with TurningVectorEnv); this env is its batch of one.
         self._batch = EnvBatch([base], cfg)
         self.config = cfg

@@ -78,15 +78,15 @@ class TurningVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
             known = [m.value for m in AutoresetMode]
             raise ValueError(f"autoreset_mode must be one of {known}, got {autoreset_mode!r}") from None
         n = int(num_envs)
+        cfg = EnvConfig.from_kwargs(config, **options)
         if params is None:
-            plist = [default_params()] * n
+            plist = [default_params(cfg.version)] * n
         elif isinstance(params, TurningParams):
             plist = [params] * n
         else:
             plist = list(params)
             if len(plist) != n:
                 raise ValueError(f"params: got {len(plist)} parameter sets for num_envs={n}")
-        cfg = EnvConfig.from_kwargs(config, **options)
         self._batch = EnvBatch(plist, cfg)
         self.config = cfg
         self.num_envs = n

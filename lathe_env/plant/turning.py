@@ -65,11 +65,11 @@ __all__ = [
     "limits",
     "linear_model",
     "linear_model_v1",
+    "mechanical_matrices",
     "plant_for",
+    "static_equilibrium",
     "stop_v1",
     "valve_v1",
-    "mechanical_matrices",
-    "static_equilibrium",
 ]
 
 FloatArray = NDArray[np.float64]
