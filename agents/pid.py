@@ -36,16 +36,20 @@ from numpy.typing import NDArray
 
 from lathe_env import stability
 from lathe_env.atomic import atomic_write
-from lathe_env.envs.batch import ACC_SCALE
+from lathe_env.envs.batch import ACC_SCALE, STROKE_SCALE
 from lathe_env.envs.config import RandomConditions
 from lathe_env.evaluation import metrics, run_lockstep
 from lathe_env.params import TurningParams, default_params
 from lathe_env.statespace import StateSpace
 
-__all__ = ["GAINS_FILE", "CascadePID", "PIDGains", "stability_gain", "tune", "valve_sweep"]
+__all__ = ["GAINS_FILE", "GAINS_FILES", "GAINS_FILE_V1", "CascadePID", "PIDGains", "stability_gain", "tune", "valve_sweep"]
 
-#: Where :func:`tune` writes the tuned gains and :class:`CascadePID` reads them.
+#: Where :func:`tune` writes the tuned gains and :class:`CascadePID` reads them (rig version 0: the paper's).
 GAINS_FILE = Path(__file__).with_name("pid_gains.json")
+#: ... for the realistic rig (version 1).
+GAINS_FILE_V1 = Path(__file__).with_name("pid_gains_v1.json")
+#: The gains file of each rig version.
+GAINS_FILES = {0: GAINS_FILE, 1: GAINS_FILE_V1}
 
 
 def _g(default: float, unit: str, doc: str) -> Any:
@@ -63,6 +67,7 @@ class PIDGains:
     i_ref_max: float = _g(0.05, "A", "saturation of the current reference (u_max / R by default)")
     kp_i: float = _g(100.0, "V/A", "inner proportional gain: voltage per current error (< ~900: discrete limit)")
     ki_i: float = _g(0.0, "V/(A s)", "inner integral gain")
+    kp_s: float = _g(0.0, "A/m", "stroke centring: current reference per metre of eliminator stroke (v1)")
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -90,9 +95,11 @@ class PIDGains:
         atomic_write(path, json.dumps(data, indent=2) + "\n")
 
 
-def default_gains() -> PIDGains:
-    """The tuned gains shipped in :data:`GAINS_FILE` (the built-in defaults if the file is missing)."""
-    return PIDGains.load(GAINS_FILE) if GAINS_FILE.exists() else PIDGains()
+def default_gains(version: int = 0) -> PIDGains:
+    """The tuned gains of rig ``version`` shipped in :data:`GAINS_FILES` (the built-in defaults if the file is
+    missing)."""
+    path = GAINS_FILES[version]
+    return PIDGains.load(path) if path.exists() else PIDGains()
 
 
 class CascadePID:
@@ -101,16 +108,25 @@ class CascadePID:
     Parameters
     ----------
     params:
-        The machine the env simulates (for the control rate, the amplifier range and the observation scales).
+        The machine the env simulates (for the control rate, the amplifier range, the observation scales and the
+        rig version).
     gains:
-        Controller gains; default: the tuned gains of :data:`GAINS_FILE`.
+        Controller gains; default: the tuned gains of the rig version of ``params`` (:data:`GAINS_FILES`).
+
+    On the realistic rig (version 1) it reads the filtered acceleration, the coil current and the stroke of the
+    v1 observation, and the current reference gets the stroke-centring term ``-kp_s (x_e - x_b)``: a slow
+    position loop on the eliminator (as active mass dampers have) that holds it off its end stops against the
+    valve's null bias. The flow integrates to the stroke, so this proportional loop has a crossover of
+    ``kp_s K_q / (A_p i_max)`` rad/s and leaves a constant null bias ``b`` as a stroke offset of
+    ``b i_max / kp_s``.
     """
 
     N_MEM = 5
 
     def __init__(self, params: TurningParams | None = None, gains: PIDGains | None = None) -> None:
         self.params = default_params() if params is None else params
-        self.gains = default_gains() if gains is None else gains
+        self.version = self.params.version
+        self.gains = default_gains(self.version) if gains is None else gains
         self.Ts = self.params.sim.dt_control
         self.u_max = self.params.valve.u_max
         self.i_scale = self.params.valve.u_max / self.params.valve.R
@@ -119,9 +135,15 @@ class CascadePID:
         """Zeroed controller memory for ``n_envs`` envs."""
         return np.zeros((n_envs, self.N_MEM))
 
-    def control(self, a: NDArray[np.float64], i: NDArray[np.float64], mem: NDArray[np.float64]) -> NDArray[np.float64]:
-        """One controller step from measured acceleration ``a`` [m/s^2] and current ``i`` [A] (both (n,));
-        updates ``mem`` (n, 5) in place and returns the voltage [V]."""
+    def control(
+        self,
+        a: NDArray[np.float64],
+        i: NDArray[np.float64],
+        mem: NDArray[np.float64],
+        stroke: NDArray[np.float64] | None = None,
+    ) -> NDArray[np.float64]:
+        """One controller step from measured acceleration ``a`` [m/s^2], current ``i`` [A] and (v1) stroke [m]
+        (all (n,)); updates ``mem`` (n, 5) in place and returns the voltage [V]."""
         g, Ts = self.gains, self.Ts
         I_a, D_a, a_prev, I_i, started = mem[:, 0], mem[:, 1], mem[:, 2], mem[:, 3], mem[:, 4]
         # no derivative kick at the first step of an episode
@@ -129,6 +151,8 @@ class CascadePID:
         e_a = -a
         D_a = (g.tf_a / (g.tf_a + Ts)) * D_a - (g.kd_a / (g.tf_a + Ts)) * (a - a_prev)
         v_a = g.kp_a * e_a + I_a + D_a
+        if stroke is not None and g.kp_s:
+            v_a = v_a - g.kp_s * stroke
         i_ref = np.clip(v_a, -g.i_ref_max, g.i_ref_max)
         # clamping anti-windup: integrate unless saturated and the error pushes further out
         wind_a = (v_a != i_ref) & (np.sign(e_a * g.ki_a) == np.sign(v_a))
@@ -143,7 +167,8 @@ class CascadePID:
 
     def discrete_state_space(self) -> StateSpace:
         """The controller without saturation as ``xc+ = Ad xc + Bd y``, ``u = Cd xc + Dd y`` with ``y = [a_w, i]``
-        [m/s^2, A] and ``u`` [V]; the state is ``(I_a, D_a[k-1], a[k-1], I_i)``; sampled every ``Ts``."""
+        [m/s^2, A] on v0 and ``y = [a_meas, i, stroke]`` [m/s^2, A, m] on v1 (the inputs name the plant outputs
+        it reads), ``u`` [V]; the state is ``(I_a, D_a[k-1], a[k-1], I_i)``; sampled every ``Ts``."""
         g, Ts = self.gains, self.Ts
         al = g.tf_a / (g.tf_a + Ts)
         be = g.kd_a / (g.tf_a + Ts)
@@ -159,22 +184,30 @@ class CascadePID:
         Bd[3] = [g.ki_i * Ts * ka, -g.ki_i * Ts]
         Cd = g.kp_i * r + np.array([0.0, 0.0, 0.0, 1.0])
         Dd = np.array([g.kp_i * ka, -g.kp_i])
+        inputs: tuple[str, ...] = ("a_w", "i")
+        if self.version == 1:
+            # the stroke enters the current reference as -kp_s s, without memory
+            Bd = np.column_stack([Bd, np.array([0.0, 0.0, 0.0, -g.ki_i * Ts * g.kp_s])])
+            Dd = np.append(Dd, -g.kp_i * g.kp_s)
+            inputs = ("a_meas", "i", "stroke")
         return StateSpace(
-            Ad, Bd, Cd[None, :], Dd[None, :], Ts, inputs=("a_w", "i"), outputs=("u",),
+            Ad, Bd, Cd[None, :], Dd[None, :], Ts, inputs=inputs, outputs=("u",),
             states=("I_a", "D_a", "a_prev", "I_i"),
         )  # fmt: skip
 
-    def frequency_response(self, omega: NDArray[np.float64]) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
-        """``(C_a, C_i)(j omega)`` [V/(m/s^2)], [V/A]: the discrete law at ``z = e^{j omega Ts}`` times the
-        zero-order hold ``(1 - e^{-j omega Ts}) / (j omega Ts)`` (see :class:`lathe_env.stability.LinearController`)."""
+    def frequency_response(self, omega: NDArray[np.float64]) -> tuple[NDArray[np.complex128], ...]:
+        """One response per input of :meth:`discrete_state_space` (``(C_a, C_i)`` [V/(m/s^2)], [V/A] on v0, and
+        ``C_s`` [V/m] on v1): the discrete law at ``z = e^{j omega Ts}`` times the zero-order hold
+        ``(1 - e^{-j omega Ts}) / (j omega Ts)`` (see :class:`lathe_env.stability.LinearController`)."""
         ss = self.discrete_state_space()
         Ad, Bd, Cd, Dd, Ts = ss.A, ss.B, ss.C[0], ss.D[0], ss.dt
+        m = Bd.shape[1]
         w = np.atleast_1d(np.asarray(omega, dtype=float))
         z = np.exp(1j * w * Ts)
-        X = np.linalg.solve(z[:, None, None] * np.eye(4) - Ad, np.broadcast_to(Bd, (w.size, 4, 2)).astype(complex))
+        X = np.linalg.solve(z[:, None, None] * np.eye(4) - Ad, np.broadcast_to(Bd, (w.size, 4, m)).astype(complex))
         C = np.einsum("j,wjk->wk", Cd, X) + Dd
         zoh = np.where(w > 0, (1 - np.exp(-1j * w * Ts)) / (1j * np.where(w > 0, w, 1.0) * Ts), 1.0)
-        return C[:, 0] * zoh, C[:, 1] * zoh
+        return tuple(C[:, j] * zoh for j in range(m))
 
     def predict(
         self,
@@ -195,7 +228,12 @@ class CascadePID:
             raise ValueError(f"state must have shape ({n}, {self.N_MEM}), got {mem.shape}")
         if episode_start is not None:
             mem[np.asarray(episode_start, dtype=bool).reshape(n)] = 0.0
-        u = self.control(obs[:, 0] * ACC_SCALE, obs[:, 1] * self.i_scale, mem)
+        stroke = None
+        if self.version == 1:
+            if obs.shape[1] < 4:
+                raise ValueError(f"observation of the realistic rig must be v1's 'measured' kind, got {obs.shape}")
+            stroke = obs[:, 2] * STROKE_SCALE
+        u = self.control(obs[:, 0] * ACC_SCALE, obs[:, 1] * self.i_scale, mem, stroke)
         return (u / self.u_max).astype(np.float32)[:, None], mem
 
 
@@ -333,6 +371,96 @@ class TuneObjective:
         gain = stability_gain(g, df_hz=0.5)
         r = stability_ratios(g, self.conds, self.floors, df_hz=0.5) if gain > 0 else np.zeros(len(self.conds))
         return -(min(gain, CAP) + 0.5 * float(np.mean(np.minimum(r, CAP))))
+
+
+#: The realistic rig's current is 50 x v0's for the same force (its valve is 50 x smaller): the outer-loop gains
+#: are searched about v0's range shifted by this many decades.
+_V1_SHIFT = math.log10(50.0)
+#: Stroke centring gain of the v1 PID [A/m]: crossover kp_s K_q / (A_p i_max) = 6.7 rad/s (about 1 Hz, far below
+#: the 148 Hz chatter), a 2 % null bias leaves a 60 um stroke offset.
+KP_S_V1 = 5.0
+
+
+class TuneObjectiveV1:
+    """The realistic rig's tuning objective (lower is better), by simulation, because its threshold, hysteresis
+    and null bias are nonlinear and the analysis sees only the linear part: the geometric mean over the
+    conditions of the RMS vibration [um] in the second half of an entry episode (steady state; a run that hits
+    the damage limit or an end stop counts as 1e4 um). Conditions: the default one and ``n_conditions - 1``
+    drawn as ``TurningRandom-v1`` draws them (rpm, modal errors, width of cut, null bias within +-2 %)."""
+
+    def __init__(self, n_conditions: int = 6, seed: int = 0, episode_s: float = 1.0) -> None:
+        from lathe_env import RANDOM_V1
+
+        rng = np.random.default_rng(seed)
+        base = default_params(1)
+        draws = [RANDOM_V1.draw(base, rng)[0] for _ in range(n_conditions - 1)]
+        self.conds = [c.replace(sim=c.sim.replace(episode_s=episode_s)) for c in [base, *draws]]
+        self.seed = seed
+
+    def __call__(self, g: PIDGains) -> float:
+        rec = run_lockstep(CascadePID(self.conds[0], g), self.conds, [self.seed + k for k in range(len(self.conds))])
+        v = rec["vibration"]
+        rms = np.asarray(metrics.rms(v[v.shape[0] // 2 :])) * 1e6
+        bad = rec["terminated"] | rec["at_end_stop"].any(axis=0)
+        rms = np.where(bad, 1e4, np.maximum(rms, 1e-6))
+        return float(np.exp(np.mean(np.log(rms))))
+
+
+def _gains_of_v1(x: NDArray[np.float64]) -> PIDGains:
+    """v1 gains from the tuner's coordinates (v0's, the outer loop shifted by :data:`_V1_SHIFT` decades)."""
+    vals = {name: _signed(float(x[j]), lo + _V1_SHIFT, hi + _V1_SHIFT) for j, (name, lo, hi) in enumerate(_SPACE)}
+    return PIDGains(**vals, kp_i=10.0 ** float(x[-1]), i_ref_max=0.015, kp_s=KP_S_V1)
+
+
+def tune_v1(
+    n_trials: int = 200,
+    seed: int = 0,
+    out: str | os.PathLike[str] = GAINS_FILE_V1,
+    progress: bool = True,
+    n_conditions: int = 6,
+) -> PIDGains:
+    """Tune the realistic rig's cascade PID by simulation (:class:`TuneObjectiveV1`: latency, sensor filter,
+    threshold, hysteresis and null bias all in the loop), differential evolution started from v0's shipped gains
+    scaled to v1's valve; writes the gains atomically to ``out`` with the figures they reach."""
+    import scipy.optimize
+    from tqdm.auto import tqdm
+
+    objective = TuneObjectiveV1(n_conditions, seed)
+    g0 = default_gains(0)
+    x0 = np.array([*(np.clip(_z_of(getattr(g0, n), lo, hi), -1, 1) for n, lo, hi in _SPACE), math.log10(g0.kp_i)])
+    bar = tqdm(total=n_trials, desc="tune-pid v1", disable=not progress)
+    best: dict[str, Any] = {"f": math.inf, "x": x0}
+
+    def f(x: NDArray[np.float64]) -> float:
+        val = objective(_gains_of_v1(x))
+        if val < best["f"]:
+            best.update(f=val, x=np.array(x))
+        bar.update(1)
+        bar.set_postfix(best=f"{best['f']:.4f}")
+        return val
+
+    bounds = [(-1.0, 1.0)] * len(_SPACE) + [_KP_I]
+    popsize = 5
+    maxiter = max(1, n_trials // (popsize * len(bounds)) - 1)
+    scipy.optimize.differential_evolution(
+        f, bounds, seed=seed, popsize=popsize, maxiter=maxiter, tol=1e-4, polish=False, init="sobol", x0=x0
+    )
+    bar.close()
+    gains = _gains_of_v1(best["x"])
+    passive = objective(PIDGains(kp_a=0.0, kp_i=0.0))
+    gains.save(
+        out,
+        {
+            "objective": "min geometric mean over conditions of the steady-state RMS [um] (agents.pid.TuneObjectiveV1)",
+            "training_rms_um": best["f"],
+            "training_rms_um_passive": passive,
+            "evaluations": bar.n,
+            "seed": seed,
+            "n_conditions": n_conditions,
+            "command": f"python train.py tune-pid --version 1 --trials {n_trials} --seed {seed}",
+        },
+    )
+    return gains
 
 
 def tune(

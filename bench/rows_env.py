@@ -33,6 +33,48 @@ TARGET_VEC_RATIO = 0.3
 TARGET_LOAD_RATIO = 0.95
 #: Numbers of envs of the vector rows.
 VEC_SIZES = (1, 16, 256, 1024)
+#: The realistic rig (valve input stage, end stops, sensor filter, latency) against the ideal one, same run.
+TARGET_V1_RATIO = 0.8
+
+
+def version_rows(b: Budget) -> list[Row]:
+    """Turning-v1 against Turning-v0 in the same process: the single env and the vector env at N=256 on one
+    thread (each ratio the median of interleaved repeats, so that both see the same machine load)."""
+    rows = []
+    single = [gym.make(f"lathe_env/Turning-v{v}") for v in (1, 0)]
+    a1 = np.zeros(1, np.float32)
+    for env in single:
+        env.reset(seed=0)
+        steps_per_second(env, a1, min(b.single_steps, 5_000))
+    r1, r0 = medians([functools.partial(steps_per_second, env, a1, b.single_steps) for env in single], b.repeats)
+    for env in single:
+        env.close()
+    n = VEC_TARGET_N
+    n_steps = min(b.vec_max_steps, max(b.vec_min_steps, b.vec_env_steps // n))
+    vecs = [
+        gym.make_vec(f"lathe_env/Turning-v{v}", num_envs=n, vectorization_mode="vector_entry_point") for v in (1, 0)
+    ]
+    an = np.zeros((n, 1), np.float32)
+    for venv in vecs:
+        venv.reset(seed=0)
+        one_thread(vector_steps_per_second, venv, an, max(1, n_steps // 5))
+    v1, v0 = medians(
+        [functools.partial(one_thread, vector_steps_per_second, venv, an, n_steps) for venv in vecs], b.repeats
+    )
+    for venv in vecs:
+        venv.close()
+    for what, x1, x0 in (("single env steps/s", r1, r0), (f"vector env-steps/s, N={n}, numba on 1 thread", v1, v0)):
+        rows.append(
+            Row(
+                f"{what}, Turning-v1 (realistic rig) vs Turning-v0",
+                fmt_rate(x1),
+                fmt_rate(x0),
+                fmt_ratio(x1 / x0),
+                f">= {TARGET_V1_RATIO}x",
+                pass_miss(x1 / x0 >= TARGET_V1_RATIO),
+            )
+        )
+    return rows
 
 
 def single_env_rows(b: Budget) -> list[Row]:

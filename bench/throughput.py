@@ -77,7 +77,7 @@ _HERE = str(Path(__file__).resolve().parent)
 if _HERE not in sys.path:
     sys.path.insert(0, _HERE)
 
-from rows_env import single_env_rows, under_load_rows, vector_rows  # noqa: E402
+from rows_env import single_env_rows, under_load_rows, vector_rows, version_rows  # noqa: E402
 from rows_sb3 import SB3_ENVS, SB3_N_STEPS, sb3_rows  # noqa: E402
 from rows_sim import TARGET_ERROR, accuracy_rows, jitcdde_rows, load_jitcdde_model  # noqa: E402
 from table import Budget, Row, header_lines, render  # noqa: E402
@@ -109,6 +109,7 @@ def main(argv: list[str] | None = None) -> int:
     p = lathe_env.default_params()
     rows = single_env_rows(b)
     rows += vector_rows(b, p.sim.dt_control)
+    rows += version_rows(b)
     rows += under_load_rows(b)
 
     jm = None if args.skip_jitcdde else load_jitcdde_model()

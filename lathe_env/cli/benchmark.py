@@ -4,6 +4,7 @@ the table (``benchmark.md``), every run (``benchmark_runs.csv``) and the figures
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 from collections.abc import Sequence
@@ -13,6 +14,7 @@ from pathlib import Path
 from lathe_env import __version__
 from lathe_env.atomic import atomic_write
 from lathe_env.cli.common import (
+    CLIError,
     LoadedPolicy,
     command_line,
     import_pid,
@@ -42,7 +44,10 @@ class BenchmarkArgs:
     """use the reduced protocol (1300, 1900 rpm x b0 = 0.7, 1.6 x the passive floor x seed 0, 0.3 s: 4 runs per
     policy), for tests"""
     models: str = "models"
-    """folder searched (recursively) for SB3 model .zip files; skipped when it does not exist"""
+    """folder searched (recursively) for SB3 model .zip files; skipped when it does not exist (models trained on
+    another rig version are left out)"""
+    version: int = dataclasses.field(default=0, metadata={"choices": ("0", "1")})
+    """rig version: 0 the paper's idealised rig (Turning-v0), 1 the realistic rig (Turning-v1)"""
 
 
 def model_files(folder: Path) -> list[Path]:
@@ -50,16 +55,19 @@ def model_files(folder: Path) -> list[Path]:
     return sorted(p for p in folder.rglob("*.zip") if p.is_file()) if folder.is_dir() else []
 
 
-def policies_to_score(models: Path) -> list[LoadedPolicy]:
-    """passive, pid (if ``agents.pid`` exists) and every model under ``models``, with unique names."""
+def policies_to_score(models: Path, version: int = 0) -> list[LoadedPolicy]:
+    """passive, pid (if ``agents.pid`` exists) and every model under ``models`` trained on rig ``version``, with
+    unique names."""
     policies = [load_policy("passive")]
     if import_pid() is None:
         print("warning: agents.pid cannot be imported; the benchmark runs without the PID", file=sys.stderr)
     else:
-        policies.append(load_pid())
+        policies.append(load_pid(version))
     used = {lp.name for lp in policies}
     for f in model_files(models):
         lp = load_sb3(f)
+        if int(lp.env_kwargs.get("version", 0)) != version:
+            continue
         if lp.name in used:  # same stem twice (or a model called passive/pid): name it by its relative path
             lp.name = f.relative_to(models).with_suffix("").as_posix()
         used.add(lp.name)
@@ -72,7 +80,7 @@ def markdown(
 ) -> str:
     """The text of ``benchmark.md``: the command, the protocol, the policies, the tables, the figures."""
     md = [
-        "# Benchmark: active chatter suppression on lathe_env/Turning-v0",
+        f"# Benchmark: active chatter suppression on lathe_env/Turning-v{proto.version}",
         "",
         f"Produced by `{command_line(argv)}` (lathe_env {__version__}); every run is in `benchmark_runs.csv`.",
         "",
@@ -92,16 +100,16 @@ def markdown(
             if by_seed
             else []
         ),
-        "Figures: `fig8.png` (the paper's Fig. 8 at the default condition of Turning-v0, passive vs PID), "
+        f"Figures: `fig8.png` (the paper's Fig. 8 at the default condition of Turning-v{proto.version}, passive vs PID), "
         "`benchmark_bars.png` (the means of the table, error bars = std over the runs).",
         "",
     ]
     return "\n".join(md)
 
 
-def draw_fig8(policies: Sequence[LoadedPolicy], results: Sequence[EvalResult], path: Path) -> None:
-    """Fig. 8 at the Turning-v0 default: passive, pid and the trained model with the lowest mean RMS."""
-    p = default_params()
+def draw_fig8(policies: Sequence[LoadedPolicy], results: Sequence[EvalResult], path: Path, version: int = 0) -> None:
+    """Fig. 8 at the default of rig ``version``: passive, pid and the trained model with the lowest mean RMS."""
+    p = default_params(version)
     fig_policies = [lp for lp in policies if lp.name in ("passive", "pid")]
     trained = [(res.summary()["rms_um_mean"], i) for i, res in enumerate(results) if policies[i] not in fig_policies]
     if trained:  # the trained model with the lowest mean RMS joins the figure
@@ -113,7 +121,7 @@ def draw_fig8(policies: Sequence[LoadedPolicy], results: Sequence[EvalResult], p
     ]
     limit = float(b_lim(p, p.cut.rpm))
     title = (
-        f"Fig. 8 at the Turning-v0 default: {p.cut.rpm:.0f} rpm, $b_0$ = {p.cut.b0 * 1e3:.4f} mm = "
+        f"Fig. 8 at the Turning-v{version} default: {p.cut.rpm:.0f} rpm, $b_0$ = {p.cut.b0 * 1e3:.4f} mm = "
         f"{p.cut.b0 / limit:.2f} x $b_{{lim}}$; tool enters the cut at t = 0, seed 0"
     )
     plot_fig8(traces, path, title=title)
@@ -124,8 +132,10 @@ def run(cfg: BenchmarkArgs, argv: Sequence[str]) -> int:
     require_plotting("benchmark")
     t0 = time.perf_counter()
     out = Path(cfg.out)
-    policies = policies_to_score(Path(cfg.models))
-    proto = protocol(cfg.reduced)
+    if cfg.version not in (0, 1):
+        raise CLIError(f"--version must be 0 or 1, got {cfg.version}")
+    policies = policies_to_score(Path(cfg.models), cfg.version)
+    proto = protocol(cfg.reduced, cfg.version)
     results = [run_evaluation(lp, proto) for lp in policies]
     passive = results[0]
 
@@ -135,7 +145,7 @@ def run(cfg: BenchmarkArgs, argv: Sequence[str]) -> int:
     by_seed = seed_table(results, pid_res) if pid_res is not None and seed_groups(results) else ""
     atomic_write(out / "benchmark.md", markdown(policies, proto, cfg.reduced, table, by_seed, argv))
 
-    draw_fig8(policies, results, out / "fig8.png")
+    draw_fig8(policies, results, out / "fig8.png", cfg.version)
     n_runs = len(passive.runs)
     plot_bars(
         results,

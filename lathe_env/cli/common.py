@@ -24,6 +24,7 @@ from typing import Any
 
 from agents.policy_files import load_policy as load_sb3_policy
 from lathe_env.envs import EnvConfig
+from lathe_env.params import default_params
 from lathe_env.evaluation import EvalProtocol, EvalResult, PassivePolicy, Policy, default_protocol, evaluate
 
 __all__ = [
@@ -59,9 +60,9 @@ class CLIError(Exception):
         self.code = code
 
 
-def protocol(reduced: bool) -> EvalProtocol:
-    """The protocol of ``--reduced`` or the default one."""
-    return REDUCED_PROTOCOL if reduced else default_protocol()
+def protocol(reduced: bool, version: int = 0) -> EvalProtocol:
+    """The protocol of ``--reduced`` or the default one, on the machine of rig ``version``."""
+    return dataclasses.replace(REDUCED_PROTOCOL if reduced else default_protocol(), version=version)
 
 
 def command_line(argv: Sequence[str]) -> str:
@@ -172,15 +173,16 @@ def require_pid(what: str) -> Any:
     return mod
 
 
-def load_pid() -> LoadedPolicy:
-    """``agents.pid.CascadePID()`` with the tuned default gains."""
+def load_pid(version: int = 0) -> LoadedPolicy:
+    """``agents.pid.CascadePID(default_params(version))`` with the tuned gains of that rig version."""
     mod = require_pid("--policy 'pid'")
-    pid = mod.CascadePID()
-    gains_file = getattr(mod, "GAINS_FILE", None)
+    pid = mod.CascadePID(default_params(version))
+    files = getattr(mod, "GAINS_FILES", {0: getattr(mod, "GAINS_FILE", None)})
+    gains_file = files.get(version)
     if gains_file is not None and not Path(gains_file).exists():
         source = f"built-in default gains ({Path(gains_file).name} not found; run `python train.py tune-pid`)"
     else:
-        source = "tuned gains of agents/pid_gains.json"
+        source = f"tuned gains of agents/{Path(gains_file).name if gains_file else 'pid_gains.json'}"
     gains = getattr(pid, "gains", None)
     if gains is not None and dataclasses.is_dataclass(gains) and not isinstance(gains, type):
         source += ": " + ", ".join(f"{k} = {v:.4g}" for k, v in dataclasses.asdict(gains).items())

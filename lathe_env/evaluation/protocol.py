@@ -24,8 +24,12 @@ class EvalProtocol:
     seeds: tuple[int, ...] = (0, 1, 2)
     episode_s: float = 1.0
     start: str = "entry"
+    #: rig version whose default machine the grid is built on (0: the paper's, 1: the realistic rig)
+    version: int = 0
 
     def __post_init__(self) -> None:
+        if self.version not in (0, 1):
+            raise ValueError(f"version must be 0 or 1, got {self.version!r}")
         if not self.rpm_grid or any(not (math.isfinite(r) and r > 0) for r in self.rpm_grid):
             raise ValueError(f"rpm_grid must be non-empty, finite and > 0, got {self.rpm_grid}")
         if not self.b_ratios or any(not (math.isfinite(b) and b >= 0) for b in self.b_ratios):
@@ -39,14 +43,14 @@ class EvalProtocol:
 
     def floor(self, params: TurningParams | None = None) -> float:
         """``b_floor`` [m]: the smallest passive limit between the grid's lowest and highest speed."""
-        base = default_params() if params is None else params
+        base = default_params(self.version) if params is None else params
         lo, hi = min(self.rpm_grid), max(self.rpm_grid)
         return float(np.min(b_lim(base, np.linspace(lo, hi, 401)))) if hi > lo else float(b_lim(base, lo))
 
     def conditions(self, params: TurningParams | None = None) -> list[dict[str, Any]]:
         """Every run of the grid: ``rpm``, ``b_ratio``, ``b0 = b_ratio * b_floor`` [m], ``b_lim`` (the passive
         limit at that speed) [m], ``seed`` and its ``params``."""
-        base = default_params() if params is None else params
+        base = default_params(self.version) if params is None else params
         floor = self.floor(base)
         runs = []
         for rpm in self.rpm_grid:

@@ -73,21 +73,24 @@ def run_lockstep(
     :class:`EnvConfig` or its keywords), so that ``policy.predict`` sees the batch of observations and the
     physics advances in one call per step.
 
-    Returns arrays ``(n_steps, n_envs)``: ``vibration`` [m], ``u`` [V], ``sat`` (any limit active), ``in_cut``,
-    ``F_mp`` and ``F_ext`` [N], ``t`` [s], and ``terminated`` (n_envs,). ``n_steps`` is the longest episode of
+    Returns arrays ``(n_steps, n_envs)``: ``vibration`` [m], ``u`` [V], ``i`` [A], ``x_v`` [1], ``P_L`` [Pa],
+    ``stroke`` [m], ``sat`` (any limit active), ``at_end_stop``, ``in_cut``, ``F_mp`` and ``F_ext`` [N], ``t`` [s],
+    and ``terminated`` (n_envs,). The env runs the rig version of the parameters (``EnvConfig.version``). ``n_steps`` is the longest episode of
     the batch; a run that ends early holds all its last values to the end (the vector env's autoreset steps
     after it are discarded), so a run's record does not depend on which other runs share its batch.
     """
     plist = list(params)
     n = len(plist)
     # the parameter sets fix the conditions: a trained policy's own randomisation must not redraw them
-    venv = TurningVectorEnv(n, plist, config=EnvConfig.from_kwargs(env_kwargs).replace(randomize=None))
+    cfg = EnvConfig.from_kwargs(env_kwargs).replace(randomize=None, version=plist[0].version)
+    venv = TurningVectorEnv(n, plist, config=cfg)
     obs, _ = venv.reset(seed=[int(s) for s in seeds], options=options)
     n_steps = max(q.sim.max_steps for q in plist)
     u_lim = np.array([q.valve.u_max for q in plist]) * (1.0 - 1e-9)
-    keys = ("vibration", "u", "F_mp", "F_ext", "t")
+    keys = ("vibration", "u", "i", "x_v", "P_L", "stroke", "F_mp", "F_ext", "t")
     rec: dict[str, NDArray[Any]] = {k: np.zeros((n_steps, n)) for k in keys}
     rec["sat"] = np.zeros((n_steps, n), dtype=bool)
+    rec["at_end_stop"] = np.zeros((n_steps, n), dtype=bool)
     rec["in_cut"] = np.ones((n_steps, n), dtype=bool)
     done = np.zeros(n, dtype=bool)
     terminated = np.zeros(n, dtype=bool)
@@ -100,6 +103,7 @@ def run_lockstep(
         step = {key: info[key] for key in keys}
         step["sat"] = (np.abs(info["u"]) >= u_lim) | info["spool_saturated"] | info["pressure_saturated"]
         step["in_cut"] = info["in_cut"]
+        step["at_end_stop"] = info["at_end_stop"]
         for key, val in step.items():
             rec[key][k] = np.where(done, rec[key][k - 1], val) if k else val
         terminated |= ~done & term
