@@ -42,7 +42,16 @@ from lathe_env.evaluation import metrics, run_lockstep
 from lathe_env.params import TurningParams, default_params
 from lathe_env.statespace import StateSpace
 
-__all__ = ["GAINS_FILE", "GAINS_FILES", "GAINS_FILE_V1", "CascadePID", "PIDGains", "stability_gain", "tune", "valve_sweep"]
+__all__ = [
+    "GAINS_FILE",
+    "GAINS_FILES",
+    "GAINS_FILE_V1",
+    "CascadePID",
+    "PIDGains",
+    "stability_gain",
+    "tune",
+    "valve_sweep",
+]
 
 #: Where :func:`tune` writes the tuned gains and :class:`CascadePID` reads them (rig version 0: the paper's).
 GAINS_FILE = Path(__file__).with_name("pid_gains.json")

@@ -36,7 +36,7 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from lathe_env.cli import benchmark, demo, evaluate, lobes, sweep, train, tune_pid, valve_sweep
+from lathe_env.cli import benchmark, demo, evaluate, lobes, rig_report, sweep, train, tune_pid, valve_sweep
 from lathe_env.cli.common import CLIError, add_dataclass_arguments
 
 __all__ = ["COMMANDS", "CLIError", "build_parser", "main"]
@@ -51,6 +51,7 @@ COMMANDS: dict[str, tuple[type, Callable[[Any, Sequence[str]], int]]] = {
     "valve-sweep": (valve_sweep.ValveSweepArgs, valve_sweep.run),
     "sweep": (sweep.Args, sweep.run),
     "demo": (demo.DemoArgs, demo.run),
+    "rig-report": (rig_report.RigReportArgs, rig_report.run),
 }
 
 

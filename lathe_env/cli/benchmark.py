@@ -100,7 +100,8 @@ def markdown(
             if by_seed
             else []
         ),
-        f"Figures: `fig8.png` (the paper's Fig. 8 at the default condition of Turning-v{proto.version}, passive vs PID), "
+        f"Figures: `fig8.png` (the paper's Fig. 8 at the default condition of Turning-v{proto.version}, passive vs "
+        "PID), "
         "`benchmark_bars.png` (the means of the table, error bars = std over the runs).",
         "",
     ]

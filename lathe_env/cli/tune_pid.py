@@ -34,6 +34,10 @@ class TunePidArgs:
     shipped agents/pid_gains.json was made; the sweep starts from its gains)"""
     storage: str | None = None
     """--method optuna: the study's storage URL (default: SQLite under runs/sweeps/)"""
+    version: int = dataclasses.field(default=0, metadata={"choices": ("0", "1")})
+    """rig version: 0 the paper's (its analytic objective), 1 the realistic rig (agents.pid.tune_v1: by
+    simulation, with latency, filter, threshold, hysteresis and null bias in the loop; always differential
+    evolution; the shipped file is agents/pid_gains_v1.json)"""
 
 
 def run(cfg: TunePidArgs, argv: Sequence[str]) -> int:
@@ -43,10 +47,19 @@ def run(cfg: TunePidArgs, argv: Sequence[str]) -> int:
         raise CLIError(f"--method must be 'optuna' or 'de', got {cfg.method!r}")
     if cfg.trials is not None and cfg.trials < 1:
         raise CLIError(f"--trials must be >= 1, got {cfg.trials}")
+    if cfg.version not in (0, 1):
+        raise CLIError(f"--version must be 0 or 1, got {cfg.version}")
     if Path(cfg.out).exists() and not cfg.force:
         raise CLIError(f"--out {cfg.out}: the file exists (the shipped baseline?); pass --force to replace it")
     t0 = time.perf_counter()
-    if cfg.method == "optuna":
+    if cfg.version == 1:
+        if cfg.storage is not None:
+            raise CLIError("--storage is for --method optuna on version 0")
+        kw: dict[str, Any] = {"seed": cfg.seed, "out": cfg.out, "progress": show_progress(None)}
+        if cfg.trials is not None:
+            kw["n_trials"] = cfg.trials
+        gains = mod.tune_v1(**kw)
+    elif cfg.method == "optuna":
         sweep = agents.sweep.SweepConfig(
             algo="pid",
             trials=cfg.trials or 100,

@@ -566,7 +566,7 @@ class EnvBatch:
             "d_eq": d_eq,
             "F_mp": float(o[OUT.F_MP]),
             "F_ext": float(o[OUT.F_EXT]),
-            "u": float(self.u[e]),
+            "u": float(self.core.u[e]),  # the voltage applied (with latency, an earlier command)
             "i": float(x[I_COIL]),
             "x_v": float(x[X_V]),
             "P_L": float(x[P_L]),
@@ -590,7 +590,8 @@ class EnvBatch:
         num = np.empty((len(_NUM_INFO), self.n))
         flag = np.empty((len(_FLAG_INFO), self.n), dtype=np.bool_)
         _fill_info(
-            self.core.x, out, self.d_eq, self.u, self.core.t, self.clipped, self.non_finite, self.rpm, self.b0, num,
+            self.core.x, out, self.d_eq, self.core.u, self.core.t, self.clipped, self.non_finite, self.rpm, self.b0,
+            num,
             flag,
         )  # fmt: skip
         info = dict(zip(_NUM_INFO, num, strict=True))

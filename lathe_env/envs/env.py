@@ -23,6 +23,14 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     r"""Active suppression of regenerative chatter in turning a slender workpiece.
 
     ## Description
+    Two rigs (``version``): ``lathe_env/Turning-v1`` (recommended), the realistic rig: a micro servovalve sized
+    for micrometre vibration (0.66 L/min no-load; the action range maps to its rated current) with threshold
+    (dead band), hysteresis and, in ``TurningRandom-v1``, a null bias drawn per episode; cylinder end stops
+    (``info["stroke"]``, ``info["at_end_stop"]``) with an LVDT on the stroke; the accelerometer's anti-aliasing
+    filter; one control period of latency (the command of step k acts during step k + 1). ``lathe_env/Turning-v0``:
+    the paper's idealised rig (an ideal valve 50 x larger, no stops, no filter, no latency), kept unchanged so
+    that its results reproduce. Parameters: :func:`lathe_env.default_params` ``(version=0 | 1)``.
+
     A steel bar (40 mm x 1000 mm, between chuck and tailstock) is turned; the regenerative cutting force
     ``F_mp = b0 k_s max(0, a0 - d(t) + s(t - tau))`` (paper eq. 14, ``d = x_w - x_ct``, ``tau = 60/rpm``) feeds
     the bar's vibration back into the chip thickness and, beyond the stability limit ``b_lim``, makes it grow
@@ -33,10 +41,11 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     ## Action Space
     ``Box(-1, 1, (1,), float32)``: the servovalve voltage as a fraction of ``action_volts`` (default
-    ``params.valve.u_max``, 10 V), held over the control period. NaN or inf raise ``ValueError``; finite values
-    outside [-1, 1] are clipped (the amplifier saturates) and ``info["action_clipped"]`` says so. A smaller
-    ``action_volts`` is the amplifier's gain setting: the valve's flow gain is so large that millivolts suppress
-    chatter, and a learning agent explores better on a range that fits the task.
+    ``params.valve.u_max``: 3 V = R i_max on v1, 10 V on v0), held over the control period (and, with
+    ``params.sim.latency_steps = L``, applied L periods after it was sent). NaN or inf raise ``ValueError``; finite
+    values outside [-1, 1] are clipped (the amplifier saturates) and ``info["action_clipped"]`` says so. A smaller
+    ``action_volts`` is the amplifier's gain setting: on v0 the valve's flow gain is so large that millivolts
+    suppress chatter, and a learning agent explores better on a range that fits the task.
 
     ## Observation Space
     ``obs="measured"`` (default): what the paper's controller measures, the workpiece acceleration and the coil
@@ -48,7 +57,21 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     | 2j  | workpiece acceleration x_w'' j steps ago      | -100 | 100 | 100 m/s^2                 |
     | 2j+1| coil current i j steps ago                    | -100 | 100 | u_max / R (0.05 A)        |
 
-    ``obs="full"``: the state about the static equilibrium of steady cutting, shape ``(13,)``:
+    On **v1** each step of the history has four channels, shape ``(4 * history,)`` (``history`` must be at least
+    ``sim.latency_steps``, so that the commands not yet applied are in the observation and the problem stays
+    Markov):
+
+    | Num  | Observation                                           | Min  | Max | Unit                   |
+    |------|-------------------------------------------------------|------|-----|------------------------|
+    | 4j   | filtered workpiece acceleration j steps ago           | -100 | 100 | 100 m/s^2              |
+    | 4j+1 | coil current i j steps ago                            | -100 | 100 | u_max / R (= i_max)    |
+    | 4j+2 | eliminator stroke x_e - x_b (LVDT) j steps ago        | -100 | 100 | 1 mm                   |
+    | 4j+3 | the action sent j steps ago                           | -1   | 1   | action                 |
+
+    ``obs="full"``: the state about the static equilibrium of steady cutting, shape ``(13,)`` on v0 and
+    ``(16 + history,)`` on v1 (the 13 below; the sensor filter's output and rate, 100 m/s^2 and that at the
+    filter's corner; the valve's play state, 0.1 of rated current; the actions of the last ``history`` steps,
+    newest first):
 
     | Num | Observation                        | Min  | Max | Unit        |
     |-----|------------------------------------|------|-----|-------------|
@@ -97,11 +120,15 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     ## Info
     At every step, SI units: ``x_w, x_ct, d, F_mp, F_ext, u, i, x_v, P_L, in_cut, t``, and ``vibration``
     (``d - d_eq``), ``d_eq``, ``cut_fraction`` (of the sub-steps), ``action_clipped``, ``spool_saturated``,
-    ``pressure_saturated``, ``non_finite``, ``rpm``, ``b0``. ``reset`` also returns ``b_lim`` (the passive limit at
+    ``pressure_saturated``, ``stroke`` (``x_e - x_b``, m), ``at_end_stop`` (the eliminator touched a cylinder end
+    stop in the step; always False on v0), ``non_finite``, ``rpm``, ``b0``. ``u`` is the voltage applied to the
+    valve in the step (with latency, an earlier command). ``reset`` on ``TurningRandom-v1`` also returns the
+    drawn ``null_bias``. ``reset`` also returns ``b_lim`` (the passive limit at
     this speed, when randomised) and ``b_ratio``.
 
     ## Arguments
-    ``params`` (:class:`TurningParams`, default :func:`lathe_env.default_params`); the env options as one
+    ``params`` (:class:`TurningParams`, default ``lathe_env.default_params(version)``; its version must be the
+    env's ``version``, 0 or 1, which the registered ids set); the env options as one
     ``config`` (:class:`lathe_env.envs.config.EnvConfig`) and/or as keywords on top of it: ``obs``, ``history``
     (4), ``d_ref`` (1e-5 m), ``effort_weight`` (0.01), ``damage_limit`` (2.5e-4 m), ``action_volts`` (V of
     action 1, default ``None``: ``params.valve.u_max``), ``start`` (``"entry"``: the start of resets without
@@ -114,7 +141,8 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     batch of one.
 
     ## Version History
-    * v0: initial release.
+    * v1: the realistic rig (above); the recommended environment.
+    * v0: initial release, the paper's idealised rig; unchanged.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}  # noqa: RUF012 (Gymnasium convention)

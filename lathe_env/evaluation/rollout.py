@@ -75,9 +75,10 @@ def run_lockstep(
 
     Returns arrays ``(n_steps, n_envs)``: ``vibration`` [m], ``u`` [V], ``i`` [A], ``x_v`` [1], ``P_L`` [Pa],
     ``stroke`` [m], ``sat`` (any limit active), ``at_end_stop``, ``in_cut``, ``F_mp`` and ``F_ext`` [N], ``t`` [s],
-    and ``terminated`` (n_envs,). The env runs the rig version of the parameters (``EnvConfig.version``). ``n_steps`` is the longest episode of
-    the batch; a run that ends early holds all its last values to the end (the vector env's autoreset steps
-    after it are discarded), so a run's record does not depend on which other runs share its batch.
+    and ``terminated`` (n_envs,). The env runs the rig version of the parameters (``EnvConfig.version``).
+    ``n_steps`` is the longest episode of the batch; a run that ends early holds all its last values to the end
+    (the vector env's autoreset steps after it are discarded), so a run's record does not depend on which other
+    runs share its batch.
     """
     plist = list(params)
     n = len(plist)

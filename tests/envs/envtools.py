@@ -17,8 +17,8 @@ OBS_MODES = ["measured", "full"]
 
 #: The DESIGN contract of ``info`` at every step, plus the derived and saturation entries.
 CONTRACT_KEYS = ("x_w", "x_ct", "d", "F_mp", "F_ext", "u", "i", "x_v", "P_L", "in_cut", "t")
-FLOAT_KEYS = ("x_w", "x_ct", "d", "F_mp", "F_ext", "u", "i", "x_v", "P_L", "t", "vibration", "d_eq")
-BOOL_KEYS = ("in_cut", "action_clipped", "spool_saturated", "pressure_saturated")
+FLOAT_KEYS = ("x_w", "x_ct", "d", "F_mp", "F_ext", "u", "i", "x_v", "P_L", "t", "vibration", "d_eq", "stroke")
+BOOL_KEYS = ("in_cut", "action_clipped", "spool_saturated", "pressure_saturated", "at_end_stop")
 
 
 def make(env_id: str = TURNING, **kwargs: Any) -> gym.Env[Any, Any]:

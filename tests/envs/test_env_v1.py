@@ -1,0 +1,148 @@
+"""Turning-v1 and TurningRandom-v1 (the realistic rig) through the registry: API checkers, the observation
+layout, latency as the env exposes it, the stroke and end-stop infos, version checks, the drawn null bias, and
+the vector env against Gymnasium's sync vector env."""
+
+from __future__ import annotations
+
+import re
+import warnings
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from envtools import BOOL_KEYS, FLOAT_KEYS
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+import lathe_env
+from lathe_env.envs.batch import ACC_SCALE, STROKE_SCALE
+from lathe_env.envs.env import TurningEnv
+from lathe_env.envs.vector_env import TurningVectorEnv
+
+V1_IDS = ["lathe_env/Turning-v1", "lathe_env/TurningRandom-v1"]
+
+
+@pytest.mark.parametrize("env_id", V1_IDS)
+@pytest.mark.parametrize("obs", ["measured", "full"])
+def test_checkers(env_id: str, obs: str) -> None:
+    env = gym.make(env_id, obs=obs)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        gym_check_env(env.unwrapped)
+        sb3_check_env(env.unwrapped, warn=True)
+    env.close()
+
+
+@pytest.mark.parametrize("history", [1, 4, 8])
+def test_observation_sizes(history: int) -> None:
+    env = gym.make("lathe_env/Turning-v1", history=history)
+    assert env.observation_space.shape == (4 * history,)
+    full = gym.make("lathe_env/Turning-v1", obs="full", history=history)
+    assert full.observation_space.shape == (12 + 4 + history,)
+    assert env.unwrapped.params.version == 1
+
+
+def test_measured_channels_and_latency() -> None:
+    """Each step of the history is (filtered acceleration, current, stroke, action sent); with one period of
+    latency the action acts one step later: ``info["u"]`` is the voltage applied."""
+    env = gym.make("lathe_env/Turning-v1", history=3)
+    p = env.unwrapped.params
+    obs, _ = env.reset(seed=0)
+    assert np.all(obs[3::4] == 0.0)  # no action sent yet
+    a = np.array([0.4], np.float32)
+    obs1, _, _, _, info1 = env.step(a)
+    assert obs1[3] == pytest.approx(0.4)
+    assert info1["u"] == 0.0  # the first command is still in the controller's output register
+    assert info1["i"] == 0.0
+    obs2, _, _, _, info2 = env.step(np.array([-0.2], np.float32))
+    assert info2["u"] == pytest.approx(0.4 * p.valve.u_max)
+    assert info2["i"] > 0.0
+    assert obs2[3] == pytest.approx(-0.2) and obs2[7] == pytest.approx(0.4)  # newest first
+    # the channels are the probes with noise, on their scales
+    q = p.replace(sensor=p.sensor.replace(acc_noise=0.0, current_noise=0.0, stroke_noise=0.0))
+    quiet = gym.make("lathe_env/Turning-v1", params=q)
+    quiet.reset(seed=0)
+    for _ in range(20):
+        o, _, _, _, info = quiet.step(np.array([0.3], np.float32))
+    core = quiet.unwrapped._batch.core
+    assert o[0] == pytest.approx(core.probe("a_meas", 0) / ACC_SCALE, rel=1e-6)
+    assert o[1] == pytest.approx(info["i"] / p.valve.i_max, rel=1e-6)
+    assert o[2] == pytest.approx(info["stroke"] / STROKE_SCALE, rel=1e-5, abs=1e-7)
+
+
+def test_info_has_stroke_and_end_stop_on_both_versions() -> None:
+    for env_id in ("lathe_env/Turning-v0", "lathe_env/Turning-v1"):
+        env = gym.make(env_id)
+        env.reset(seed=1)
+        _, _, _, _, info = env.step(np.array([0.5], np.float32))
+        for key in FLOAT_KEYS:
+            assert type(info[key]) is float, key
+        for key in BOOL_KEYS:
+            assert type(info[key]) is bool, key
+        assert info["at_end_stop"] is False
+
+
+def test_a_full_valve_drives_the_eliminator_onto_its_stop() -> None:
+    p = lathe_env.default_params(1)
+    env = gym.make(
+        "lathe_env/Turning-v1", params=p.replace(cut=p.cut.replace(b0=0.0), sim=p.sim.replace(episode_s=5.0))
+    )
+    env.reset(seed=0)
+    hit = None
+    for k in range(10_000):
+        _, _, term, trunc, info = env.step(np.array([0.5], np.float32))
+        if info["at_end_stop"]:
+            hit = k
+            break
+        assert not (term or trunc)
+    assert hit is not None
+    assert info["stroke"] == pytest.approx(p.hydraulic.stroke_max, rel=0.02)
+
+
+def test_version_mismatch_and_short_history_are_errors() -> None:
+    with pytest.raises(ValueError, match="params are of rig version 1 but the env is version 0"):
+        gym.make("lathe_env/Turning-v0", params=lathe_env.default_params(1))
+    with pytest.raises(ValueError, match="params are of rig version 0 but the env is version 1"):
+        gym.make("lathe_env/Turning-v1", params=lathe_env.default_params(0))
+    p = lathe_env.default_params(1)
+    with pytest.raises(ValueError, match=re.escape("history = 2 is shorter than sim.latency_steps = 3")):
+        gym.make("lathe_env/Turning-v1", params=p.replace(sim=p.sim.replace(latency_steps=3)), history=2)
+    with pytest.raises(ValueError, match="version must be one of"):
+        gym.make("lathe_env/Turning-v1", version=7)
+
+
+def test_random_v1_draws_a_null_bias() -> None:
+    env = gym.make("lathe_env/TurningRandom-v1")
+    biases = []
+    for seed in range(20):
+        _, info = env.reset(seed=seed)
+        biases.append(info["null_bias"])
+        assert env.unwrapped.params.valve.null_bias == info["null_bias"]
+    assert min(biases) >= -0.02 and max(biases) <= 0.02
+    assert max(biases) - min(biases) > 0.02  # spread over the range
+    with pytest.raises(ValueError, match="needs the realistic rig"):
+        gym.make("lathe_env/TurningRandom-v0", randomize=lathe_env.RANDOM_V1).reset(seed=0)
+
+
+def test_vector_env_matches_sync_vector_env_bit_for_bit() -> None:
+    p = lathe_env.default_params(1)
+    q = p.replace(sim=p.sim.replace(episode_s=0.04))
+    kwargs: dict[str, Any] = {"version": 1, "randomize": lathe_env.RANDOM_V1, "damage_limit": 1.5e-4}
+    n = 3
+    vec = TurningVectorEnv(n, q, **kwargs)
+    ref = SyncVectorEnv([lambda: TurningEnv(q, **kwargs) for _ in range(n)], autoreset_mode=AutoresetMode.NEXT_STEP)
+    o1, _ = vec.reset(seed=3)
+    o2, _ = ref.reset(seed=3)
+    assert np.array_equal(o1, o2)
+    rng = np.random.default_rng(0)
+    for k in range(200):
+        a = rng.uniform(-1.0, 1.0, (n, 1)).astype(np.float32)
+        r1, r2 = vec.step(a), ref.step(a)
+        for x, y in zip(r1[:4], r2[:4], strict=True):
+            assert np.array_equal(x, y), f"step {k}"
+        assert set(r1[4]) == set(r2[4])
+        for key in ("u", "stroke", "at_end_stop", "i"):
+            if key in r1[4]:  # (a step on which every sub-env autoresets has the reset infos only)
+                assert np.array_equal(r1[4][key], r2[4][key]), f"step {k}: {key}"
