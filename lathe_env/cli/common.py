@@ -24,8 +24,8 @@ from typing import Any
 
 from agents.policy_files import load_policy as load_sb3_policy
 from lathe_env.envs import EnvConfig
-from lathe_env.params import default_params
 from lathe_env.evaluation import EvalProtocol, EvalResult, PassivePolicy, Policy, default_protocol, evaluate
+from lathe_env.params import default_params
 
 __all__ = [
     "REDUCED_PROTOCOL",
