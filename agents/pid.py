@@ -391,28 +391,57 @@ KP_S_V1 = 5.0
 
 
 class TuneObjectiveV1:
-    """The realistic rig's tuning objective (lower is better), by simulation, because its threshold, hysteresis
-    and null bias are nonlinear and the analysis sees only the linear part: the geometric mean over the
-    conditions of the RMS vibration [um] in the second half of an entry episode (steady state; a run that hits
-    the damage limit or an end stop counts as 1e4 um). Conditions: the default one and ``n_conditions - 1``
-    drawn as ``TurningRandom-v1`` draws them (rpm, modal errors, width of cut, null bias within +-2 %)."""
+    """The realistic rig's tuning objective (lower is better): the analytic part of v0's objective on the v1 rig's
+    linear part (latency and sensor filter included) plus, by simulation, what the analysis cannot see (threshold,
+    hysteresis and null bias are nonlinear)::
 
-    def __init__(self, n_conditions: int = 6, seed: int = 0, episode_s: float = 1.0) -> None:
+        f = -(min(G, CAP) + 0.5 mean_k min(r_k, CAP)) + log10(RMS_pid / RMS_passive)
+
+    ``G`` the analytic stability gain of the nominal v1 machine, ``r_k`` the analytic stable width of cut of
+    condition ``k`` over its passive floor (:class:`TuneObjective`'s terms); ``RMS`` the geometric mean over the
+    conditions of the simulated RMS vibration over the last second of a ``episode_s`` episode from tool entry
+    (steady state: a limit cycle that the nonlinear valve builds up slowly is in it; a run that hits the damage
+    limit or an end stop counts as 1e4 um). The analytic part keeps the linear loop robustly stable, so that a
+    controller does not win the simulated term by sitting in the valve's dead band on a marginally stable loop.
+    Conditions: the default one and ``n_conditions - 1`` drawn as ``TurningRandom-v1`` draws them (rpm, modal
+    errors, width of cut, null bias within +-2 %)."""
+
+    def __init__(self, n_conditions: int = 6, seed: int = 0, episode_s: float = 2.0) -> None:
         from lathe_env import RANDOM_V1
 
         rng = np.random.default_rng(seed)
         base = default_params(1)
         draws = [RANDOM_V1.draw(base, rng)[0] for _ in range(n_conditions - 1)]
+        self.base = base
         self.conds = [c.replace(sim=c.sim.replace(episode_s=episode_s)) for c in [base, *draws]]
         self.seed = seed
+        self.window = round(min(1.0, episode_s / 2) * base.sim.control_hz)
+        rpm = np.array(GAIN_RPM)
+        # the analytic ratios on the drawn machines with their nominal valve (the bias is not in the linear part)
+        self.linear = [c.replace(valve=c.valve.replace(null_bias=0.0)) for c in self.conds]
+        self.floors = np.array([float(np.min(stability.lobes(c, rpm, df_hz=0.25).b_lim)) for c in self.linear])
+        self.passive_rms = self.simulated_rms(PIDGains(kp_a=0.0, kp_i=0.0))
 
-    def __call__(self, g: PIDGains) -> float:
+    def simulated_rms(self, g: PIDGains) -> float:
+        """Geometric mean over the conditions of the steady-state RMS vibration [um] (class docstring)."""
         rec = run_lockstep(CascadePID(self.conds[0], g), self.conds, [self.seed + k for k in range(len(self.conds))])
         v = rec["vibration"]
-        rms = np.asarray(metrics.rms(v[v.shape[0] // 2 :])) * 1e6
+        rms = np.asarray(metrics.rms(v[-self.window :])) * 1e6
         bad = rec["terminated"] | rec["at_end_stop"].any(axis=0)
         rms = np.where(bad, 1e4, np.maximum(rms, 1e-6))
         return float(np.exp(np.mean(np.log(rms))))
+
+    def analytic(self, g: PIDGains) -> tuple[float, NDArray[np.float64]]:
+        """``G`` and the ``r_k`` of the class docstring."""
+        gain = stability_gain(g, self.base, df_hz=0.5)
+        if gain <= 0:
+            return 0.0, np.zeros(len(self.conds))
+        return gain, stability_ratios(g, self.linear, self.floors, df_hz=0.5)
+
+    def __call__(self, g: PIDGains) -> float:
+        gain, r = self.analytic(g)
+        lin = min(gain, CAP) + 0.5 * float(np.mean(np.minimum(r, CAP)))
+        return -lin + math.log10(self.simulated_rms(g) / self.passive_rms)
 
 
 def _gains_of_v1(x: NDArray[np.float64]) -> PIDGains:
@@ -438,10 +467,11 @@ def tune_v1(
     g0 = default_gains(0)
     x0 = np.array([*(np.clip(_z_of(getattr(g0, n), lo, hi), -1, 1) for n, lo, hi in _SPACE), math.log10(g0.kp_i)])
     bar = tqdm(total=n_trials, desc="tune-pid v1", disable=not progress)
-    best: dict[str, Any] = {"f": math.inf, "x": x0}
+    best: dict[str, Any] = {"f": math.inf, "x": x0, "n": 0}
 
     def f(x: NDArray[np.float64]) -> float:
         val = objective(_gains_of_v1(x))
+        best["n"] += 1
         if val < best["f"]:
             best.update(f=val, x=np.array(x))
         bar.update(1)
@@ -456,14 +486,19 @@ def tune_v1(
     )
     bar.close()
     gains = _gains_of_v1(best["x"])
-    passive = objective(PIDGains(kp_a=0.0, kp_i=0.0))
+    gain, r = objective.analytic(gains)
     gains.save(
         out,
         {
-            "objective": "min geometric mean over conditions of the steady-state RMS [um] (agents.pid.TuneObjectiveV1)",
-            "training_rms_um": best["f"],
-            "training_rms_um_passive": passive,
-            "evaluations": bar.n,
+            "objective": "max min(G, 2.5) + 0.5 mean_k min(r_k, 2.5) - log10(RMS_pid / RMS_passive) "
+            "(see agents.pid.TuneObjectiveV1)",
+            "objective_value": best["f"],
+            "stability_gain": stability_gain(gains, objective.base, df_hz=0.05),
+            "training_ratio_min": float(r.min()),
+            "training_ratio_mean": float(r.mean()),
+            "training_rms_um": objective.simulated_rms(gains),
+            "training_rms_um_passive": objective.passive_rms,
+            "evaluations": best["n"],
             "seed": seed,
             "n_conditions": n_conditions,
             "command": f"python train.py tune-pid --version 1 --trials {n_trials} --seed {seed}",

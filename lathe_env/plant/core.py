@@ -150,8 +150,11 @@ class TurningCore:
         self.t = np.zeros(N)
         self.buf = np.zeros((N, 4))
         n_maps, n_rows = (4, 2 * kernel.N_EXT_ROWS) if self._ext else (2, kernel.N_MAP_ROWS)
-        self.PhiT = np.zeros((N, n_maps, ns, ns))
-        self.G = np.zeros((N, n_rows, ns))
+        # the row dimension padded to a multiple of 4 (the kernel's blocks of four rows then load aligned vectors:
+        # 14 rows unpadded ran 8 % slower, measured); the padding stays zero
+        npad = -(-ns // 4) * 4
+        self.PhiT = np.zeros((N, n_maps, ns, npad))
+        self.G = np.zeros((N, n_rows, npad))
         self.probe_C = np.zeros((N, n_probe, ns))
         self.probe_D = np.zeros((N, n_probe))
         self.lim_state = np.array([q.state for q in clamps], dtype=np.int64)
@@ -205,20 +208,21 @@ class TurningCore:
         self._latency[e] = p.sim.latency_steps
         disc = self.discretisation(p)
         self.params[e] = p
+        ns = self.plant.n_states
         if self._ext:
             rows = kernel.EXT_ROWS
             for b, maps in enumerate(disc.blocks):
-                self.PhiT[e, 2 * b] = maps.Phi.T
-                self.PhiT[e, 2 * b + 1] = maps.Phi_c.T
+                self.PhiT[e, 2 * b, :, :ns] = maps.Phi.T
+                self.PhiT[e, 2 * b + 1, :, :ns] = maps.Phi_c.T
                 r = b * kernel.N_EXT_ROWS
-                self.G[e, r + rows.gcmd] = maps.g_cmd
-                self.G[e, r + rows.gcmd_c] = maps.g_cmd_c
-                self.G[e, r + rows.gstop] = maps.g_stop
-                self.G[e, r + rows.gstop_c] = maps.g_stop_c
+                self.G[e, r + rows.gcmd, :ns] = maps.g_cmd
+                self.G[e, r + rows.gcmd_c, :ns] = maps.g_cmd_c
+                self.G[e, r + rows.gstop, :ns] = maps.g_stop
+                self.G[e, r + rows.gstop_c, :ns] = maps.g_stop_c
                 self._set_input_rows(e, r, maps)
         else:
-            self.PhiT[e, 0] = disc.Phi.T
-            self.PhiT[e, 1] = disc.Phi_c.T
+            self.PhiT[e, 0, :, :ns] = disc.Phi.T
+            self.PhiT[e, 1, :, :ns] = disc.Phi_c.T
             self._set_input_rows(e, 0, disc)
         self.probe_C[e] = disc.probe_C
         self.probe_D[e] = disc.probe_D
@@ -241,12 +245,13 @@ class TurningCore:
         ``m`` (a :class:`Discretisation` or one of its contact blocks): the quadratic hold of the delayed input as
         the weights of its three samples."""
         rows = kernel.MAP_ROWS
-        self.G[e, r + rows.gu] = m.g_u
-        self.G[e, r + rows.g01] = m.g_0 - m.g_1
-        self.G[e, r + rows.guc] = m.g_uc
-        self.G[e, r + rows.gw0] = m.g_c0 - 3.0 * m.g_c1 + 2.0 * m.g_c2
-        self.G[e, r + rows.gwm] = 4.0 * m.g_c1 - 4.0 * m.g_c2
-        self.G[e, r + rows.gw1] = -m.g_c1 + 2.0 * m.g_c2
+        ns = self.plant.n_states
+        self.G[e, r + rows.gu, :ns] = m.g_u
+        self.G[e, r + rows.g01, :ns] = m.g_0 - m.g_1
+        self.G[e, r + rows.guc, :ns] = m.g_uc
+        self.G[e, r + rows.gw0, :ns] = m.g_c0 - 3.0 * m.g_c1 + 2.0 * m.g_c2
+        self.G[e, r + rows.gwm, :ns] = 4.0 * m.g_c1 - 4.0 * m.g_c2
+        self.G[e, r + rows.gw1, :ns] = -m.g_c1 + 2.0 * m.g_c2
 
     def _unrolled_history(self, e: int, length: int) -> FloatArray:
         """The last ``length`` stored surface values of env ``e``, oldest first (zero-padded)."""

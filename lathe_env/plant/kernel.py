@@ -125,54 +125,22 @@ def delay_commands(u: FloatArray, pending: FloatArray, lag: IntArray, now: Float
 
 @numba.njit(cache=True, inline="always")
 def _apply_map(
-    PhiT: FloatArray, G: FloatArray, e: int, m: int, x: FloatArray, y: FloatArray, n: int,
+    PhiT: FloatArray, G: FloatArray, e: int, m: int, x: FloatArray, y: FloatArray, n: int, nc: int,
     r0w: int, w0: float, r1w: int, w1: float, r2w: int, w2: float, r3w: int, w3: float,
 ) -> None:  # fmt: skip
     """``y = G[r0w] w0 + G[r1w] w1 + G[r2w] w2 + G[r3w] w3 + Phi_m x_e`` of env ``e`` (``PhiT`` holds the maps
     transposed, ``G`` the input maps), four rows at a time in registers; every ``y[r]`` adds its terms in the
-    order of the plain loop (the inputs, then ``c = 0, 1, ...``), so the result is that loop's, bit for bit."""
-    nb = n - n % 4
+    order of the plain loop (the inputs, then ``c = 0, 1, ...``), so the result is that loop's, bit for bit.
+
+    The rows of the first ``nc`` states read only those states (the trailing ones, sensor filters, drive none of
+    them: their block of the map is zero, checked where the maps are made); the trailing rows read all ``n``
+    (``nc = n`` for a plant without such states)."""
+    nb = nc - nc % 4
     for r0 in range(0, nb, 4):
         a0 = G[e, r0w, r0] * w0 + G[e, r1w, r0] * w1 + G[e, r2w, r0] * w2 + G[e, r3w, r0] * w3
         a1 = G[e, r0w, r0 + 1] * w0 + G[e, r1w, r0 + 1] * w1 + G[e, r2w, r0 + 1] * w2 + G[e, r3w, r0 + 1] * w3
         a2 = G[e, r0w, r0 + 2] * w0 + G[e, r1w, r0 + 2] * w1 + G[e, r2w, r0 + 2] * w2 + G[e, r3w, r0 + 2] * w3
         a3 = G[e, r0w, r0 + 3] * w0 + G[e, r1w, r0 + 3] * w1 + G[e, r2w, r0 + 3] * w2 + G[e, r3w, r0 + 3] * w3
-        for c in range(n):
-            xc = x[e, c]
-            a0 += PhiT[e, m, c, r0] * xc
-            a1 += PhiT[e, m, c, r0 + 1] * xc
-            a2 += PhiT[e, m, c, r0 + 2] * xc
-            a3 += PhiT[e, m, c, r0 + 3] * xc
-        y[r0] = a0
-        y[r0 + 1] = a1
-        y[r0 + 2] = a2
-        y[r0 + 3] = a3
-    for r in range(nb, n):
-        a = G[e, r0w, r] * w0 + G[e, r1w, r] * w1 + G[e, r2w, r] * w2 + G[e, r3w, r] * w3
-        for c in range(n):
-            a += PhiT[e, m, c, r] * x[e, c]
-        y[r] = a
-
-
-@numba.njit(cache=True, inline="always")
-def _apply_map6(
-    PhiT: FloatArray, G: FloatArray, e: int, m: int, x: FloatArray, y: FloatArray, n: int, nc: int,
-    r0w: int, w0: float, r1w: int, w1: float, r2w: int, w2: float,
-    r3w: int, w3: float, r4w: int, w4: float, r5w: int, w5: float,
-) -> None:  # fmt: skip
-    """:func:`_apply_map` with six inputs, for plants with nonlinear stages; the rows of the first ``nc`` states
-    read only those states (the trailing ones, sensor filters, drive none of them: their block of the map is zero,
-    checked where the maps are made), the trailing rows read all ``n``."""
-    nb = nc - nc % 4
-    for r0 in range(0, nb, 4):
-        a0 = G[e, r0w, r0] * w0 + G[e, r1w, r0] * w1 + G[e, r2w, r0] * w2
-        a1 = G[e, r0w, r0 + 1] * w0 + G[e, r1w, r0 + 1] * w1 + G[e, r2w, r0 + 1] * w2
-        a2 = G[e, r0w, r0 + 2] * w0 + G[e, r1w, r0 + 2] * w1 + G[e, r2w, r0 + 2] * w2
-        a3 = G[e, r0w, r0 + 3] * w0 + G[e, r1w, r0 + 3] * w1 + G[e, r2w, r0 + 3] * w2
-        a0 += G[e, r3w, r0] * w3 + G[e, r4w, r0] * w4 + G[e, r5w, r0] * w5
-        a1 += G[e, r3w, r0 + 1] * w3 + G[e, r4w, r0 + 1] * w4 + G[e, r5w, r0 + 1] * w5
-        a2 += G[e, r3w, r0 + 2] * w3 + G[e, r4w, r0 + 2] * w4 + G[e, r5w, r0 + 2] * w5
-        a3 += G[e, r3w, r0 + 3] * w3 + G[e, r4w, r0 + 3] * w4 + G[e, r5w, r0 + 3] * w5
         for c in range(nc):
             xc = x[e, c]
             a0 += PhiT[e, m, c, r0] * xc
@@ -184,10 +152,57 @@ def _apply_map6(
         y[r0 + 2] = a2
         y[r0 + 3] = a3
     for r in range(nb, n):
-        a = G[e, r0w, r] * w0 + G[e, r1w, r] * w1 + G[e, r2w, r] * w2
-        a += G[e, r3w, r] * w3 + G[e, r4w, r] * w4 + G[e, r5w, r] * w5
+        a = G[e, r0w, r] * w0 + G[e, r1w, r] * w1 + G[e, r2w, r] * w2 + G[e, r3w, r] * w3
         nr = nc if r < nc else n
         for c in range(nr):
+            a += PhiT[e, m, c, r] * x[e, c]
+        y[r] = a
+
+
+@numba.njit(cache=True, inline="always")
+def _apply_map5(
+    PhiT: FloatArray, G: FloatArray, e: int, m: int, x: FloatArray, y: FloatArray, n: int, nc: int,
+    r0w: int, w0: float, r1w: int, w1: float, r2w: int, w2: float, r3w: int, w3: float, r4w: int, w4: float,
+) -> None:  # fmt: skip
+    """:func:`_apply_map` with five inputs (the in-cut step of a plant with nonlinear stages: the spool command,
+    the stop force and the three samples of the delayed input)."""
+    nb = nc - nc % 4
+    for r0 in range(0, nb, 4):
+        a0 = G[e, r0w, r0] * w0 + G[e, r1w, r0] * w1 + G[e, r2w, r0] * w2 + G[e, r3w, r0] * w3
+        a1 = G[e, r0w, r0 + 1] * w0 + G[e, r1w, r0 + 1] * w1 + G[e, r2w, r0 + 1] * w2 + G[e, r3w, r0 + 1] * w3
+        a2 = G[e, r0w, r0 + 2] * w0 + G[e, r1w, r0 + 2] * w1 + G[e, r2w, r0 + 2] * w2 + G[e, r3w, r0 + 2] * w3
+        a3 = G[e, r0w, r0 + 3] * w0 + G[e, r1w, r0 + 3] * w1 + G[e, r2w, r0 + 3] * w2 + G[e, r3w, r0 + 3] * w3
+        a0 += G[e, r4w, r0] * w4
+        a1 += G[e, r4w, r0 + 1] * w4
+        a2 += G[e, r4w, r0 + 2] * w4
+        a3 += G[e, r4w, r0 + 3] * w4
+        for c in range(nc):
+            xc = x[e, c]
+            a0 += PhiT[e, m, c, r0] * xc
+            a1 += PhiT[e, m, c, r0 + 1] * xc
+            a2 += PhiT[e, m, c, r0 + 2] * xc
+            a3 += PhiT[e, m, c, r0 + 3] * xc
+        y[r0] = a0
+        y[r0 + 1] = a1
+        y[r0 + 2] = a2
+        y[r0 + 3] = a3
+    # the trailing rows (sensor filter states, which read every state) two at a time: the SLP vectoriser packs
+    # the pair (one at a time they were a fifth of the sub-step, measured)
+    r = nb
+    while r + 1 < n:
+        a0 = G[e, r0w, r] * w0 + G[e, r1w, r] * w1 + G[e, r2w, r] * w2 + G[e, r3w, r] * w3 + G[e, r4w, r] * w4
+        a1 = G[e, r0w, r + 1] * w0 + G[e, r1w, r + 1] * w1 + G[e, r2w, r + 1] * w2 + G[e, r3w, r + 1] * w3
+        a1 += G[e, r4w, r + 1] * w4
+        for c in range(n):
+            xc = x[e, c]
+            a0 += PhiT[e, m, c, r] * xc
+            a1 += PhiT[e, m, c, r + 1] * xc
+        y[r] = a0
+        y[r + 1] = a1
+        r += 2
+    if r < n:
+        a = G[e, r0w, r] * w0 + G[e, r1w, r] * w1 + G[e, r2w, r] * w2 + G[e, r3w, r] * w3 + G[e, r4w, r] * w4
+        for c in range(n):
             a += PhiT[e, m, c, r] * x[e, c]
         y[r] = a
 
@@ -251,12 +266,27 @@ def _step_env(
         out[e, base + n_probe + q] = 0.0
     ue = min(max(u[e], -pe.u_max), pe.u_max)  # the amplifier saturates
     u_out[e] = ue
+    v_beta_u = pe.v_beta * ue  # the voltage's share of the coil current's sub-step mean (held: the same each one)
+    gu_src = pe.v_gu * ue  # ... and of the coil current's step
     msv = 0.0
     maxv = 0.0
     n_cut = 0
     in_stop = 0.0
     blk = 0
     rb = 0
+    src = ext_idx[EXT_SOURCE]
+    sa = ext_idx[EXT_STOP_A]
+    sb = ext_idx[EXT_STOP_B]
+    # the nonlinear stages' scalars in locals (read once: loads from the record inside the loop are not hoisted,
+    # as the kernel writes other arrays there)
+    v_alpha = pe.v_alpha
+    v_inv = pe.v_inv_scale
+    v_bias = pe.v_bias
+    v_hp = pe.v_half_play
+    v_th = pe.v_threshold
+    st_lim = pe.st_limit
+    st_pre = pe.st_preload
+    yp = play[e]
     cmd = 0.0
     fst = 0.0
     Fk = F[e]
@@ -273,29 +303,33 @@ def _step_env(
         wm = kc * (a0 + _interp(buf, e, j, mn, mw))
         if has_ext:
             # the valve's input stage: m = mean coil current over the sub-step / rated + null bias; play; dead band
-            mi = (pe.v_alpha * x[e, ext_idx[EXT_SOURCE]] + pe.v_beta * ue) * pe.v_inv_scale + pe.v_bias
-            yp = min(max(play[e], mi - pe.v_half_play), mi + pe.v_half_play)
-            play[e] = yp
-            th = pe.v_threshold
-            cmd = yp - th if yp > th else (yp + th if yp < -th else 0.0)
+            mi = (v_alpha * x[e, src] + v_beta_u) * v_inv + v_bias
+            yp = min(max(yp, mi - v_hp), mi + v_hp)
+            cmd = yp - v_th if yp > v_th else (yp + v_th if yp < -v_th else 0.0)
             # the end stops: the contact block from the stroke at the start of the sub-step
-            st = x[e, ext_idx[EXT_STOP_A]] - x[e, ext_idx[EXT_STOP_B]]
+            st = x[e, sa] - x[e, sb]
             blk = 0
             fst = 0.0
-            if st > pe.st_limit:
-                blk, fst = 1, pe.st_preload
-            elif st < -pe.st_limit:
-                blk, fst = 1, -pe.st_preload
+            if st > st_lim:
+                blk, fst = 1, st_pre
+            elif st < -st_lim:
+                blk, fst = 1, -st_pre
             if blk:
                 in_stop = 1.0
+            # in-cut trial. The voltage drives the coil alone (checked where the maps are made), so it is added to
+            # that state below instead of as a row of the map; free of the stops there is no stop force either:
+            # the common case has four inputs, as the linear plant has
             rb = blk * N_EXT_ROWS
-            _apply_map6(
-                PhiT, G, e, 2 * blk + 1, x, y, n, nc, rb + EXT_ROWS.guc, ue, rb + EXT_ROWS.gcmd_c, cmd,
-                rb + EXT_ROWS.gstop_c, fst, rb + EXT_ROWS.gw0, wk, rb + EXT_ROWS.gwm, wm, rb + EXT_ROWS.gw1, w1,
+            _apply_map5(
+                PhiT, G, e, 2 * blk + 1, x, y, n, nc, rb + EXT_ROWS.gcmd_c, cmd, rb + EXT_ROWS.gw0, wk,
+                rb + EXT_ROWS.gwm, wm, rb + EXT_ROWS.gw1, w1, rb + EXT_ROWS.gstop_c, fst,
             )  # fmt: skip
+            y[src] += gu_src
         else:
             # in-cut trial: exact map with the cutting stiffness inside, w quadratic across the sub-step
-            _apply_map(PhiT, G, e, 1, x, y, n, MAP_ROWS.guc, ue, MAP_ROWS.gw0, wk, MAP_ROWS.gwm, wm, MAP_ROWS.gw1, w1)
+            _apply_map(
+                PhiT, G, e, 1, x, y, n, nc, MAP_ROWS.guc, ue, MAP_ROWS.gw0, wk, MAP_ROWS.gwm, wm, MAP_ROWS.gw1, w1
+            )
         chip = a0 - (y[dp] - y[dm]) + s_del
         if chip > 0.0 and kc > 0.0:
             Fn = kc * chip
@@ -303,15 +337,17 @@ def _step_env(
         else:
             # the tool left the cut within the sub-step: the force ramps down to 0 on the passive map
             Fn = 0.0
+            # (unused slots carry zero weights, which add exactly nothing)
             if has_ext:
-                _apply_map6(
-                    PhiT, G, e, 2 * blk, x, y, n, nc, rb + EXT_ROWS.gu, ue, rb + EXT_ROWS.g01, Fk,
-                    rb + EXT_ROWS.gcmd, cmd, rb + EXT_ROWS.gstop, fst, rb + EXT_ROWS.g01, 0.0, rb + EXT_ROWS.g01, 0.0,
-                )  # fmt: skip
-            else:
-                # (two inputs: the other two slots carry zero weights, which add exactly nothing)
+                rb = blk * N_EXT_ROWS
                 _apply_map(
-                    PhiT, G, e, 0, x, y, n, MAP_ROWS.gu, ue, MAP_ROWS.g01, Fk, MAP_ROWS.g01, 0.0, MAP_ROWS.g01, 0.0
+                    PhiT, G, e, 2 * blk, x, y, n, nc, rb + EXT_ROWS.g01, Fk, rb + EXT_ROWS.gcmd, cmd,
+                    rb + EXT_ROWS.gstop, fst, rb + EXT_ROWS.g01, 0.0,
+                )  # fmt: skip
+                y[src] += gu_src
+            else:
+                _apply_map(
+                    PhiT, G, e, 0, x, y, n, nc, MAP_ROWS.gu, ue, MAP_ROWS.g01, Fk, MAP_ROWS.g01, 0.0, MAP_ROWS.g01, 0.0
                 )
         for r in range(n):
             x[e, r] = y[r]
@@ -342,6 +378,8 @@ def _step_env(
             maxv = abs(v)
     F[e] = Fk
     w_in[e] = wk
+    if has_ext:
+        play[e] = yp
     t[e] += nsub * pe.dt
     out[e, BASE_COLUMNS.d] = d
     out[e, BASE_COLUMNS.F_mp] = Fk

@@ -64,6 +64,7 @@ KERNEL_SCALARS = np.dtype(
         ("v_bias", "f8"),  # null bias [1]
         ("v_half_play", "f8"),  # hysteresis / 2 [1]
         ("v_threshold", "f8"),  # dead band half-width [1]
+        ("v_gu", "f8"),  # the voltage's sub-step map, which touches the source alone [A/V]
         # the end stops (plants with an EndStop): |x[a] - x[b]| <= st_limit, contact preload k_stop * st_limit [N]
         ("st_limit", "f8"),
         ("st_preload", "f8"),
@@ -192,6 +193,8 @@ def discretise(p: TurningParams, plant: Plant) -> Discretisation:
     with np.errstate(all="ignore"):
         Phi, g_u, g_0, g_1, Phi_c, g_uc, g_c0, g_c1, g_c2 = _maps(lm.A, b_u, b_f, c, kc, h, plant.state_scale, None)
         x_eq, d_eq = plant.equilibrium(p)
+        if stop is not None and valve is None:
+            raise ValueError(f"{plant.name}: the kernel runs end stops only with a valve input stage")
         if valve is not None or stop is not None:
             n = lm.n_states
             b_cmd = lm.b(valve.command) if valve is not None else np.zeros(n)
@@ -238,6 +241,17 @@ def discretise(p: TurningParams, plant: Plant) -> Discretisation:
             rec["v_alpha"], rec["v_beta"] = alpha, (alpha - 1.0) * b / a
         else:
             rec["v_alpha"], rec["v_beta"] = 1.0, 0.5 * b * h
+        # ... and the voltage must drive that state alone (so the kernel adds it there instead of as a map row):
+        # in every map, to the rounding of the exponential (on the scaled states)
+        ref = blocks[0].g_u[valve.source]
+        sc = plant.state_scale
+        for b in blocks:
+            for g_u in (b.g_u, b.g_uc):
+                rel = np.abs(g_u / sc) / abs(ref / sc[valve.source])
+                rel[valve.source] = abs(g_u[valve.source] - ref) / abs(ref)
+                if not np.all(rel <= 1e-12):
+                    raise ValueError(f"{plant.name}: the voltage must drive the valve's source state alone")
+        rec["v_gu"] = ref
         rec["v_inv_scale"] = 1.0 / valve.scale
         rec["v_bias"] = valve.null_bias
         rec["v_half_play"] = 0.5 * valve.hysteresis
