@@ -486,7 +486,7 @@ def tune_v1(
     )
     bar.close()
     gains = _gains_of_v1(best["x"])
-    gain, r = objective.analytic(gains)
+    _, r = objective.analytic(gains)
     gains.save(
         out,
         {
