@@ -14,8 +14,16 @@ On the boundary ``s = j omega`` it splits into a magnitude and a phase condition
 
 The boundary at a spindle speed is the smallest ``b_lim(omega)`` over all chatter frequencies ``omega`` that
 satisfy the phase condition at that speed, on any lobe. This module evaluates ``G`` on a dense frequency grid from
-the eigen-decomposition of the same state-space model the simulator integrates (the plant's ``linear_model``,
-:mod:`lathe_env.plant.turning`), so the oracle and the simulator share one set of equations.
+the eigen-decomposition of the same state-space model the simulator integrates (the linear part of the rig's
+plant, ``plant_for(params).linear_part(params)``, :mod:`lathe_env.plant.turning`), so the oracle and the simulator
+share one set of equations. On the realistic rig (version 1) that model has the accelerometer's anti-aliasing
+filter and the valve's input stage replaced by its linear part; neither touches ``d`` with the valve closed, so
+the passive results are those of version 0 for the same machine.
+
+With a linear controller the loop is closed through the plant outputs the controller names (its
+``discrete_state_space().inputs``, e.g. ``("a_w", "i")`` or ``("a_meas", "i", "stroke")``) and delayed by the
+rig's latency ``L = params.sim.latency_steps`` control periods: the voltage commanded at sample ``k`` acts from
+sample ``k + L`` on (:class:`lathe_env.plant.TurningCore`).
 
 References
 ----------
@@ -25,6 +33,7 @@ Tlusty, J., Polacek, M., The stability of machine tools against self-excited vib
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -32,8 +41,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from lathe_env.params import TurningParams
-from lathe_env.plant import PLANT, STATE_SCALE
 from lathe_env.plant.maps import step_maps
+from lathe_env.plant.turning import plant_for
 from lathe_env.statespace import StateSpace
 
 __all__ = [
@@ -55,29 +64,41 @@ def _modal(p: TurningParams) -> tuple[ComplexArray, ComplexArray, float]:
     """Poles and residues of the passive force-to-``d`` transfer function, and the static compliance.
 
     ``G(s) = sum_i r_i / (s - lambda_i)`` (strictly proper: the force acts through the masses). Modes with zero
-    residue (the coil and spool, and the free drift of the eliminator on the closed oil column) drop out.
+    residue (the coil and spool, and the free drift of the eliminator on the closed oil column) drop out, and so
+    do the plant's trailing sensor states (``Plant.n_core``: the accelerometer's filter of version 1), which drive
+    none of the others: ``G`` is that of the ``n_core`` leading states.
     """
-    lm = PLANT.linear_model(p)
-    b_f, c = lm.b("F_mp"), lm.c("d")
-    lam, V = np.linalg.eig(lm.A)
+    plant = plant_for(p)
+    lm = plant.linear_part(p)
+    core = slice(0, lm.n_states if plant.n_core is None else plant.n_core)
+    tail = slice(core.stop, lm.n_states)
+    if np.any(lm.A[core, tail]) or np.any(lm.c("d")[tail]):
+        raise ValueError(f"plant {plant.name}: its trailing states (n_core = {plant.n_core}) drive the core or d")
+    A, b_f, c = lm.A[core, core], lm.b("F_mp")[core], lm.c("d")[core]
+    lam, V = np.linalg.eig(A)
     W = np.linalg.solve(V, b_f.astype(complex))
     r = (c @ V) * W
     keep = np.abs(r) > 1e-300
     # static compliance from the least-squares solution of A x = -b_f (A has the drift pole at 0, unobservable)
-    x0 = np.linalg.lstsq(lm.A, -b_f, rcond=None)[0]
+    x0 = np.linalg.lstsq(A, -b_f, rcond=None)[0]
     return lam[keep], r[keep], float(c @ x0)
 
 
 class LinearController(Protocol):
-    """A sampled linear controller ``u = C_a a_w + C_i i`` (voltage from measured acceleration and current).
+    """A sampled linear controller ``u[k] = sum_m C_m(z) y_m[k]``: the valve voltage [V] from the plant outputs it
+    reads.
 
-    ``frequency_response(omega)`` returns ``(C_a(j omega), C_i(j omega))`` [V/(m/s^2)], [V/A] *including* the
-    sampling and the zero-order hold of its output, i.e. ``C(e^{j omega Ts}) (1 - e^{-j omega Ts}) / (j omega Ts)``;
-    ``discrete_state_space()`` returns the controller as a sampled :class:`StateSpace` from the inputs
-    ``("a_w", "i")`` to the output ``"u"``. ``agents.pid.CascadePID`` implements it.
+    ``discrete_state_space()`` returns the controller as a sampled :class:`StateSpace` (``dt`` = its sample time
+    ``Ts`` [s], the rig's control period) whose ``inputs`` are names of outputs of the plant's linear part
+    (``plant_for(params).linear_part(params).outputs``: ``"a_w"``, ``"i"``, ``"a_meas"``, ``"stroke"``, ...) and
+    whose one output is ``"u"`` [V]. ``frequency_response(omega)`` returns one complex array per input, in the
+    same order, ``C_m(j omega)`` [V per unit of ``y_m``] *including* the sampling and the zero-order hold of its
+    output, i.e. ``C_m(e^{j omega Ts}) (1 - e^{-j omega Ts}) / (j omega Ts)``, and *not* the rig's latency (the
+    analysis adds that from ``params.sim.latency_steps``). ``agents.pid.CascadePID`` implements it (inputs
+    ``("a_w", "i")``).
     """
 
-    def frequency_response(self, omega: FloatArray) -> tuple[ComplexArray, ComplexArray]: ...
+    def frequency_response(self, omega: FloatArray) -> tuple[ComplexArray, ...]: ...
 
     def discrete_state_space(self) -> StateSpace: ...
 
@@ -100,30 +121,71 @@ def frf(params: TurningParams, omega: ArrayLike, controller: LinearController | 
     return np.asarray(G, dtype=complex)
 
 
-def measured_outputs(lm: StateSpace) -> FloatArray:
-    """``Cy`` (2, n): the measured ``[a_w, i] = Cy x`` without the cutting force (``a_w`` gets ``F / m_w``)."""
-    return np.vstack([lm.c("a_w"), lm.c("i")])
+def measured_outputs(lm: StateSpace, names: tuple[str, ...] = ("a_w", "i")) -> FloatArray:
+    """``Cy`` (len(names), n): the rows ``y_m = Cy[m] x`` of the plant outputs ``names`` without their feedthrough
+    from the cutting force (``a_w`` gets ``F / m_w`` on top, :meth:`StateSpace.d`)."""
+    return np.vstack([lm.c(name) for name in names])
+
+
+def _controller_loop(params: TurningParams, controller: LinearController) -> tuple[StateSpace, StateSpace, int]:
+    """The plant's linear part, the controller's sampled state space (checked against it) and the latency ``L``."""
+    lm = plant_for(params).linear_part(params)
+    ctrl = controller.discrete_state_space()
+    if not ctrl.sampled or ctrl.C.shape[0] != 1:
+        raise ValueError(f"the controller must be sampled (dt > 0) with one output u, got dt = {ctrl.dt}")
+    if not ctrl.inputs:
+        raise ValueError("the controller's state space must name its inputs (plant outputs)")
+    for name in ctrl.inputs:
+        if name not in lm.outputs:
+            raise ValueError(f"the controller reads {name!r}, not an output of the plant; known: {list(lm.outputs)}")
+    L = params.sim.latency_steps
+    if L and not math.isclose(ctrl.dt, params.sim.dt_control, rel_tol=1e-9):
+        raise ValueError(
+            f"the latency is {L} control periods of {params.sim.dt_control:.6g} s, the controller samples every "
+            f"{ctrl.dt:.6g} s"
+        )
+    return lm, ctrl, L
 
 
 def closed_loop_frf(params: TurningParams, omega: ArrayLike, controller: LinearController) -> ComplexArray:
-    """Relative compliance ``D/F`` [m/N] with ``controller`` closing the valve loop.
+    r"""Relative compliance ``D/F`` [m/N] with ``controller`` closing the valve loop.
 
-    The plant is the 12-state model with outputs ``a_w = A[v_w] x + F / m_w`` and ``i``; the controller acts as
-    ``u = C_a a_w + C_i i``. Its frequency response includes the sample-and-hold (emulation: the plant's
-    response above the Nyquist frequency is neglected, so aliasing is not modelled; the semi-discretisation of
-    issue "Stability lobe diagrams" treats the sampling exactly). ``omega`` > 0 [rad/s].
+    The plant is the rig's linear part ``x' = A x + b_u u + b_f F`` (:func:`plant_for`, ``linear_part``) with
+    the outputs the controller reads, ``y_m = c_m x + d_m F`` (``d_m = 1 / m_w`` for ``a_w``, 0 for the current,
+    the stroke and the filtered ``a_meas`` of version 1). The controller acts as
+    ``u = e^{-j omega Ts L} sum_m C_m(j omega) y_m``: ``C_m`` its frequency response with the sample-and-hold,
+    ``Ts`` [s] its sample time and ``L = params.sim.latency_steps`` the rig's latency in control periods. So::
+
+        (j omega I - A - b_u sum_m K_m c_m) X = (b_f + b_u sum_m K_m d_m) F,   K_m = e^{-j omega Ts L} C_m,
+        G = c_d X.
+
+    Emulation: the plant's response above the Nyquist frequency is neglected, so aliasing is not modelled; the
+    semi-discretisation (:mod:`lathe_env.analysis.semidiscretisation`) treats the sampling exactly.
+    ``omega`` > 0 [rad/s].
     """
     w = np.atleast_1d(np.asarray(omega, dtype=float))
-    lm = PLANT.linear_model(params)
+    lm, ctrl, L = _controller_loop(params, controller)
+    names = ctrl.inputs
     b_u, b_f, c = lm.b("u"), lm.b("F_mp"), lm.c("d")
-    Ca, Ci = controller.frequency_response(w)
+    Cw = tuple(controller.frequency_response(w))
+    if len(Cw) != len(names):
+        raise ValueError(f"the controller's frequency response has {len(Cw)} arrays for its {len(names)} inputs")
+    if L:
+        lag = np.exp(-1j * w * ctrl.dt * L)  # the command reaches the amplifier L samples later
+        Cw = tuple(C * lag for C in Cw)
     n = lm.A.shape[0]
-    Cy = measured_outputs(lm)
-    inv_m = lm.d("a_w", "F_mp")
-    # (j w I - A - b_u (C_a c_a + C_i c_i)) X = (b_f + b_u C_a / m_w) F
-    K = Ca[:, None] * Cy[0][None, :] + Ci[:, None] * Cy[1][None, :]
+    Cy = measured_outputs(lm, names)
+    K = Cw[0][:, None] * Cy[0][None, :]
+    for C, row in zip(Cw[1:], Cy[1:], strict=True):
+        K = K + C[:, None] * row[None, :]
     M = 1j * w[:, None, None] * np.eye(n) - lm.A - b_u[None, :, None] * K[:, None, :]
-    rhs = b_f[None, :] + b_u[None, :] * (Ca * inv_m)[:, None]
+    # the cutting force reaches the controller directly through the outputs with feedthrough (a_w)
+    feed: ComplexArray | None = None
+    for C, name in zip(Cw, names, strict=True):
+        d_m = lm.d(name, "F_mp")
+        if d_m != 0.0:
+            feed = C * d_m if feed is None else feed + C * d_m
+    rhs = np.broadcast_to(b_f[None, :], (w.size, n)) if feed is None else b_f[None, :] + b_u[None, :] * feed[:, None]
     X = np.linalg.solve(M, rhs[..., None])[..., 0]
     G = X @ c
     return np.asarray(G.reshape(np.shape(omega)) if np.ndim(omega) else G[0], dtype=complex)
@@ -131,19 +193,39 @@ def closed_loop_frf(params: TurningParams, omega: ArrayLike, controller: LinearC
 
 def closed_loop_poles(params: TurningParams, controller: LinearController) -> ComplexArray:
     """Eigenvalues of the sampled closed loop without cutting (``b0 = 0``), exactly: the plant discretised with
-    the controller's zero-order hold and sample time, in feedback with its discrete state space. Stable when
-    all lie inside the unit circle, but for the eliminator's free drift at ``z = 1`` (the cylinder position is the
-    integral of the flow). Lobes of an unstable closed loop mean nothing."""
-    ctrl = controller.discrete_state_space()
+    the controller's zero-order hold and sample time ``Ts``, in feedback with its discrete state space through the
+    plant outputs it reads, with the rig's latency ``L = params.sim.latency_steps`` as an exact delay line::
+
+        x[k+1]  = Phi x[k] + Gam v[k],           v[k] = u[k - L]   (the voltage acting during sample k, V)
+        xc[k+1] = Ad xc[k] + Bd Cy x[k],         u[k] = Cd xc[k] + Dd Cy x[k]
+
+    (``Phi = e^{A Ts}``, ``Gam = int_0^Ts e^{A s} ds b_u``; the ``L`` commands not yet applied are ``L`` extra
+    states, ``(u[k-L], ..., u[k-1])``). Stable when all lie inside the unit circle, but for the eliminator's free
+    drift at ``z = 1`` (the cylinder position is the integral of the flow) when nothing feeds the stroke back.
+    Lobes of an unstable closed loop mean nothing."""
+    lm, ctrl, L = _controller_loop(params, controller)
     Ad, Bd, Cd, Dd, Ts = ctrl.A, ctrl.B, ctrl.C, ctrl.D, ctrl.dt
-    lm = PLANT.linear_model(params)
-    Phi, G = step_maps(lm.A, lm.b("u")[:, None], Ts, STATE_SCALE)
+    Phi, G = step_maps(lm.A, lm.b("u")[:, None], Ts, plant_for(params).state_scale)
     Gam = G[:, 0]
-    Cy = measured_outputs(lm)
-    # x+ = Phi x + Gam (Cd xc + Dd Cy x); xc+ = Ad xc + Bd Cy x
-    top = np.hstack([Phi + np.outer(Gam, Dd @ Cy), np.outer(Gam, Cd)])
-    bot = np.hstack([Bd @ Cy, Ad])
-    return np.asarray(np.linalg.eigvals(np.vstack([top, bot])), dtype=complex)
+    Cy = measured_outputs(lm, ctrl.inputs)
+    n, nc = Phi.shape[0], Ad.shape[0]
+    if L == 0:
+        # x+ = Phi x + Gam (Cd xc + Dd Cy x); xc+ = Ad xc + Bd Cy x
+        top = np.hstack([Phi + np.outer(Gam, Dd @ Cy), np.outer(Gam, Cd)])
+        bot = np.hstack([Bd @ Cy, Ad])
+        return np.asarray(np.linalg.eigvals(np.vstack([top, bot])), dtype=complex)
+    # z = [x (n), xc (nc), pending commands oldest first (L)]
+    N = n + nc + L
+    iq = n + nc
+    T = np.zeros((N, N))
+    T[:n, :n] = Phi
+    T[:n, iq] = Gam  # the oldest pending command acts now
+    T[n:iq, :n] = Bd @ Cy
+    T[n:iq, n:iq] = Ad
+    T[iq : N - 1, iq + 1 : N] = np.eye(L - 1)  # the queue moves on
+    T[N - 1, :n] = (Dd @ Cy)[0]  # the new command joins it at the end
+    T[N - 1, n:iq] = Cd[0]
+    return np.asarray(np.linalg.eigvals(T), dtype=complex)
 
 
 @dataclass(frozen=True)

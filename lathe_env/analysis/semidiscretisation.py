@@ -2,7 +2,9 @@ r"""Semi-discretisation (Insperger and Stepan): the stability of the delayed lin
 
 A second method, independent of the frequency-domain lobes of :mod:`lathe_env.analysis.frequency` (it shares
 only the state-space model): the delay, the sampled controller and its zero-order hold are all in one map over
-a control period (or one step, passive), whose spectral radius below 1 means asymptotic stability.
+a control period (or one step, passive), whose spectral radius below 1 means asymptotic stability. The model is
+the rig's linear part (``plant_for(params).linear_part(params)``: on version 1 with the accelerometer's filter);
+a controller reads the plant outputs it names and its command acts ``params.sim.latency_steps`` samples later.
 
 References
 ----------
@@ -18,10 +20,10 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from lathe_env.analysis.frequency import LinearController, b_lim
+from lathe_env.analysis.frequency import LinearController, _controller_loop, b_lim, measured_outputs
 from lathe_env.params import TurningParams
-from lathe_env.plant import PLANT, STATE_SCALE
 from lathe_env.plant.maps import step_maps
+from lathe_env.plant.turning import plant_for
 
 __all__ = ["sd_b_lim", "sd_spectral_radius", "semi_discretisation_map", "spectral_radius"]
 
@@ -83,16 +85,40 @@ def spectral_radius(M: FloatArray) -> float:
 def _sd_turning_map(
     params: TurningParams, b0: float, controller: LinearController | None, steps_per_delay: int
 ) -> FloatArray:
-    """One-step (passive) or one-control-period (sampled controller) map of the turning model linearised about
-    steady cutting, by semi-discretisation; the controller's sampling and hold are exact."""
-    lm = PLANT.linear_model(params)
+    r"""One-step (passive) or one-control-period (sampled controller) map of the turning model linearised about
+    steady cutting, by semi-discretisation; the controller's sampling, hold and latency are exact.
+
+    Linearised cutting: ``F = k_c (d(t - tau) - d(t))``, ``k_c = b0 k_s``, so ``x' = (A - k_c b_f c_d) x +
+    k_c b_f d(t - tau) + b_u v`` with ``v`` [V] the voltage held over the control period. The discrete state is
+    ``z = [x, d_{j-1} .. d_{j-R}, xc, v, q_1 .. q_L]``: the plant (the eliminator's position left out when nothing
+    reads it: it drives no other state), the stored past displacements [m], the controller's state, the held
+    voltage and, with latency ``L = params.sim.latency_steps``, the ``L`` commands not yet applied [V], oldest
+    first. At a sampling instant the controller reads ``y_m = c_m x + d_m F`` (``F`` with ``d(t - tau)``
+    interpolated there) and::
+
+        u = Cd xc + Dd y,  xc <- Ad xc + Bd y,  v <- q_1, (q_1 .. q_L) <- (q_2 .. q_L, u)   (L > 0)
+        v <- u                                                                            (L = 0)
+
+    then ``m`` sub-steps of ``h = Ts / m`` advance the plant and the history with ``xc``, ``v`` and the queue
+    frozen.
+    """
+    lm = plant_for(params).linear_part(params)
+    scale = plant_for(params).state_scale
+    if controller is None:
+        names: tuple[str, ...] = ()
+        L = 0
+    else:
+        _, ctrl, L = _controller_loop(params, controller)
+        names = ctrl.inputs
+    Cy_full = measured_outputs(lm, names) if names else np.zeros((0, lm.n_states))
     # x_e feeds back into nothing (column x_e of A is zero: only the oil column couples the eliminator, through
-    # velocities); drop it, so that its free drift (eigenvalue 1) does not mask the spectral radius
+    # velocities); drop it, so that its free drift (eigenvalue 1) does not mask the spectral radius -- unless the
+    # controller reads it (the stroke)
     x_e = lm.state("x_e")
-    keep = np.array([j for j in range(lm.n_states) if j != x_e])
+    drop = not np.any(lm.A[:, x_e]) and not np.any(Cy_full[:, x_e])
+    keep = np.array([j for j in range(lm.n_states) if not (drop and j == x_e)])
     n = keep.size
     A, b_f, b_u, c = lm.A[np.ix_(keep, keep)], lm.b("F_mp")[keep], lm.b("u")[keep], lm.c("d")[keep]
-    i_row = lm.c("i")[keep]
     tau = params.cut.tau
     kc = b0 * params.cut.k_s
     Ac = A - kc * np.outer(b_f, c)
@@ -101,7 +127,6 @@ def _sd_turning_map(
         nc = 0
         Ad = Bd = Cd = Dd = np.zeros((0, 0))
     else:
-        ctrl = controller.discrete_state_space()
         Ad, Bd, Cd, Dd, Ts = ctrl.A, ctrl.B, ctrl.C[0], ctrl.D[0], ctrl.dt  # one output: the voltage
         m = max(1, math.ceil(steps_per_delay * Ts / tau))
         nc = Ad.shape[0]
@@ -110,10 +135,10 @@ def _sd_turning_map(
     qi = math.floor(q)
     qf = q - qi
     R = qi + 2  # stored past relative displacements d_{j-1} .. d_{j-R}
-    # z = [x (n), d history (R), xc (nc), u (1)]
-    ix, ih, ic, iu = 0, n, n + R, n + R + nc
-    N = n + R + nc + 1
-    P, Gm = step_maps(Ac, np.column_stack([kc * b_f, b_u]), h, STATE_SCALE[keep])
+    # z = [x (n), d history (R), xc (nc), v (1), pending commands (L)]
+    ix, ih, ic, iu, iq = 0, n, n + R, n + R + nc, n + R + nc + 1
+    N = n + R + nc + 1 + L
+    P, Gm = step_maps(Ac, np.column_stack([kc * b_f, b_u]), h, scale[keep])
 
     def d_row(back: int) -> FloatArray:
         """Row picking d_{j-back} from z (back = 0: c x_j)."""
@@ -131,28 +156,36 @@ def _sd_turning_map(
     T[ix : ix + n, iu] += Gm[:, 1]
     T[ih] = d_row(0)  # d_j moves into the history
     T[ih + 1 : ih + R, ih : ih + R - 1] = np.eye(R - 1)
-    T[ic:, ic:] = np.eye(nc + 1)  # controller state and held voltage unchanged within the period
+    T[ic:, ic:] = np.eye(nc + 1 + L)  # controller state, held voltage and queue unchanged within the period
     Mper = np.linalg.matrix_power(T, m)
     if controller is None:
         return Mper
-    # at the sampling instant: y = [a_w, i]; a_w = A_c[v_w] x + (k_c / m_w) d(t - tau)
-    v_w = int(np.flatnonzero(keep == lm.state("v_w"))[0])
+    # at the sampling instant: y_m = c_m x + d_m F, F = k_c (d(t - tau) - c x); a_w has d_m = 1 / m_w
     q0 = tau / h
     q0i = math.floor(q0)
     q0f = q0 - q0i
-    y_a = np.zeros(N)
-    y_a[ix : ix + n] = Ac[v_w]
-    y_a += (kc / params.mech.m_w) * ((1.0 - q0f) * d_row(q0i) + q0f * d_row(q0i + 1))
-    y_i = np.zeros(N)
-    y_i[ix : ix + n] = i_row
-    Y = np.vstack([y_a, y_i])
+    d_del = (1.0 - q0f) * d_row(q0i) + q0f * d_row(q0i + 1)
+    Y = np.zeros((len(names), N))
+    for k, name in enumerate(names):
+        d_m = lm.d(name, "F_mp")
+        Y[k, ix : ix + n] = Cy_full[k, keep] - kc * (d_m * c)
+        if d_m != 0.0:
+            Y[k] += (kc * d_m) * d_del
     S = np.eye(N)
     S[ic : ic + nc] = 0.0
     S[ic : ic + nc, ic : ic + nc] = Ad
     S[ic : ic + nc] += Bd @ Y
+    u_row = np.zeros(N)
+    u_row[ic : ic + nc] = Cd
+    u_row += Dd @ Y
     S[iu] = 0.0
-    S[iu, ic : ic + nc] = Cd
-    S[iu] += Dd @ Y
+    if L == 0:
+        S[iu] = u_row
+    else:
+        S[iu, iq] = 1.0  # the oldest pending command acts from now on
+        S[iq : N - 1] = 0.0
+        S[iq : N - 1, iq + 1 : N] = np.eye(L - 1)
+        S[N - 1] = u_row
     return np.asarray(Mper @ S)
 
 
