@@ -29,6 +29,8 @@ test-slow: setup
 	$(BIN)/pytest -q -m slow
 
 demo: setup
+	$(BIN)/python train.py benchmark --version 1 --out results/v1
+	$(BIN)/python train.py rig-report --out results/v1
 	$(BIN)/python train.py benchmark --out results
 	$(BIN)/python train.py lobes --out results
 	$(BIN)/python train.py demo --out results

@@ -235,11 +235,11 @@ def energy(p: TurningParams, x: FloatArray) -> FloatArray:
     kin = 0.5 * np.einsum("...i,ij,...j->...", v, M, v)
     pot = 0.5 * np.einsum("...i,ij,...j->...", q, K, q)
     oil = p.hydraulic.V0 * x[..., P_L] ** 2 / (8.0 * p.hydraulic.beta)
-    stop = 0.0
+    total = kin + pot + oil
     if p.version == 1:
         pen = np.maximum(np.abs(x[..., X_E] - x[..., X_B]) - p.hydraulic.stroke_max, 0.0)
-        stop = 0.5 * p.hydraulic.k_stop * pen**2
-    return np.asarray(kin + pot + oil + stop)
+        total = total + 0.5 * p.hydraulic.k_stop * pen**2
+    return np.asarray(total)
 
 
 def limits(p: TurningParams) -> tuple[Clamp, ...]:
