@@ -125,9 +125,7 @@ class CascadePID:
     On the realistic rig (version 1) it reads the filtered acceleration, the coil current and the stroke of the
     v1 observation, and the current reference gets the stroke-centring term ``-kp_s (x_e - x_b)``: a slow
     position loop on the eliminator (as active mass dampers have) that holds it off its end stops against the
-    valve's null bias. The flow integrates to the stroke, so this proportional loop has a crossover of
-    ``kp_s K_q / (A_p i_max)`` rad/s and leaves a constant null bias ``b`` as a stroke offset of
-    ``b i_max / kp_s``.
+    valve's null bias (:func:`centring_gain`, :data:`CENTRING_RAD_S`).
     """
 
     N_MEM = 5
@@ -382,12 +380,22 @@ class TuneObjective:
         return -(min(gain, CAP) + 0.5 * float(np.mean(np.minimum(r, CAP))))
 
 
-#: The realistic rig's current is 50 x v0's for the same force (its valve is 50 x smaller): the outer-loop gains
-#: are searched about v0's range shifted by this many decades.
-_V1_SHIFT = math.log10(50.0)
-#: Stroke centring gain of the v1 PID [A/m]: crossover kp_s K_q / (A_p i_max) = 6.7 rad/s (about 1 Hz, far below
-#: the 148 Hz chatter), a 2 % null bias leaves a 60 um stroke offset.
-KP_S_V1 = 5.0
+#: The realistic rig's current is (v0's flow gain / v1's) times v0's for the same force: the outer-loop gains are
+#: searched about v0's range shifted by this many decades.
+_V1_SHIFT = math.log10(default_params(0).hydraulic.K_q / default_params(1).hydraulic.K_q)
+#: Crossover of the v1 PID's stroke-centring loop [rad/s] (about 1 Hz, far below the 148 Hz chatter). The
+#: flow integrates to the stroke, ``s' = K_q i / (A_p i_max)``, and the proportional current loop passes a
+#: reference at DC with the gain ``kp_i / (R + kp_i)`` (the coil's resistance against it), so the loop gain is
+#: ``kp_s kp_i / (R + kp_i) K_q / (A_p i_max)``; a constant null bias ``b`` leaves a stroke offset of
+#: ``b i_max (R + kp_i) / (kp_i kp_s) = b K_q / (A_p CENTRING_RAD_S)``: 80 um for 2 %.
+CENTRING_RAD_S = 5.0
+
+
+def centring_gain(p: TurningParams, kp_i: float) -> float:
+    """The stroke-centring gain ``kp_s`` [A/m] that puts the centring loop's crossover at
+    :data:`CENTRING_RAD_S` on the rig ``p`` with the inner-loop gain ``kp_i`` [V/A] (see there)."""
+    v, hy = p.valve, p.hydraulic
+    return CENTRING_RAD_S * (hy.A_p * v.i_max / hy.K_q) * (v.R + kp_i) / kp_i
 
 
 class TuneObjectiveV1:
@@ -447,7 +455,9 @@ class TuneObjectiveV1:
 def _gains_of_v1(x: NDArray[np.float64]) -> PIDGains:
     """v1 gains from the tuner's coordinates (v0's, the outer loop shifted by :data:`_V1_SHIFT` decades)."""
     vals = {name: _signed(float(x[j]), lo + _V1_SHIFT, hi + _V1_SHIFT) for j, (name, lo, hi) in enumerate(_SPACE)}
-    return PIDGains(**vals, kp_i=10.0 ** float(x[-1]), i_ref_max=0.015, kp_s=KP_S_V1)
+    kp_i = 10.0 ** float(x[-1])
+    p = default_params(1)
+    return PIDGains(**vals, kp_i=kp_i, i_ref_max=p.valve.i_max, kp_s=centring_gain(p, kp_i))
 
 
 def tune_v1(

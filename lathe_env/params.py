@@ -342,12 +342,17 @@ class TurningParams:
 # column), so the passive lobes are the same; what changes is the valve's size, its nonidealities, the stops, the
 # sensor chain and the controller's timing.
 
-#: Flow gain at full spool [m^3/s]: 0.66 L/min no-load at 210 bar, a micro servovalve rated 0.38 L/min at 70 bar
-#: valve drop (Moog 30 series class: up to 12 L/min at 210 bar, smaller ratings available), scaled by
-#: sqrt(210/70). 50 x below v0's 19 L/min valve, whose 1 m/s of no-load piston speed put every controller at
-#: 0.1 % of rated current, below any valve's threshold (valve makers warn that oversizing the flow capacity
-#: needlessly reduces accuracy).
-V1_K_Q = 1.1e-5
+#: Flow gain at full spool [m^3/s]: 0.108 L/min no-load at 210 bar, a low-flow servovalve rated 0.062 L/min at
+#: 70 bar valve drop (scaled by sqrt(210/70)): the micro servovalve class (Moog 30 series: up to 12 L/min at
+#: 210 bar, smaller ratings available) at its small end or below it (an estimate: a user confirms it against a
+#: maker's low-flow range, or restricts a micro valve's ports). v0's 19 L/min valve (1 m/s of no-load piston
+#: speed) put every controller at 0.1 % of rated current, below any valve's threshold; valve makers warn that
+#: oversizing the flow capacity needlessly reduces accuracy. Sizing rule used here: the re-tuned PID commands
+#: 5-50 % of rated current (RMS over the default episode from tool entry), so that the 0.2 % threshold and the
+#: 2 % hysteresis are small against its signal, while the entry transient still stays below rated current
+#: (a valve 50 x below v0's, 0.66 L/min, left the PID at 1.9 % and a 0.7 um hysteresis limit cycle; 8 x smaller
+#: still, the entry transient saturated the coil). The passive machine does not depend on it (valve closed).
+V1_K_Q = 1.8e-6
 #: Amplifier range [V] = R i_max: the action range maps to the rated current at DC (v0's 10 V gave 50 mA of
 #: steady current, 3.3 x rated, so 70 % of its range only drove the spool into its stop).
 V1_U_MAX = 3.0

@@ -499,8 +499,8 @@ def test_v1_defaults_and_their_passive_machine() -> None:
     assert p1.hydraulic.k_h == p0.hydraulic.k_h
     # the action range maps to the rated current at DC
     assert p1.valve.u_max == pytest.approx(p1.valve.R * p1.valve.i_max)
-    # a valve 50 x smaller: 0.66 L/min at no load
-    assert p1.hydraulic.K_q * 60e3 == pytest.approx(0.66)
+    # a low-flow valve: 0.108 L/min at no load
+    assert p1.hydraulic.K_q * 60e3 == pytest.approx(0.108)
     assert p1.sim.latency_steps == 1
 
 

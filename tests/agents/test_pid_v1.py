@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import lathe_env
-from agents.pid import GAINS_FILE_V1, KP_S_V1, CascadePID, PIDGains, default_gains
+from agents.pid import CENTRING_RAD_S, GAINS_FILE_V1, CascadePID, PIDGains, centring_gain, default_gains
 from lathe_env.envs.batch import ACC_SCALE, STROKE_SCALE
 from lathe_env.evaluation import run_lockstep
 
@@ -19,7 +19,7 @@ def test_gains_follow_the_rig_version() -> None:
     assert CascadePID(p0).gains == default_gains(0)
     assert CascadePID(p1).gains == default_gains(1) == PIDGains.load(GAINS_FILE_V1)
     assert default_gains(0).kp_s == 0.0  # v0's shipped gains: no stroke loop (v0 observes no stroke)
-    assert default_gains(1).kp_s == KP_S_V1
+    assert default_gains(1).kp_s == pytest.approx(centring_gain(p1, default_gains(1).kp_i), rel=1e-12)
 
 
 def test_state_space_reads_the_stroke_as_the_law_does() -> None:
@@ -34,6 +34,7 @@ def test_state_space_reads_the_stroke_as_the_law_does() -> None:
     n = 400
     y = np.column_stack([rng.normal(0, 30, n), rng.normal(0, 1e-3, n), rng.normal(0, 1e-4, n)])
     xc = np.zeros(ss.n_states)
+    xc[ss.states.index("a_prev")] = y[0, 0]  # the law takes a[-1] = a[0] (no derivative kick at the start)
     u_ss = []
     for k in range(n):
         u_ss.append(float(ss.C[0] @ xc + ss.D[0] @ y[k]))
@@ -45,15 +46,16 @@ def test_state_space_reads_the_stroke_as_the_law_does() -> None:
     for k in range(n):
         act, state = ctrl.predict(obs[k : k + 1], state, np.array([k == 0]))
         u_law.append(float(act[0, 0]) * ctrl.u_max)
-    # (the state space starts with a[k-1] = 0, the law with a[-1] = a[0]: compare after the first step)
-    np.testing.assert_allclose(u_law[1:], u_ss[1:], rtol=1e-6, atol=1e-9 * np.max(np.abs(u_ss)))
+    np.testing.assert_allclose(u_law, u_ss, rtol=1e-6, atol=1e-9 * np.max(np.abs(u_ss)))
     C = ctrl.frequency_response(np.array([2 * np.pi * 10.0]))
     assert len(C) == 3
 
 
-def stroke_run(bias: float, kp_s: float, seconds: float = 10.0) -> dict[str, np.ndarray]:
+def stroke_run(bias: float, kp_s: float, seconds: float = 10.0, noise: bool = True) -> dict[str, np.ndarray]:
     p = lathe_env.default_params(1)
     p = p.replace(valve=p.valve.replace(null_bias=bias), sim=p.sim.replace(episode_s=seconds))
+    if not noise:
+        p = p.replace(sensor=p.sensor.replace(acc_noise=0.0, current_noise=0.0, stroke_noise=0.0))
     g = dataclasses.replace(default_gains(1), kp_s=kp_s)
     rec = run_lockstep(CascadePID(p, g), [p], [0])
     return {k: v[:, 0] if v.ndim == 2 else v for k, v in rec.items()}
@@ -61,33 +63,40 @@ def stroke_run(bias: float, kp_s: float, seconds: float = 10.0) -> dict[str, np.
 
 @pytest.mark.slow
 def test_stroke_centring_holds_the_eliminator_off_its_stops_against_a_null_bias() -> None:
-    """A 2 % null bias over a 10 s cut from tool entry: the centring loop holds the stroke at the proportional
-    loop's offset ``bias i_max / kp_s`` (within the dead band's and hysteresis' play), far from the 10 mm stops;
-    without it the eliminator drifts at the bias' flow, ``bias K_q / A_p`` (through the same band)."""
+    """A 2 % null bias over a 10 s cut from tool entry. Without sensor noise the centring loop holds the stroke at
+    the proportional loop's offset ``bias K_q / (A_p CENTRING_RAD_S)`` (13 um), within the play of the dead
+    band and the hysteresis around it (8 um). With the sensor noise the outer loop's integral of the measured
+    acceleration random-walks (the accelerometer's white noise integrated), and the centring loop turns that
+    current into a stroke offset too: still far from the 10 mm stops. Without the loop the eliminator drifts on."""
     p = lathe_env.default_params(1)
-    on = stroke_run(0.02, KP_S_V1)
+    kp_s = default_gains(1).kp_s
+    per_current = p.hydraulic.K_q / (p.hydraulic.A_p * CENTRING_RAD_S)  # stroke per unit of current fraction [m]
+    offset = 0.02 * per_current
+    band = (p.valve.threshold + p.valve.hysteresis / 2) * per_current
+    quiet = stroke_run(0.02, kp_s, noise=False)
+    tail = quiet["stroke"][len(quiet["stroke"]) // 2 :]
+    assert np.max(np.abs(tail - offset)) < band + 0.2 * offset
+    on = stroke_run(0.02, kp_s)
     assert not on["at_end_stop"].any() and not on["terminated"]
-    offset = 0.02 * p.valve.i_max / KP_S_V1  # 60 um
-    band = (p.valve.threshold + p.valve.hysteresis / 2) * p.valve.i_max / KP_S_V1
-    tail = on["stroke"][len(on["stroke"]) // 2 :]
-    assert abs(np.mean(tail) + offset) < band + 0.2 * offset
-    assert np.max(np.abs(on["stroke"])) < 0.1 * p.hydraulic.stroke_max
-    off = stroke_run(0.02, 0.0, seconds=2.0)
-    drift = abs(off["stroke"][-1] - off["stroke"][len(off["stroke"]) // 2]) / 1.0  # m/s over the last second
-    expected = (0.02 - p.valve.threshold) * p.hydraulic.K_q / p.hydraulic.A_p
-    assert drift == pytest.approx(expected, rel=0.25)
+    assert np.max(np.abs(on["stroke"])) < 0.05 * p.hydraulic.stroke_max
+    # without the loop nothing holds the eliminator: it drifts on, and is far past the centred stroke in 2 s
+    off = stroke_run(0.02, 0.0, seconds=2.0, noise=False)
+    assert abs(off["stroke"][-1]) > 5 * np.max(np.abs(tail))
+    assert abs(off["stroke"][-1]) > abs(off["stroke"][len(off["stroke"]) // 2]) * 1.5
 
 
 def test_v1_pid_commands_a_real_valve_level_and_beats_passive() -> None:
-    """At the default condition the v1 PID works at 5-50 % of rated current (RMS, second half of 1 s from tool
-    entry), far above the valve's threshold, and its vibration is below the passive holder's."""
+    """At the default condition the v1 PID works at 5-50 % of rated current (RMS over the default 1 s episode from
+    tool entry, as the valve's sizing rule in ``lathe_env.params.V1_K_Q`` reads it), far above the valve's
+    threshold and below rated current at its peak, and its vibration is below the passive holder's."""
     p = lathe_env.default_params(1)
     pid = run_lockstep(CascadePID(p), [p], [0])
     passive = run_lockstep(CascadePID(p, PIDGains(kp_a=0.0, kp_i=0.0)), [p], [0])
     half = slice(pid["i"].shape[0] // 2, None)
-    i_rms = float(np.sqrt(np.mean(pid["i"][half, 0] ** 2))) / p.valve.i_max
+    i_rms = float(np.sqrt(np.mean(pid["i"][:, 0] ** 2))) / p.valve.i_max
     assert 0.05 <= i_rms <= 0.5
-    assert i_rms > 5 * p.valve.threshold
+    assert i_rms > 10 * p.valve.threshold
+    assert np.max(np.abs(pid["i"])) < p.valve.i_max
     v_pid = float(np.sqrt(np.mean(pid["vibration"][half, 0] ** 2)))
     v_pas = float(np.sqrt(np.mean(passive["vibration"][half, 0] ** 2)))
     assert v_pid < 0.5 * v_pas

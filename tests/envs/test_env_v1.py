@@ -92,7 +92,7 @@ def test_a_full_valve_drives_the_eliminator_onto_its_stop() -> None:
     env.reset(seed=0)
     hit = None
     for k in range(10_000):
-        _, _, term, trunc, info = env.step(np.array([0.5], np.float32))
+        _, _, term, trunc, info = env.step(np.array([1.0], np.float32))
         if info["at_end_stop"]:
             hit = k
             break

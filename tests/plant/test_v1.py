@@ -127,13 +127,13 @@ def test_a_null_bias_shifts_the_zero_flow_current_by_exactly_that_much(bias: flo
 
 # ------------------------------------------------------------------------------------------- end stops
 def test_the_eliminator_stops_at_the_end_of_the_cylinder() -> None:
-    """A steady 30 % current drives the piston at full speed; it ends on its stop, compressing the cushion by
-    no more than the relief pressure's force over the cushion's stiffness, and the flag says so."""
+    """The rated current drives the piston at full no-load speed (3.3 mm/s); it ends on its stop, compressing the
+    cushion by no more than the relief pressure's force over the cushion's stiffness, and the flag says so."""
     p = lathe_env.default_params(1)
     p = p.replace(cut=p.cut.replace(b0=0.0), sim=p.sim.replace(latency_steps=0))
     core = TurningCore(1, p)
     core.reset(0, "steady", 0.0)
-    u = np.array([0.3 * p.valve.R * p.valve.i_max])
+    u = np.array([p.valve.R * p.valve.i_max])
     stroke, flag = [], []
     for _ in range(round(8.0 * p.sim.control_hz)):
         out = core.step(u)
