@@ -59,8 +59,8 @@ N_MAP_ROWS = len(MAP_ROWS)
 #: Plants with nonlinear stages (a valve input stage, end stops) have two blocks of input rows, free of the stops
 #: and in contact, each these rows: the six above (of which ``gu`` and ``guc`` go unused: the kernel adds the
 #: voltage's step to the coil current alone, see ``v_gu`` in :data:`lathe_env.plant.maps.KERNEL_SCALARS`), then the
-#: held spool command out of cut and in cut, and the held stop preload out of cut and in cut. Block ``b`` starts at row ``b * N_EXT_ROWS``; its maps are
-#: ``PhiT[env, 2 b]`` (out of cut) and ``PhiT[env, 2 b + 1]`` (in cut).
+#: held spool command out of cut and in cut, and the held stop preload out of cut and in cut. Block ``b`` starts
+#: at row ``b * N_EXT_ROWS``; its maps are ``PhiT[env, 2 b]`` (out of cut) and ``PhiT[env, 2 b + 1]`` (in cut).
 _ExtRows = namedtuple("_ExtRows", "gu g01 guc gw0 gwm gw1 gcmd gcmd_c gstop gstop_c")
 EXT_ROWS = _ExtRows(*range(10))
 N_EXT_ROWS = len(EXT_ROWS)
