@@ -89,12 +89,14 @@ def run(cfg: RigReportArgs, argv: Sequence[str]) -> int:
         "# The cascade PID on the realistic rig (Turning-v1)",
         "",
         f"Produced by `{command_line(argv)}`. Default condition ({p.cut.rpm:.0f} rpm, b0 = {p.cut.b0 * 1e3:.4f} mm), "
-        f"tool entry at t = 0, seed 0, {cfg.seconds:g} s; RMS over the second half, peaks over the whole run.",
+        f"tool entry at t = 0, seed 0, {cfg.seconds:g} s. Vibration RMS over the second half (steady state); the "
+        "signals' RMS over the whole episode (the entry transient included) / over the second half, and their peak.",
         "",
         "## Hardware levels (fractions of the rig's ranges)",
         "",
-        "| rig | policy | vibration RMS [um] | u RMS / peak [% u_max] | i RMS / peak [% i_max] | spool RMS / peak [%] "
-        "| P_L peak [% P_s] | stroke peak [mm] |",
+        "| rig | policy | vibration RMS [um] | u RMS whole / 2nd half / peak [% u_max] "
+        "| i RMS whole / 2nd half / peak [% i_max] | spool RMS whole / 2nd half / peak [%] | P_L peak [% P_s] "
+        "| stroke peak [mm] |",
         "|---|---|---:|---:|---:|---:|---:|---:|",
     ]
     for version in (1, 0):
@@ -103,11 +105,14 @@ def run(cfg: RigReportArgs, argv: Sequence[str]) -> int:
         for label, gains in (("pid", None), ("passive", passive_gains)):
             rec = _run(mod, q, gains)
             lv = hardware_levels(rec, q, half)
+            whole = hardware_levels(rec, q)
+
+            def cell(key: str, lv: dict[str, float] = lv, whole: dict[str, float] = whole) -> str:
+                return f"{whole[key + '_rms'] * 100:.3g} / {lv[key + '_rms'] * 100:.3g} / {lv[key + '_peak'] * 100:.3g}"
+
             md.append(
-                f"| v{version} | {label} | {metrics.rms(rec['vibration'][half]) * 1e6:.3g} | {lv['u_rms'] * 100:.3g} / "
-                f"{lv['u_peak'] * 100:.3g} | {lv['i_rms'] * 100:.3g} / {lv['i_peak'] * 100:.3g} | "
-                f"{lv['x_v_rms'] * 100:.3g} / {lv['x_v_peak'] * 100:.3g} | {lv['P_L_peak'] * 100:.3g} | "
-                f"{lv['stroke_peak_m'] * 1e3:.3g} |"
+                f"| v{version} | {label} | {metrics.rms(rec['vibration'][half]) * 1e6:.3g} | {cell('u')} | "
+                f"{cell('i')} | {cell('x_v')} | {lv['P_L_peak'] * 100:.3g} | {lv['stroke_peak_m'] * 1e3:.3g} |"
             )
     md += [
         "",
