@@ -217,8 +217,6 @@ class TurningCore:
                 r = b * kernel.N_EXT_ROWS
                 self.G[e, r + rows.gcmd, :ns] = maps.g_cmd
                 self.G[e, r + rows.gcmd_c, :ns] = maps.g_cmd_c
-                self.G[e, r + rows.gstop, :ns] = maps.g_stop
-                self.G[e, r + rows.gstop_c, :ns] = maps.g_stop_c
                 self._set_input_rows(e, r, maps)
         else:
             self.PhiT[e, 0, :, :ns] = disc.Phi.T

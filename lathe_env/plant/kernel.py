@@ -59,10 +59,11 @@ N_MAP_ROWS = len(MAP_ROWS)
 #: Plants with nonlinear stages (a valve input stage, end stops) have two blocks of input rows, free of the stops
 #: and in contact, each these rows: the six above (of which ``gu`` and ``guc`` go unused: the kernel adds the
 #: voltage's step to the coil current alone, see ``v_gu`` in :data:`lathe_env.plant.maps.KERNEL_SCALARS`), then the
-#: held spool command out of cut and in cut, and the held stop preload out of cut and in cut. Block ``b`` starts
-#: at row ``b * N_EXT_ROWS``; its maps are ``PhiT[env, 2 b]`` (out of cut) and ``PhiT[env, 2 b + 1]`` (in cut).
-_ExtRows = namedtuple("_ExtRows", "gu g01 guc gw0 gwm gw1 gcmd gcmd_c gstop gstop_c")
-EXT_ROWS = _ExtRows(*range(10))
+#: held spool command out of cut and in cut. Block ``b`` starts at row ``b * N_EXT_ROWS``; its maps are
+#: ``PhiT[env, 2 b]`` (out of cut) and ``PhiT[env, 2 b + 1]`` (in cut). (The stop's preload needs no row: see
+#: :func:`_step_env`.)
+_ExtRows = namedtuple("_ExtRows", "gu g01 guc gw0 gwm gw1 gcmd gcmd_c")
+EXT_ROWS = _ExtRows(*range(8))
 N_EXT_ROWS = len(EXT_ROWS)
 #: Indices into the kernel's ``ext_idx`` argument: the valve's source state, the stop's two states.
 EXT_SOURCE, EXT_STOP_A, EXT_STOP_B = 0, 1, 2
@@ -161,51 +162,63 @@ def _apply_map(
 
 
 @numba.njit(cache=True, inline="always")
-def _apply_map5(
+def _apply_map_pairs(
     PhiT: FloatArray, G: FloatArray, e: int, m: int, x: FloatArray, y: FloatArray, n: int, nc: int,
-    r0w: int, w0: float, r1w: int, w1: float, r2w: int, w2: float, r3w: int, w3: float, r4w: int, w4: float,
+    r0w: int, w0: float, r1w: int, w1: float, r2w: int, w2: float, r3w: int, w3: float,
 ) -> None:  # fmt: skip
-    """:func:`_apply_map` with five inputs (the in-cut step of a plant with nonlinear stages: the spool command,
-    the stop force and the three samples of the delayed input)."""
-    nb = nc - nc % 4
-    for r0 in range(0, nb, 4):
+    """:func:`_apply_map` for the maps of plants with nonlinear stages, whose row dimension is padded to a
+    multiple of four (zeros) and whose ``nc`` is a multiple of four: all rows in blocks of four, two blocks at a
+    time, a block of the trailing (filter) rows reading all ``n`` states, the others the first ``nc``.
+
+    Two blocks at once give the processor two independent chains of multiply-adds to overlap."""
+    n_blocks = -(-n // 4)
+    core_blocks = nc // 4
+    for b in range(0, n_blocks, 2):
+        r0 = 4 * b
+        r1 = r0 + 4
+        cols0 = nc if b < core_blocks else n
         a0 = G[e, r0w, r0] * w0 + G[e, r1w, r0] * w1 + G[e, r2w, r0] * w2 + G[e, r3w, r0] * w3
         a1 = G[e, r0w, r0 + 1] * w0 + G[e, r1w, r0 + 1] * w1 + G[e, r2w, r0 + 1] * w2 + G[e, r3w, r0 + 1] * w3
         a2 = G[e, r0w, r0 + 2] * w0 + G[e, r1w, r0 + 2] * w1 + G[e, r2w, r0 + 2] * w2 + G[e, r3w, r0 + 2] * w3
         a3 = G[e, r0w, r0 + 3] * w0 + G[e, r1w, r0 + 3] * w1 + G[e, r2w, r0 + 3] * w2 + G[e, r3w, r0 + 3] * w3
-        a0 += G[e, r4w, r0] * w4
-        a1 += G[e, r4w, r0 + 1] * w4
-        a2 += G[e, r4w, r0 + 2] * w4
-        a3 += G[e, r4w, r0 + 3] * w4
-        for c in range(nc):
-            xc = x[e, c]
-            a0 += PhiT[e, m, c, r0] * xc
-            a1 += PhiT[e, m, c, r0 + 1] * xc
-            a2 += PhiT[e, m, c, r0 + 2] * xc
-            a3 += PhiT[e, m, c, r0 + 3] * xc
+        if b + 1 < n_blocks:
+            cols1 = nc if b + 1 < core_blocks else n
+            c0 = G[e, r0w, r1] * w0 + G[e, r1w, r1] * w1 + G[e, r2w, r1] * w2 + G[e, r3w, r1] * w3
+            c1 = G[e, r0w, r1 + 1] * w0 + G[e, r1w, r1 + 1] * w1 + G[e, r2w, r1 + 1] * w2 + G[e, r3w, r1 + 1] * w3
+            c2 = G[e, r0w, r1 + 2] * w0 + G[e, r1w, r1 + 2] * w1 + G[e, r2w, r1 + 2] * w2 + G[e, r3w, r1 + 2] * w3
+            c3 = G[e, r0w, r1 + 3] * w0 + G[e, r1w, r1 + 3] * w1 + G[e, r2w, r1 + 3] * w2 + G[e, r3w, r1 + 3] * w3
+            both = min(cols0, cols1)
+            for c in range(both):
+                xc = x[e, c]
+                a0 += PhiT[e, m, c, r0] * xc
+                a1 += PhiT[e, m, c, r0 + 1] * xc
+                a2 += PhiT[e, m, c, r0 + 2] * xc
+                a3 += PhiT[e, m, c, r0 + 3] * xc
+                c0 += PhiT[e, m, c, r1] * xc
+                c1 += PhiT[e, m, c, r1 + 1] * xc
+                c2 += PhiT[e, m, c, r1 + 2] * xc
+                c3 += PhiT[e, m, c, r1 + 3] * xc
+            for c in range(both, cols1):
+                xc = x[e, c]
+                c0 += PhiT[e, m, c, r1] * xc
+                c1 += PhiT[e, m, c, r1 + 1] * xc
+                c2 += PhiT[e, m, c, r1 + 2] * xc
+                c3 += PhiT[e, m, c, r1 + 3] * xc
+            y[r1] = c0
+            y[r1 + 1] = c1
+            y[r1 + 2] = c2
+            y[r1 + 3] = c3
+        else:
+            for c in range(cols0):
+                xc = x[e, c]
+                a0 += PhiT[e, m, c, r0] * xc
+                a1 += PhiT[e, m, c, r0 + 1] * xc
+                a2 += PhiT[e, m, c, r0 + 2] * xc
+                a3 += PhiT[e, m, c, r0 + 3] * xc
         y[r0] = a0
         y[r0 + 1] = a1
         y[r0 + 2] = a2
         y[r0 + 3] = a3
-    # the trailing rows (sensor filter states, which read every state) two at a time: the SLP vectoriser packs
-    # the pair (one at a time they were a fifth of the sub-step, measured)
-    r = nb
-    while r + 1 < n:
-        a0 = G[e, r0w, r] * w0 + G[e, r1w, r] * w1 + G[e, r2w, r] * w2 + G[e, r3w, r] * w3 + G[e, r4w, r] * w4
-        a1 = G[e, r0w, r + 1] * w0 + G[e, r1w, r + 1] * w1 + G[e, r2w, r + 1] * w2 + G[e, r3w, r + 1] * w3
-        a1 += G[e, r4w, r + 1] * w4
-        for c in range(n):
-            xc = x[e, c]
-            a0 += PhiT[e, m, c, r] * xc
-            a1 += PhiT[e, m, c, r + 1] * xc
-        y[r] = a0
-        y[r + 1] = a1
-        r += 2
-    if r < n:
-        a = G[e, r0w, r] * w0 + G[e, r1w, r] * w1 + G[e, r2w, r] * w2 + G[e, r3w, r] * w3 + G[e, r4w, r] * w4
-        for c in range(n):
-            a += PhiT[e, m, c, r] * x[e, c]
-        y[r] = a
 
 
 @numba.njit(cache=True, inline="always")
@@ -286,10 +299,9 @@ def _step_env(
     v_hp = pe.v_half_play
     v_th = pe.v_threshold
     st_lim = pe.st_limit
-    st_pre = pe.st_preload
     yp = play[e]
     cmd = 0.0
-    fst = 0.0
+    shift = 0.0
     Fk = F[e]
     wk = w_in[e]
     d = 0.0
@@ -308,24 +320,30 @@ def _step_env(
             yp = min(max(yp, mi - v_hp), mi + v_hp)
             cmd = yp - v_th if yp > v_th else (yp + v_th if yp < -v_th else 0.0)
             # the end stops: the contact block from the stroke at the start of the sub-step
+            # On a stop the contact force is -k (s -+ limit) - h s': the contact map (-k s - h s') applied to the
+            # state with x[a] moved by -+limit, then moved back. Exact, because nothing but the contact depends on
+            # x[a] itself (the eliminator has no spring to ground: its column of the free map is zero, checked
+            # where the maps are made), and it needs no preload input.
             stroke = x[e, sa] - x[e, sb]
             blk = 0
-            fst = 0.0
+            shift = 0.0
             if stroke > st_lim:
-                blk, fst = 1, st_pre
+                blk, shift = 1, st_lim
             elif stroke < -st_lim:
-                blk, fst = 1, -st_pre
+                blk, shift = 1, -st_lim
             if blk:
                 in_stop = 1.0
+                x[e, sa] -= shift
             # in-cut trial. The voltage drives the coil alone (checked where the maps are made), so it is added to
-            # that state after the map instead of as a row of it. (One call for both contact blocks: a branch
-            # between two inlined maps ran the sub-step 1.7 x slower, measured.)
+            # that state after the map instead of as a row of it: four inputs, as the linear plant has. (One call
+            # for both contact blocks: a branch between two inlined maps ran the sub-step 1.7 x slower, measured.)
             rb = blk * N_EXT_ROWS
-            _apply_map5(
+            _apply_map_pairs(
                 PhiT, G, e, 2 * blk + 1, x, y, n, nc, rb + EXT_ROWS.gcmd_c, cmd, rb + EXT_ROWS.gw0, wk,
-                rb + EXT_ROWS.gwm, wm, rb + EXT_ROWS.gw1, w1, rb + EXT_ROWS.gstop_c, fst,
+                rb + EXT_ROWS.gwm, wm, rb + EXT_ROWS.gw1, w1,
             )  # fmt: skip
             y[src] += gu_src
+            y[sa] += shift
         else:
             # in-cut trial: exact map with the cutting stiffness inside, w quadratic across the sub-step
             _apply_map(
@@ -343,9 +361,10 @@ def _step_env(
                 rb = blk * N_EXT_ROWS
                 _apply_map(
                     PhiT, G, e, 2 * blk, x, y, n, nc, rb + EXT_ROWS.g01, Fk, rb + EXT_ROWS.gcmd, cmd,
-                    rb + EXT_ROWS.gstop, fst, rb + EXT_ROWS.g01, 0.0,
+                    rb + EXT_ROWS.g01, 0.0, rb + EXT_ROWS.g01, 0.0,
                 )  # fmt: skip
                 y[src] += gu_src
+                y[sa] += shift
             else:
                 _apply_map(
                     PhiT, G, e, 0, x, y, n, nc, MAP_ROWS.gu, ue, MAP_ROWS.g01, Fk, MAP_ROWS.g01, 0.0, MAP_ROWS.g01, 0.0
@@ -425,7 +444,7 @@ def step_serial(
     out: FloatArray,
 ) -> None:
     """Advance every env by one control step, one after the other (the fastest for a few envs)."""
-    y = np.empty(len(dims))
+    y = np.zeros(PhiT.shape[3])  # the padded row count (maps of plants with nonlinear stages are applied padded)
     for e in range(x.shape[0]):
         _step_env(
             e, dims, core_dims, ext, x, F, w_in, buf, k, t, PhiT, G, probe_C, probe_D, lim_state, lim_rate, lim_lo,
@@ -463,7 +482,7 @@ def step_parallel(
     """:func:`step_serial` with the envs spread over numba's threads (for large batches; the envs are
     independent, so the result is the same bit for bit)."""
     for e in numba.prange(x.shape[0]):
-        y = np.empty(len(dims))
+        y = np.zeros(PhiT.shape[3])
         _step_env(
             e, dims, core_dims, ext, x, F, w_in, buf, k, t, PhiT, G, probe_C, probe_D, lim_state, lim_rate, lim_lo,
             lim_hi, d_states, ext_idx, pars, play, u, u_out, out, y,

@@ -65,9 +65,8 @@ KERNEL_SCALARS = np.dtype(
         ("v_half_play", "f8"),  # hysteresis / 2 [1]
         ("v_threshold", "f8"),  # dead band half-width [1]
         ("v_gu", "f8"),  # the voltage's sub-step map, which touches the source alone [A/V]
-        # the end stops (plants with an EndStop): |x[a] - x[b]| <= st_limit, contact preload k_stop * st_limit [N]
+        # the end stops (plants with an EndStop): |x[a] - x[b]| <= st_limit [m]
         ("st_limit", "f8"),
-        ("st_preload", "f8"),
     ]
 )
 
@@ -123,8 +122,9 @@ def hold_maps(
 @dataclass(frozen=True)
 class ContactMaps:
     """The maps of one contact state of a plant with nonlinear stages (:class:`Discretisation.blocks`): the maps
-    of :class:`Discretisation` for that linear part, and the responses to the held spool command ``c`` and the
-    held end-stop preload (a unit force on the stop's input) out of cut and in cut."""
+    of :class:`Discretisation` for that linear part, and the responses to the held spool command ``c`` out of
+    cut and in cut. (In contact the linear part has the stop's stiffness and damping inside; its preload is a
+    shift of the free state, :mod:`lathe_env.plant.kernel`.)"""
 
     Phi: FloatArray
     g_u: FloatArray
@@ -137,8 +137,6 @@ class ContactMaps:
     g_c2: FloatArray
     g_cmd: FloatArray  #: (n,) held spool command, out of cut [state/1]
     g_cmd_c: FloatArray  #: (n,) ... in cut
-    g_stop: FloatArray  #: (n,) held stop force, out of cut [state/N]
-    g_stop_c: FloatArray  #: (n,) ... in cut
 
 
 @dataclass(frozen=True)
@@ -168,16 +166,16 @@ class Discretisation:
 
 def _maps(A: FloatArray, b_u: FloatArray, b_f: FloatArray, c: FloatArray, kc: float, h: float, scale: FloatArray,
           held: FloatArray | None) -> tuple[FloatArray, ...]:  # fmt: skip
-    """Out-of-cut and in-cut maps of one linear part (module docstring), and, when ``held`` (n, 2) is given,
-    the responses to its two held inputs out of cut and in cut."""
+    """Out-of-cut and in-cut maps of one linear part (module docstring), and, when ``held`` (n,) is given, the
+    responses to that held input out of cut and in cut."""
     Phi, g_u, g_0, g_1, _ = hold_maps(A, b_u, b_f, h, scale)
     Ac = A - kc * np.outer(b_f, c)
     Phi_c, g_uc, g_c0, g_c1, g_c2 = hold_maps(Ac, b_u, b_f, h, scale)
     if held is None:
         return Phi, g_u, g_0, g_1, Phi_c, g_uc, g_c0, g_c1, g_c2
-    _, H0 = step_maps(A, held, h, scale)
-    _, H1 = step_maps(Ac, held, h, scale)
-    return Phi, g_u, g_0, g_1, Phi_c, g_uc, g_c0, g_c1, g_c2, H0[:, 0], H1[:, 0], H0[:, 1], H1[:, 1]
+    _, H0 = step_maps(A, held[:, None], h, scale)
+    _, H1 = step_maps(Ac, held[:, None], h, scale)
+    return Phi, g_u, g_0, g_1, Phi_c, g_uc, g_c0, g_c1, g_c2, H0[:, 0], H1[:, 0]
 
 
 def discretise(p: TurningParams, plant: Plant) -> Discretisation:
@@ -195,17 +193,16 @@ def discretise(p: TurningParams, plant: Plant) -> Discretisation:
         x_eq, d_eq = plant.equilibrium(p)
         if stop is not None and valve is None:
             raise ValueError(f"{plant.name}: the kernel runs end stops only with a valve input stage")
-        if valve is not None or stop is not None:
-            n = lm.n_states
-            b_cmd = lm.b(valve.command) if valve is not None else np.zeros(n)
-            b_stop = lm.b(stop.force) if stop is not None else np.zeros(n)
-            held = np.column_stack([b_cmd, b_stop])
-            blocks.append(ContactMaps(*_maps(lm.A, b_u, b_f, c, kc, h, plant.state_scale, held)))
+        if valve is not None:
+            b_cmd = lm.b(valve.command)
+            blocks.append(ContactMaps(*_maps(lm.A, b_u, b_f, c, kc, h, plant.state_scale, b_cmd)))
             A_s = lm.A
             if stop is not None:
-                # in contact: F = -k s - h_s s' (+ the preload k limit sign(s), a held input) through the stop's input
+                # in contact: F = -k s - h_s s' through the stop's input (its preload k limit sign(s) is a shift of
+                # the free state in the kernel)
+                b_stop = lm.b(stop.force)
                 A_s = lm.A - np.outer(b_stop, stop.stiffness * lm.c(stop.coordinate) + stop.damping * lm.c(stop.rate))
-            blocks.append(ContactMaps(*_maps(A_s, b_u, b_f, c, kc, h, plant.state_scale, held)))
+            blocks.append(ContactMaps(*_maps(A_s, b_u, b_f, c, kc, h, plant.state_scale, b_cmd)))
     checks = [("out of cut", Phi), ("in cut", Phi_c), ("in-cut input", g_c0), ("equilibrium", x_eq)]
     checks += [(f"{kind} contact", b.Phi_c) for kind, b in zip(("free", "in"), blocks, strict=False)]
     for name, arr in checks:
@@ -258,7 +255,10 @@ def discretise(p: TurningParams, plant: Plant) -> Discretisation:
         rec["v_threshold"] = valve.threshold
     if stop is not None:
         rec["st_limit"] = stop.limit
-        rec["st_preload"] = stop.stiffness * stop.limit
+        # the kernel applies a stop's preload by moving x[a] (see lathe_env.plant.kernel): exact only if nothing
+        # else depends on x[a] itself
+        if np.any(lm.A[:, stop.a] != 0.0) or np.any(np.outer(b_f, c)[:, stop.a] != 0.0):
+            raise ValueError(f"{plant.name}: the end stop's state {stop.a} must be free (no spring to ground)")
     clamps = plant.limits(p)
     return Discretisation(
         Phi=Phi,
