@@ -511,7 +511,7 @@ def tune_v1(
             "evaluations": best["n"],
             "seed": seed,
             "n_conditions": n_conditions,
-            "command": f"python train.py tune-pid --version 1 --trials {n_trials} --seed {seed}",
+            "command": f"python train.py tune-pid --version 1 --trials {n_trials} --seed {seed} --out {out} --force",
         },
     )
     return gains

@@ -186,7 +186,8 @@ def load_pid(version: int = 0) -> LoadedPolicy:
     gains = getattr(pid, "gains", None)
     if gains is not None and dataclasses.is_dataclass(gains) and not isinstance(gains, type):
         source += ": " + ", ".join(f"{k} = {v:.4g}" for k, v in dataclasses.asdict(gains).items())
-    return LoadedPolicy("pid", pid, f"`agents.pid.CascadePID()`, the paper's cascade PID with the {source}")
+    call = "CascadePID()" if version == 0 else f"CascadePID(default_params({version}))"
+    return LoadedPolicy("pid", pid, f"`agents.pid.{call}`, the paper's cascade PID with the {source}")
 
 
 def parse_env_kwargs(text: str | None) -> EnvConfig | None:

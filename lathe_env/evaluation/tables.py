@@ -113,7 +113,7 @@ def protocol_text(proto: EvalProtocol, reduced: bool) -> str:
     """Markdown paragraph describing ``proto`` and the metrics of the table (``reduced``: it is the reduced
     protocol of ``--reduced``, for tests only)."""
     n_runs = len(proto.rpm_grid) * len(proto.b_ratios) * len(proto.seeds)
-    p = default_params()
+    p = default_params(proto.version)
     n_steps = round(proto.episode_s * p.sim.control_hz)
     which = "the reduced protocol of `--reduced`, for tests only" if reduced else "the default protocol"
     lo, hi = min(proto.rpm_grid), max(proto.rpm_grid)
@@ -126,10 +126,16 @@ def protocol_text(proto: EvalProtocol, reduced: bool) -> str:
         f"speeds {_fmt_list(proto.rpm_grid)} rpm x widths of cut b0 = {_fmt_list(proto.b_ratios)} x {depth} x "
         f"seeds {_fmt_list(proto.seeds)} (sensor noise only: the passive runs do not depend on the seed). "
         "Each run is one episode of "
-        f"`lathe_env/Turning-v0` physics at that condition, {proto.episode_s:g} s ({n_steps} control steps at "
-        f"{p.sim.control_hz:g} Hz), started with `{proto.start!r}`"
+        f"`lathe_env/Turning-v{proto.version}` physics at that condition, {proto.episode_s:g} s ({n_steps} control "
+        f"steps at {p.sim.control_hz:g} Hz), started with `{proto.start!r}`"
         + (" (the tool enters the cut at t = 0)" if proto.start == "entry" else "")
-        + ", deterministic actions, the measured observation (acceleration and coil current).\n\n"
+        + ", deterministic actions, the measured observation ("
+        + (
+            "filtered acceleration, coil current, stroke and the action sent; one control period of latency"
+            if proto.version == 1
+            else "acceleration and coil current"
+        )
+        + ").\n\n"
         "**Metrics** per run, with v = d - d_eq the vibration of the workpiece relative to the tool about the "
         "static equilibrium of steady cutting; the table gives mean ± std over the runs:\n\n"
         "- RMS, peak: RMS and peak |v| over the second half of the episode [um] (`rms_um`, `peak_um`);\n"
