@@ -126,7 +126,8 @@ class TurningCore:
         self._burst_kernel = 0  # the kernel being timed in a burst of _burst_left more steps
         self._burst_left = 0
         self._burst_s: list[float] = []
-        self._compiled = [False, False]  # kernel.compile_kernel done for the serial, the threaded kernel
+        #: the serial and the threaded kernel compiled for this core's argument types (None: not yet)
+        self._compiled: list[Any] = [None, None]
         self._cache: OrderedDict[TurningParams, Discretisation] = OrderedDict()
         N = n_envs  # rows of every per-env array
         ns = plant.n_states
@@ -339,7 +340,7 @@ class TurningCore:
         Returns the output array (n, ``n_columns``) (:class:`OUT`; a view reused by the next call: copy to keep).
         """
         n = self.n_envs
-        u_in = np.asarray(u, dtype=np.float64)
+        u_in = np.ascontiguousarray(u, dtype=np.float64)  # the compiled kernel takes exactly this type
         if u_in.shape != (n,):
             raise ValueError(f"u must have shape ({n},), got {u_in.shape}")
         if self.pending.shape[1]:
@@ -367,11 +368,13 @@ class TurningCore:
         )  # fmt: skip
 
     def _kernel(self, which: int, args: tuple[Any, ...]) -> Any:
-        """The serial (0) or threaded (1) kernel, compiled for these arguments before its first use."""
-        if not self._compiled[which]:
-            kernel.compile_kernel(_KERNELS[which], args)
-            self._compiled[which] = True
-        return _KERNELS[which]
+        """The serial (0) or threaded (1) kernel, compiled for these arguments' types before its first use (the
+        arguments are this core's own arrays and the voltages made C-contiguous float64 by :meth:`step`, so
+        their types never change: :func:`lathe_env.plant.kernel.compile_kernel`)."""
+        fn = self._compiled[which]
+        if fn is None:
+            fn = self._compiled[which] = kernel.compile_kernel(_KERNELS[which], args)
+        return fn
 
     def _auto_step(self, args: tuple[Any, ...]) -> None:
         """One step with the kernel that has been faster lately, or with the other to re-time it.

@@ -10,6 +10,9 @@ Per sub-step ``h`` of each env (:mod:`lathe_env.plant.maps` derives the maps):
 
 1. the delayed surface ``s(t - tau)`` at the end and the middle of the sub-step, cubic Lagrange interpolation
    of four stored sub-steps (weights precomputed per env: ``tau`` is generally not a whole number of sub-steps);
+   on a plant with nonlinear stages (:class:`~lathe_env.plant.rules.ValveInput`,
+   :class:`~lathe_env.plant.rules.EndStop`), then the spool command from the coil current's sub-step mean
+   (null bias, play, dead band; held over the sub-step) and the contact block from the stroke (free or on a stop);
 2. the in-cut trial ``y = Phi_c x + g_uc u + g_w0 w_0 + g_wm w_m + g_w1 w_1`` with ``w = k_c (a0 + s(t - tau))``;
 3. the contact: the chip ``a0 - d + s(t - tau)`` at the end of the trial; where it is not positive, the step is
    redone on the passive map with the force ramping to zero, ``y = Phi x + g_u u + (g_0 - g_1) F``;
@@ -503,10 +506,18 @@ def _slp_vectorizer() -> Iterator[None]:
         config.SLP_VECTORIZE = old
 
 
-def compile_kernel(kernel: Any, args: tuple[Any, ...]) -> None:
+def compile_kernel(kernel: Any, args: tuple[Any, ...]) -> Any:
     """Compile ``kernel`` (:func:`step_serial` or :func:`step_parallel`) for the types of ``args``, with the SLP
     vectoriser (or load it from numba's cache, where it was compiled so): the 12 x 12 map runs 2.1 x faster
     (measured, bit for bit the same result). :class:`~lathe_env.plant.core.TurningCore` calls it before a
-    kernel's first step."""
+    kernel's first step.
+
+    Returns the compiled function for exactly these types: numba's entry point of that signature, which skips the
+    dispatcher's type resolution of every argument on every call (0.65 us a call of the 21 arguments, measured:
+    a quarter of a single env's physics step). A caller must pass arguments of these types only (C-contiguous
+    arrays of the same dtypes and dimensions, tuples of the same lengths)."""
+    sig = tuple(numba.typeof(a) for a in args)
     with _slp_vectorizer():
-        kernel.compile(tuple(numba.typeof(a) for a in args))
+        kernel.compile(sig)
+    compiled = kernel.overloads.get(sig)
+    return compiled.entry_point if compiled is not None else kernel

@@ -43,7 +43,7 @@ def run(monkeypatch: pytest.MonkeyPatch, serial_s: Any, threaded_s: Any, steps: 
     monkeypatch.setattr(core_mod, "_KERNELS", (serial, threaded))
     monkeypatch.setattr(core_mod.time, "perf_counter", clock.perf_counter)
     core = core_mod.TurningCore(32, TurningParams())
-    core._compiled = [True, True]
+    core._compiled = [serial, threaded]  # the fakes stand in for the compiled kernels
     u = np.zeros(32)
     for k[0] in range(steps):
         core.step(u)
