@@ -3,21 +3,23 @@
 Commands (one ``@dataclass`` config each; ``python train.py COMMAND --help`` lists its fields)::
 
     python train.py evaluate --policy passive|pid|PATH.zip [--out results] [--reduced]
-    python train.py benchmark [--out results] [--reduced] [--models models]
-    python train.py tune-pid [--trials N] [--seed S] [--out agents/pid_gains.json] [--method optuna|de]
+    python train.py benchmark [--out results] [--reduced] [--models models] [--version 0|1]
+    python train.py tune-pid [--trials N] [--seed S] [--out agents/pid_gains.json] [--method optuna|de] [--version 0|1]
     python train.py sweep --algo sac|td3|ppo|pid [--trials N] [--study NAME] [--storage URL] [--out runs/sweeps]
     python train.py train --algo sac --env lathe_env/TurningRandom-v0 [--timesteps N] [--seed S] [--out runs]
                           [--resume] [--save-to models]
     python train.py lobes [--out results] [--map --policy pid|PATH.zip]
     python train.py valve-sweep [--out results] [--freqs 75,150,300] [--trials N]
     python train.py demo [--out results]
+    python train.py rig-report [--out results/v1] [--seconds 1] [--bias-seconds 10] [--bias 0.02]
 
 ``evaluate`` scores one policy with :func:`lathe_env.evaluation.evaluate` and writes ``OUT/eval_<name>.csv``;
 ``benchmark`` scores the passive holder, the cascade PID and every SB3 model under ``--models`` and writes
 ``OUT/benchmark.md``, ``OUT/benchmark_runs.csv``, ``OUT/fig8.png`` and ``OUT/benchmark_bars.png``; ``tune-pid``
 tunes the PID gains (:func:`agents.pid.tune`); ``train`` trains an SB3 agent (:mod:`agents.training`); ``lobes``
 draws the analytic lobes with and without the PID; ``valve-sweep`` re-tunes the PID per servovalve bandwidth;
-``demo`` draws the passive reference (lobes, Fig. 8, ``summary.md``). Every result file is written atomically
+``demo`` draws the passive reference (lobes, Fig. 8, ``summary.md``); ``rig-report`` shows what the PID puts on the
+realistic rig's hardware and what each of its nonidealities costs (``OUT/rig_report.md``). Every result file is written atomically
 (temporary file in the same folder, then :func:`os.replace`). The same commands are the console script
 ``lathe-env``.
 

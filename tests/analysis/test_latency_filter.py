@@ -21,9 +21,11 @@ from lathe_env.plant import OUT, TurningCore
 from lathe_env.plant.turning import I_COIL
 from lathe_env.statespace import StateSpace
 
-#: Velocity gain [A/(m/s)]: 50 x the tuned cascade PID's ``-ki_a`` (0.0216, agents/pid_gains.json), for v1's
-#: 50 x smaller flow gain; current-loop gain [V/A] about half the PID's ``kp_i`` (97).
-K_V, KP_I = 1.0, 50.0
+#: The feedback gains scale with the inverse of the flow gain (the same force per measured signal): 1 A/(m/s) of
+#: velocity gain (about 50 x the tuned v0 PID's ``-ki_a``, 0.0216) on a valve of 1.1e-5 m^3/s, rescaled to v1's.
+GAIN_SCALE = 1.1e-5 / lathe_env.default_params(1).hydraulic.K_q
+#: Velocity gain [A/(m/s)]; current-loop gain [V/A] about half the v0 PID's ``kp_i`` (97).
+K_V, KP_I = 1.0 * GAIN_SCALE, 50.0
 
 
 def v1_linear() -> TurningParams:
@@ -187,7 +189,7 @@ def test_semidiscretisation_and_frequency_method_agree_with_latency(L: int, k_st
     """With the filter, the latency and (last case) a stroke feedback that the eliminator's position then takes
     part in: within 2 % at 320 steps per delay (measured at 1300 rpm: +1.0 %, +0.5 %, +1.0 %)."""
     p = at(v1_linear(), 1300.0, L)
-    ctrl = VelocityFeedback(p, k_st=k_st)
+    ctrl = VelocityFeedback(p, k_st=k_st * GAIN_SCALE)
     if k_st:
         # the stroke feedback pulls the eliminator's free drift (z = 1) inside the unit circle
         assert np.max(np.abs(stability.closed_loop_poles(p, ctrl))) < 0.999
