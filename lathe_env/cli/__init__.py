@@ -20,8 +20,8 @@ tunes the PID gains (:func:`agents.pid.tune`); ``train`` trains an SB3 agent (:m
 draws the analytic lobes with and without the PID; ``valve-sweep`` re-tunes the PID per servovalve bandwidth;
 ``demo`` draws the passive reference (lobes, Fig. 8, ``summary.md``); ``rig-report`` shows what the PID puts on the
 realistic rig's hardware and what each of its nonidealities costs (``OUT/rig_report.md``). Every result file is
-written atomically (temporary file in the same folder, then :func:`os.replace`). The same commands are the console script
-``lathe-env``.
+written atomically (temporary file in the same folder, then :func:`os.replace`). The same commands are the console
+script ``lathe-env``.
 
 One module per command (its config dataclass and its ``run(cfg, argv)``), the shared pieces in
 :mod:`lathe_env.cli.common`. The command line is the top layer: it imports :mod:`agents` and the rest of
