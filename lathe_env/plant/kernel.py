@@ -173,7 +173,9 @@ def _apply_map_pairs(
     multiple of four (zeros) and whose ``nc`` is a multiple of four: all rows in blocks of four, two blocks at a
     time, a block of the trailing (filter) rows reading all ``n`` states, the others the first ``nc``.
 
-    Two blocks at once give the processor two independent chains of multiply-adds to overlap."""
+    Two blocks at once give the processor two independent chains of multiply-adds to overlap. (Not used for the
+    12-state plant: its three blocks ran 1.4 x slower this way than one at a time in :func:`_apply_map`,
+    measured; the 14-state one runs faster in pairs.)"""
     n_blocks = -(-n // 4)
     core_blocks = nc // 4
     for b in range(0, n_blocks, 2):
