@@ -27,6 +27,7 @@ import dataclasses
 import json
 import math
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -332,20 +333,28 @@ def _x_of(g: PIDGains) -> NDArray[np.float64]:
 
 
 def _search(
-    objective: Any, n_trials: int, seed: int, desc: str, progress: bool, x0: NDArray[np.float64] | None = None
+    objective: Any,
+    n_trials: int,
+    seed: int,
+    desc: str,
+    progress: bool,
+    x0: NDArray[np.float64] | None = None,
+    gains_of: Callable[[NDArray[np.float64]], PIDGains] | None = None,
 ) -> tuple[PIDGains, float, int]:
     """Differential evolution (scipy, seeded, Sobol start plus ``x0``, default :data:`_X0`) minimising
-    ``objective(gains)``; returns the best gains, their objective and the number of evaluations."""
+    ``objective(gains)`` over the tuner's coordinates (``gains_of``, default :func:`_gains_of`, maps them to
+    gains); returns the best gains, their objective and the number of evaluations."""
     import scipy.optimize
     from tqdm.auto import tqdm
 
     bar = tqdm(total=n_trials, desc=desc, disable=not progress)
     start = _X0 if x0 is None else x0
+    to_gains = _gains_of if gains_of is None else gains_of
     best: dict[str, Any] = {"f": math.inf, "x": start}
     count = {"n": 0}
 
     def f(x: NDArray[np.float64]) -> float:
-        val = float(objective(_gains_of(x)))
+        val = float(objective(to_gains(x)))
         count["n"] += 1
         if val < best["f"]:
             best.update(f=val, x=np.array(x))
@@ -360,7 +369,7 @@ def _search(
         f, bounds, seed=seed, popsize=popsize, maxiter=maxiter, tol=1e-4, polish=False, init="sobol", x0=start
     )
     bar.close()
-    return _gains_of(best["x"]), float(best["f"]), count["n"]
+    return to_gains(best["x"]), float(best["f"]), count["n"]
 
 
 class TuneObjective:
@@ -470,45 +479,23 @@ def tune_v1(
     """Tune the realistic rig's cascade PID by simulation (:class:`TuneObjectiveV1`: latency, sensor filter,
     threshold, hysteresis and null bias all in the loop), differential evolution started from v0's shipped gains
     scaled to v1's valve; writes the gains atomically to ``out`` with the figures they reach."""
-    import scipy.optimize
-    from tqdm.auto import tqdm
-
     objective = TuneObjectiveV1(n_conditions, seed)
     g0 = default_gains(0)
     x0 = np.array([*(np.clip(_z_of(getattr(g0, n), lo, hi), -1, 1) for n, lo, hi in _SPACE), math.log10(g0.kp_i)])
-    bar = tqdm(total=n_trials, desc="tune-pid v1", disable=not progress)
-    best: dict[str, Any] = {"f": math.inf, "x": x0, "n": 0}
-
-    def f(x: NDArray[np.float64]) -> float:
-        val = objective(_gains_of_v1(x))
-        best["n"] += 1
-        if val < best["f"]:
-            best.update(f=val, x=np.array(x))
-        bar.update(1)
-        bar.set_postfix(best=f"{best['f']:.4f}")
-        return val
-
-    bounds = [(-1.0, 1.0)] * len(_SPACE) + [_KP_I]
-    popsize = 5
-    maxiter = max(1, n_trials // (popsize * len(bounds)) - 1)
-    scipy.optimize.differential_evolution(
-        f, bounds, seed=seed, popsize=popsize, maxiter=maxiter, tol=1e-4, polish=False, init="sobol", x0=x0
-    )
-    bar.close()
-    gains = _gains_of_v1(best["x"])
+    gains, best, n_eval = _search(objective, n_trials, seed, "tune-pid v1", progress, x0=x0, gains_of=_gains_of_v1)
     _, r = objective.analytic(gains)
     gains.save(
         out,
         {
             "objective": "max min(G, 2.5) + 0.5 mean_k min(r_k, 2.5) - log10(RMS_pid / RMS_passive) "
             "(see agents.pid.TuneObjectiveV1)",
-            "objective_value": best["f"],
+            "objective_value": best,
             "stability_gain": stability_gain(gains, objective.base, df_hz=0.05),
             "training_ratio_min": float(r.min()),
             "training_ratio_mean": float(r.mean()),
             "training_rms_um": objective.simulated_rms(gains),
             "training_rms_um_passive": objective.passive_rms,
-            "evaluations": best["n"],
+            "evaluations": n_eval,
             "seed": seed,
             "n_conditions": n_conditions,
             "command": f"python train.py tune-pid --version 1 --trials {n_trials} --seed {seed} --out {out} --force",
