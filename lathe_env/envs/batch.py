@@ -160,11 +160,7 @@ def _observe_full_v1(
     for j in range(obs.shape[1] - 1, n_fixed, -1):
         obs[e, j] = obs[e, j - 1]
     obs[e, n_fixed] = action
-    for j in range(N_STATES):
-        obs[e, j] = (x[e, j] - x_eq[e, j]) / full_scale[e, j]
-    obs[e, X_E] = (x[e, X_E] - x[e, X_B]) / full_scale[e, X_E]
-    obs[e, X_E + 4] = (x[e, X_E + 4] - x[e, X_B + 4]) / full_scale[e, X_E + 4]
-    obs[e, N_STATES] = (s_del - d_eq) / full_scale[e, N_STATES]
+    _scaled_state(e, obs, x, x_eq, full_scale, s_del, d_eq)
     obs[e, N_STATES + 1] = x[e, ACC_F] / full_scale[e, N_STATES + 1]
     obs[e, N_STATES + 2] = x[e, ACC_FD] / full_scale[e, N_STATES + 2]
     obs[e, N_STATES + 3] = play / full_scale[e, N_STATES + 3]
@@ -182,16 +178,29 @@ def _observe_full(
     d_eq: float,
     obs32: NDArray[np.float32],
 ) -> None:
-    """Env ``e``'s full observation: the state about the equilibrium, stroke and piston speed relative to the
-    holder, and ``s(t - tau) - d_eq``, divided by ``full_scale``; written clipped to ``obs32``."""
-    for j in range(N_STATES):
-        obs[e, j] = x[e, j] - x_eq[e, j]
-    obs[e, X_E] = x[e, X_E] - x[e, X_B]
-    obs[e, X_E + 4] = x[e, X_E + 4] - x[e, X_B + 4]
-    obs[e, N_STATES] = s_del - d_eq
-    for j in range(obs.shape[1]):
-        obs[e, j] /= full_scale[e, j]
+    """Env ``e``'s full observation (:func:`_scaled_state`), written clipped to ``obs32``."""
+    _scaled_state(e, obs, x, x_eq, full_scale, s_del, d_eq)
     _clip_obs(e, obs, obs32)
+
+
+@numba.njit(cache=True, inline="always")
+def _scaled_state(
+    e: int,
+    obs: NDArray[np.float64],
+    x: NDArray[np.float64],
+    x_eq: NDArray[np.float64],
+    full_scale: NDArray[np.float64],
+    s_del: float,
+    d_eq: float,
+) -> None:
+    """The first 13 values of env ``e``'s full observation: the 12 states of the paper's model about the
+    equilibrium, the stroke and piston speed relative to the holder, and ``s(t - tau) - d_eq``, each divided by
+    ``full_scale``."""
+    for j in range(N_STATES):
+        obs[e, j] = (x[e, j] - x_eq[e, j]) / full_scale[e, j]
+    obs[e, X_E] = (x[e, X_E] - x[e, X_B]) / full_scale[e, X_E]
+    obs[e, X_E + 4] = (x[e, X_E + 4] - x[e, X_B + 4]) / full_scale[e, X_E + 4]
+    obs[e, N_STATES] = (s_del - d_eq) / full_scale[e, N_STATES]
 
 
 @numba.njit(cache=True, inline="always")
