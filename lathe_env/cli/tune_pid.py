@@ -52,13 +52,14 @@ def run(cfg: TunePidArgs, argv: Sequence[str]) -> int:
     if Path(cfg.out).exists() and not cfg.force:
         raise CLIError(f"--out {cfg.out}: the file exists (the shipped baseline?); pass --force to replace it")
     t0 = time.perf_counter()
+    # differential evolution (v1 always; v0 with --method de): the tuner's defaults unless --trials
+    kwargs: dict[str, Any] = {"seed": cfg.seed, "out": cfg.out, "progress": show_progress(None)}
+    if cfg.trials is not None:
+        kwargs["n_trials"] = cfg.trials
     if cfg.version == 1:
         if cfg.storage is not None:
             raise CLIError("--storage is for --method optuna on version 0")
-        kw: dict[str, Any] = {"seed": cfg.seed, "out": cfg.out, "progress": show_progress(None)}
-        if cfg.trials is not None:
-            kw["n_trials"] = cfg.trials
-        gains = mod.tune_v1(**kw)
+        gains = mod.tune_v1(**kwargs)
     elif cfg.method == "optuna":
         sweep = agents.sweep.SweepConfig(
             algo="pid",
@@ -76,9 +77,6 @@ def run(cfg: TunePidArgs, argv: Sequence[str]) -> int:
     else:
         if cfg.storage is not None:
             raise CLIError("--storage is for --method optuna")
-        kwargs: dict[str, Any] = {"seed": cfg.seed, "out": cfg.out, "progress": show_progress(None)}
-        if cfg.trials is not None:
-            kwargs["n_trials"] = cfg.trials
         gains = mod.tune(**kwargs)
     print()
     print("| gain | value | unit |")
