@@ -452,3 +452,39 @@ def test_tune_pid_never_replaces_a_gains_file_without_force(tmp_path: Path, caps
     shipped.write_text('{"kept": true}')
     assert main(["tune-pid", "--method", "de", "--trials", "1", "--out", str(shipped)]) == 2
     assert "pass --force" in capsys.readouterr().err and shipped.read_text() == '{"kept": true}'
+
+
+# ---------------------------------------------------------------------------------------- the realistic rig
+def test_benchmark_on_v1_scores_the_v1_pid_and_skips_v0_models(tmp_path: Path) -> None:
+    pytest.importorskip("agents.pid")
+    models = tmp_path / "models"
+    models.mkdir()
+    out = tmp_path / "out"
+    assert main(["benchmark", "--version", "1", "--reduced", "--out", str(out), "--models", str(models)]) == 0
+    md = (out / "benchmark.md").read_text(encoding="utf-8")
+    assert md.startswith("# Benchmark: active chatter suppression on lathe_env/Turning-v1")
+    assert "`lathe_env/Turning-v1` physics" in md and "one control period of latency" in md
+    assert "agents/pid_gains_v1.json" in md and "CascadePID(default_params(1))" in md
+    rows = table_rows(md)
+    assert set(rows) >= {"passive", "pid"}
+    # the v1 PID works: less vibration than the passive holder on the same runs
+    assert float(rows["pid"][1].split()[0]) < float(rows["passive"][1].split()[0])
+
+
+def test_benchmark_refuses_an_unknown_version(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["benchmark", "--version", "3", "--reduced", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "--version must be 0 or 1, got 3" in err and len(err.strip().splitlines()) == 1
+    assert not any(tmp_path.iterdir())
+
+
+def test_rig_report_writes_the_hardware_levels(tmp_path: Path) -> None:
+    pytest.importorskip("agents.pid")
+    args = ["rig-report", "--out", str(tmp_path), "--seconds", "0.2", "--bias-seconds", "0.2"]
+    assert main(args) == 0
+    md = (tmp_path / "rig_report.md").read_text(encoding="utf-8")
+    for heading in ("Hardware levels", "null bias", "Analytic stability gain", "What each nonideality costs"):
+        assert heading in md
+    rows = table_rows(md)
+    assert "v1" in rows and "all (Turning-v1 default)" in rows
+    assert main(["rig-report", "--out", str(tmp_path), "--seconds", "0"]) == 2
