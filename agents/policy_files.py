@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 from agents.sb3 import ALGOS, algo_class
 from lathe_env.atomic import atomic_output, atomic_write
 from lathe_env.envs.config import EnvConfig
+from lathe_env.params import default_params
 
 __all__ = [
     "SB3Policy",
@@ -85,14 +86,14 @@ class SB3Policy:
     ) -> None:
         self.model = model
         self.residual_volts = residual_volts
+        self.name = name
+        self.algo = algo
+        self.env_config = EnvConfig.from_kwargs(env_config)
         self._pid: Any = None
         if residual_volts is not None:
             from agents.pid import CascadePID
 
-            self._pid = CascadePID()
-        self.name = name
-        self.algo = algo
-        self.env_config = EnvConfig.from_kwargs(env_config)
+            self._pid = CascadePID(default_params(self.env_config.version))  # the PID of the model's rig
         self._norm = norm
         if norm is not None:
             self._mean = np.asarray(norm["mean"], dtype=np.float64)

@@ -234,6 +234,15 @@ def make_training_env(
     return venv
 
 
+def _rig_version(venv: Any) -> int:
+    """The rig version of the lathe_env vector env inside SB3 wrappers (``.venv`` down to the env's config)."""
+    v = venv
+    while not hasattr(v, "config") and hasattr(v, "venv"):
+        v = v.venv
+    config = getattr(v, "config", None)
+    return int(getattr(config, "version", 0))
+
+
 def residual_wrapper(venv: Any, residual_volts: float) -> Any:
     """``venv`` wrapped so that its action is the tuned PID's plus ``residual_volts`` x the agent's action.
 
@@ -243,6 +252,7 @@ def residual_wrapper(venv: Any, residual_volts: float) -> Any:
     from stable_baselines3.common.vec_env import VecEnvWrapper
 
     from agents.pid import CascadePID
+    from lathe_env.params import default_params
 
     if not (math.isfinite(residual_volts) and residual_volts > 0):
         raise ValueError(f"residual_volts must be finite and > 0, got {residual_volts!r}")
@@ -252,7 +262,7 @@ def residual_wrapper(venv: Any, residual_volts: float) -> Any:
 
         def __init__(self, inner: Any) -> None:
             super().__init__(inner)
-            self.pid = CascadePID()
+            self.pid = CascadePID(default_params(_rig_version(inner)))  # the PID of the env's rig
             self.k = residual_volts / self.pid.u_max
             self._obs: Any = None
             self._state: Any = None

@@ -102,3 +102,20 @@ def test_v1_pid_commands_a_real_valve_level_and_beats_passive() -> None:
     assert v_pid < 0.5 * v_pas
     assert np.max(np.abs(pid["P_L"])) < p.hydraulic.P_s
     assert np.max(np.abs(pid["x_v"])) < 1.0
+
+
+def test_a_residual_policy_sits_on_the_pid_of_its_rig() -> None:
+    """The residual wrapper and a residual model's policy read the rig version from their env, so that a v1
+    residual agent acts on top of the v1 PID (which reads the v1 observation), not v0's."""
+    pytest.importorskip("stable_baselines3")
+    from agents.sb3 import residual_wrapper
+    from lathe_env.envs.sb3 import make_sb3_vec_env
+
+    for version in (0, 1):
+        venv = make_sb3_vec_env(f"lathe_env/Turning-v{version}", n_envs=2, seed=0, env_kwargs={})
+        wrapped = residual_wrapper(venv, 0.1)
+        assert wrapped.pid.version == version
+        obs = wrapped.reset()
+        wrapped.step_async(np.zeros((2, 1), np.float32))
+        obs, *_ = wrapped.step_wait()
+        assert np.all(np.isfinite(obs))
