@@ -2,7 +2,7 @@
 
 Commands (one ``@dataclass`` config each; ``python train.py COMMAND --help`` lists its fields)::
 
-    python train.py evaluate --policy passive|pid|PATH.zip [--out results] [--reduced]
+    python train.py evaluate --policy passive|pid|PATH.zip [--out results] [--reduced] [--version 0|1]
     python train.py benchmark [--out results] [--reduced] [--models models] [--version 0|1]
     python train.py tune-pid [--trials N] [--seed S] [--out agents/pid_gains.json] [--method optuna|de] [--version 0|1]
     python train.py sweep --algo sac|td3|ppo|pid [--trials N] [--study NAME] [--storage URL] [--out runs/sweeps]

@@ -256,16 +256,18 @@ def load_sb3(path: Path, env_config: EnvConfig | None = None, vecnormalize: str 
     return LoadedPolicy(pol.name, pol, desc, pol.env_kwargs)
 
 
-def load_policy(spec: str, env_config: EnvConfig | None = None, vecnormalize: str | None = None) -> LoadedPolicy:
-    """``passive``, ``pid``, the path of an SB3 model ``.zip`` or ``module:attr``; anything else is a
-    :class:`CLIError`. ``env_config`` (``--env-kwargs``) gives the env options of a bare model or your own
-    policy."""
+def load_policy(
+    spec: str, env_config: EnvConfig | None = None, vecnormalize: str | None = None, version: int = 0
+) -> LoadedPolicy:
+    """``passive``, ``pid`` (the PID of rig ``version``), the path of an SB3 model ``.zip`` or ``module:attr``;
+    anything else is a :class:`CLIError`. ``env_config`` (``--env-kwargs``) gives the env options of a bare model
+    or your own policy."""
     if spec == "passive":
         return LoadedPolicy(
             "passive", PassivePolicy(), "valve voltage 0 at every step (the oil column is a closed hydraulic spring)"
         )
     if spec == "pid":
-        return load_pid()
+        return load_pid(version)
     path = Path(spec)
     if path.suffix.lower() == ".zip" or path.is_dir():  # a model file, or an rl-zoo3 run folder
         return load_sb3(path, env_config, vecnormalize)

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from lathe_env.atomic import atomic_write
-from lathe_env.cli.common import load_policy, parse_env_kwargs, protocol, run_evaluation
+from lathe_env.cli.common import CLIError, load_policy, parse_env_kwargs, protocol, run_evaluation
 from lathe_env.evaluation.tables import runs_csv, summary_table
 
 
@@ -33,17 +33,28 @@ class EvaluateArgs:
     reduced: bool = False
     """use the reduced protocol (1300, 1900 rpm x b0 = 0.7, 1.6 x the passive floor x seed 0, 0.3 s: 4 runs)
     instead of the default one (60 runs), for tests"""
+    version: int | None = None
+    """rig version of the protocol (0: Turning-v0, 1: Turning-v1); default: the policy's own (a model's record,
+    the "version" of --env-kwargs), else 0"""
 
 
 def run(cfg: EvaluateArgs, argv: Sequence[str]) -> int:
     """Score one policy beside the passive holder and the PID, write ``OUT/eval_<name>.csv``, print the table."""
-    lp = load_policy(cfg.policy, parse_env_kwargs(cfg.env_kwargs), cfg.vecnormalize)
+    if cfg.version is not None and cfg.version not in (0, 1):
+        raise CLIError(f"--version must be 0 or 1, got {cfg.version}")
+    lp = load_policy(cfg.policy, parse_env_kwargs(cfg.env_kwargs), cfg.vecnormalize, cfg.version or 0)
+    own = lp.env_kwargs.get("version")
+    if own is not None and cfg.version is not None and int(own) != cfg.version:
+        raise CLIError(f"--version {cfg.version}: the policy {lp.name} was made for rig version {own}")
+    version = int(own) if own is not None else (cfg.version or 0)
     t0 = time.perf_counter()
-    proto = protocol(cfg.reduced)
+    proto = protocol(cfg.reduced, version)
     res = run_evaluation(lp, proto, cfg.progress)
     # the rows a reader compares with, on the same protocol (the PID is the baseline of the "vs" column)
     baselines = [
-        run_evaluation(load_policy(name), proto, cfg.progress) for name in ("passive", "pid") if name != lp.name
+        run_evaluation(load_policy(name, version=version), proto, cfg.progress)
+        for name in ("passive", "pid")
+        if name != lp.name
     ]
     path = Path(cfg.out) / f"eval_{lp.name}.csv"
     atomic_write(path, runs_csv(res.runs))

@@ -488,3 +488,15 @@ def test_rig_report_writes_the_hardware_levels(tmp_path: Path) -> None:
     rows = table_rows(md)
     assert "v1" in rows and "all (Turning-v1 default)" in rows
     assert main(["rig-report", "--out", str(tmp_path), "--seconds", "0"]) == 2
+
+
+def test_evaluate_on_v1(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("agents.pid")
+    assert main(["evaluate", "--policy", "pid", "--version", "1", "--reduced", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "CascadePID(default_params(1))" in out and "| passive | 4 |" in out
+    # a policy's own version wins; a contradicting --version is refused in one line
+    spec = ["--policy", "lathe_env.evaluation:PassivePolicy", "--env-kwargs", '{"version": 1}', "--version", "0"]
+    assert main(["evaluate", *spec, "--reduced", "--out", str(tmp_path)]) == 2
+    assert "was made for rig version 1" in capsys.readouterr().err
+    assert main(["evaluate", "--policy", "pid", "--version", "4", "--reduced", "--out", str(tmp_path)]) == 2
