@@ -7,6 +7,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from gymnasium.envs.registration import register, registry
 
 from lathe_env.envs import EnvConfig, RandomConditions, TurningEnv, TurningVectorEnv
@@ -25,6 +27,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "RANDOM_V1",
+    "RL_OPTIONS_V0",
     "CutParams",
     "EnvConfig",
     "HydraulicParams",
@@ -49,41 +52,50 @@ _VECTOR = "lathe_env.envs.vector_env:TurningVectorEnv"
 #: current (Moog 760-class catalogue: null shift up to 2 % with temperature and supply pressure).
 RANDOM_V1 = RandomConditions(null_bias_range=(-0.02, 0.02))
 
+#: The env options the shipped SAC agents learned on (``agents/hyperparams/sac.yml``): 16 steps of history, action
+#: 1.0 = 10 mV, starts 1 um off the cutting equilibrium, the log reward, the voltage weighed 1e4: the defaults of
+#: ``lathe_env/TurningRL-v0`` (the idealised rig; the realistic rig's own are found by its RL work).
+RL_OPTIONS_V0 = {"history": 16, "action_volts": 0.01, "start": "steady", "reward": "log", "effort_weight": 1e4}
+
+
+
 
 def register_envs() -> None:
     """Register ``lathe_env/Turning-v1``, ``lathe_env/TurningRandom-v1`` (the realistic rig, recommended),
-    ``lathe_env/Turning-v0`` and ``lathe_env/TurningRandom-v0`` (the paper's idealised rig) (idempotent).
+    ``lathe_env/Turning-v0``, ``lathe_env/TurningRandom-v0`` and ``lathe_env/TurningRL-v0`` (the paper's idealised
+    rig) (idempotent).
 
     ``Turning-v1``: the realistic rig (:func:`lathe_env.default_params` with ``version=1``: a micro servovalve
     with threshold and hysteresis, cylinder end stops, the accelerometer's anti-aliasing filter, one control
     period of latency) at the default cutting condition. ``TurningRandom-v1``: ``TurningRandom-v0``'s draw and a
     null bias of the valve uniform in +-2 % of rated current (:data:`RANDOM_V1`).
 
+    ``TurningRL-v0``: ``TurningRandom-v0`` with the options the shipped SAC agents learned on
+    (:data:`RL_OPTIONS_V0`), ready for an RL library's defaults.
+
     ``Turning-v0``: the default cutting condition, 1500 rpm and b0 = 0.2447 mm = 1.3 x the passive limit there
     (the passive system chatters). ``TurningRandom-v0``: each reset draws rpm in 1200-2000, the modal parameters
     within +-10 % and b0 from 0.5 to 2 x the passive limit of the drawn machine (:class:`RandomConditions`).
-    Episodes end themselves (truncation after ``params.sim.episode_s``), so no ``TimeLimit`` is added. Both ids
-    have the native vector env :class:`lathe_env.envs.vector_env.TurningVectorEnv` as their ``vector_entry_point``:
-    ``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``.
+    Episodes end themselves (truncation after ``params.sim.episode_s``, which a parameter set may change), so no
+    ``TimeLimit`` is registered: a registered ``max_episode_steps`` would cut a longer episode short where the
+    env cannot see it. Every id has the native vector env :class:`lathe_env.envs.vector_env.TurningVectorEnv` as its
+    ``vector_entry_point``: ``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``.
     """
-    if "lathe_env/Turning-v1" not in registry:
-        register(id="lathe_env/Turning-v1", entry_point=_ENTRY, vector_entry_point=_VECTOR, kwargs={"version": 1})
-    if "lathe_env/TurningRandom-v1" not in registry:
-        register(
-            id="lathe_env/TurningRandom-v1",
-            entry_point=_ENTRY,
-            vector_entry_point=_VECTOR,
-            kwargs={"version": 1, "randomize": RANDOM_V1},
-        )
-    if "lathe_env/Turning-v0" not in registry:
-        register(id="lathe_env/Turning-v0", entry_point=_ENTRY, vector_entry_point=_VECTOR)
-    if "lathe_env/TurningRandom-v0" not in registry:
-        register(
-            id="lathe_env/TurningRandom-v0",
-            entry_point=_ENTRY,
-            vector_entry_point=_VECTOR,
-            kwargs={"randomize": RandomConditions()},
-        )
+    ids: dict[str, dict[str, Any]] = {
+        "lathe_env/Turning-v1": {"version": 1},
+        "lathe_env/TurningRandom-v1": {"version": 1, "randomize": RANDOM_V1},
+        "lathe_env/Turning-v0": {},
+        "lathe_env/TurningRandom-v0": {"randomize": RandomConditions()},
+        "lathe_env/TurningRL-v0": {"randomize": RandomConditions(), **RL_OPTIONS_V0},
+    }
+    for env_id, kwargs in ids.items():
+        if env_id not in registry:
+            register(
+                id=env_id,
+                entry_point=_ENTRY,
+                vector_entry_point=_VECTOR,
+                kwargs=kwargs,
+            )
 
 
 register_envs()
