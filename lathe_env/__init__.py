@@ -58,8 +58,6 @@ RANDOM_V1 = RandomConditions(null_bias_range=(-0.02, 0.02))
 RL_OPTIONS_V0 = {"history": 16, "action_volts": 0.01, "start": "steady", "reward": "log", "effort_weight": 1e4}
 
 
-
-
 def register_envs() -> None:
     """Register ``lathe_env/Turning-v1``, ``lathe_env/TurningRandom-v1`` (the realistic rig, recommended),
     ``lathe_env/Turning-v0``, ``lathe_env/TurningRandom-v0`` and ``lathe_env/TurningRL-v0`` (the paper's idealised
