@@ -36,6 +36,22 @@ State vector (``N_STATES = 12``, float64)::
 
 Hard limits (applied after every sub-step): the spool stops at ``|x_v| = 1`` (its velocity into the stop is
 removed) and the relief valve holds ``|P_L| <= P_s``; the amplifier limit ``|u| <= u_max`` acts on the input.
+
+The realistic rig (version 1, :data:`PLANT_V1`)
+-----------------------------------------------
+The same machine with what a real valve, cylinder and sensor chain add (``lathe_env.default_params(version=1)``):
+
+* the spool is driven by the command ``c`` of the valve's input stage instead of ``i / i_max`` (:func:`valve_v1`,
+  :class:`~lathe_env.plant.rules.ValveInput`: null bias, a play operator of width ``hysteresis``, a dead band of
+  half-width ``threshold``, on the coil current's exact mean over each sub-step);
+* cylinder end stops at ``|x_e - x_b| = stroke_max`` (:func:`stop_v1`, :class:`~lathe_env.plant.rules.EndStop`):
+  an end cushion ``F = -k_stop (s -+ stroke_max) - h_stop s'`` on the stroke beyond them;
+* the accelerometer's anti-aliasing filter, two more states (``N_STATES_V1 = 14``: ``12 a_f``, ``13 adot_f``)
+  that drive none of the first twelve, whose output is the measured acceleration ``a_meas``.
+
+Its linear part for the analysis (:func:`analysis_model_v1`) has the input stage at its linear part ``c = i /
+i_max`` and the stops open. The controller's latency (``sim.latency_steps``) is the core's
+(:class:`lathe_env.plant.core.TurningCore`), not the plant's.
 """
 
 from __future__ import annotations
