@@ -245,9 +245,11 @@ def _callbacks() -> tuple[Any, Any]:
 def held_out_score(
     model: Any, env_kwargs: dict[str, Any], algo: str, residual_volts: float | None = None
 ) -> dict[str, float]:
-    """Deterministic evaluation of ``model`` (with its env's current normaliser) on :data:`HELD_OUT`."""
+    """Deterministic evaluation of ``model`` (with its env's current normaliser) on :data:`HELD_OUT`, on the
+    rig its env runs (``env_kwargs`` are the env's full options, the id's registered ones included)."""
     policy = SB3Policy(model, normalization_stats(model.get_env()), env_kwargs, "eval", algo, residual_volts)
-    s = evaluate(policy, HELD_OUT, env_kwargs=env_kwargs).summary()
+    protocol = dataclasses.replace(HELD_OUT, version=policy.env_config.version)
+    s = evaluate(policy, protocol, env_kwargs=env_kwargs).summary()
     chatter = (1.0 - s["no_chatter_frac"]) * s["n_runs"]
     score = (s["rms_um_mean"] * s["n_runs"] + CHATTER_PENALTY_UM * chatter) / s["n_runs"]
     return {
@@ -398,7 +400,9 @@ def train(
     atomic_json(run_dir / "config.json", config)
 
     HeldOutEval, Checkpointer = _callbacks()
-    evaluator = HeldOutEval(cfg.eval_freq, setup.env_kwargs, setup.residual_volts, algo, run_dir, history, on_eval)
+    # the held-out evaluation sees every option of the env, the id's registered ones (its rig version) included
+    full_kwargs = env_config_for(cfg.env, setup.env_kwargs).to_kwargs()
+    evaluator = HeldOutEval(cfg.eval_freq, full_kwargs, setup.residual_volts, algo, run_dir, history, on_eval)
     callbacks = [evaluator]
     if cfg.checkpoint_freq:
         callbacks.append(Checkpointer(cfg.checkpoint_freq, run_dir, algo))
@@ -422,7 +426,7 @@ def train(
         "wall_s_this_session": round(wall, 1),
         "resumed_from": resumed_from,
         "final_eval": history[-1],
-        "held_out": dataclasses.asdict(HELD_OUT),
+        "held_out": dataclasses.asdict(dataclasses.replace(HELD_OUT, version=int(full_kwargs["version"]))),
     }
     save_policy(model, model_path, final, model.get_env())
     plot_learning_curve(

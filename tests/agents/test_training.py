@@ -497,3 +497,20 @@ def test_residual_wrapper_with_zero_action_is_the_pid() -> None:
     np.testing.assert_allclose(u_r, u, rtol=0, atol=1e-12)
     venv.close()
     ref.close()
+
+
+def test_a_run_on_the_realistic_rig_is_evaluated_on_it(tmp_path: Path) -> None:
+    """A v1 id trains, is evaluated on held-out conditions of v1 (its observations are v1's), and its record
+    carries the rig version, so that the model loads and scores on v1."""
+    env_id = "lathe_env/Turning-v1"
+    conf = write_conf(tmp_path, "ppo", env_id)
+    out = tmp_path / "runs"
+    args = [*train_args("ppo", out, conf, 256, "--eval-freq", "0", "--no-tensorboard")]
+    args[args.index(ENV)] = env_id
+    assert train.main(args) == 0
+    name = "ppo_Turning-v1_seed0"
+    meta = json.loads((out / name / f"{name}.json").read_text())
+    assert meta["env_config"]["version"] == 1
+    assert meta["final_eval"]["rms_um"] > 0
+    policy = load_policy(out / name / f"{name}.zip")
+    assert policy.env_config.version == 1
