@@ -434,9 +434,8 @@ class TuneObjectiveV1:
         self.seed = seed
         self.window = round(min(1.0, episode_s / 2) * base.sim.control_hz)
         rpm = np.array(GAIN_RPM)
-        # the analytic ratios on the drawn machines with their nominal valve (the bias is not in the linear part)
-        self.linear = [c.replace(valve=c.valve.replace(null_bias=0.0)) for c in self.conds]
-        self.floors = np.array([float(np.min(stability.lobes(c, rpm, df_hz=0.25).b_lim)) for c in self.linear])
+        # (the analysis sees the valve's linear part: the drawn null bias is not in it)
+        self.floors = np.array([float(np.min(stability.lobes(c, rpm, df_hz=0.25).b_lim)) for c in self.conds])
         self.passive_rms = self.simulated_rms(PIDGains(kp_a=0.0, kp_i=0.0))
 
     def simulated_rms(self, g: PIDGains) -> float:
@@ -453,7 +452,7 @@ class TuneObjectiveV1:
         gain = stability_gain(g, self.base, df_hz=0.5)
         if gain <= 0:
             return 0.0, np.zeros(len(self.conds))
-        return gain, stability_ratios(g, self.linear, self.floors, df_hz=0.5)
+        return gain, stability_ratios(g, self.conds, self.floors, df_hz=0.5)
 
     def __call__(self, g: PIDGains) -> float:
         gain, r = self.analytic(g)

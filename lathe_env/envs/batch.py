@@ -403,7 +403,6 @@ class EnvBatch:
         # contiguous row (env-major it was a cache miss per env and step, 40 ns of a 50 ns post-step). A reset draws
         # its env's column into _pending_noise and the next step writes all pending columns at once (a column
         # written alone touches a cache line per step of the episode: 95 us per env)
-        self.version = cfg.version
         self.n_noise = N_NOISE[cfg.version]
         self.obs_kind = {("measured", 0): OBS_MEASURED, ("full", 0): OBS_FULL, ("measured", 1): OBS_MEASURED_V1}.get(
             (cfg.obs, cfg.version), OBS_FULL_V1
