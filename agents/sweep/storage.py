@@ -74,6 +74,31 @@ def _retry_stale(inner: Callable[[Any, Any], None]) -> Callable[[Any, Any], None
     return callback
 
 
+def _serialise_sqlite(engine: Any) -> None:
+    """Make every transaction on the SQLite ``engine`` take the database's write lock when it begins.
+
+    Python's ``sqlite3`` driver starts a transaction only at the first write, so Optuna's read-then-write of a
+    trial's state (pop a WAITING trial: read that it waits, set it RUNNING) runs its read outside any transaction:
+    two workers could both read WAITING and both run the same queued trial, and the slower one then fails with
+    "Cannot tell a COMPLETE trial" (on PostgreSQL the row lock, ``SELECT ... FOR UPDATE``, prevents it). This is
+    SQLAlchemy's documented pysqlite recipe (driver transactions off, an explicit ``BEGIN`` on each transaction),
+    with ``BEGIN IMMEDIATE``: a transaction waits (up to the connection's 60 s timeout) while another one holds
+    the lock, instead of failing when two read locks both try to become write locks. A sweep does a few
+    transactions per trial, so serialising them costs nothing measurable.
+    """
+    from sqlalchemy import event  # heavy optional dependency: imported when used
+
+    @event.listens_for(engine, "connect")
+    def _no_driver_transactions(dbapi_connection: Any, _record: Any) -> None:
+        dbapi_connection.isolation_level = None
+
+    @event.listens_for(engine, "begin")
+    def _begin_immediate(connection: Any) -> None:
+        connection.exec_driver_sql("BEGIN IMMEDIATE")
+
+    engine.dispose()  # the connections RDBStorage opened before the listeners existed are not reused
+
+
 def open_storage(url: str, heartbeat: int = 60) -> Any:
     """An :class:`optuna.storages.RDBStorage` on ``url`` with heartbeats and retries of stale trials.
 
@@ -108,13 +133,16 @@ def open_storage(url: str, heartbeat: int = 60) -> Any:
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-                return RDBStorage(
+                storage = RDBStorage(
                     engine_url,
                     engine_kwargs=kwargs,
                     heartbeat_interval=heartbeat,
                     grace_period=2 * heartbeat,
                     heartbeat_stale_trial_callback=callback,
                 )
+            if storage.engine.dialect.name == "sqlite":
+                _serialise_sqlite(storage.engine)
+            return storage
         except (sqlalchemy.exc.SQLAlchemyError, optuna.exceptions.StorageInternalError) as exc:
             last = exc  # another worker creating the same tables at this moment
             time.sleep(0.2 + 0.5 * attempt + 0.3 * np.random.default_rng().random())

@@ -135,6 +135,52 @@ def test_two_workers_share_one_study_on_the_default_storage(tmp_path: Path) -> N
     assert len((tmp_path / "s.csv").read_text().splitlines()) == len(trials) + 1
 
 
+#: Two processes pop queued trials at the same instant; each prints the numbers it got.
+_POP_QUEUED = """
+import sys, time, warnings
+warnings.simplefilter("ignore")
+import optuna
+from agents.sweep.storage import open_storage
+optuna.logging.set_verbosity(optuna.logging.ERROR)
+study = optuna.load_study(study_name="q", storage=open_storage(sys.argv[1]))
+while time.time() < float(sys.argv[2]):
+    pass
+print(" ".join(str(study.ask().number) for _ in range(int(sys.argv[3]))))
+"""
+
+
+def test_two_workers_never_pop_the_same_queued_trial_on_sqlite(tmp_path: Path) -> None:
+    """The race behind "Cannot tell a COMPLETE trial": without write-locking transactions on SQLite, two workers
+    that ask at once both read a queued trial as WAITING and both run it (the unpatched storage gave 2-7 shared
+    trials out of 40 in each of three runs of this set-up)."""
+    from agents.sweep.storage import open_storage
+
+    url = f"sqlite:///{tmp_path / 'q.db'}"
+    study = optuna.create_study(storage=open_storage(url), study_name="q")
+    n = 20
+    for k in range(2 * n):
+        study.enqueue_trial({"x": float(k)})
+    start = time.time() + 4.0  # both interpreters are up and spinning by then
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", _POP_QUEUED, url, repr(start), str(n)],
+            cwd=ROOT,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+        )
+        for _ in range(2)
+    ]
+    got = []
+    for p in procs:
+        out, err = p.communicate(timeout=60)
+        assert p.returncode == 0, err.decode()
+        got.append([int(v) for v in out.split()])
+    assert not set(got[0]) & set(got[1]), got
+    assert sorted(got[0] + got[1]) == list(range(2 * n))
+    waiting = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.WAITING,))
+    assert waiting == []
+
+
 def test_a_joining_worker_with_another_objective_is_rejected(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
