@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import re
+import signal
 import subprocess
 import sys
 import time
@@ -104,6 +105,55 @@ def sweep_args(study: str, out: Path, trials: int, *extra: str) -> list[str]:
     return ["--algo", "pid", "--trials", str(trials), "--study", study, "--out", str(out), *extra]
 
 
+class _quiet:
+    """Silence Optuna's warnings while a test polls the study."""
+
+    def __enter__(self) -> None:
+        self._level = optuna.logging.get_verbosity()
+        optuna.logging.set_verbosity(optuna.logging.ERROR)
+
+    def __exit__(self, *exc: object) -> None:
+        optuna.logging.set_verbosity(self._level)
+
+
+def check_killed_worker_is_retried(tmp_path: Path, url: str, name: str, heartbeat: int) -> None:
+    """A worker killed (SIGKILL) in the middle of a trial: its trial stays RUNNING until it is stale (no heartbeat
+    for ``2 x heartbeat`` s), then ends FAIL, and the next worker re-runs the same parameters once."""
+    n = 4
+    args = sweep_args(name, tmp_path, n, "--storage", url, "--heartbeat", str(heartbeat))
+    first = start_worker(args, tmp_path / "killed.log", delay_s=30.0)  # every trial sleeps 30 s after sampling
+    try:
+        t_end = time.monotonic() + 30
+        running = []
+        while time.monotonic() < t_end and not running:
+            time.sleep(0.3)
+            with _quiet():
+                try:
+                    trials = study_trials(url, name)
+                except KeyError:  # the study does not exist yet
+                    continue
+            running = [t for t in trials if t.state == optuna.trial.TrialState.RUNNING and t.params]
+        assert running, (tmp_path / "killed.log").read_text()
+        first.send_signal(signal.SIGKILL)  # in the middle of the trial: no chance to clean up
+        first.wait(timeout=10)
+    finally:
+        if first.poll() is None:
+            first.kill()
+    killed = running[0]
+    assert study_trials(url, name)[killed.number].state == optuna.trial.TrialState.RUNNING  # until it is stale
+
+    nxt = start_worker(args, tmp_path / "next.log")
+    wait_all([nxt], [tmp_path / "next.log"], timeout_s=60 + 3 * heartbeat)
+    trials = study_trials(url, name)
+    check_shared_study(trials, n)
+    assert trials[killed.number].state == optuna.trial.TrialState.FAIL
+    retries = [t for t in trials if t.system_attrs.get("failed_trial") == killed.number]
+    assert len(retries) == 1
+    assert retries[0].state == optuna.trial.TrialState.COMPLETE
+    assert retries[0].params == killed.params  # the same parameters, evaluated once, by the next worker
+    assert "retry of #" in (tmp_path / "next.log").read_text()
+
+
 # ------------------------------------------------------------------------------------------------ two workers
 def test_two_workers_share_one_study_on_the_default_storage(tmp_path: Path) -> None:
     logs = [tmp_path / f"worker{k}.log" for k in (1, 2)]
@@ -179,6 +229,27 @@ def test_two_workers_never_pop_the_same_queued_trial_on_sqlite(tmp_path: Path) -
     assert sorted(got[0] + got[1]) == list(range(2 * n))
     waiting = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.WAITING,))
     assert waiting == []
+
+
+#: Set to 1 to run the killed-worker check with the default 60 s heartbeat too (about 2.5 minutes).
+LONG_ENV = "LATHE_ENV_TEST_LONG"
+
+
+@pytest.mark.parametrize(
+    "heartbeat",
+    [
+        1,
+        pytest.param(
+            SweepConfig.heartbeat,
+            marks=[
+                pytest.mark.slow,
+                pytest.mark.skipif(not os.environ.get(LONG_ENV), reason=f"about 150 s; set {LONG_ENV}=1 to run"),
+            ],
+        ),
+    ],
+)
+def test_killed_worker_trial_is_retried_on_sqlite(tmp_path: Path, heartbeat: int) -> None:
+    check_killed_worker_is_retried(tmp_path, f"sqlite:///{tmp_path / 'k.db'}", "k", heartbeat)
 
 
 def test_a_joining_worker_with_another_objective_is_rejected(

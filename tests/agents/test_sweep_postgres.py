@@ -9,8 +9,6 @@ it the tests are skipped, except in CI (``CI=true``), where they fail.
 from __future__ import annotations
 
 import os
-import signal
-import time
 import uuid
 from pathlib import Path
 
@@ -20,6 +18,7 @@ optuna = pytest.importorskip("optuna")
 
 from test_sweep import (  # noqa: E402  (the helpers of the SQLite tests)
     FINISHED,
+    check_killed_worker_is_retried,
     check_shared_study,
     start_worker,
     study_trials,
@@ -51,47 +50,4 @@ def test_two_workers_share_one_study_on_postgres(tmp_path: Path) -> None:
 
 
 def test_killed_worker_trial_fails_and_is_retried(tmp_path: Path) -> None:
-    name, n = _study(), 4
-    args = sweep_args(name, tmp_path, n, "--storage", URL, "--heartbeat", "1")  # stale after 2 s without one
-    first = start_worker(args, tmp_path / "killed.log", delay_s=30.0)  # every trial sleeps 30 s after sampling
-    try:
-        t_end = time.monotonic() + 30
-        running = []
-        while time.monotonic() < t_end and not running:
-            time.sleep(0.3)
-            with _quiet():
-                try:
-                    trials = study_trials(URL, name)
-                except KeyError:  # the study does not exist yet
-                    continue
-            running = [t for t in trials if t.state == optuna.trial.TrialState.RUNNING and t.params]
-        assert running, (tmp_path / "killed.log").read_text()
-        first.send_signal(signal.SIGKILL)  # in the middle of the trial: no chance to clean up
-        first.wait(timeout=10)
-    finally:
-        if first.poll() is None:
-            first.kill()
-    killed = running[0]
-    assert study_trials(URL, name)[killed.number].state == optuna.trial.TrialState.RUNNING  # until it is stale
-
-    nxt = start_worker(args, tmp_path / "next.log")
-    wait_all([nxt], [tmp_path / "next.log"], timeout_s=60)
-    trials = study_trials(URL, name)
-    check_shared_study(trials, n)
-    assert trials[killed.number].state == optuna.trial.TrialState.FAIL
-    retries = [t for t in trials if t.system_attrs.get("failed_trial") == killed.number]
-    assert len(retries) == 1
-    assert retries[0].state == optuna.trial.TrialState.COMPLETE
-    assert retries[0].params == killed.params  # the same parameters, evaluated once, by the next worker
-    assert "retry of #" in (tmp_path / "next.log").read_text()
-
-
-class _quiet:
-    """Silence Optuna's warnings while the test polls the study."""
-
-    def __enter__(self) -> None:
-        self._level = optuna.logging.get_verbosity()
-        optuna.logging.set_verbosity(optuna.logging.ERROR)
-
-    def __exit__(self, *exc: object) -> None:
-        optuna.logging.set_verbosity(self._level)
+    check_killed_worker_is_retried(tmp_path, URL, _study(), heartbeat=1)
