@@ -13,6 +13,7 @@ from gymnasium.envs.registration import register, registry
 
 from lathe_env.envs import EnvConfig, RandomConditions, TurningEnv, TurningVectorEnv
 from lathe_env.params import (
+    BarParams,
     CutParams,
     HydraulicParams,
     MechParams,
@@ -22,12 +23,14 @@ from lathe_env.params import (
     ValveParams,
     default_params,
 )
+from lathe_env.workpiece import bar_at
 
 __version__ = "0.1.0"
 
 __all__ = [
     "RANDOM_V1",
     "RL_OPTIONS_V0",
+    "BarParams",
     "CutParams",
     "EnvConfig",
     "HydraulicParams",
@@ -39,6 +42,7 @@ __all__ = [
     "TurningParams",
     "TurningVectorEnv",
     "ValveParams",
+    "bar_at",
     "default_params",
     "register_envs",
 ]
@@ -48,9 +52,11 @@ _ENTRY = "lathe_env.envs.env:TurningEnv"
 _VECTOR = "lathe_env.envs.vector_env:TurningVectorEnv"
 
 
-#: What ``lathe_env/TurningRandom-v1`` draws at each reset: v0's draw and the valve's null shift in +-2 % of rated
-#: current (Moog 760-class catalogue: null shift up to 2 % with temperature and supply pressure).
-RANDOM_V1 = RandomConditions(null_bias_range=(-0.02, 0.02))
+#: What ``lathe_env/TurningRandom-v1`` draws at each reset: v0's draw, the valve's null shift in +-2 % of rated
+#: current (Moog 760-class catalogue: null shift up to 2 % with temperature and supply pressure) and the tool's
+#: position over the default bar's working length (0.05-0.95 m from the tailstock; the workpiece of that position,
+#: :func:`lathe_env.workpiece.bar_at`).
+RANDOM_V1 = RandomConditions(null_bias_range=(-0.02, 0.02), position_range=BarParams().working_range)
 
 #: The env options the shipped SAC agents learned on (``agents/hyperparams/sac.yml``): 16 steps of history, action
 #: 1.0 = 10 mV, starts 1 um off the cutting equilibrium, the log reward, the voltage weighed 1e4: the defaults of
@@ -65,8 +71,9 @@ def register_envs() -> None:
 
     ``Turning-v1``: the realistic rig (:func:`lathe_env.default_params` with ``version=1``: a micro servovalve
     with threshold and hysteresis, cylinder end stops, the accelerometer's anti-aliasing filter, one control
-    period of latency) at the default cutting condition. ``TurningRandom-v1``: ``TurningRandom-v0``'s draw and a
-    null bias of the valve uniform in +-2 % of rated current (:data:`RANDOM_V1`).
+    period of latency) at the default cutting condition. ``TurningRandom-v1``: ``TurningRandom-v0``'s draw, a
+    null bias of the valve uniform in +-2 % of rated current and the tool's position uniform over the bar's
+    working length (:data:`RANDOM_V1`).
 
     ``TurningRL-v0``: ``TurningRandom-v0`` with the options the shipped SAC agents learned on
     (:data:`RL_OPTIONS_V0`), ready for an RL library's defaults.

@@ -28,7 +28,9 @@ from typing import Any, Self
 import numpy as np
 
 __all__ = [
+    "SUPPORTS",
     "VERSIONS",
+    "BarParams",
     "CutParams",
     "HydraulicParams",
     "MechParams",
@@ -57,6 +59,11 @@ def _p(default: float, unit: str, source: str, check: str = ">0") -> Any:
     return field(default=default, metadata={"unit": unit, "source": source, "check": check})
 
 
+def _choice(default: str, choices: tuple[str, ...], source: str) -> Any:
+    """A dataclass field holding one of the names ``choices`` (check ``choice``; unit ``-``: a name, no quantity)."""
+    return field(default=default, metadata={"unit": "-", "source": source, "check": "choice", "choices": choices})
+
+
 class _Group:
     """Mixin: validation at construction and ``replace``."""
 
@@ -66,9 +73,15 @@ class _Group:
         for f in dataclasses.fields(self):  # type: ignore[arg-type]
             value = getattr(self, f.name)
             name = f"{self._group}.{f.name}"
+            check = f.metadata.get("check", "finite")
+            if check == "choice":
+                choices = f.metadata["choices"]
+                if not isinstance(value, str) or value not in choices:
+                    raise ValueError(f"{name} must be one of {', '.join(map(repr, choices))}, got {value!r}")
+                object.__setattr__(self, f.name, str(value))  # a str subclass is stored as a plain str
+                continue
             if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
                 raise ValueError(f"{name} must be a real number, got {value!r}")
-            check = f.metadata.get("check", "finite")
             fv = float(value)
             if not math.isfinite(fv):
                 raise ValueError(f"{name} must be finite, got {value!r}")
@@ -252,6 +265,70 @@ class SimParams(_Group):
             )
 
 
+#: Support cases of the bar (:class:`BarParams`), named tailstock end first: the chuck clamps the bar at
+#: x = L, the tailstock centre pins it at x = 0 (position in metres from the tailstock end).
+SUPPORTS = ("clamped-pinned", "pinned-pinned", "clamped-free", "clamped-clamped")
+
+
+@dataclass(frozen=True)
+class BarParams(_Group):
+    """The workpiece as an Euler-Bernoulli round bar between its supports (``lathe_env.workpiece``).
+
+    Positions along the bar are in metres from the tailstock end (``x = 0``; the chuck is at ``x = L``).
+    ``supports``: ``"clamped-pinned"`` (chuck clamped at ``x = L``, tailstock centre pinned at ``x = 0``; the
+    default), ``"pinned-pinned"``, ``"clamped-free"`` (chuck only: the free tip is at ``x = 0``) or
+    ``"clamped-clamped"``. The tool can cut at ``margin <= x <= L - margin`` (:attr:`working_range`).
+    ``lathe_env.workpiece.bar_at`` reduces the bar to ``mech.m_w``, ``k_ws``, ``h_ws`` at a position.
+    """
+
+    _group = "bar"
+    L: float = _p(1.0, "m", "estimate: bar length between chuck and tailstock centre")
+    d: float = _p(0.040, "m", "estimate: bar diameter")
+    E: float = _p(210e9, "Pa", "steel, Young's modulus")
+    rho: float = _p(7850.0, "kg/m^3", "steel, density")
+    zeta: float = _p(0.015, "1", "estimate: modal damping ratio of every bending mode (bars: 0.5-3 %)", ">=0")
+    margin: float = _p(0.05, "m", "estimate: tool clearance from the chuck jaws and the tailstock centre", ">=0")
+    supports: str = _choice("clamped-pinned", SUPPORTS, "chuck clamped at x = L, tailstock centre pinned at x = 0")
+
+    def _check(self) -> None:
+        if not self.zeta < 1:
+            raise ValueError(f"bar.zeta must be < 1 (an underdamped mode), got {self.zeta!r}")
+        if not self.d < self.L:
+            raise ValueError(f"bar.d = {self.d!r} m must be smaller than bar.L = {self.L!r} m (a slender bar)")
+        if not 2.0 * self.margin < self.L:
+            raise ValueError(f"bar.margin = {self.margin!r} m leaves no working length on bar.L = {self.L!r} m")
+
+    @property
+    def A(self) -> float:
+        """Cross-section ``pi d^2 / 4`` [m^2]."""
+        return math.pi * self.d**2 / 4.0
+
+    @property
+    def EI(self) -> float:
+        """Bending stiffness ``E pi d^4 / 64`` [N m^2]."""
+        return self.E * math.pi * self.d**4 / 64.0
+
+    @property
+    def mass(self) -> float:
+        """Mass of the bar ``rho A L`` [kg] (the generalised mass of every mode, ``lathe_env.workpiece``)."""
+        return self.rho * self.A * self.L
+
+    @property
+    def working_range(self) -> tuple[float, float]:
+        """The positions where the tool can cut, ``(margin, L - margin)`` [m from the tailstock end]."""
+        return (self.margin, self.L - self.margin)
+
+    def check_position(self, position: float, name: str = "position") -> float:
+        """``position`` [m from the tailstock end] as a float if it lies on the bar (``0 <= position <= L``),
+        else ``ValueError`` naming ``name`` (NaN, infinities and non-numbers included)."""
+        if isinstance(position, bool | np.bool_) or not isinstance(position, numbers.Real):
+            raise ValueError(f"{name} must be a real number of metres from the tailstock end, got {position!r}")
+        x = float(position)
+        if not 0.0 <= x <= self.L:  # False for NaN
+            raise ValueError(f"{name} must be in [0, bar.L = {self.L!r}] m from the tailstock end, got {position!r}")
+        return x
+
+
 #: Rig versions (DESIGN section 6): 0 the paper's idealised rig, 1 the realistic rig.
 VERSIONS = (0, 1)
 
@@ -268,8 +345,9 @@ _V1_ONLY = {
 @dataclass(frozen=True)
 class TurningParams:
     """All parameters of the model, in groups ``mech``, ``valve``, ``hydraulic``, ``cut``, ``sensor``, ``sim``,
-    and the rig ``version`` (0: the paper's idealised rig, ``Turning-v0``; 1: the realistic rig, ``Turning-v1``,
-    see :func:`default_params`).
+    ``bar`` (the workpiece as a beam, which :func:`lathe_env.workpiece.bar_at` reduces to ``mech.m_w``, ``k_ws``,
+    ``h_ws`` at the tool's position; the model itself reads ``mech`` only) and the rig ``version`` (0: the paper's
+    idealised rig, ``Turning-v0``; 1: the realistic rig, ``Turning-v1``, see :func:`default_params`).
 
     Frozen; change with :meth:`replace` (or :func:`dataclasses.replace`), which validates again. Version 0 has
     no servovalve nonidealities, end stops or anti-aliasing filter: setting one of them on it raises
@@ -282,6 +360,7 @@ class TurningParams:
     cut: CutParams = field(default_factory=CutParams)
     sensor: SensorParams = field(default_factory=SensorParams)
     sim: SimParams = field(default_factory=SimParams)
+    bar: BarParams = field(default_factory=BarParams)
     version: int = 0
 
     def __post_init__(self) -> None:
@@ -295,6 +374,7 @@ class TurningParams:
             "cut": CutParams,
             "sensor": SensorParams,
             "sim": SimParams,
+            "bar": BarParams,
         }
         for name, cls in types.items():
             if not isinstance(getattr(self, name), cls):

@@ -12,6 +12,7 @@ import pytest
 import lathe_env
 from lathe_env.params import (
     MAX_DELAY_SUBSTEPS,
+    BarParams,
     CutParams,
     HydraulicParams,
     MechParams,
@@ -28,6 +29,7 @@ GROUPS: dict[str, type[Any]] = {
     "cut": CutParams,
     "sensor": SensorParams,
     "sim": SimParams,
+    "bar": BarParams,
 }
 
 #: Fields that may be zero (dampings, the holder-jaw spring, the width of cut, the sensor noise): a list of
@@ -46,6 +48,8 @@ ZERO_ALLOWED = {
     ("sensor", "aa_cutoff_hz"),  # 0: no filter (v0)
     ("hydraulic", "stroke_max"),  # 0: no end stop (v0)
     ("hydraulic", "h_stop"),
+    ("bar", "zeta"),  # 0: an undamped bar (a limit case)
+    ("bar", "margin"),  # 0: the tool may reach the supports
 }
 #: Fields with a check of their own (fractions of rated current, a whole number that may be 0), tested below.
 OWN_CHECK = {
@@ -56,8 +60,11 @@ OWN_CHECK = {
 }
 
 ALL_FIELDS = [(g, f.name) for g, cls in GROUPS.items() for f in dataclasses.fields(cls)]
+#: Fields that hold names, not quantities (their checks are tested in tests/test_workpiece.py)
+NAME_FIELDS = {("bar", "supports")}
+NUMERIC_FIELDS = [gf for gf in ALL_FIELDS if gf not in NAME_FIELDS]
 STRICTLY_POSITIVE = [
-    gf for gf in ALL_FIELDS if gf not in ZERO_ALLOWED and gf not in OWN_CHECK and gf != ("sim", "substeps")
+    gf for gf in NUMERIC_FIELDS if gf not in ZERO_ALLOWED and gf not in OWN_CHECK and gf != ("sim", "substeps")
 ]
 
 
@@ -74,7 +81,7 @@ def field_error(group: str, name: str, text: str) -> str:
 # ------------------------------------------------------------------------------------------- metadata
 def test_group_list_is_complete() -> None:
     assert [f.name for f in dataclasses.fields(TurningParams)] == [*GROUPS, "version"]
-    assert len(ALL_FIELDS) == 13 + 9 + 8 + 4 + 4 + 4
+    assert len(ALL_FIELDS) == 13 + 9 + 8 + 4 + 4 + 4 + 7
 
 
 @pytest.mark.parametrize(("group", "name"), ALL_FIELDS)
@@ -86,7 +93,7 @@ def test_every_field_has_unit_and_source(group: str, name: str, key: str) -> Non
     assert value.strip(), f"{group}.{name} has an empty {key!r}"
 
 
-@pytest.mark.parametrize(("group", "name"), ALL_FIELDS)
+@pytest.mark.parametrize(("group", "name"), NUMERIC_FIELDS)
 def test_defaults_are_finite_numbers(group: str, name: str) -> None:
     value = getattr(make_group(group), name)
     assert isinstance(value, int | float) and not isinstance(value, bool)
