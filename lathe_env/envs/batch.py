@@ -23,6 +23,7 @@ from lathe_env.envs.config import EnvConfig, parse_reset_options
 from lathe_env.params import TurningParams
 from lathe_env.plant import OUT, TurningCore
 from lathe_env.plant.turning import ACC_F, ACC_FD, I_COIL, N_STATES, P_L, X_B, X_CT, X_E, X_V, X_W
+from lathe_env.workpiece import DEFAULT_POSITION, bar_at
 
 __all__ = ["ACC_SCALE", "OBS_BOUND", "POS_SCALE", "STEP_INFO_KEYS", "STROKE_SCALE", "VEL_SCALE", "EnvBatch"]
 
@@ -60,6 +61,7 @@ STEP_INFO_KEYS = (
     "non_finite",
     "rpm",
     "b0",
+    "position",
 )
 # output columns as module ints (numba reads globals as compile-time constants, not class attributes)
 _ACC_W, _MSV, _MAX_ABS_V, _D, _F_MP, _F_EXT = OUT.ACC_W, OUT.MSV, OUT.MAX_ABS_V, OUT.D, OUT.F_MP, OUT.F_EXT
@@ -68,7 +70,7 @@ _ACC_MEAS, _STROKE, _AT_END_STOP = OUT.ACC_MEAS, OUT.STROKE, OUT.AT_END_STOP
 #: ... as numbers and as flags, in the row order of :func:`_fill_info`
 _NUM_INFO = (
     "x_w", "x_ct", "d", "vibration", "d_eq", "F_mp", "F_ext", "u", "i", "x_v", "P_L", "cut_fraction", "t", "rpm", "b0",
-    "stroke",
+    "stroke", "position",
 )  # fmt: skip
 _FLAG_INFO = ("in_cut", "action_clipped", "spool_saturated", "pressure_saturated", "non_finite", "at_end_stop")
 #: The observation kinds of :func:`_post_step`: (version 0, version 1) x (measured, full).
@@ -414,6 +416,9 @@ class EnvBatch:
         self.d_eq = np.zeros(n)
         self.rpm = np.zeros(n)
         self.b0 = np.zeros(n)
+        #: the tool's position along the bar [m from the tailstock end] (:data:`DEFAULT_POSITION` when the
+        #: episode runs the parameters' own workpiece values, which by default are the bar's there)
+        self.position = np.full(n, DEFAULT_POSITION)
         self.conditions: list[dict[str, float]] = [{} for _ in range(n)]
         self.a = np.zeros(n)
         self.u_per_action = np.zeros(n)  # [V] the voltage of action 1.0
@@ -460,12 +465,25 @@ class EnvBatch:
         statistics). Options: ``start`` (``"entry"`` or ``"steady"``; default the batch's ``start``) and
         ``perturbation`` [m].
         """
-        start, perturbation = parse_reset_options(options, self.config.start)
+        start, perturbation, position = parse_reset_options(options, self.config.start)
+        if position is None:
+            position = self.config.position
+        base = self.base_params[e]
+        if position is not None:
+            base.bar.check_position(position, "options['position']")
         if self.config.randomize is not None:
-            self.params[e], self.conditions[e] = self.config.randomize.draw(self.base_params[e], rng)
+            self.params[e], self.conditions[e] = self.config.randomize.draw(base, rng, position)
             self.core.set_params(e, self.params[e])
         else:
-            self.conditions[e] = {"rpm": self.params[e].cut.rpm, "b0": self.params[e].cut.b0}
+            p = base if position is None else bar_at(base, position)
+            if p is not self.params[e]:
+                self.params[e] = p
+                self.core.set_params(e, p)
+            self.conditions[e] = {"rpm": p.cut.rpm, "b0": p.cut.b0}
+            if position is not None:
+                self.conditions[e]["position"] = position
+        # without a position, the parameters' own workpiece values: the defaults are the bar's at DEFAULT_POSITION
+        self.position[e] = self.conditions[e].get("position", DEFAULT_POSITION)
         self._set_scales(e)
         self.core.reset(e, start, perturbation)
         self.steps[e] = 0
@@ -504,6 +522,7 @@ class EnvBatch:
         d = float(x[X_W] - x[X_CT])
         d_eq = float(self.d_eq[e])
         info = {"d_eq": d_eq, "d": d, "vibration": d - d_eq, "t": 0.0, **self.conditions[e]}
+        info["position"] = float(self.position[e])
         return self.obs32[e].copy(), info
 
     def _flush_noise(self) -> None:
@@ -589,6 +608,7 @@ class EnvBatch:
             "non_finite": bool(self.non_finite[e]),
             "rpm": float(self.rpm[e]),
             "b0": float(self.b0[e]),
+            "position": float(self.position[e]),
         }
 
     def batched_info(self, out: NDArray[np.float64]) -> dict[str, NDArray[Any]]:
@@ -599,7 +619,7 @@ class EnvBatch:
         flag = np.empty((len(_FLAG_INFO), self.n), dtype=np.bool_)
         _fill_info(
             self.core.x, out, self.d_eq, self.core.u, self.core.t, self.clipped, self.non_finite, self.rpm, self.b0,
-            num,
+            self.position, num,
             flag,
         )  # fmt: skip
         info = dict(zip(_NUM_INFO, num, strict=True))
@@ -618,6 +638,7 @@ def _fill_info(
     non_finite: NDArray[np.bool_],
     rpm: NDArray[np.float64],
     b0: NDArray[np.float64],
+    position: NDArray[np.float64],
     num: NDArray[np.float64],
     flag: NDArray[np.bool_],
 ) -> None:
@@ -639,6 +660,7 @@ def _fill_info(
         num[13, e] = rpm[e]
         num[14, e] = b0[e]
         num[15, e] = out[e, _STROKE]
+        num[16, e] = position[e]
         flag[0, e] = out[e, _IN_CUT] > 0.0
         flag[1, e] = clipped[e]
         flag[2, e] = out[e, _SPOOL_SAT] > 0.0

@@ -19,6 +19,7 @@ import numpy as np
 from lathe_env.analysis.frequency import b_lim
 from lathe_env.params import VERSIONS, TurningParams
 from lathe_env.plant import N_STATES
+from lathe_env.workpiece import bar_at
 
 __all__ = [
     "MAX_PERTURBATION",
@@ -47,7 +48,9 @@ def _real(value: Any) -> bool:
 class RandomConditions:
     """What an environment draws at each reset when randomised (``lathe_env/TurningRandom-v0``).
 
-    ``rpm`` uniform in ``rpm_range`` [1/min]; each mass, damping and stiffness of ``params.mech`` scaled by an
+    ``rpm`` uniform in ``rpm_range`` [1/min]; with ``position_range``, the tool's position along the bar uniform
+    in it [m from the tailstock end] and the workpiece's ``m_w``, ``k_ws``, ``h_ws`` those of the bar there
+    (:func:`lathe_env.workpiece.bar_at`); each mass, damping and stiffness of ``params.mech`` scaled by an
     independent uniform factor in ``1 +- modal_spread``; then the width of cut ``b0 = r * b_lim`` with ``r``
     uniform in ``b_ratio_range`` and ``b_lim`` the analytic passive limit of the drawn machine at the drawn speed.
     """
@@ -58,8 +61,19 @@ class RandomConditions:
     #: the servovalve's null shift, uniform in this range [fraction of rated current] (realistic rig only:
     #: ``lathe_env/TurningRandom-v1`` draws it in +-2 %, the Moog 760-class catalogue figure)
     null_bias_range: tuple[float, float] = (0.0, 0.0)
+    #: the tool's position along the bar, uniform in this range [m from the tailstock end]; ``None``: the
+    #: workpiece of the parameters as given (``lathe_env/TurningRandom-v1`` draws over the bar's working length)
+    position_range: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
+        if self.position_range is not None:
+            val = self.position_range
+            if not (isinstance(val, tuple | list) and len(val) == 2 and all(_real(v) for v in val)):
+                raise ValueError(f"randomize.position_range must be a pair of numbers [m] or None, got {val!r}")
+            lo, hi = float(val[0]), float(val[1])
+            if not (math.isfinite(lo) and math.isfinite(hi) and 0 <= lo <= hi):
+                raise ValueError(f"randomize.position_range must satisfy 0 <= lo <= hi [m], got {val!r}")
+            object.__setattr__(self, "position_range", (lo, hi))
         for name in ("rpm_range", "b_ratio_range", "null_bias_range"):
             val = getattr(self, name)
             if not (isinstance(val, tuple | list) and len(val) == 2 and all(_real(v) for v in val)):
@@ -77,9 +91,23 @@ class RandomConditions:
         if not (math.isfinite(lo) and math.isfinite(hi) and -1 < lo <= hi < 1):
             raise ValueError(f"randomize.null_bias_range must satisfy -1 < lo <= hi < 1, got {self.null_bias_range}")
 
-    def draw(self, base: TurningParams, rng: np.random.Generator) -> tuple[TurningParams, dict[str, float]]:
-        """A new parameter set drawn from ``rng`` around ``base``, and the drawn condition."""
+    def draw(
+        self, base: TurningParams, rng: np.random.Generator, position: float | None = None
+    ) -> tuple[TurningParams, dict[str, float]]:
+        """A new parameter set drawn from ``rng`` around ``base``, and the drawn condition.
+
+        ``position`` [m from the tailstock end] fixes the tool's position instead of drawing it.
+        """
         rpm = float(rng.uniform(*self.rpm_range))
+        if position is None and self.position_range is not None:
+            lo, hi = self.position_range
+            if hi > base.bar.L:
+                raise ValueError(
+                    f"randomize.position_range {self.position_range} reaches beyond the bar (bar.L = {base.bar.L} m)"
+                )
+            position = float(rng.uniform(lo, hi))
+        if position is not None:
+            base = bar_at(base, position)
         mech = base.mech
         changes = {}
         for f in dataclasses.fields(mech):
@@ -89,6 +117,8 @@ class RandomConditions:
         ratio = float(rng.uniform(*self.b_ratio_range))
         p = p.replace(cut=p.cut.replace(b0=ratio * limit))
         drawn = {"rpm": rpm, "b0": ratio * limit, "b_lim": limit, "b_ratio": ratio}
+        if position is not None:
+            drawn["position"] = position
         if self.null_bias_range != (0.0, 0.0):
             if base.version == 0:
                 raise ValueError("randomize.null_bias_range needs the realistic rig (version 1): v0's valve is ideal")
@@ -128,6 +158,9 @@ class EnvConfig:
     log_floor: float = 1e-4
     #: rig version (0: the paper's idealised rig, 1: the realistic one); the parameters must be of this version
     version: int = 0
+    #: the tool's position along the bar [m from the tailstock end] of resets without a ``position`` option
+    #: (``None``: the workpiece of the parameters as given, ``mech.m_w``, ``k_ws``, ``h_ws``)
+    position: float | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.version, bool) or self.version not in VERSIONS:
@@ -157,6 +190,13 @@ class EnvConfig:
             raise ValueError(f"reward must be 'quadratic' or 'log', got {self.reward!r}")
         if self.start not in ("entry", "steady"):
             raise ValueError(f"start must be 'entry' or 'steady', got {self.start!r}")
+        pos = self.position
+        if pos is not None:
+            if not (_real(pos) and math.isfinite(pos) and pos >= 0):
+                raise ValueError(
+                    f"position must be a finite number >= 0 [m from the tailstock end] or None, got {pos!r}"
+                )
+            object.__setattr__(self, "position", float(pos))
         if self.randomize is not None and not isinstance(self.randomize, RandomConditions):
             raise ValueError(f"randomize must be a RandomConditions or None, got {type(self.randomize).__name__}")
 
@@ -202,6 +242,8 @@ class EnvConfig:
                     f"history = {self.history} is shorter than sim.latency_steps = {q.sim.latency_steps}: the "
                     "observation must hold every command not yet applied"
                 )
+            if self.position is not None:
+                q.bar.check_position(self.position, "position")
         if self.action_volts is not None:
             u_max = min(q.valve.u_max for q in params)
             if self.action_volts > u_max:
@@ -237,12 +279,18 @@ class EnvConfig:
         return 4 * self.history if self.obs == "measured" else N_STATES + 4 + self.history
 
 
-def parse_reset_options(options: dict[str, Any] | None, default_start: str = "entry") -> tuple[StartMode, float]:
-    """``(start, perturbation)`` from ``reset(options=...)``; unknown keys and bad values raise ``ValueError``."""
+def parse_reset_options(
+    options: dict[str, Any] | None, default_start: str = "entry"
+) -> tuple[StartMode, float, float | None]:
+    """``(start, perturbation, position)`` from ``reset(options=...)`` (``position`` ``None`` when not given);
+    unknown keys and bad values raise ``ValueError`` (a position is checked against the bar by the env)."""
     options = {} if options is None else options
-    unknown = set(options) - {"start", "perturbation"}
+    unknown = set(options) - {"start", "perturbation", "position"}
     if unknown:
-        raise ValueError(f"unknown reset options {sorted(unknown)}; known: 'start', 'perturbation'")
+        raise ValueError(f"unknown reset options {sorted(unknown)}; known: 'start', 'perturbation', 'position'")
+    position = options.get("position")
+    if position is not None and not (_real(position) and math.isfinite(float(position))):
+        raise ValueError(f"options['position'] must be a finite number [m from the tailstock end], got {position!r}")
     start = options.get("start", default_start)
     if start not in ("entry", "steady"):
         raise ValueError(f"options['start'] must be 'entry' or 'steady', got {start!r}")
@@ -251,4 +299,4 @@ def parse_reset_options(options: dict[str, Any] | None, default_start: str = "en
         raise ValueError(
             f"options['perturbation'] must be a finite number [m] within +-{MAX_PERTURBATION:g}, got {raw!r}"
         )
-    return cast(StartMode, start), float(raw)
+    return cast(StartMode, start), float(raw), None if position is None else float(position)

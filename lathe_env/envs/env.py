@@ -110,6 +110,14 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     (default 1 um) and a surface history consistent with it (the last revolution was cut there, so the chip is
     ``a0`` at ``t = 0``); the structure then vibrates about the equilibrium.
 
+    ``reset(options={"position": metres})`` puts the tool at that position along the bar, in metres from the
+    tailstock end (the env option ``position`` is the default of resets without it): the workpiece's ``m_w``,
+    ``k_ws``, ``h_ws`` are those of ``params.bar`` there (:func:`lathe_env.workpiece.bar_at`, the bar's first
+    mode reduced to the cutting point: stiff near the supports, soft mid-span). Without a position the env runs
+    the parameters' own workpiece values; the defaults are the bar's at mid-span,
+    :data:`lathe_env.workpiece.DEFAULT_POSITION` = 0.5 m, within 0.2 %. ``TurningRandom-v1`` draws the position
+    over the bar's working length (``params.bar.working_range``) at every reset.
+
     ## Episode End
     Terminated when ``|e|`` exceeds ``damage_limit`` (default 0.25 mm, 2.5 chip thicknesses) in any sub-step, or
     the moment a state is no longer finite (``info["non_finite"]``; the observation is then zeros and the reward
@@ -121,7 +129,9 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     At every step, SI units: ``x_w, x_ct, d, F_mp, F_ext, u, i, x_v, P_L, in_cut, t``, and ``vibration``
     (``d - d_eq``), ``d_eq``, ``cut_fraction`` (of the sub-steps), ``action_clipped``, ``spool_saturated``,
     ``pressure_saturated``, ``stroke`` (``x_e - x_b``, m), ``at_end_stop`` (the eliminator touched a cylinder end
-    stop in the step; always False on v0), ``non_finite``, ``rpm``, ``b0``. ``u`` is the voltage applied to the
+    stop in the step; always False on v0), ``non_finite``, ``rpm``, ``b0``, ``position`` (m from the tailstock
+    end; ``DEFAULT_POSITION`` when the episode runs the parameters' own workpiece values). ``u`` is the voltage
+    applied to the
     valve in the step (with latency, an earlier command). ``reset`` on ``TurningRandom-v1`` also returns the
     drawn ``null_bias``. ``reset`` also returns ``b_lim`` (the passive limit at
     this speed, when randomised) and ``b_ratio``.
@@ -133,8 +143,9 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     (4), ``d_ref`` (1e-5 m), ``effort_weight`` (0.01), ``damage_limit`` (2.5e-4 m), ``action_volts`` (V of
     action 1, default ``None``: ``params.valve.u_max``), ``start`` (``"entry"``: the start of resets without
     options), ``reward`` (``"quadratic"`` or ``"log"``), ``log_floor`` (1e-4), ``randomize``
-    (:class:`RandomConditions` or ``None``); unknown keywords raise ``ValueError``. Display: ``render_mode``
-    (``"rgb_array"`` or ``None``), ``render_revs`` (revolutions shown, 3).
+    (:class:`RandomConditions` or ``None``), ``position`` (m from the tailstock end, or ``None``); unknown
+    keywords raise ``ValueError``. Display: ``render_mode`` (``"rgb_array"`` or ``None``), ``render_revs``
+    (revolutions shown, 3).
 
     ## Vectorized environment
     The physics is batch-first (:class:`lathe_env.plant.TurningCore`, state ``(n_envs, 12)``); this env is the
