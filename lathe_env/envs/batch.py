@@ -419,6 +419,13 @@ class EnvBatch:
         #: the tool's position along the bar [m from the tailstock end] (:data:`DEFAULT_POSITION` when the
         #: episode runs the parameters' own workpiece values, which by default are the bar's there)
         self.position = np.full(n, DEFAULT_POSITION)
+        # a traverse (config.traverse): the feed [m per control step], the end of the pass [m], the bin the plant
+        # is of, and what each bin's plant is made from
+        self.feed = np.zeros(n)
+        self.pass_end = np.full(n, np.inf)
+        self._bin = np.full(n, -1, dtype=np.int64)
+        self._traverse_base: list[TurningParams] = list(plist)
+        self._traverse_factor: list[tuple[float, float, float]] = [(1.0, 1.0, 1.0)] * n
         self.conditions: list[dict[str, float]] = [{} for _ in range(n)]
         self.a = np.zeros(n)
         self.u_per_action = np.zeros(n)  # [V] the voltage of action 1.0
@@ -469,6 +476,8 @@ class EnvBatch:
         if position is None:
             position = self.config.position
         base = self.base_params[e]
+        if position is None and self.config.traverse:
+            position = base.bar.working_range[0]  # a pass starts at the tailstock end of the working length
         if position is not None:
             base.bar.check_position(position, "options['position']")
         if self.config.randomize is not None:
@@ -484,6 +493,8 @@ class EnvBatch:
                 self.conditions[e]["position"] = position
         # without a position, the parameters' own workpiece values: the defaults are the bar's at DEFAULT_POSITION
         self.position[e] = self.conditions[e].get("position", DEFAULT_POSITION)
+        if self.config.traverse:
+            self._start_traverse(e)
         self._set_scales(e)
         self.core.reset(e, start, perturbation)
         self.steps[e] = 0
@@ -525,6 +536,41 @@ class EnvBatch:
         info["position"] = float(self.position[e])
         return self.obs32[e].copy(), info
 
+    def _start_traverse(self, e: int) -> None:
+        """Set up env ``e``'s traverse from its reset position: the feed per control step, the end of the pass, and
+        the plant of the position's bin.
+
+        The bins' plants are ``bar_at(p, bin centre)`` of the episode's parameters ``p`` with the episode's own
+        factors on ``m_w``, ``k_ws``, ``h_ws`` kept (a randomised episode's modal spread: 1 otherwise).
+        """
+        p = self.params[e]
+        x0 = float(self.position[e])
+        ref = bar_at(p, x0).mech
+        m = p.mech
+        self._traverse_base[e] = p
+        self._traverse_factor[e] = (m.m_w / ref.m_w, m.k_ws / ref.k_ws, m.h_ws / ref.h_ws)
+        self.feed[e] = p.cut.a0 * p.cut.rpm / 60.0 * p.sim.dt_control  # [m per control step]
+        self.pass_end[e] = p.bar.working_range[1]
+        self._bin[e] = -1
+        self._follow_position(e)
+
+    def _follow_position(self, e: int) -> None:
+        """Give env ``e`` the plant of the bin its tool is in, if it moved into another one."""
+        w = self.config.traverse_bin
+        j = math.floor(float(self.position[e]) / w)
+        if j == self._bin[e]:
+            return
+        self._bin[e] = j
+        p = self._traverse_base[e]
+        centre = min(max((j + 0.5) * w, w * 1e-3), p.bar.L - w * 1e-3)  # a bin on a support: just inside it
+        at = bar_at(p, centre)
+        f = self._traverse_factor[e]
+        mech = at.mech.replace(m_w=at.mech.m_w * f[0], k_ws=at.mech.k_ws * f[1], h_ws=at.mech.h_ws * f[2])
+        q = at.replace(mech=mech)
+        self.params[e] = q
+        self.core.set_params(e, q)  # the state is physical: it carries over; the equilibrium is the new plant's
+        self.d_eq[e] = float(self.core.d_eq(e))
+
     def _flush_noise(self) -> None:
         """Write the noise columns drawn by the resets since the last step, those of one length at once."""
         by_len: dict[int, list[int]] = {}
@@ -548,6 +594,13 @@ class EnvBatch:
             self._flush_noise()
         core = self.core
         cfg = self.config
+        if cfg.traverse:
+            # the tool's position at the start of this step decides the plant of the step
+            moving = self.steps > 0
+            self.position[moving] += self.feed[moving]
+            crossed = np.floor(self.position / cfg.traverse_bin).astype(np.int64) != self._bin
+            for e in np.flatnonzero(crossed).tolist():
+                self._follow_position(e)
         out = core.step(self.u)
         if self.obs_kind in (OBS_FULL, OBS_FULL_V1):
             self._s_del[:] = core.delayed_surface()
@@ -578,6 +631,9 @@ class EnvBatch:
             self.truncated,
             self.non_finite,
         )
+        if cfg.traverse:
+            # the pass ends where the working length does (the position after this step)
+            self.truncated |= ~self.terminated & (self.position + self.feed >= self.pass_end)
         return out
 
     def info(self, e: int, out: NDArray[np.float64]) -> dict[str, Any]:

@@ -161,6 +161,13 @@ class EnvConfig:
     #: the tool's position along the bar [m from the tailstock end] of resets without a ``position`` option
     #: (``None``: the workpiece of the parameters as given, ``mech.m_w``, ``k_ws``, ``h_ws``)
     position: float | None = None
+    #: the tool moves along the bar during the episode at the feed ``cut.a0`` [m/rev] x ``rpm / 60``, toward the
+    #: chuck, from the reset's position (``None``: the start of ``params.bar.working_range``); the episode is
+    #: truncated at the end of the working range; the workpiece follows in bins of ``traverse_bin``
+    traverse: bool = False
+    #: the width of the position bins of a traverse [m]: the plant is the bar's at the centre of the bin the tool
+    #: is in (a discretisation per bin, cached)
+    traverse_bin: float = 1e-3
 
     def __post_init__(self) -> None:
         if isinstance(self.version, bool) or self.version not in VERSIONS:
@@ -197,6 +204,13 @@ class EnvConfig:
                     f"position must be a finite number >= 0 [m from the tailstock end] or None, got {pos!r}"
                 )
             object.__setattr__(self, "position", float(pos))
+        if not isinstance(self.traverse, bool | np.bool_):
+            raise ValueError(f"traverse must be True or False, got {self.traverse!r}")
+        object.__setattr__(self, "traverse", bool(self.traverse))
+        tb = self.traverse_bin
+        if not (_real(tb) and math.isfinite(tb) and 1e-6 <= tb <= 0.1):
+            raise ValueError(f"traverse_bin must be a number of metres in [1e-6, 0.1], got {tb!r}")
+        object.__setattr__(self, "traverse_bin", float(tb))
         if self.randomize is not None and not isinstance(self.randomize, RandomConditions):
             raise ValueError(f"randomize must be a RandomConditions or None, got {type(self.randomize).__name__}")
 

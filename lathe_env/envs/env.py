@@ -118,6 +118,15 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     :data:`lathe_env.workpiece.DEFAULT_POSITION` = 0.5 m, within 0.2 %. ``TurningRandom-v1`` draws the position
     over the bar's working length (``params.bar.working_range``) at every reset.
 
+    ``traverse=True`` moves the tool along the bar during the episode at the real feed, ``cut.a0`` [m/rev] x
+    ``rpm / 60`` (2.5 mm/s at the defaults), toward the chuck, from the reset's position (default: the start of
+    the working length); the episode is truncated where the working length ends (a whole 0.9 m pass is 360 s:
+    set ``params.sim.episode_s``, or simulate it in segments with :func:`lathe_env.evaluation.simulate_pass`).
+    The plant is the bar's at the centre of the ``traverse_bin`` (1 mm) the tool is in, one cached
+    discretisation per bin; the state carries over a bin change and the static equilibrium moves with it (by
+    under 0.05 um per 1 mm bin at the default cut, which a decaying vibration sees as a small kick; chatter growth
+    matches frozen-position runs within 0.1 %, tested).
+
     ## Episode End
     Terminated when ``|e|`` exceeds ``damage_limit`` (default 0.25 mm, 2.5 chip thicknesses) in any sub-step, or
     the moment a state is no longer finite (``info["non_finite"]``; the observation is then zeros and the reward
@@ -143,7 +152,8 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     (4), ``d_ref`` (1e-5 m), ``effort_weight`` (0.01), ``damage_limit`` (2.5e-4 m), ``action_volts`` (V of
     action 1, default ``None``: ``params.valve.u_max``), ``start`` (``"entry"``: the start of resets without
     options), ``reward`` (``"quadratic"`` or ``"log"``), ``log_floor`` (1e-4), ``randomize``
-    (:class:`RandomConditions` or ``None``), ``position`` (m from the tailstock end, or ``None``); unknown
+    (:class:`RandomConditions` or ``None``), ``position`` (m from the tailstock end, or ``None``), ``traverse``
+    (``False``), ``traverse_bin`` (1e-3 m); unknown
     keywords raise ``ValueError``. Display: ``render_mode`` (``"rgb_array"`` or ``None``), ``render_revs``
     (revolutions shown, 3).
 

@@ -8,6 +8,7 @@
 * :mod:`~lathe_env.evaluation.tables`: the benchmark's Markdown tables and CSV.
 """
 
+from lathe_env.evaluation.bar_pass import PassResult, simulate_pass
 from lathe_env.evaluation.protocol import EvalProtocol, default_protocol
 from lathe_env.evaluation.rollout import PassivePolicy, Policy, record_episode, run_lockstep
 from lathe_env.evaluation.scoring import CHATTER_GROWTH, CHATTER_RMS_UM, METRICS, EvalResult, evaluate
@@ -20,6 +21,7 @@ __all__ = [
     "METRICS",
     "EvalProtocol",
     "EvalResult",
+    "PassResult",
     "PassivePolicy",
     "Policy",
     "StabilityMap",
@@ -29,6 +31,7 @@ __all__ = [
     "run_lockstep",
     "runs_csv",
     "seed_table",
+    "simulate_pass",
     "simulated_growth_rate",
     "stability_map",
     "summary_table",

@@ -74,7 +74,8 @@ def run_lockstep(
     physics advances in one call per step.
 
     Returns arrays ``(n_steps, n_envs)``: ``vibration`` [m], ``u`` [V], ``i`` [A], ``x_v`` [1], ``P_L`` [Pa],
-    ``stroke`` [m], ``sat`` (any limit active), ``at_end_stop``, ``in_cut``, ``F_mp`` and ``F_ext`` [N], ``t`` [s],
+    ``stroke`` [m], ``position`` [m from the tailstock end], ``sat`` (any limit active), ``at_end_stop``,
+    ``in_cut``, ``F_mp`` and ``F_ext`` [N], ``t`` [s],
     and ``terminated`` (n_envs,). The env runs the rig version of the parameters (``EnvConfig.version``).
     ``n_steps`` is the longest episode of the batch; a run that ends early holds all its last values to the end
     (the vector env's autoreset steps after it are discarded), so a run's record does not depend on which other
@@ -88,7 +89,7 @@ def run_lockstep(
     obs, _ = venv.reset(seed=[int(s) for s in seeds], options=options)
     n_steps = max(q.sim.max_steps for q in plist)
     u_lim = np.array([q.valve.u_max for q in plist]) * (1.0 - 1e-9)
-    keys = ("vibration", "u", "i", "x_v", "P_L", "stroke", "F_mp", "F_ext", "t")
+    keys = ("vibration", "u", "i", "x_v", "P_L", "stroke", "F_mp", "F_ext", "t", "position")
     rec: dict[str, NDArray[Any]] = {k: np.zeros((n_steps, n)) for k in keys}
     rec["sat"] = np.zeros((n_steps, n), dtype=bool)
     rec["at_end_stop"] = np.zeros((n_steps, n), dtype=bool)
