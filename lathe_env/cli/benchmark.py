@@ -26,7 +26,14 @@ from lathe_env.cli.common import (
     run_evaluation,
 )
 from lathe_env.evaluation import EvalProtocol, EvalResult, record_episode
-from lathe_env.evaluation.tables import protocol_text, runs_csv, seed_groups, seed_table, summary_table
+from lathe_env.evaluation.tables import (
+    position_table,
+    protocol_text,
+    runs_csv,
+    seed_groups,
+    seed_table,
+    summary_table,
+)
 from lathe_env.figures import plot_bars, plot_fig8
 from lathe_env.params import default_params
 from lathe_env.stability import b_lim
@@ -76,7 +83,13 @@ def policies_to_score(models: Path, version: int = 0) -> list[LoadedPolicy]:
 
 
 def markdown(
-    policies: Sequence[LoadedPolicy], proto: EvalProtocol, reduced: bool, table: str, by_seed: str, argv: Sequence[str]
+    policies: Sequence[LoadedPolicy],
+    proto: EvalProtocol,
+    reduced: bool,
+    table: str,
+    by_seed: str,
+    argv: Sequence[str],
+    by_position: str = "",
 ) -> str:
     """The text of ``benchmark.md``: the command, the protocol, the policies, the tables, the figures."""
     md = [
@@ -90,6 +103,16 @@ def markdown(
         *(f"- {lp.name}: {lp.description}" for lp in policies),
         "",
         table,
+        *(
+            [
+                "**Along the bar** (the same runs by tool position: mean RMS and chatter-free runs; the bar is stiff "
+                "near its supports and soft mid-span):",
+                "",
+                by_position,
+            ]
+            if by_position
+            else []
+        ),
         *(
             [
                 "**Trained agents over their training seeds** (mean ± std over the seeds of each seed's mean over the "
@@ -144,7 +167,8 @@ def run(cfg: BenchmarkArgs, argv: Sequence[str]) -> int:
     table = summary_table(results, reference=passive)
     pid_res = next((r for r in results if r.name == "pid"), None)
     by_seed = seed_table(results, pid_res) if pid_res is not None and seed_groups(results) else ""
-    atomic_write(out / "benchmark.md", markdown(policies, proto, cfg.reduced, table, by_seed, argv))
+    by_position = position_table(results)
+    atomic_write(out / "benchmark.md", markdown(policies, proto, cfg.reduced, table, by_seed, argv, by_position))
 
     draw_fig8(policies, results, out / "fig8.png", cfg.version)
     n_runs = len(passive.runs)
@@ -157,6 +181,8 @@ def run(cfg: BenchmarkArgs, argv: Sequence[str]) -> int:
 
     print()
     print(table)
+    if by_position:
+        print(by_position)
     if by_seed:
         print(by_seed)
     print(f"results in {out.resolve()}/: {', '.join(FILES)}")

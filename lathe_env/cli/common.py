@@ -62,7 +62,9 @@ class CLIError(Exception):
 
 def protocol(reduced: bool, version: int = 0) -> EvalProtocol:
     """The protocol of ``--reduced`` or the default one, on the machine of rig ``version``."""
-    return dataclasses.replace(REDUCED_PROTOCOL if reduced else default_protocol(), version=version)
+    if reduced:  # on v1 at two positions: the soft middle and the stiff end near the tailstock
+        return dataclasses.replace(REDUCED_PROTOCOL, version=version, positions=(0.1, 0.5) if version == 1 else ())
+    return default_protocol(version)
 
 
 def command_line(argv: Sequence[str]) -> str:

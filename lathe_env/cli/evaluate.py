@@ -9,7 +9,7 @@ from pathlib import Path
 
 from lathe_env.atomic import atomic_write
 from lathe_env.cli.common import CLIError, load_policy, parse_env_kwargs, protocol, run_evaluation
-from lathe_env.evaluation.tables import runs_csv, summary_table
+from lathe_env.evaluation.tables import position_table, runs_csv, summary_table
 
 
 @dataclass
@@ -63,5 +63,8 @@ def run(cfg: EvaluateArgs, argv: Sequence[str]) -> int:
     print()
     rows = [*baselines, res]
     print(summary_table(rows, reference=next(r for r in rows if r.name == "pid")))
+    by_position = position_table(rows)
+    if by_position:
+        print(by_position)
     print(f"wrote {path} ({len(res.runs)} runs, {time.perf_counter() - t0:.1f} s)")
     return 0

@@ -11,8 +11,13 @@ import numpy as np
 
 from lathe_env.analysis.frequency import b_lim
 from lathe_env.params import TurningParams, default_params
+from lathe_env.workpiece import bar_at
 
-__all__ = ["EvalProtocol", "default_protocol"]
+__all__ = ["POSITIONS_V1", "EvalProtocol", "default_protocol"]
+
+#: Where along the bar the realistic rig's protocol cuts [m from the tailstock end]: near the tailstock centre
+#: (stiff: 4.8 x mid-span's static stiffness), mid-span (the softest region) and toward the chuck (stiff again).
+POSITIONS_V1 = (0.1, 0.5, 0.8)
 
 
 @dataclass(frozen=True)
@@ -26,6 +31,9 @@ class EvalProtocol:
     start: str = "entry"
     #: rig version whose default machine the grid is built on (0: the paper's, 1: the realistic rig)
     version: int = 0
+    #: the tool's positions along the bar [m from the tailstock end], the workpiece of each run the bar's there
+    #: (:func:`lathe_env.workpiece.bar_at`); empty: the parameters' own workpiece (v0's protocol)
+    positions: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         if self.version not in (0, 1):
@@ -40,33 +48,60 @@ class EvalProtocol:
             raise ValueError(f"episode_s must be finite and > 0, got {self.episode_s}")
         if self.start not in ("entry", "steady"):
             raise ValueError(f"start must be 'entry' or 'steady', got {self.start!r}")
+        if any(not (math.isfinite(x) and x > 0) for x in self.positions):
+            raise ValueError(f"positions must be finite and > 0 [m from the tailstock end], got {self.positions}")
+        object.__setattr__(self, "positions", tuple(float(x) for x in self.positions))
+
+    def machines(self, params: TurningParams | None = None) -> list[tuple[float | None, TurningParams]]:
+        """``(position, machine)`` of every position of the grid (``[(None, base)]`` without positions)."""
+        base = default_params(self.version) if params is None else params
+        if not self.positions:
+            return [(None, base)]
+        return [(x, bar_at(base, x)) for x in self.positions]
 
     def floor(self, params: TurningParams | None = None) -> float:
-        """``b_floor`` [m]: the smallest passive limit between the grid's lowest and highest speed."""
-        base = default_params(self.version) if params is None else params
+        """``b_floor`` [m]: the smallest passive limit between the grid's lowest and highest speed (and over its
+        positions along the bar: one depth for the whole pass, as a machinist chooses it)."""
         lo, hi = min(self.rpm_grid), max(self.rpm_grid)
-        return float(np.min(b_lim(base, np.linspace(lo, hi, 401)))) if hi > lo else float(b_lim(base, lo))
+        rpm = np.linspace(lo, hi, 401) if hi > lo else np.array([lo])
+        return min(float(np.min(b_lim(m, rpm))) for _, m in self.machines(params))
+
+    @property
+    def n_runs(self) -> int:
+        """Runs per policy."""
+        return len(self.rpm_grid) * len(self.b_ratios) * len(self.seeds) * max(1, len(self.positions))
 
     def conditions(self, params: TurningParams | None = None) -> list[dict[str, Any]]:
         """Every run of the grid: ``rpm``, ``b_ratio``, ``b0 = b_ratio * b_floor`` [m], ``b_lim`` (the passive
-        limit at that speed) [m], ``seed`` and its ``params``."""
-        base = default_params(self.version) if params is None else params
-        floor = self.floor(base)
+        limit of the run's machine at that speed) [m], ``seed``, its ``params``, and ``position`` [m] when the
+        grid has positions."""
+        floor = self.floor(params)
         runs = []
-        for rpm in self.rpm_grid:
-            limit = float(b_lim(base, rpm))
-            for ratio in self.b_ratios:
-                p = base.replace(
-                    cut=base.cut.replace(rpm=rpm, b0=ratio * floor),
-                    sim=base.sim.replace(episode_s=self.episode_s),
-                )
-                for seed in self.seeds:
-                    runs.append(
-                        {"rpm": rpm, "b_ratio": ratio, "b0": ratio * floor, "b_lim": limit, "seed": seed, "params": p}
+        for position, machine in self.machines(params):
+            where = {} if position is None else {"position": position}
+            for rpm in self.rpm_grid:
+                limit = float(b_lim(machine, rpm))
+                for ratio in self.b_ratios:
+                    p = machine.replace(
+                        cut=machine.cut.replace(rpm=rpm, b0=ratio * floor),
+                        sim=machine.sim.replace(episode_s=self.episode_s),
                     )
+                    for seed in self.seeds:
+                        runs.append(
+                            {
+                                **where,
+                                "rpm": rpm,
+                                "b_ratio": ratio,
+                                "b0": ratio * floor,
+                                "b_lim": limit,
+                                "seed": seed,
+                                "params": p,
+                            }
+                        )
         return runs
 
 
-def default_protocol() -> EvalProtocol:
-    """The published protocol (module docstring): 5 speeds x 4 widths of cut x 3 seeds, 1 s from entry."""
-    return EvalProtocol()
+def default_protocol(version: int = 0) -> EvalProtocol:
+    """The published protocol (:mod:`lathe_env.evaluation.scoring`): 5 speeds x 4 widths of cut x 3 seeds, 1 s
+    from entry; on the realistic rig (``version=1``) at each of :data:`POSITIONS_V1` along the bar too."""
+    return EvalProtocol(version=version, positions=POSITIONS_V1 if version == 1 else ())

@@ -13,7 +13,10 @@ Protocol (:func:`default_protocol`)
   chooses them (a depth relative to each speed's own limit would put the grid on the lobes' peaks at some speeds
   and in their troughs at others);
 * each run is one episode of ``lathe_env/Turning-v0`` physics at that condition, started with ``"entry"`` (the
-  tool enters the cut at ``t = 0``), 1 s long, deterministic actions.
+  tool enters the cut at ``t = 0``), 1 s long, deterministic actions;
+* on the realistic rig (``default_protocol(1)``) the grid is run at each tool position of
+  :data:`~lathe_env.evaluation.protocol.POSITIONS_V1` (100, 500, 800 mm from the tailstock; the workpiece the
+  bar's there), 180 runs, and ``b_floor`` is the smallest passive limit over the speeds and the positions.
 
 Metrics per run (vibration ``v = d - d_eq``, the relative displacement about the static equilibrium):
 
@@ -124,7 +127,7 @@ def evaluate(
         result.runs.append(
             {
                 "policy": name,
-                **{k: r[k] for k in ("rpm", "b_ratio", "b0", "b_lim", "seed")},
+                **{k: r[k] for k in ("position", "rpm", "b_ratio", "b0", "b_lim", "seed") if k in r},
                 **m,
                 "left_cut": left_cut,
                 "terminated": term,

@@ -17,7 +17,15 @@ from lathe_env.evaluation.protocol import EvalProtocol
 from lathe_env.evaluation.scoring import CHATTER_GROWTH, CHATTER_RMS_UM, EvalResult
 from lathe_env.params import default_params
 
-__all__ = ["TABLE_METRICS", "protocol_text", "runs_csv", "seed_groups", "seed_table", "summary_table"]
+__all__ = [
+    "TABLE_METRICS",
+    "position_table",
+    "protocol_text",
+    "runs_csv",
+    "seed_groups",
+    "seed_table",
+    "summary_table",
+]
 
 #: Table columns: metric key of :data:`lathe_env.evaluation.METRICS`, header, decimals.
 TABLE_METRICS = (
@@ -70,6 +78,25 @@ def summary_table(results: Sequence[EvalResult], reference: EvalResult | None = 
     return "\n".join(lines) + "\n"
 
 
+def position_table(results: Sequence[EvalResult]) -> str:
+    """Markdown table, one row per policy and one column per tool position along the bar of the runs (their
+    ``position`` key): the mean RMS [um] and the chatter-free runs [%] there. Empty without positions."""
+    positions = sorted({float(r["position"]) for res in results for r in res.runs if "position" in r})
+    if not positions:
+        return ""
+    heads = ["policy", *(f"{1e3 * x:g} mm: RMS [um], no chatter" for x in positions)]
+    lines = ["| " + " | ".join(heads) + " |", "|---|" + "---:|" * len(positions)]
+    for res in results:
+        cells = [res.name]
+        for x in positions:
+            at = [r for r in res.runs if r.get("position") == x]
+            rms = float(np.mean([r["rms_um"] for r in at]))
+            ok = 100.0 * float(np.mean([not r["chatter"] for r in at]))
+            cells.append(f"{rms:.3g}, {ok:.0f} %")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 _SEED_SUFFIX = re.compile(r"_seed\d+$")
 
 
@@ -112,14 +139,21 @@ def _fmt_list(values: Sequence[float], fmt: str = "g") -> str:
 def protocol_text(proto: EvalProtocol, reduced: bool) -> str:
     """Markdown paragraph describing ``proto`` and the metrics of the table (``reduced``: it is the reduced
     protocol of ``--reduced``, for tests only)."""
-    n_runs = len(proto.rpm_grid) * len(proto.b_ratios) * len(proto.seeds)
+    n_runs = proto.n_runs
     p = default_params(proto.version)
     n_steps = round(proto.episode_s * p.sim.control_hz)
     which = "the reduced protocol of `--reduced`, for tests only" if reduced else "the default protocol"
     lo, hi = min(proto.rpm_grid), max(proto.rpm_grid)
     depth = (
         f"the passive floor b_floor = {proto.floor(p) * 1e3:.4f} mm (the smallest analytic passive limit over "
-        f"{lo:g}-{hi:g} rpm, nominal machine: the same depths at every speed)"
+        f"{lo:g}-{hi:g} rpm"
+        + (
+            f" and the positions, nominal machine: the same depths at every speed and position) x tool positions "
+            f"{_fmt_list([1e3 * x for x in proto.positions])} mm from the tailstock (the workpiece the bar's "
+            "there, `lathe_env.workpiece.bar_at`)"
+            if proto.positions
+            else ", nominal machine: the same depths at every speed)"
+        )
     )
     return (
         f"**Protocol** ({which}; `lathe_env.evaluation`): every policy runs the same {n_runs} runs: spindle "

@@ -465,7 +465,8 @@ def test_benchmark_on_v1_scores_the_v1_pid_and_skips_v0_models(tmp_path: Path) -
     assert md.startswith("# Benchmark: active chatter suppression on lathe_env/Turning-v1")
     assert "`lathe_env/Turning-v1` physics" in md and "one control period of latency" in md
     assert "agents/pid_gains_v1.json" in md and "CascadePID(default_params(1))" in md
-    rows = table_rows(md)
+    rows = table_rows(md.split("**Along the bar**")[0])  # the summary table (the table by position follows)
+    assert "| policy | 100 mm: RMS [um], no chatter | 500 mm: RMS [um], no chatter |" in md
     assert set(rows) >= {"passive", "pid"}
     # the v1 PID works: less vibration than the passive holder on the same runs
     assert float(rows["pid"][1].split()[0]) < float(rows["passive"][1].split()[0])
@@ -494,7 +495,9 @@ def test_evaluate_on_v1(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     pytest.importorskip("agents.pid")
     assert main(["evaluate", "--policy", "pid", "--version", "1", "--reduced", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
-    assert "CascadePID(default_params(1))" in out and "| passive | 4 |" in out
+    # the reduced protocol at two positions along the bar on v1: 8 runs, and the table by position
+    assert "CascadePID(default_params(1))" in out and "| passive | 8 |" in out
+    assert "| policy | 100 mm: RMS [um], no chatter | 500 mm: RMS [um], no chatter |" in out
     # a policy's own version wins; a contradicting --version is refused in one line
     spec = ["--policy", "lathe_env.evaluation:PassivePolicy", "--env-kwargs", '{"version": 1}', "--version", "0"]
     assert main(["evaluate", *spec, "--reduced", "--out", str(tmp_path)]) == 2
