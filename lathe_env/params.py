@@ -139,6 +139,18 @@ class MechParams(_Group):
     k_b: float = _p(1.5e7, "N/m", "estimate: holder body to machine bed")
     m_e: float = _p(3.0, "kg", "estimate: eliminator mass")
     h_e: float = _p(60.0, "N s/m", "estimate: cylinder friction, viscous", ">=0")
+    #: the bar's second bending mode seen at the cut (``bar.n_modes = 2``; 0: absent), set by
+    #: ``lathe_env.workpiece.bar_at``: effective mass, stiffness and damping of that mode at the tool's position
+    m_w2: float = _p(0.0, "kg", "computed: second bar mode at the cut (lathe_env.workpiece); 0 = absent", ">=0")
+    k_ws2: float = _p(0.0, "N/m", "computed: second bar mode at the cut; 0 = absent", ">=0")
+    h_ws2: float = _p(0.0, "N s/m", "computed: second bar mode at the cut; 0 = absent", ">=0")
+
+    def _check(self) -> None:
+        second = (self.m_w2, self.k_ws2)
+        if any(v > 0 for v in second) and not all(v > 0 for v in second):
+            raise ValueError(
+                f"mech.m_w2 and mech.k_ws2 (the bar's second mode) must both be > 0 or both 0, got {second}"
+            )
 
 
 @dataclass(frozen=True)
@@ -289,8 +301,11 @@ class BarParams(_Group):
     zeta: float = _p(0.015, "1", "estimate: modal damping ratio of every bending mode (bars: 0.5-3 %)", ">=0")
     margin: float = _p(0.05, "m", "estimate: tool clearance from the chuck jaws and the tailstock centre", ">=0")
     supports: str = _choice("clamped-pinned", SUPPORTS, "chuck clamped at x = L, tailstock centre pinned at x = 0")
+    n_modes: int = _p(1, "1", "bending modes of the bar in the plant: 1 (one state pair) or 2", "int>=1")
 
     def _check(self) -> None:
+        if self.n_modes not in (1, 2):
+            raise ValueError(f"bar.n_modes must be 1 or 2, got {self.n_modes!r}")
         if not self.zeta < 1:
             raise ValueError(f"bar.zeta must be < 1 (an underdamped mode), got {self.zeta!r}")
         if not self.d < self.L:
@@ -392,6 +407,10 @@ class TurningParams:
                 f"cut.rpm = {self.cut.rpm!r} with sim.control_hz = {self.sim.control_hz!r} and sim.substeps = "
                 f"{self.sim.substeps!r} gives a delay of {delay_steps:.3g} sub-steps, more than the "
                 f"{MAX_DELAY_SUBSTEPS} the delay buffer allows"
+            )
+        if self.bar.n_modes == 1 and self.mech.m_w2 > 0:
+            raise ValueError(
+                f"mech.m_w2 = {self.mech.m_w2!r} kg is a second bar mode, but bar.n_modes = 1 (set bar.n_modes = 2)"
             )
         if self.version == 0:
             for (group, name), absent in _V1_ONLY.items():

@@ -383,7 +383,9 @@ def receptance(bar: BarParams, position: float, omega: ArrayLike, n_modes: int =
 
 def bar_at(params: TurningParams, position: float) -> TurningParams:
     """``params`` with ``mech.m_w``, ``mech.k_ws``, ``mech.h_ws`` the single-mode reduction of ``params.bar`` at
-    ``position`` [m from the tailstock end]; everything else unchanged (validated again).
+    ``position`` [m from the tailstock end]; everything else unchanged (validated again). With ``bar.n_modes =
+    2`` also ``mech.m_w2``, ``k_ws2``, ``h_ws2``: the second mode seen at the cut (``m_2(x) = rho A L /
+    phi_2(x)^2``, ...), which the plant adds in series (:mod:`lathe_env.plant.turning`).
 
     ``m_w = rho A L / phi_1(x)^2`` [kg], ``k_ws = m_w omega_1^2`` [N/m], ``h_ws = 2 zeta omega_1 m_w`` [N s/m]
     (:func:`modal_at`). At :data:`DEFAULT_POSITION` (mid-span, 0.5 m) the default bar gives 4.7253 kg,
@@ -407,9 +409,16 @@ def bar_at(params: TurningParams, position: float) -> TurningParams:
             f"position = {position!r} m is at {end}, a support of the bar ({bar.supports}): the workpiece does "
             f"not move there (a node of mode 1); cut within bar.working_range = {bar.working_range}"
         )
-    red = modal_at(bar, x, 1)
+    red = modal_at(bar, x, bar.n_modes)
+    second = {}
+    if bar.n_modes == 2:
+        if not np.isfinite(red.m[1]):
+            raise ValueError(
+                f"position = {position!r} m is at a node of the bar's second mode: use bar.n_modes = 1 there"
+            )
+        second = {"m_w2": float(red.m[1]), "k_ws2": float(red.k[1]), "h_ws2": float(red.h[1])}
     try:
-        mech = params.mech.replace(m_w=float(red.m[0]), k_ws=float(red.k[0]), h_ws=float(red.h[0]))
+        mech = params.mech.replace(m_w=float(red.m[0]), k_ws=float(red.k[0]), h_ws=float(red.h[0]), **second)
     except ValueError as err:
         raise ValueError(f"position = {position!r} m is too close to a support of the bar: {err}") from err
     return dataclasses.replace(params, mech=mech)

@@ -48,6 +48,9 @@ ZERO_ALLOWED = {
     ("sensor", "aa_cutoff_hz"),  # 0: no filter (v0)
     ("hydraulic", "stroke_max"),  # 0: no end stop (v0)
     ("hydraulic", "h_stop"),
+    ("mech", "m_w2"),  # 0: no second bar mode (bar.n_modes = 1)
+    ("mech", "k_ws2"),
+    ("mech", "h_ws2"),
     ("bar", "zeta"),  # 0: an undamped bar (a limit case)
     ("bar", "margin"),  # 0: the tool may reach the supports
 }
@@ -57,6 +60,7 @@ OWN_CHECK = {
     ("valve", "hysteresis"),
     ("valve", "null_bias"),
     ("sim", "latency_steps"),
+    ("bar", "n_modes"),  # 1 or 2 (tests/test_workpiece.py)
 }
 
 ALL_FIELDS = [(g, f.name) for g, cls in GROUPS.items() for f in dataclasses.fields(cls)]
@@ -81,7 +85,7 @@ def field_error(group: str, name: str, text: str) -> str:
 # ------------------------------------------------------------------------------------------- metadata
 def test_group_list_is_complete() -> None:
     assert [f.name for f in dataclasses.fields(TurningParams)] == [*GROUPS, "version"]
-    assert len(ALL_FIELDS) == 13 + 9 + 8 + 4 + 4 + 4 + 7
+    assert len(ALL_FIELDS) == 16 + 9 + 8 + 4 + 4 + 4 + 8
 
 
 @pytest.mark.parametrize(("group", "name"), ALL_FIELDS)

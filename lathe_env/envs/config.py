@@ -44,6 +44,10 @@ def _real(value: Any) -> bool:
     return isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool | np.bool_)
 
 
+#: The bar's second-mode fields of ``params.mech`` and the first-mode field whose drawn factor they take.
+_SECOND_MODE = {"m_w2": "m_w", "k_ws2": "k_ws", "h_ws2": "h_ws"}
+
+
 @dataclass(frozen=True)
 class RandomConditions:
     """What an environment draws at each reset when randomised (``lathe_env/TurningRandom-v0``).
@@ -51,8 +55,9 @@ class RandomConditions:
     ``rpm`` uniform in ``rpm_range`` [1/min]; with ``position_range``, the tool's position along the bar uniform
     in it [m from the tailstock end] and the workpiece's ``m_w``, ``k_ws``, ``h_ws`` those of the bar there
     (:func:`lathe_env.workpiece.bar_at`); each mass, damping and stiffness of ``params.mech`` scaled by an
-    independent uniform factor in ``1 +- modal_spread``; then the width of cut ``b0 = r * b_lim`` with ``r``
-    uniform in ``b_ratio_range`` and ``b_lim`` the analytic passive limit of the drawn machine at the drawn speed.
+    independent uniform factor in ``1 +- modal_spread`` (a second bar mode by its first mode's factors); then the
+    width of cut ``b0 = r * b_lim`` with ``r`` uniform in ``b_ratio_range`` and ``b_lim`` the analytic passive
+    limit of the drawn machine at the drawn speed.
     """
 
     rpm_range: tuple[float, float] = (1200.0, 2000.0)
@@ -110,8 +115,14 @@ class RandomConditions:
             base = bar_at(base, position)
         mech = base.mech
         changes = {}
+        factor = {}
         for f in dataclasses.fields(mech):
-            changes[f.name] = getattr(mech, f.name) * float(rng.uniform(1 - self.modal_spread, 1 + self.modal_spread))
+            if f.name in _SECOND_MODE:
+                continue  # drawn with the first mode (below): the stream of draws stays v0's
+            factor[f.name] = float(rng.uniform(1 - self.modal_spread, 1 + self.modal_spread))
+            changes[f.name] = getattr(mech, f.name) * factor[f.name]
+        for name, first in _SECOND_MODE.items():  # the bar's second mode scales with its first
+            changes[name] = getattr(mech, name) * factor[first]
         p = base.replace(mech=mech.replace(**changes), cut=base.cut.replace(rpm=rpm))
         limit = float(b_lim(p, rpm, df_hz=0.1))  # 2e-4 relative, 3 ms
         ratio = float(rng.uniform(*self.b_ratio_range))
@@ -258,6 +269,10 @@ class EnvConfig:
                 )
             if self.position is not None:
                 q.bar.check_position(self.position, "position")
+            if q.bar.n_modes == 2 and self.obs == "full":
+                raise ValueError(
+                    "obs='full' observes the single-mode workpiece's states; with bar.n_modes = 2 use obs='measured'"
+                )
         if self.action_volts is not None:
             u_max = min(q.valve.u_max for q in params)
             if self.action_volts > u_max:

@@ -113,6 +113,9 @@ class TurningCore:
         versions = sorted({q.version for q in plist})
         if len(versions) > 1:
             raise ValueError(f"all envs of a batch must run the same rig version, got versions {versions}")
+        modes = sorted({q.bar.n_modes for q in plist})
+        if len(modes) > 1:
+            raise ValueError(f"all envs of a batch must have the same bar.n_modes, got {modes}")
         plant = plant_for(plist[0]) if plant is None else plant
         self.plant = plant
         #: ``True``: step on numba's threads; ``False``: on one; ``None`` (auto, for ``n_envs >=
@@ -201,6 +204,11 @@ class TurningCore:
             raise ValueError(
                 f"env {e} runs rig version {self.params[e].version}; parameters of version {p.version} need a "
                 "batch of their own"
+            )
+        if p.bar.n_modes != self.params[e].bar.n_modes:
+            raise ValueError(
+                f"env {e} runs a bar of {self.params[e].bar.n_modes} mode(s); parameters with bar.n_modes = "
+                f"{p.bar.n_modes} need a batch of their own"
             )
         if p.sim.latency_steps > self.pending.shape[1]:
             grown = np.zeros((self.n_envs, p.sim.latency_steps))

@@ -52,10 +52,25 @@ The same machine with what a real valve, cylinder and sensor chain add (``lathe_
 Its linear part for the analysis (:func:`analysis_model_v1`) has the input stage at its linear part ``c = i /
 i_max`` and the stops open. The controller's latency (``sim.latency_steps``) is the core's
 (:class:`lathe_env.plant.core.TurningCore`), not the plant's.
+
+Two bending modes of the bar (``bar.n_modes = 2``, :data:`PLANTS` of either rig)
+---------------------------------------------------------------------------------
+Near the supports the bar's first mode alone is too stiff at the cut (``lathe_env.workpiece``: -31 % of the
+static compliance at 0.1 m, -26 % at 0.7 m). With ``bar.n_modes = 2`` the workpiece at the cut is the sum of two
+modal coordinates, ``x_w = y_1 + z``, each a single-degree-of-freedom system driven by the same force at the cut
+``F_w = F_mp + k_w (x_b - x_w) + h_w (x_b' - x_w')`` (cutting force and holder jaws)::
+
+    m_w  y_1'' + h_ws  y_1' + k_ws  y_1 = F_w          (mode 1 seen at the cut: mech.m_w, h_ws, k_ws)
+    m_w2 z''   + h_ws2 z'   + k_ws2 z   = F_w          (mode 2: mech.m_w2, h_ws2, k_ws2)
+
+The state keeps ``x_w`` and ``v_w`` and appends ``z`` and ``z'`` (``x_w2``, ``v_w2``) after the others, so
+``x_w'' = (F_w - k_ws (x_w - z) - h_ws (v_w - z'))/m_w + (F_w - k_ws2 z - h_ws2 z')/m_w2``. With ``mech.m_w2 =
+0`` the pair is undriven and stays 0: the single-mode machine exactly (the parameters' own workpiece).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -66,11 +81,15 @@ from lathe_env.plant.rules import Clamp, EndStop, Plant, ValveInput
 from lathe_env.statespace import StateSpace
 
 __all__ = [
+    "BAR2_NAMES",
+    "BAR2_SCALE",
     "N_STATES",
     "N_STATES_V1",
     "PLANT",
     "PLANTS",
+    "PLANT_BAR2",
     "PLANT_V1",
+    "PLANT_V1_BAR2",
     "PROBES",
     "STATE_NAMES",
     "STATE_NAMES_V1",
@@ -103,6 +122,9 @@ ACC_F, ACC_FD = N_STATES, N_STATES + 1
 STATE_SCALE = np.array([1e-5] * 4 + [1e-2] * 4 + [1e6, 1e-2, 1.0, 1e3])
 #: ... and of the realistic rig's filter states (100 m/s^2, and that at about 500 Hz).
 STATE_SCALE_V1 = np.concatenate([STATE_SCALE, [1e2, 3e5]])
+#: The second bar mode's share of ``x_w`` and its rate (``bar.n_modes = 2``), appended after a rig's states.
+BAR2_NAMES = ("x_w2", "v_w2")
+BAR2_SCALE = np.array([1e-5, 1e-2])
 
 
 def mechanical_matrices(p: TurningParams) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -161,7 +183,8 @@ def _linear_model(p: TurningParams, realistic: bool) -> StateSpace:
     M, H, K = mechanical_matrices(p)
     Minv = np.diag(1.0 / np.diag(M))
     v, hy = p.valve, p.hydraulic
-    n = N_STATES_V1 if realistic else N_STATES
+    two = p.bar.n_modes == 2
+    n = (N_STATES_V1 if realistic else N_STATES) + (2 if two else 0)
     A = np.zeros((n, n))
     A[0:4, 4:8] = np.eye(4)
     A[4:8, 0:4] = -Minv @ K
@@ -188,7 +211,25 @@ def _linear_model(p: TurningParams, realistic: bool) -> StateSpace:
         B[V_B, 3] = -1.0 / p.mech.m_b
     else:
         A[XD_V, I_COIL] = v.omega_n**2 / v.i_max
-    a_row, a_feed = A[V_W].copy(), 1.0 / p.mech.m_w  # x_w'' = a_row x + F_mp / m_w
+    a_feed = 1.0 / p.mech.m_w
+    if two and p.mech.m_w2 > 0:  # the second bar mode (module docstring); with m_w2 = 0 its pair stays 0
+        m = p.mech
+        z, vz = n - 2, n - 1
+        fw = np.zeros(n)  # F_w without F_mp: the holder jaws on the workpiece
+        fw[X_B], fw[X_W], fw[V_B], fw[V_W] = m.k_w, -m.k_w, m.h_w, -m.h_w
+        A[z, vz] = 1.0
+        A[vz] = fw / m.m_w2
+        A[vz, z] -= m.k_ws2 / m.m_w2
+        A[vz, vz] -= m.h_ws2 / m.m_w2
+        A[V_W] += A[vz]  # x_w'' = y_1'' + z''
+        A[V_W, z] += m.k_ws / m.m_w  # mode 1 is stretched by y_1 = x_w - z, not by x_w
+        A[V_W, vz] += m.h_ws / m.m_w
+        B[vz, 1] = 1.0 / m.m_w2
+        B[V_W, 1] += 1.0 / m.m_w2
+        a_feed += 1.0 / m.m_w2
+    elif two:
+        A[n - 2, n - 1] = 1.0
+    a_row = A[V_W].copy()  # x_w'' = a_row x + a_feed F_mp
     if realistic:
         w_f = 2.0 * math.pi * p.sensor.aa_cutoff_hz
         A[ACC_F, ACC_FD] = 1.0
@@ -210,7 +251,7 @@ def _linear_model(p: TurningParams, realistic: bool) -> StateSpace:
         C[4], D[4, 1] = a_row, a_feed
     C[5, X_E], C[5, X_B] = 1.0, -1.0
     C[6, V_E], C[6, V_B] = 1.0, -1.0
-    names = STATE_NAMES_V1 if realistic else STATE_NAMES
+    names = (STATE_NAMES_V1 if realistic else STATE_NAMES) + (BAR2_NAMES if two else ())
     return StateSpace(A, B, C, D, inputs=inputs, outputs=outputs, states=names)
 
 
@@ -231,10 +272,17 @@ def static_equilibrium(p: TurningParams) -> tuple[FloatArray, float]:
     ``x_e = x_b``. Returns the state (12,) and ``d_eq = x_w - x_ct`` [m].
     """
     _, _, K = mechanical_matrices(p)
+    m = p.mech
+    two = p.bar.n_modes == 2
+    if two and m.m_w2 > 0:  # the two modes in series: the bar's stiffness at the cut is k_ws k_ws2 / (k_ws + k_ws2)
+        K[1, 1] += 1.0 / (1.0 / m.k_ws + 1.0 / m.k_ws2) - m.k_ws
     F0 = p.cut.b0 * p.cut.k_s * p.cut.a0
     q = np.linalg.solve(K[:3, :3], np.array([-F0, F0, 0.0]))
-    x = np.zeros(N_STATES_V1 if p.version == 1 else N_STATES)  # the filter of v1 reads 0: no acceleration
+    n = (N_STATES_V1 if p.version == 1 else N_STATES) + (2 if two else 0)
+    x = np.zeros(n)  # the filter of v1 reads 0: no acceleration
     x[X_CT], x[X_W], x[X_B], x[X_E] = q[0], q[1], q[2], q[2]
+    if two and m.m_w2 > 0:
+        x[n - 2] = (K[1, 1] - m.k_w) * q[1] / m.k_ws2  # z = F_w / k_ws2, the bar's force F_w = k_bar x_w
     return x, float(q[1] - q[0])
 
 
@@ -252,6 +300,11 @@ def energy(p: TurningParams, x: FloatArray) -> FloatArray:
     pot = 0.5 * np.einsum("...i,ij,...j->...", q, K, q)
     oil = p.hydraulic.V0 * x[..., P_L] ** 2 / (8.0 * p.hydraulic.beta)
     total = kin + pot + oil
+    m = p.mech
+    if p.bar.n_modes == 2 and m.m_w2 > 0:  # mode 1 moves y_1 = x_w - z, mode 2 moves z (the last two states)
+        xw, vw, z, vz = x[..., X_W], x[..., V_W], x[..., -2], x[..., -1]
+        total = total - 0.5 * (m.m_w * vw**2 + m.k_ws * xw**2)
+        total = total + 0.5 * (m.m_w * (vw - vz) ** 2 + m.k_ws * (xw - z) ** 2 + m.m_w2 * vz**2 + m.k_ws2 * z**2)
     if p.version == 1:
         pen = np.maximum(np.abs(x[..., X_E] - x[..., X_B]) - p.hydraulic.stroke_max, 0.0)
         total = total + 0.5 * p.hydraulic.k_stop * pen**2
@@ -318,10 +371,28 @@ PLANT_V1 = Plant(
     analysis_model=analysis_model_v1,
 )
 
-#: The plant of each rig version.
-PLANTS = {0: PLANT, 1: PLANT_V1}
+#: The paper's rig with two bending modes of the bar at the cut (``bar.n_modes = 2``; module docstring).
+PLANT_BAR2 = dataclasses.replace(
+    PLANT,
+    name="hydraulic-holder-v0-bar2",
+    state_names=STATE_NAMES + BAR2_NAMES,
+    state_scale=np.concatenate([STATE_SCALE, BAR2_SCALE]),
+)
+#: The realistic rig with two bending modes of the bar. Its mode-2 states follow the filter and drive the core, so
+#: the kernel runs the whole map (``n_core = None``).
+PLANT_V1_BAR2 = dataclasses.replace(
+    PLANT_V1,
+    name="hydraulic-holder-v1-bar2",
+    state_names=STATE_NAMES_V1 + BAR2_NAMES,
+    state_scale=np.concatenate([STATE_SCALE_V1, BAR2_SCALE]),
+    n_core=None,
+)
+
+#: The plant of each rig version and number of bar modes.
+PLANTS = {(0, 1): PLANT, (1, 1): PLANT_V1, (0, 2): PLANT_BAR2, (1, 2): PLANT_V1_BAR2}
 
 
 def plant_for(p: TurningParams) -> Plant:
-    """The plant of the rig version of ``p`` (:attr:`TurningParams.version`)."""
-    return PLANTS[p.version]
+    """The plant of the rig version of ``p`` (:attr:`TurningParams.version`) and of its bar's modes
+    (``p.bar.n_modes``)."""
+    return PLANTS[(p.version, p.bar.n_modes)]
