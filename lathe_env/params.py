@@ -467,6 +467,10 @@ V1_STROKE_MAX = 0.010
 V1_AA_CUTOFF_HZ = 500.0
 #: Control periods between a measurement and its actuation: the controller writes its DAC at the next sample.
 V1_LATENCY_STEPS = 1
+#: Bending modes of the bar in the realistic rig's plant: the first alone is 15-30 % too stiff at the cut over
+#: much of the bar (``lathe_env.workpiece``) and moves the local stability limit by up to 15 %; two modes bring
+#: the static error under 4 % over 0.2-0.7 m. Without a position (``mech.m_w2 = 0``) the second mode is absent.
+V1_BAR_MODES = 2
 
 
 def default_params(version: int = 0) -> TurningParams:
@@ -476,7 +480,8 @@ def default_params(version: int = 0) -> TurningParams:
     filter, no latency. ``version=1``: the realistic rig (``Turning-v1``, the recommended one): the same passive
     machine with a micro servovalve sized for micrometre vibration (:data:`V1_K_Q`, :data:`V1_U_MAX`), its
     threshold and hysteresis, cylinder end stops, the accelerometer's anti-aliasing filter and one control period
-    of latency (the ``V1_*`` constants name their sources).
+    of latency (the ``V1_*`` constants name their sources); its bar has two bending modes in the plant
+    (:data:`V1_BAR_MODES`: used at a tool position, ``lathe_env.workpiece.bar_at``).
 
     Default condition (both): 1500 rpm (cutting speed 188 m/min at D = 40 mm) and a width of cut of 0.2447 mm,
     1.3 x the analytic passive stability limit b_lim(1500 rpm) = 0.1882 mm, so the passive system chatters and a
@@ -491,5 +496,6 @@ def default_params(version: int = 0) -> TurningParams:
         hydraulic=HydraulicParams(K_q=V1_K_Q, stroke_max=V1_STROKE_MAX),
         sensor=SensorParams(aa_cutoff_hz=V1_AA_CUTOFF_HZ),
         sim=SimParams(latency_steps=V1_LATENCY_STEPS),
+        bar=BarParams(n_modes=V1_BAR_MODES),
         version=1,
     )

@@ -81,6 +81,7 @@ from lathe_env.params import SUPPORTS, BarParams, TurningParams
 __all__ = [
     "CHATTER_BAND_HZ",
     "DEFAULT_POSITION",
+    "SECOND_MODE_MIN_SHARE",
     "ModalReduction",
     "SingleModeError",
     "bar_at",
@@ -93,6 +94,10 @@ __all__ = [
     "single_mode_error",
     "static_compliance",
 ]
+
+#: The smallest share of the static compliance at the cut (``k_1 / k_2``) for which :func:`bar_at` keeps the
+#: bar's second mode (``bar.n_modes = 2``); below it, near the mode's node, the mode is left out.
+SECOND_MODE_MIN_SHARE = 1e-4
 
 #: The tool's position [m from the tailstock end] whose single-mode reduction is the v0 default ``mech``
 #: (``m_w = 4.73 kg``, ``k_ws = 3.0e6 N/m``, ``h_ws = 113 N s/m``): mid-span of the default bar.
@@ -411,11 +416,11 @@ def bar_at(params: TurningParams, position: float) -> TurningParams:
         )
     red = modal_at(bar, x, bar.n_modes)
     second = {}
-    if bar.n_modes == 2:
-        if not np.isfinite(red.m[1]):
-            raise ValueError(
-                f"position = {position!r} m is at a node of the bar's second mode: use bar.n_modes = 1 there"
-            )
+    # The second mode has a node inside the bar (0.4425 m on the default clamped-pinned bar), where it does not
+    # move the cut: near it its effective mass grows without bound. It is left out where its share of the static
+    # compliance at the cut, k_1 / k_2, is below SECOND_MODE_MIN_SHARE (it then moves the cut by less than 1e-4 of
+    # the first mode at the cut; within about 5 mm of the node on the default bar).
+    if bar.n_modes == 2 and red.k[1] * SECOND_MODE_MIN_SHARE < red.k[0]:
         second = {"m_w2": float(red.m[1]), "k_ws2": float(red.k[1]), "h_ws2": float(red.h[1])}
     try:
         mech = params.mech.replace(m_w=float(red.m[0]), k_ws=float(red.k[0]), h_ws=float(red.h[0]), **second)

@@ -9,6 +9,7 @@ Commands (one ``@dataclass`` config each; ``python train.py COMMAND --help`` lis
     python train.py train --algo sac --env lathe_env/TurningRandom-v0 [--timesteps N] [--seed S] [--out runs]
                           [--resume] [--save-to models]
     python train.py lobes [--out results] [--map --policy pid|PATH.zip]
+    python train.py bar-map [--out results/v1] [--positions 37] [--b0-mm 0.3] [--pass-rpm 1500] [--no-pass]
     python train.py valve-sweep [--out results] [--freqs 75,150,300] [--trials N]
     python train.py demo [--out results]
     python train.py rig-report [--out results/v1] [--seconds 1] [--bias-seconds 10] [--bias 0.02]
@@ -17,7 +18,9 @@ Commands (one ``@dataclass`` config each; ``python train.py COMMAND --help`` lis
 ``benchmark`` scores the passive holder, the cascade PID and every SB3 model under ``--models`` and writes
 ``OUT/benchmark.md``, ``OUT/benchmark_runs.csv``, ``OUT/fig8.png`` and ``OUT/benchmark_bars.png``; ``tune-pid``
 tunes the PID gains (:func:`agents.pid.tune`); ``train`` trains an SB3 agent (:mod:`agents.training`); ``lobes``
-draws the analytic lobes with and without the PID; ``valve-sweep`` re-tunes the PID per servovalve bandwidth;
+draws the analytic lobes with and without the PID; ``bar-map`` maps them along the bar (tool position x speed,
+passive and PID, the depth that holds over the whole bar) and simulates one pass per policy (``OUT/bar_map.md``,
+``OUT/bar_map.png``, ``OUT/bar_pass.png``); ``valve-sweep`` re-tunes the PID per servovalve bandwidth;
 ``demo`` draws the passive reference (lobes, Fig. 8, ``summary.md``); ``rig-report`` shows what the PID puts on the
 realistic rig's hardware and what each of its nonidealities costs (``OUT/rig_report.md``). Every result file is
 written atomically (temporary file in the same folder, then :func:`os.replace`). The same commands are the console
@@ -38,7 +41,7 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from lathe_env.cli import benchmark, demo, evaluate, lobes, rig_report, sweep, train, tune_pid, valve_sweep
+from lathe_env.cli import bar_map, benchmark, demo, evaluate, lobes, rig_report, sweep, train, tune_pid, valve_sweep
 from lathe_env.cli.common import CLIError, add_dataclass_arguments
 
 __all__ = ["COMMANDS", "CLIError", "build_parser", "main"]
@@ -50,6 +53,7 @@ COMMANDS: dict[str, tuple[type, Callable[[Any, Sequence[str]], int]]] = {
     "train": (train.Args, train.run),
     "tune-pid": (tune_pid.TunePidArgs, tune_pid.run),
     "lobes": (lobes.LobesArgs, lobes.run),
+    "bar-map": (bar_map.BarMapArgs, bar_map.run),
     "valve-sweep": (valve_sweep.ValveSweepArgs, valve_sweep.run),
     "sweep": (sweep.Args, sweep.run),
     "demo": (demo.DemoArgs, demo.run),

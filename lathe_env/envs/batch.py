@@ -75,6 +75,8 @@ _NUM_INFO = (
 _FLAG_INFO = ("in_cut", "action_clipped", "spool_saturated", "pressure_saturated", "non_finite", "at_end_stop")
 #: The observation kinds of :func:`_post_step`: (version 0, version 1) x (measured, full).
 OBS_MEASURED, OBS_FULL, OBS_MEASURED_V1, OBS_FULL_V1 = 0, 1, 2, 3
+#: The state of the bar's second mode on the realistic rig's two-mode plant (after its 14 states).
+BAR2_Z = N_STATES + 2
 #: Sensor channels with noise: acceleration and current (v0); and the stroke (v1).
 N_NOISE = (2, 3)
 assert sorted(_NUM_INFO + _FLAG_INFO) == sorted(STEP_INFO_KEYS)
@@ -157,8 +159,10 @@ def _observe_full_v1(
     obs32: NDArray[np.float32],
 ) -> None:
     """The realistic rig's full observation: v0's 13 values, the sensor filter's two states, the valve's play
-    state, then the actions of the last ``history`` steps (newest first); written clipped to ``obs32``."""
-    n_fixed = N_STATES + 4
+    state, the bar's second mode at the cut (its share of ``x_w`` about equilibrium and its rate; 0 on a plant
+    with one bar mode), then the actions of the last ``history`` steps (newest first); written clipped to
+    ``obs32``."""
+    n_fixed = N_STATES + 6
     for j in range(obs.shape[1] - 1, n_fixed, -1):
         obs[e, j] = obs[e, j - 1]
     obs[e, n_fixed] = action
@@ -166,6 +170,12 @@ def _observe_full_v1(
     obs[e, N_STATES + 1] = x[e, ACC_F] / full_scale[e, N_STATES + 1]
     obs[e, N_STATES + 2] = x[e, ACC_FD] / full_scale[e, N_STATES + 2]
     obs[e, N_STATES + 3] = play / full_scale[e, N_STATES + 3]
+    if x.shape[1] > BAR2_Z:  # the plant has the bar's second mode (bar.n_modes = 2)
+        obs[e, N_STATES + 4] = (x[e, BAR2_Z] - x_eq[e, BAR2_Z]) / full_scale[e, N_STATES + 4]
+        obs[e, N_STATES + 5] = x[e, BAR2_Z + 1] / full_scale[e, N_STATES + 5]
+    else:
+        obs[e, N_STATES + 4] = 0.0
+        obs[e, N_STATES + 5] = 0.0
     _clip_obs(e, obs, obs32)
 
 
@@ -412,7 +422,7 @@ class EnvBatch:
         self.noise = np.zeros((int(self.max_steps.max()) + 1, n, self.n_noise))
         self._pending_noise: dict[int, NDArray[np.float64]] = {}
         self.i_scale = np.zeros(n)
-        self.full_scale = np.zeros((n, N_STATES + 4))
+        self.full_scale = np.zeros((n, N_STATES + 6))
         self.d_eq = np.zeros(n)
         self.rpm = np.zeros(n)
         self.b0 = np.zeros(n)
@@ -462,6 +472,8 @@ class EnvBatch:
         s[13] = ACC_SCALE  # v1: the sensor filter's output, its rate, the valve's play state
         s[14] = ACC_SCALE * 2.0 * math.pi * max(p.sensor.aa_cutoff_hz, 1.0)
         s[15] = PLAY_SCALE
+        s[16] = POS_SCALE  # v1: the bar's second mode at the cut and its rate
+        s[17] = VEL_SCALE
 
     def reset(
         self, e: int, rng: np.random.Generator, options: dict[str, Any] | None = None

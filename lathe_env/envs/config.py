@@ -269,9 +269,10 @@ class EnvConfig:
                 )
             if self.position is not None:
                 q.bar.check_position(self.position, "position")
-            if q.bar.n_modes == 2 and self.obs == "full":
+            if q.bar.n_modes == 2 and self.obs == "full" and q.version == 0:
                 raise ValueError(
-                    "obs='full' observes the single-mode workpiece's states; with bar.n_modes = 2 use obs='measured'"
+                    "obs='full' of the idealised rig (version 0) has no place for the bar's second mode: with "
+                    "bar.n_modes = 2 use obs='measured' or the realistic rig (version 1)"
                 )
         if self.action_volts is not None:
             u_max = min(q.valve.u_max for q in params)
@@ -305,7 +306,7 @@ class EnvConfig:
         """Length of the observation vector (:class:`lathe_env.envs.env.TurningEnv` documents the layouts)."""
         if self.version == 0:
             return 2 * self.history if self.obs == "measured" else N_STATES + 1
-        return 4 * self.history if self.obs == "measured" else N_STATES + 4 + self.history
+        return 4 * self.history if self.obs == "measured" else N_STATES + 6 + self.history
 
 
 def parse_reset_options(

@@ -69,9 +69,10 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     | 4j+3 | the action sent j steps ago                           | -1   | 1   | action                 |
 
     ``obs="full"``: the state about the static equilibrium of steady cutting, shape ``(13,)`` on v0 and
-    ``(16 + history,)`` on v1 (the 13 below; the sensor filter's output and rate, 100 m/s^2 and that at the
-    filter's corner; the valve's play state, 0.1 of rated current; the actions of the last ``history`` steps,
-    newest first):
+    ``(18 + history,)`` on v1 (the 13 below; the sensor filter's output and rate, 100 m/s^2 and that at the
+    filter's corner; the valve's play state, 0.1 of rated current; the bar's second mode at the cut, its share of
+    ``x_w`` about equilibrium and its rate, 10 um and 1 cm/s, 0 with ``bar.n_modes = 1``; the actions of the last
+    ``history`` steps, newest first):
 
     | Num | Observation                        | Min  | Max | Unit        |
     |-----|------------------------------------|------|-----|-------------|

@@ -65,7 +65,8 @@ modal coordinates, ``x_w = y_1 + z``, each a single-degree-of-freedom system dri
 
 The state keeps ``x_w`` and ``v_w`` and appends ``z`` and ``z'`` (``x_w2``, ``v_w2``) after the others, so
 ``x_w'' = (F_w - k_ws (x_w - z) - h_ws (v_w - z'))/m_w + (F_w - k_ws2 z - h_ws2 z')/m_w2``. With ``mech.m_w2 =
-0`` the pair is undriven and stays 0: the single-mode machine exactly (the parameters' own workpiece).
+0`` the pair is an undriven, decoupled filler (a damped 1 kHz oscillator) that stays 0: the single-mode machine
+exactly (the parameters' own workpiece).
 """
 
 from __future__ import annotations
@@ -228,7 +229,12 @@ def _linear_model(p: TurningParams, realistic: bool) -> StateSpace:
         B[V_W, 1] += 1.0 / m.m_w2
         a_feed += 1.0 / m.m_w2
     elif two:
+        # no second mode: an undriven, decoupled, well-damped filler that stays 0 (a double integrator here
+        # would put a defective eigenvalue at 0 into every eigen-decomposition of the analysis)
+        w_f = 2.0 * math.pi * 1000.0
         A[n - 2, n - 1] = 1.0
+        A[n - 1, n - 2] = -(w_f**2)
+        A[n - 1, n - 1] = -1.4 * w_f
     a_row = A[V_W].copy()  # x_w'' = a_row x + a_feed F_mp
     if realistic:
         w_f = 2.0 * math.pi * p.sensor.aa_cutoff_hz

@@ -53,8 +53,12 @@ def test_model_reproduces_its_benchmark_rows(path: Path) -> None:
     assert len(result.runs) == len(recorded)
     for run, row in zip(result.runs, recorded, strict=True):
         assert (run["rpm"], run["b_ratio"], run["seed"]) == (float(row["rpm"]), float(row["b_ratio"]), int(row["seed"]))
+        # Not bit for bit across machines: numba compiles the kernel for the host CPU (its vector width and fused
+        # multiply-adds change the last bits) and the float32 policy networks pass such differences on: the CSV's
+        # PPO rows, written on another machine, reproduce here to 1.2e-4 (7.8e-4 in a chattering run). A wrong
+        # model, normaliser or env option moves these metrics by far more than 2e-3.
         for key in ("rms_um", "peak_um", "u_rms_V", "settling_s"):
-            assert math.isclose(run[key], float(row[key]), rel_tol=1e-6, abs_tol=1e-12), (key, run[key], row[key])
+            assert math.isclose(run[key], float(row[key]), rel_tol=2e-3, abs_tol=1e-12), (key, run[key], row[key])
         assert run["chatter"] == (row["chatter"] == "True")
 
 

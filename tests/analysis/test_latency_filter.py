@@ -127,19 +127,21 @@ def simulated_growth(
 
 def test_passive_analysis_is_the_same_on_v1_and_v0() -> None:
     """The filter does not touch d and the valve is closed: frf, lobes and semi-discretisation of the same
-    machine agree to rounding (v1's valve stage, its flow gain and its latency do not matter passively)."""
+    machine agree to rounding (v1's valve stage, its flow gain and its latency do not matter passively). v1's
+    plant has 16 states (the filter and the bar's second mode, absent here: an undriven filler) against v0's 12, so
+    its eigen-decomposition rounds differently: 1.5e-9 at the static end."""
     p0, p1 = lathe_env.default_params(0), lathe_env.default_params(1)
     assert p1.sim.latency_steps == 1
     w = 2 * np.pi * np.array([0.0, 10.0, 100.0, 147.0, 175.0, 600.0, 949.0, 1125.0, 2500.0])
-    np.testing.assert_allclose(stability.frf(p1, w), stability.frf(p0, w), rtol=1e-12)
+    np.testing.assert_allclose(stability.frf(p1, w), stability.frf(p0, w), rtol=1e-8)
     rpm = np.linspace(1200.0, 2000.0, 81)
     l0, l1 = stability.lobes(p0, rpm), stability.lobes(p1, rpm)
-    np.testing.assert_allclose(l1.b_lim, l0.b_lim, rtol=1e-10)
-    np.testing.assert_allclose(l1.f_chatter, l0.f_chatter, rtol=1e-10)
+    np.testing.assert_allclose(l1.b_lim, l0.b_lim, rtol=1e-8)
+    np.testing.assert_allclose(l1.f_chatter, l0.f_chatter, rtol=1e-8)
     np.testing.assert_array_equal(l1.lobe, l0.lobe)
     assert stability.b_lim(p1, 1500.0) == pytest.approx(0.1882e-3, rel=1e-3)
     sd0 = stability.sd_b_lim(p0, 1500.0, steps_per_delay=160)
-    assert stability.sd_b_lim(p1, 1500.0, steps_per_delay=160) == pytest.approx(sd0, rel=1e-10)
+    assert stability.sd_b_lim(p1, 1500.0, steps_per_delay=160) == pytest.approx(sd0, rel=1e-8)
 
 
 @pytest.mark.parametrize(("rpm", "latency"), [(1300.0, 1), (1500.0, 1), (1500.0, 2)])

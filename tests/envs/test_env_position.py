@@ -106,3 +106,28 @@ def test_vector_env_reports_positions() -> None:
     _, _, _, _, info = venv.step(np.zeros((3, 1), dtype=np.float32))
     assert np.all(info["position"] == 0.3)
     venv.close()
+
+
+def test_v1_runs_two_bar_modes_and_observes_the_second() -> None:
+    """The realistic rig's bar has two modes at a position (16 states); its full observation shows the second
+    mode's share of x_w (index 16, 10 um) and rate (17, 1 cm/s); on a bar of one mode they read 0."""
+    from lathe_env.plant.turning import PLANT_V1_BAR2
+
+    env = gym.make("lathe_env/Turning-v1", obs="full", history=2)
+    obs, _ = env.reset(seed=0, options={"start": "steady", "perturbation": 5e-6, "position": 0.2})
+    core = env.unwrapped._batch.core  # type: ignore[attr-defined]
+    assert core.plant is PLANT_V1_BAR2 and core.x.shape[1] == 16
+    for _ in range(3):
+        obs, *_ = env.step(np.zeros(1, dtype=np.float32))
+    z, vz = core.x[0, 14] - core.x_eq[0, 14], core.x[0, 15]
+    assert abs(z) > 0
+    assert obs[16] == pytest.approx(z / 1e-5, rel=1e-5) and obs[17] == pytest.approx(vz / 1e-2, rel=1e-5)
+    p1 = lathe_env.default_params(1)
+    p1 = p1.replace(bar=p1.bar.replace(n_modes=1))
+    one = gym.make("lathe_env/Turning-v1", params=p1, obs="full", history=2)
+    obs, _ = one.reset(seed=0, options={"position": 0.2})
+    obs, *_ = one.step(np.zeros(1, dtype=np.float32))
+    assert obs[16] == 0.0 and obs[17] == 0.0
+    with pytest.raises(ValueError, match=re.escape("bar.n_modes = 2")):
+        p0 = lathe_env.default_params(0)
+        gym.make("lathe_env/Turning-v0", params=p0.replace(bar=p0.bar.replace(n_modes=2)), obs="full")

@@ -40,7 +40,7 @@ def test_observation_sizes(history: int) -> None:
     env = gym.make("lathe_env/Turning-v1", history=history)
     assert env.observation_space.shape == (4 * history,)
     full = gym.make("lathe_env/Turning-v1", obs="full", history=history)
-    assert full.observation_space.shape == (12 + 4 + history,)
+    assert full.observation_space.shape == (12 + 6 + history,)
     assert env.unwrapped.params.version == 1
 
 

@@ -71,28 +71,28 @@ def test_the_equilibrium_follows_the_bar() -> None:
 
 
 def test_a_slow_traverse_grows_chatter_as_the_frozen_bar_does() -> None:
-    """Passive chatter over 2 s of traverse (5 mm from 0.6 m) grows at the rate of the frozen bar at its middle,
-    within 0.1 % for bins of 0.5-2 mm; the frozen rates at its two ends differ by 0.7 %."""
+    """Passive chatter over 2 s of traverse (5 mm from 0.6 m; the two-mode bar of v1) grows at the rate of the
+    frozen bar at its middle, within 0.1 % for bins of 1 mm and finer (0.3 % for 2 mm); the frozen rates at its two
+    ends differ by 3.4 %; the rate converges as the bins shrink."""
     dt = CHATTERING.sim.dt_control
     x0, x1 = 0.6, 0.6 + 2.0 * CHATTERING.cut.a0 * CHATTERING.cut.rpm / 60.0
     frozen = {
         x: _growth(run_lockstep(PassivePolicy(), [bar_at(CHATTERING, x)], [0], STEADY), dt)
         for x in (x0, 0.5 * (x0 + x1), x1)
     }
-    ends = abs(frozen[x0] - frozen[x1]) / frozen[x1]
-    assert ends > 5e-3  # the plant does change over the traverse
+    mid = frozen[0.5 * (x0 + x1)]
+    assert abs(frozen[x0] - frozen[x1]) > 0.02 * mid  # the plant does change over the traverse
     by_bin = {}
-    for w in (2e-3, 1e-3, 5e-4):
+    for w in (2e-3, 1e-3, 5e-4, 2.5e-4):
         rec = run_lockstep(
             PassivePolicy(), [CHATTERING], [0], {**STEADY, "position": x0}, None, {"traverse": True, "traverse_bin": w}
         )
         step = CHATTERING.cut.a0 * CHATTERING.cut.rpm / 60.0 * dt  # the last step starts one step short of x1
         assert rec["position"][-1, 0] == pytest.approx(x1 - step, abs=1e-12)
         by_bin[w] = _growth(rec, dt)
-        assert by_bin[w] == pytest.approx(frozen[0.5 * (x0 + x1)], rel=1e-3)
-    # and it converges in the bin width (the bins' plants are those of their centres: second order, about 4x per
-    # halving, measured 3.4e-3 then 8.6e-4)
-    assert abs(by_bin[5e-4] - by_bin[1e-3]) < 0.5 * abs(by_bin[1e-3] - by_bin[2e-3])
+        assert by_bin[w] == pytest.approx(mid, rel=1e-3 if w <= 1e-3 else 5e-3)
+    # converging in the bin width (measured: 5.3e-3 from 2 to 1 mm, 4.6e-4 from 0.5 to 0.25 mm)
+    assert abs(by_bin[2.5e-4] - by_bin[5e-4]) < 0.5 * abs(by_bin[1e-3] - by_bin[2e-3])
 
 
 def test_a_pass_chatters_where_the_analytic_limit_is_below_the_depth() -> None:

@@ -19,8 +19,22 @@ W = 2 * np.pi * np.array([20.0, 120.0, 127.0, 160.0, 300.0, 411.0, 600.0, 1100.0
 
 
 def two_modes(version: int) -> lathe_env.TurningParams:
-    p = lathe_env.default_params(version)
+    p = lathe_env.default_params(version)  # (v1's default bar has two modes already)
     return p.replace(bar=p.bar.replace(n_modes=2))
+
+
+def test_the_second_mode_is_left_out_at_its_node() -> None:
+    """Mode 2 of the clamped-pinned bar has a node at 0.4425 m; near it its share of the compliance at the cut
+    falls below SECOND_MODE_MIN_SHARE and bar_at leaves it out (the machine stays valid across the node)."""
+    from lathe_env.workpiece import SECOND_MODE_MIN_SHARE, modal_at
+
+    p = two_modes(1)
+    for x in np.linspace(0.42, 0.47, 51):
+        red = modal_at(p.bar, float(x), 2)
+        q = bar_at(p, float(x))
+        kept = q.mech.m_w2 > 0
+        assert kept == bool(red.k[0] / red.k[1] > SECOND_MODE_MIN_SHARE)
+        assert kept or abs(x - 0.4425) < 6e-3
 
 
 @pytest.mark.parametrize("version", [0, 1])
@@ -85,7 +99,8 @@ def test_the_simulated_boundary_is_the_two_mode_one() -> None:
     """At 0.1 m from the tailstock the second mode raises the passive limit at 1500 rpm by 10 % (0.930 -> 1.028
     mm): a cut between the two limits is stable in the two-mode simulation, one just above its limit grows."""
     p = bar_at(two_modes(1), 0.1)
-    p1 = bar_at(lathe_env.default_params(1), 0.1)
+    one = lathe_env.default_params(1)
+    p1 = bar_at(one.replace(bar=one.bar.replace(n_modes=1)), 0.1)
     lim2, lim1 = float(b_lim(p, 1500.0)), float(b_lim(p1, 1500.0))
     assert lim2 > 1.05 * lim1
     dt = p.sim.dt_control
