@@ -481,8 +481,9 @@ class EnvBatch:
         """Start env ``e`` afresh (drawing its condition from ``rng`` when randomised); its observation and info.
 
         The sensor noise of the whole episode is drawn here, once, from ``rng`` (cheaper than per step, same
-        statistics). Options: ``start`` (``"entry"`` or ``"steady"``; default the batch's ``start``) and
-        ``perturbation`` [m].
+        statistics). Options: ``start`` (``"entry"`` or ``"steady"``; default the batch's ``start``),
+        ``perturbation`` [m] and ``position`` [m from the tailstock end; default the config's]: the workpiece is then
+        the bar's there (:func:`lathe_env.workpiece.bar_at`) and, with ``config.traverse``, the tool moves on from it.
         """
         start, perturbation, position = parse_reset_options(options, self.config.start)
         if position is None:
