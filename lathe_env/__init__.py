@@ -81,9 +81,12 @@ def register_envs() -> None:
     ``Turning-v0``: the default cutting condition, 1500 rpm and b0 = 0.2447 mm = 1.3 x the passive limit there
     (the passive system chatters). ``TurningRandom-v0``: each reset draws rpm in 1200-2000, the modal parameters
     within +-10 % and b0 from 0.5 to 2 x the passive limit of the drawn machine (:class:`RandomConditions`).
-    Episodes end themselves (truncation after ``params.sim.episode_s``, which a parameter set may change), so no
-    ``TimeLimit`` is registered: a registered ``max_episode_steps`` would cut a longer episode short where the
-    env cannot see it. Every id has the native vector env :class:`lathe_env.envs.vector_env.TurningVectorEnv` as its
+    Every spec has ``max_episode_steps`` = the default episode (``params.sim.episode_s`` = 1 s: 2000 control
+    steps), so ``gym.make`` adds Gymnasium's ``TimeLimit`` and libraries know the horizon; the envs also end their
+    episodes themselves after ``params.sim.episode_s``. A parameter set with a longer episode needs
+    ``gym.make(id, params=p, max_episode_steps=p.sim.max_steps)`` (the env warns at its first reset when the
+    ``TimeLimit`` around it is shorter than its episode; the native vector env takes the same keyword and warns when
+    it cuts). Every id has the native vector env :class:`lathe_env.envs.vector_env.TurningVectorEnv` as its
     ``vector_entry_point``: ``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``.
     """
     ids: dict[str, dict[str, Any]] = {
@@ -100,6 +103,7 @@ def register_envs() -> None:
                 entry_point=_ENTRY,
                 vector_entry_point=_VECTOR,
                 kwargs=kwargs,
+                max_episode_steps=default_params(int(kwargs.get("version", 0))).sim.max_steps,
             )
 
 

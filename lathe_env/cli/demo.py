@@ -119,7 +119,9 @@ def run_passive(
     ``b_lim_here`` [m] is the passive limit at the run's speed, for the ratio recorded in the result.
     """
     kwargs: dict[str, Any] = {} if params is None else {"params": params}
-    env = gym.make("lathe_env/Turning-v0", **kwargs)
+    # the registered TimeLimit is the default episode's; a longer run needs its own
+    steps = (default_params() if params is None else params).sim.max_steps
+    env = gym.make("lathe_env/Turning-v0", max_episode_steps=steps, **kwargs)
     _, info = env.reset(seed=seed, options=options)
     action = np.zeros(1, np.float32)
     cols: dict[str, list[float]] = {k: [] for k in ("t", "vibration", "F_ext", "F_mp", "cut_fraction")}

@@ -12,6 +12,7 @@ the options are one :class:`lathe_env.envs.config.EnvConfig`.
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -389,7 +390,9 @@ class EnvBatch:
     only on its own generator, whatever batch it runs in.
     """
 
-    def __init__(self, params: Sequence[TurningParams], config: EnvConfig | None = None) -> None:
+    def __init__(
+        self, params: Sequence[TurningParams], config: EnvConfig | None = None, step_cap: int | None = None
+    ) -> None:
         plist = list(params)
         if not plist:
             raise ValueError("need at least one parameter set")
@@ -400,6 +403,10 @@ class EnvBatch:
         n = len(plist)
         self.n = n
         self.config = cfg
+        #: the longest episode any env may run [control steps] (``None``: each its parameters' own; the vector
+        #: env's ``max_episode_steps``); an episode cut by it is reported once with a warning
+        self.step_cap = step_cap
+        self._warned_cap = False
         self.base_params = plist
         self.params = list(plist)
         self.r_cap = (cfg.damage_limit / cfg.d_ref) ** 2
@@ -456,6 +463,16 @@ class EnvBatch:
         av = self.config.action_volts
         self.u_per_action[e] = p.valve.u_max if av is None else av
         self.max_steps[e] = p.sim.max_steps
+        if self.step_cap is not None and self.step_cap < p.sim.max_steps:
+            self.max_steps[e] = self.step_cap
+            if not self._warned_cap:
+                self._warned_cap = True
+                warnings.warn(
+                    f"max_episode_steps = {self.step_cap} cuts episodes of {p.sim.max_steps} control steps "
+                    f"(params.sim.episode_s = {p.sim.episode_s:g} s); pass max_episode_steps={p.sim.max_steps} to "
+                    "make the whole episode run",
+                    stacklevel=4,
+                )
         self.d_eq[e] = float(self.core.d_eq(e))
         self.rpm[e] = p.cut.rpm
         self.b0[e] = p.cut.b0

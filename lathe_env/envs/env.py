@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import math
+import sys
+import warnings
+from types import FrameType
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
@@ -132,8 +135,11 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     Terminated when ``|e|`` exceeds ``damage_limit`` (default 0.25 mm, 2.5 chip thicknesses) in any sub-step, or
     the moment a state is no longer finite (``info["non_finite"]``; the observation is then zeros and the reward
     that of the damage limit, so no NaN reaches an observation or a reward).
-    Truncated after ``params.sim.episode_s`` (1 s, 2000 steps at 2 kHz). The voltage, spool and pressure
-    limits saturate as on a real rig and never end an episode; ``info`` reports them.
+    Truncated after ``params.sim.episode_s`` (1 s, 2000 steps at 2 kHz); every registered id also has
+    ``max_episode_steps`` = 2000 (Gymnasium's ``TimeLimit``): a longer episode needs ``gym.make(id, params=p,
+    max_episode_steps=p.sim.max_steps)`` (the env warns at its first reset when a shorter ``TimeLimit`` wraps
+    it). The voltage, spool and pressure limits saturate as on a real rig and never end an episode; ``info``
+    reports them.
 
     ## Info
     At every step, SI units: ``x_w, x_ct, d, F_mp, F_ext, u, i, x_v, P_L, in_cut, t``, and ``vibration``
@@ -197,6 +203,7 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.action_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (n_obs,), dtype=np.float32)
         self._trace: NDArray[np.float64] = np.zeros((0, 4))
+        self._checked_limit = False  # the registered TimeLimit against the episode, at the first reset
         self._renderer: TraceRenderer | None = None  # one per episode (made at its first frame)
 
     @property
@@ -215,11 +222,41 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
         super().reset(seed=seed)
         obs, info = self._batch.reset(0, self.np_random, options)
+        if not self._checked_limit:
+            self._checked_limit = True
+            self._warn_if_time_limit_is_shorter()
         if self.render_mode is not None:
             self._trace = np.full((self.params.sim.max_steps + 1, 4), np.nan)
             self._renderer = None
             self._trace[0] = (0.0, info["vibration"], self.core.F[0], 0.0)
         return obs, info
+
+    def _warn_if_time_limit_is_shorter(self) -> None:
+        """Warn when a ``TimeLimit`` wrapper (``gym.make`` adds one: every id registers ``max_episode_steps``)
+        will end this env's episodes before the env does.
+
+        An env cannot see its wrappers, but the first ``reset`` is called through them: the wrapper's frame is on
+        the stack a few levels up. Found there, its limit is the one really applied (the registered one, or what
+        was passed to ``gym.make``), so the warning is exact; a reset called some other way is not checked.
+        """
+        frame: FrameType | None = sys._getframe(2)
+        for _ in range(16):  # TimeLimit -> OrderEnforcing -> PassiveEnvChecker -> this env, and a few spare
+            if frame is None:
+                return
+            wrapper = frame.f_locals.get("self")
+            if isinstance(wrapper, gym.wrappers.TimeLimit):
+                limit = int(wrapper._max_episode_steps)
+                own = int(self._batch.max_steps[0])
+                if limit < own:
+                    name = self.spec.id if self.spec is not None else "this env"
+                    warnings.warn(
+                        f"{name}: a TimeLimit of max_episode_steps={limit} ends this env's episode of {own} control "
+                        f"steps (params.sim.episode_s = {self.params.sim.episode_s:g} s) early; pass "
+                        f"gym.make(..., max_episode_steps={own}) to run it whole",
+                        stacklevel=3,
+                    )
+                return
+            frame = frame.f_back
 
     def step(self, action: Any) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
         a = np.asarray(action, dtype=np.float64)

@@ -66,10 +66,14 @@ class TurningVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
         config: EnvConfig | None = None,
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
         render_mode: str | None = None,
+        max_episode_steps: int | None = None,
         **options: Any,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
             raise ValueError(f"num_envs must be a whole number >= 1, got {num_envs!r}")
+        cap = max_episode_steps
+        if cap is not None and (isinstance(cap, bool) or not isinstance(cap, int | np.integer) or cap < 1):
+            raise ValueError(f"max_episode_steps must be a whole number >= 1 or None, got {cap!r}")
         if render_mode is not None:
             raise ValueError(f"TurningVectorEnv does not render, got render_mode={render_mode!r}")
         try:
@@ -87,7 +91,7 @@ class TurningVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
             plist = list(params)
             if len(plist) != n:
                 raise ValueError(f"params: got {len(plist)} parameter sets for num_envs={n}")
-        self._batch = EnvBatch(plist, cfg)
+        self._batch = EnvBatch(plist, cfg, None if cap is None else int(cap))
         self.config = cfg
         self.num_envs = n
         self.autoreset_mode = mode

@@ -119,6 +119,14 @@ def by_hand(obs: np.ndarray, norm: dict[str, Any]) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------------------ rl-zoo3 smoke
+def test_rl_zoo3_enjoy_imports_with_the_sb3_extra() -> None:
+    """``python -m rl_zoo3.enjoy`` (rl-zoo3's way to watch a model) needs ``requests``, which rl-zoo3 does not
+    declare: the sb3 extra installs it."""
+    pytest.importorskip("rl_zoo3")
+    out = subprocess.run([sys.executable, "-c", "import rl_zoo3.enjoy"], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+
+
 def test_rl_zoo3_trains_from_our_hyperparameter_file(tmp_path: Path) -> None:
     pytest.importorskip("rl_zoo3")
     cmd = [

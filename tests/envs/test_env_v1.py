@@ -87,7 +87,9 @@ def test_info_has_stroke_and_end_stop_on_both_versions() -> None:
 def test_a_full_valve_drives_the_eliminator_onto_its_stop() -> None:
     p = lathe_env.default_params(1)
     env = gym.make(
-        "lathe_env/Turning-v1", params=p.replace(cut=p.cut.replace(b0=0.0), sim=p.sim.replace(episode_s=5.0))
+        "lathe_env/Turning-v1",
+        params=p.replace(cut=p.cut.replace(b0=0.0), sim=p.sim.replace(episode_s=5.0)),
+        max_episode_steps=10_000,
     )
     env.reset(seed=0)
     hit = None
