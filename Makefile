@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 TORCH   := torch==2.13.0
 
-.PHONY: setup test test-slow demo lint format bench clean
+.PHONY: setup test test-slow demo docs lint format bench clean
 
 setup: $(STAMP)
 
@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q $(TORCH)
-	$(BIN)/pip install -q -e ".[plot,sb3,bench,dev]"
+	$(BIN)/pip install -q -e ".[plot,sb3,bench,dev,docs]"
 	touch $(STAMP)
 
 test: setup
@@ -35,6 +35,11 @@ demo: setup
 	$(BIN)/python train.py lobes --out results
 	$(BIN)/python train.py demo --out results
 
+# the site (mkdocs-material + mkdocstrings) into site/; --strict: any warning (a broken link, a docstring the
+# parser misreads) fails the build
+docs: setup
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --site-dir site
+
 lint: setup
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
@@ -50,4 +55,4 @@ bench: setup
 	$(BIN)/python bench/stability_map.py
 
 clean:
-	rm -rf $(VENV) build *.egg-info .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) build site *.egg-info .pytest_cache .mypy_cache .ruff_cache

@@ -115,6 +115,11 @@ def default_gains(version: int = 0) -> PIDGains:
 class CascadePID:
     """The paper's cascade PID as an SB3-style policy on the env's ``"measured"`` observation.
 
+    On the realistic rig (version 1) it reads the filtered acceleration, the coil current and the stroke of the
+    v1 observation, and the current reference gets the stroke-centring term ``-kp_s (x_e - x_b)``: a slow
+    position loop on the eliminator (as active mass dampers have) that holds it off its end stops against the
+    valve's null bias (:func:`centring_gain`, :data:`CENTRING_RAD_S`).
+
     Parameters
     ----------
     params:
@@ -122,11 +127,6 @@ class CascadePID:
         rig version).
     gains:
         Controller gains; default: the tuned gains of the rig version of ``params`` (:data:`GAINS_FILES`).
-
-    On the realistic rig (version 1) it reads the filtered acceleration, the coil current and the stroke of the
-    v1 observation, and the current reference gets the stroke-centring term ``-kp_s (x_e - x_b)``: a slow
-    position loop on the eliminator (as active mass dampers have) that holds it off its end stops against the
-    valve's null bias (:func:`centring_gain`, :data:`CENTRING_RAD_S`).
     """
 
     N_MEM = 5

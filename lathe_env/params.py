@@ -6,7 +6,7 @@ metadata (``dataclasses.fields(MechParams)[0].metadata``). Validation happens at
 
 The defaults describe a steel bar of 40 mm diameter and 1000 mm length turned between chuck and tailstock,
 supported by the hydraulic active holder, with a Moog 760-class flow servovalve. "computed" means derived from the
-physics, "estimate" a typical value a user with a real rig replaces (see ``shared/PARAMETERS.md``).
+physics, "estimate" a typical value a user with a real rig replaces (the parameter table of ``docs/physics.md``).
 
 Examples
 --------
@@ -344,7 +344,7 @@ class BarParams(_Group):
         return x
 
 
-#: Rig versions (DESIGN section 6): 0 the paper's idealised rig, 1 the realistic rig.
+#: Rig versions: 0 the paper's idealised rig, 1 the realistic rig.
 VERSIONS = (0, 1)
 
 #: The fields only the realistic rig models, with the value that means "absent" (the paper's ideal rig, v0).
@@ -437,9 +437,9 @@ class TurningParams:
 
 
 # ---------------------------------------------------------------------------------------- the realistic rig (v1)
-# Sources: shared/PARAMETERS.md, "The realistic rig (v1)". The passive machine is v0's (valve closed, same oil
-# column), so the passive lobes are the same; what changes is the valve's size, its nonidealities, the stops, the
-# sensor chain and the controller's timing.
+# Sources: each ``V1_*`` constant below names its own (the parameter table of docs/physics.md lists them). The
+# passive machine is v0's (valve closed, same oil column), so the passive lobes are the same; what changes is the
+# valve's size, its nonidealities, the stops, the sensor chain and the controller's timing.
 
 #: Flow gain at full spool [m^3/s]: 0.108 L/min no-load at 210 bar, a low-flow servovalve rated 0.062 L/min at
 #: 70 bar valve drop (scaled by sqrt(210/70)): the micro servovalve class (Moog 30 series: up to 12 L/min at

@@ -1,4 +1,4 @@
-"""Stability of regenerative turning in one namespace (the public API of DESIGN.md section 4).
+"""Stability of regenerative turning in one namespace (its public API).
 
 The analytic relative FRF and lobes for the passive system and for linear controllers
 (:mod:`lathe_env.analysis.frequency`), the semi-discretisation (:mod:`lathe_env.analysis.semidiscretisation`),

@@ -31,7 +31,7 @@ def load_script(relpath: str, name: str) -> ModuleType:
 
 
 def one_dof(params: TurningParams, k: float = 1e7, zeta: float = 0.02, fn: float = 200.0) -> TurningParams:
-    """The 1-DOF reference of PARAMETERS.md: holder decoupled (k_w = h_w = 0), tool rigid (k_ct = 1e12)."""
+    """The 1-DOF reference of the parameter table: holder decoupled (k_w = h_w = 0), tool rigid (k_ct = 1e12)."""
     wn = 2 * math.pi * fn
     m = k / wn**2
     return params.replace(

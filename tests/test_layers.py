@@ -28,7 +28,7 @@ def test_import_and_one_env_step_load_no_heavy_extra() -> None:
 
 
 def test_the_stability_facade_is_the_analysis_and_the_maps() -> None:
-    # DESIGN.md section 4 names lathe_env.stability; its functions are the layers' own objects, not copies
+    # the public API names lathe_env.stability; its functions are the layers' own objects, not copies
     from lathe_env import stability
     from lathe_env.analysis import frequency, semidiscretisation
     from lathe_env.evaluation import metrics, stability_maps

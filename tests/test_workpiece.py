@@ -1,5 +1,5 @@
 """The workpiece along the bar: roots, mode shapes, static deflection and the single-mode reduction against
-textbook values, the boundary conditions, a finite-element oracle and the figures of shared/PARAMETERS.md."""
+textbook values, the boundary conditions, a finite-element oracle and the reference figures of the default bar."""
 
 from __future__ import annotations
 
@@ -245,7 +245,7 @@ def test_a_node_has_infinite_modal_mass_and_no_compliance() -> None:
     assert modal_compliance(BAR, 0.0) == 0.0 == static_compliance(BAR, 0.0)
 
 
-# ------------------------------------------------------------------------------ reference figures (PARAMETERS.md)
+# ------------------------------------------------------------------------------ reference figures of the default bar
 def test_default_bar_figures() -> None:
     assert BAR.EI == pytest.approx(26389, rel=1e-4)
     assert BAR.mass == pytest.approx(9.87, rel=5e-3)

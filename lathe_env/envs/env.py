@@ -27,11 +27,11 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     ## Description
     Two rigs (``version``): ``lathe_env/Turning-v1`` (recommended), the realistic rig: a micro servovalve sized
-    for micrometre vibration (0.66 L/min no-load; the action range maps to its rated current) with threshold
+    for micrometre vibration (0.108 L/min no-load; the action range maps to its rated current) with threshold
     (dead band), hysteresis and, in ``TurningRandom-v1``, a null bias drawn per episode; cylinder end stops
     (``info["stroke"]``, ``info["at_end_stop"]``) with an LVDT on the stroke; the accelerometer's anti-aliasing
     filter; one control period of latency (the command of step k acts during step k + 1). ``lathe_env/Turning-v0``:
-    the paper's idealised rig (an ideal valve 50 x larger, no stops, no filter, no latency), kept unchanged so
+    the paper's idealised rig (an ideal valve 300 x larger, no stops, no filter, no latency), kept unchanged so
     that its results reproduce. Parameters: :func:`lathe_env.default_params` ``(version=0 | 1)``.
 
     A steel bar (40 mm x 1000 mm, between chuck and tailstock) is turned; the regenerative cutting force

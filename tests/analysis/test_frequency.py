@@ -1,4 +1,4 @@
-"""The analytic oracle against independent reference figures (PARAMETERS.md) and closed forms."""
+"""The analytic oracle against independent reference figures and closed forms."""
 
 from __future__ import annotations
 

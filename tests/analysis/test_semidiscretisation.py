@@ -37,7 +37,7 @@ def test_delayed_mathieu_reference() -> None:
 
 @pytest.mark.parametrize("rpm", [3000.0, 5000.0, 9500.0])
 def test_one_dof_reference_convergence(p1: TurningParams, rpm: float) -> None:
-    """PARAMETERS.md: +0.03 % to +0.3 % above the analytic boundary at 160 steps per delay, 3000-9500 rpm."""
+    """Reference: +0.03 % to +0.3 % above the analytic boundary at 160 steps per delay, 3000-9500 rpm."""
     rel = stability.sd_b_lim(p1, rpm, steps_per_delay=160) / stability.b_lim(p1, rpm) - 1
     assert 0.0002 < rel < 0.0035
 

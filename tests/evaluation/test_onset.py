@@ -1,4 +1,4 @@
-"""The simulator's chatter onset against the analytic boundary b_lim (DESIGN.md section 3: within 2 %)."""
+"""The simulator's chatter onset against the analytic boundary b_lim (within 2 %)."""
 
 from __future__ import annotations
 
