@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from lathe_env.cli.common import CLIError, load_policy, require_pid, require_plotting, show_progress
+from lathe_env.evaluation import stability_gain
 from lathe_env.figures import plot_controller_lobes
 from lathe_env.params import default_params
 from lathe_env.stability import b_lim, lobes, stability_map
@@ -57,7 +58,7 @@ def run(cfg: LobesArgs, argv: Sequence[str]) -> int:
     band = (rpm >= BAND[0]) & (rpm <= BAND[1])
     pid_min, passive_min = float(np.min(pid.b_lim[band])), float(np.min(passive.b_lim[band]))
     gain = pid_min / passive_min
-    smap, map_name = None, ""
+    smap, map_name, starts_title = None, "", ""
     if cfg.map:
         lp = load_policy(cfg.policy)
         map_name = lp.name
@@ -74,6 +75,20 @@ def run(cfg: LobesArgs, argv: Sequence[str]) -> int:
             )
         else:
             print(f"{lp.name}: the map has speeds without a boundary inside its grid (stable at 0.6 mm or at 0.05 mm)")
+        # the map is from a 1 um kick; a nonlinear policy's boundary depends on the start: the gain from each
+        t0 = time.perf_counter()
+        per_start = stability_gain(
+            lp.policy, p, np.linspace(mrpm[0], mrpm[-1], 9), b_grid=np.geomspace(0.5 * passive_min, mb[-1], 30),
+            env_kwargs=lp.env_kwargs,
+        )  # fmt: skip
+        print(
+            f"simulated {per_start.summary()} (kicks from steady cutting and tool entry, 9 speeds, "
+            f"{time.perf_counter() - t0:.1f} s)"
+        )
+        starts_title = (
+            f"\n{lp.name}, simulated: gain {per_start.by_start[1e-6]:.2f} from a 1 um kick, {per_start.worst:.2f} "
+            "at worst over kicks of 1, 10, 50 um and tool entry"
+        )
     name = "lobes_pid.png" if not cfg.map or cfg.policy == "pid" else f"lobes_{Path(cfg.policy).stem}.png"
     plot_controller_lobes(
         p,
@@ -82,7 +97,7 @@ def run(cfg: LobesArgs, argv: Sequence[str]) -> int:
         Path(cfg.out) / name,
         title=(
             f"Analytic stability lobes; stability gain over {BAND[0]:.0f}-{BAND[1]:.0f} rpm: {gain:.2f} "
-            f"(min b_lim {pid_min * 1e3:.3f} vs {passive_min * 1e3:.3f} mm)"
+            f"(min b_lim {pid_min * 1e3:.3f} vs {passive_min * 1e3:.3f} mm)" + starts_title
         ),
         controller_label="cascade PID (tuned gains, sampled at 2 kHz)",
         band=BAND,

@@ -12,7 +12,13 @@ from lathe_env.evaluation.bar_pass import PassResult, simulate_pass
 from lathe_env.evaluation.protocol import EvalProtocol, default_protocol
 from lathe_env.evaluation.rollout import PassivePolicy, Policy, record_episode, run_lockstep
 from lathe_env.evaluation.scoring import CHATTER_GROWTH, CHATTER_RMS_UM, METRICS, EvalResult, evaluate
-from lathe_env.evaluation.stability_maps import StabilityMap, simulated_growth_rate, stability_map
+from lathe_env.evaluation.stability_maps import (
+    StabilityGain,
+    StabilityMap,
+    simulated_growth_rate,
+    stability_gain,
+    stability_map,
+)
 from lathe_env.evaluation.tables import runs_csv, seed_table, summary_table
 
 __all__ = [
@@ -24,6 +30,7 @@ __all__ = [
     "PassResult",
     "PassivePolicy",
     "Policy",
+    "StabilityGain",
     "StabilityMap",
     "default_protocol",
     "evaluate",
@@ -33,6 +40,7 @@ __all__ = [
     "seed_table",
     "simulate_pass",
     "simulated_growth_rate",
+    "stability_gain",
     "stability_map",
     "summary_table",
 ]
