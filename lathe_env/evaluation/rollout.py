@@ -74,8 +74,9 @@ def run_lockstep(
     physics advances in one call per step.
 
     Returns arrays ``(n_steps, n_envs)``: ``vibration`` [m], ``u`` [V], ``i`` [A], ``x_v`` [1], ``P_L`` [Pa],
-    ``stroke`` [m], ``position`` [m from the tailstock end], ``sat`` (any limit active), ``at_end_stop``,
-    ``in_cut``, ``F_mp`` and ``F_ext`` [N], ``t`` [s],
+    ``stroke`` [m], ``position`` [m from the tailstock end], ``sat`` (any hardware limit active), ``own_sat``
+    (the action at the end of the policy's own range, +-1), ``at_end_stop``, ``in_cut``, ``F_mp`` and ``F_ext``
+    [N], ``t`` [s],
     and ``terminated`` (n_envs,). The env runs the rig version of the parameters (``EnvConfig.version``).
     ``n_steps`` is the longest episode of the batch; a run that ends early holds all its last values to the end
     (the vector env's autoreset steps after it are discarded), so a run's record does not depend on which other
@@ -92,6 +93,7 @@ def run_lockstep(
     keys = ("vibration", "u", "i", "x_v", "P_L", "stroke", "F_mp", "F_ext", "t", "position")
     rec: dict[str, NDArray[Any]] = {k: np.zeros((n_steps, n)) for k in keys}
     rec["sat"] = np.zeros((n_steps, n), dtype=bool)
+    rec["own_sat"] = np.zeros((n_steps, n), dtype=bool)
     rec["at_end_stop"] = np.zeros((n_steps, n), dtype=bool)
     rec["in_cut"] = np.ones((n_steps, n), dtype=bool)
     done = np.zeros(n, dtype=bool)
@@ -101,9 +103,11 @@ def run_lockstep(
     for k in range(n_steps):
         actions, state = policy.predict(obs, state=state, episode_start=episode_start, deterministic=True)
         episode_start[:] = False
-        obs, _, term, trunc, info = venv.step(np.asarray(actions, dtype=np.float32).reshape(n, -1))
+        act = np.asarray(actions, dtype=np.float32).reshape(n, -1)
+        obs, _, term, trunc, info = venv.step(act)
         step = {key: info[key] for key in keys}
         step["sat"] = (np.abs(info["u"]) >= u_lim) | info["spool_saturated"] | info["pressure_saturated"]
+        step["own_sat"] = np.abs(act[:, 0]) >= 1.0 - 1e-6  # at (or beyond) the end of the policy's own range
         step["in_cut"] = info["in_cut"]
         step["at_end_stop"] = info["at_end_stop"]
         for key, val in step.items():

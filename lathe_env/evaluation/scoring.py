@@ -23,8 +23,10 @@ Metrics per run (vibration ``v = d - d_eq``, the relative displacement about the
 * ``rms_um``, ``peak_um``: RMS and peak of ``v`` over the second half of the episode [um];
 * ``settling_s``: the end of the last 10 ms window whose RMS exceeds 10 % of the largest window RMS of the run
   (the episode length when the vibration never settles) [s];
-* ``u_rms_V``: RMS servovalve voltage [V]; ``sat_frac``: fraction of control steps with the amplifier, the spool
-  or the relief valve at its limit;
+* ``u_rms_V``: RMS servovalve voltage [V]; ``sat_frac``: fraction of control steps with the hardware at a limit
+  (the amplifier, the spool or the relief valve); ``own_sat_frac``: fraction of control steps with the policy's
+  action at the end of its own range (action +-1 = the env's ``action_volts``: a policy whose range is smaller
+  than the amplifier's, as the shipped SAC's 10 mV, saturates there long before the hardware does);
 * ``growth``: exponential growth rate of ``v`` over the second half [1/s] (:func:`lathe_env.stability.
   growth_rate`); ``chatter``: ``growth > 0.1 /s`` with an RMS above 1 um (below that it is the sensor-noise
   floor of a closed loop), or the tool left the cut, or the damage limit ended the run.
@@ -57,7 +59,7 @@ CHATTER_GROWTH = 0.1
 #: sensor-noise floor of a closed loop (about 0.1-0.3 um), not chatter.
 CHATTER_RMS_UM = 1.0
 #: Metrics of a run, in table order.
-METRICS = ("rms_um", "peak_um", "settling_s", "u_rms_V", "sat_frac", "growth")
+METRICS = ("rms_um", "peak_um", "settling_s", "u_rms_V", "sat_frac", "own_sat_frac", "growth")
 
 
 @dataclass
@@ -79,8 +81,15 @@ class EvalResult:
         return out
 
 
-def _run_metrics(v: NDArray[np.float64], u: NDArray[np.float64], sat: NDArray[np.bool_], dt: float) -> dict[str, Any]:
-    """The metrics of one run (module docstring) from its vibration, voltage and saturation records."""
+def _run_metrics(
+    v: NDArray[np.float64],
+    u: NDArray[np.float64],
+    sat: NDArray[np.bool_],
+    dt: float,
+    own_sat: NDArray[np.bool_] | None = None,
+) -> dict[str, Any]:
+    """The metrics of one run (module docstring) from its vibration, voltage and saturation records (``sat``:
+    the hardware's limits; ``own_sat``: the policy's own action range, none if not given)."""
     n = v.shape[0]
     half = v[n // 2 :]
     settling = settling_time(v, dt, window_s=0.01, fraction=0.1)
@@ -94,6 +103,7 @@ def _run_metrics(v: NDArray[np.float64], u: NDArray[np.float64], sat: NDArray[np
         "settling_s": float(settling),
         "u_rms_V": float(rms(u)),
         "sat_frac": float(np.mean(sat)),
+        "own_sat_frac": 0.0 if own_sat is None else float(np.mean(own_sat)),
         "growth": sigma,
     }
 
@@ -119,7 +129,7 @@ def evaluate(
     dt = runs[0]["params"].sim.dt_control
     result = EvalResult(name=name)
     for e, r in enumerate(runs):
-        m = _run_metrics(rec["vibration"][:, e], rec["u"][:, e], rec["sat"][:, e], dt)
+        m = _run_metrics(rec["vibration"][:, e], rec["u"][:, e], rec["sat"][:, e], dt, rec["own_sat"][:, e])
         left_cut = not bool(rec["in_cut"][:, e].all())
         term = bool(rec["terminated"][e])
         growing = math.isfinite(m["growth"]) and m["growth"] > CHATTER_GROWTH and m["rms_um"] > CHATTER_RMS_UM

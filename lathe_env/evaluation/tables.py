@@ -33,7 +33,8 @@ TABLE_METRICS = (
     ("peak_um", "peak [um]", 2),
     ("settling_s", "settling [s]", 3),
     ("u_rms_V", "u_rms [V]", 2),
-    ("sat_frac", "sat_frac", 3),
+    ("sat_frac", "sat hardware", 3),
+    ("own_sat_frac", "sat own range", 3),
 )
 
 
@@ -175,8 +176,10 @@ def protocol_text(proto: EvalProtocol, reduced: bool) -> str:
         "- RMS, peak: RMS and peak |v| over the second half of the episode [um] (`rms_um`, `peak_um`);\n"
         "- settling: end of the last 10 ms window whose RMS exceeds 10 % of the largest window RMS of the run, "
         "the episode length if the vibration never settles [s] (`settling_s`);\n"
-        "- u_rms: RMS servovalve voltage [V] (`u_rms_V`); sat_frac: fraction of control steps with the voltage "
-        "at the amplifier limit, the spool at its end stop or the relief valve open (`sat_frac`);\n"
+        "- u_rms: RMS servovalve voltage [V] (`u_rms_V`); sat hardware: fraction of control steps with the "
+        "voltage at the amplifier limit, the spool at its end stop or the relief valve open (`sat_frac`); sat own "
+        "range: fraction of control steps with the policy's action at the end of its own range, action +-1 = the "
+        "env's `action_volts` (`own_sat_frac`);\n"
         f"- no chatter: runs without chatter [%]; chatter = growth rate of v over the second half "
         f"> {CHATTER_GROWTH:g} 1/s with an RMS above {CHATTER_RMS_UM:g} um (below that it is the sensor-noise "
         "floor of a closed loop), or the tool left the cut, or the damage limit ended the run;\n"

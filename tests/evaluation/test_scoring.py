@@ -297,3 +297,29 @@ def test_a_core_install_evaluates_without_tqdm(monkeypatch: pytest.MonkeyPatch) 
     monkeypatch.setattr(builtins, "__import__", no_tqdm)
     res = evaluate(PassivePolicy(), REDUCED, progress=True)
     assert len(res.runs) == 4
+
+
+class _Constant:
+    """A policy that always sends ``value`` (in units of its own action range)."""
+
+    def __init__(self, value: float) -> None:
+        self.value = value
+
+    def predict(self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True) -> Any:
+        return np.full((np.asarray(obs).shape[0], 1), self.value, dtype=np.float32), state
+
+
+@pytest.mark.parametrize(("value", "own"), [(1.0, 1.0), (-3.0, 1.0), (0.5, 0.0)])
+def test_saturation_of_the_policys_own_range_is_counted_apart_from_the_hardware(value: float, own: float) -> None:
+    """With a 10 mV action range (the shipped SAC's) the policy saturates its own range while the amplifier
+    (10 V), the spool and the relief valve stay far from theirs: the two fractions are reported separately."""
+    res = evaluate(_Constant(value), REDUCED, name="constant", env_kwargs={"action_volts": 0.01})
+    for run in res.runs:
+        assert run["own_sat_frac"] == own
+        assert run["sat_frac"] == 0.0
+    # action 1 = u_max (10 V on v0): even half of it (1.7 x the rated current) holds the spool on its stop, so
+    # the hardware saturates whether or not the policy's own range does
+    full = evaluate(_Constant(value), REDUCED, name="full range")
+    for run in full.runs:
+        assert run["own_sat_frac"] == own
+        assert run["sat_frac"] > 0.9
