@@ -34,6 +34,16 @@ class RigReportArgs:
     """null bias of those runs, fraction of rated current (the catalogue's bound: 2 %)"""
 
 
+#: Levels below this fraction of their range are written 0: with zero gains the valve's signals are rounding
+#: (1e-17 to 1e-15 of the range, different on another CPU), not a level.
+_ROUNDING = 1e-12
+
+
+def _pct(fraction: float) -> float:
+    """``fraction`` of a range in percent, 0 below :data:`_ROUNDING`."""
+    return 0.0 if abs(fraction) < _ROUNDING else 100.0 * fraction
+
+
 def ablations(p: TurningParams) -> list[tuple[str, TurningParams]]:
     """The rig with every nonideality off (the ideal valve, no latency, a transparent sensor filter), then with
     one at a time at its v1 default, then all (``p`` itself)."""
@@ -108,7 +118,8 @@ def run(cfg: RigReportArgs, argv: Sequence[str]) -> int:
             whole = hardware_levels(rec, q)
 
             def cell(key: str, lv: dict[str, float] = lv, whole: dict[str, float] = whole) -> str:
-                return f"{whole[key + '_rms'] * 100:.3g} / {lv[key + '_rms'] * 100:.3g} / {lv[key + '_peak'] * 100:.3g}"
+                vals = (whole[key + "_rms"], lv[key + "_rms"], lv[key + "_peak"])
+                return " / ".join(f"{_pct(v):.3g}" for v in vals)
 
             md.append(
                 f"| v{version} | {label} | {metrics.rms(rec['vibration'][half]) * 1e6:.3g} | {cell('u')} | "
