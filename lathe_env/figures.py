@@ -27,6 +27,7 @@ from lathe_env.analysis import Lobes
 from lathe_env.analysis.along_bar import BarLobes
 from lathe_env.atomic import atomic_output
 from lathe_env.evaluation import EvalResult, PassResult, StabilityMap
+from lathe_env.evaluation.bar_pass import runs_of
 from lathe_env.evaluation.metrics import envelope, rms
 from lathe_env.params import TurningParams
 
@@ -389,12 +390,6 @@ def plot_learning_curve(rows: Sequence[Mapping[str, float]], path: str | os.Path
 
 
 # ------------------------------------------------------------------------------------------------ along the bar
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    """The ``[start, stop)`` index ranges of the runs of True in ``mask``."""
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], np.asarray(mask, dtype=int), [0]])))
-    return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2], strict=True)]
-
-
 def _short(name: str) -> str:
     """A policy's name as a legend writes it (``pid`` -> ``PID``)."""
     return "PID" if name == "pid" else name
@@ -495,7 +490,7 @@ def plot_bar_pass(
         x_mm = res.positions * 1e3
         label = f"{_short(name)}: {100 * res.chatter_free_fraction:.1f} % of the pass chatter-free"
         top.semilogy(x_mm, res.rms_um, color=colors[k], lw=1.0, label=label)
-        for a, b in _runs(res.chatter):
+        for a, b in runs_of(res.chatter):
             lo_mm, hi_mm = res.edges[a] * 1e3, res.edges[b] * 1e3
             top.axvspan(lo_mm, hi_mm, color=colors[k], alpha=0.08, lw=0)
             top.axvspan(lo_mm, hi_mm, ymin=1 - (k + 1) * band, ymax=1 - k * band, color=colors[k], alpha=0.85, lw=0)

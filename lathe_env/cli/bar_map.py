@@ -20,6 +20,7 @@ from lathe_env.analysis.along_bar import BarLobes, lobes_along_bar
 from lathe_env.atomic import atomic_write
 from lathe_env.cli.common import CLIError, command_line, require_pid, require_plotting
 from lathe_env.evaluation import PassivePolicy, PassResult, simulate_pass
+from lathe_env.evaluation.bar_pass import runs_of
 from lathe_env.evaluation.scoring import CHATTER_RMS_UM
 from lathe_env.params import BarParams, default_params
 from lathe_env.workpiece import modal_compliance, single_mode_error, static_compliance
@@ -103,8 +104,9 @@ def _columns(bl: BarLobes, rpm: Sequence[float]) -> BarLobes:
     return BarLobes(bl.positions, bl.rpm[j], bl.b_lim[:, j], bl.f_chatter[:, j])
 
 
-def _workpiece_note(n_modes: int) -> str:
-    """What the workpiece of the analysis is, for ``bar.n_modes``."""
+def _workpiece_note(n_modes: int, passive: BarLobes) -> str:
+    """What the workpiece of the analysis is, for ``bar.n_modes``, and the limit at the ends of the grid
+    (``passive``: the passive map), where the bar is stiffest."""
     if n_modes == 1:
         what = (
             "the bar's single first mode reduced to the cutting point (`lathe_env.workpiece.bar_at`); near the "
@@ -115,9 +117,13 @@ def _workpiece_note(n_modes: int) -> str:
             f"the bar's first {n_modes} bending modes reduced to the cutting point (`lathe_env.workpiece.bar_at`, "
             f"bar.n_modes = {n_modes}); the table at the end says what the first mode alone would leave out"
         )
+    ends = passive.b_lim[[0, -1]]
+    freq = float(np.nanmedian(passive.f_chatter[[0, -1]]))
+    x0, x1 = passive.positions[0] * 1e3, passive.positions[-1] * 1e3
     return (
-        f"The workpiece at each position is {what}. Where the bar is stiff (within about 150 mm of a support) the "
-        "limit levels off at 1.23-1.27 mm: the rest of the machine's, the tool's own mode near 1170 Hz."
+        f"The workpiece at each position is {what}. At the ends of the grid ({x0:.0f} and {x1:.0f} mm), where the "
+        f"bar is stiffest, the passive limit is {np.min(ends) * 1e3:.2f}-{np.max(ends) * 1e3:.2f} mm with chatter "
+        f"near {freq:.0f} Hz: there the rest of the machine sets it."
     )
 
 
@@ -155,11 +161,13 @@ def _mode_error_table(bar: BarParams, positions: Sequence[float]) -> list[str]:
             "Towards the supports the single mode is qualitatively wrong in the band, so the limits above there "
             "are the single mode's, not the beam's."
         )
+    ok = [f"{x * 1e3:.0f}" for k, x in enumerate(positions) if abs(err.static_error[k]) < 0.08]
+    close = (", ".join(ok) + " mm") if ok else "none"
     md += [
         "",
         "Static error: the modes' static compliance at the cut against the beam's (negative: too stiff). Dynamic: "
-        "the largest |G_1 / G - 1| over the chatter band. Between 300 and 500 mm the single mode is within 8 % "
-        f"statically and 19 % in the band. {used}",
+        f"the largest |G_1 / G - 1| over the chatter band. The single mode is within 8 % statically at {close} of "
+        f"these positions. {used}",
         "",
     ]
     return md
@@ -175,8 +183,7 @@ def _stretches(x: np.ndarray, mask: np.ndarray, edges: np.ndarray | None = None)
     if edges is None:
         mid = 0.5 * (x[1:] + x[:-1])
         edges = np.concatenate([[x[0]], mid, [x[-1]]])
-    idx = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(int), [0]])))
-    parts = [f"{edges[a] * 1e3:.0f}-{edges[b] * 1e3:.0f}" for a, b in zip(idx[::2], idx[1::2], strict=True)]
+    parts = [f"{edges[a] * 1e3:.0f}-{edges[b] * 1e3:.0f}" for a, b in runs_of(mask)]
     return ", ".join(parts) + " mm" if parts else "none"
 
 
@@ -244,7 +251,7 @@ def run(cfg: BarMapArgs, argv: Sequence[str]) -> int:
         + ("" if cfg.no_pass else ", `bar_pass.png`")
         + ".",
         "",
-        _workpiece_note(p.bar.n_modes),
+        _workpiece_note(p.bar.n_modes, maps["passive"]),
         "",
         "## b_lim along the bar [mm]",
         "",

@@ -581,15 +581,11 @@ class EnvBatch:
         self._traverse_factor[e] = (m.m_w / ref.m_w, m.k_ws / ref.k_ws, m.h_ws / ref.h_ws)
         self.feed[e] = p.cut.a0 * p.cut.rpm / 60.0 * p.sim.dt_control  # [m per control step]
         self.pass_end[e] = p.bar.working_range[1]
-        self._bin[e] = -1
-        self._follow_position(e)
+        self._enter_bin(e, math.floor(x0 / self.config.traverse_bin))
 
-    def _follow_position(self, e: int) -> None:
-        """Give env ``e`` the plant of the bin its tool is in, if it moved into another one."""
+    def _enter_bin(self, e: int, j: int) -> None:
+        """Give env ``e`` the plant of position bin ``j`` (the tool moved into it)."""
         w = self.config.traverse_bin
-        j = math.floor(float(self.position[e]) / w)
-        if j == self._bin[e]:
-            return
         self._bin[e] = j
         p = self._traverse_base[e]
         centre = min(max((j + 0.5) * w, w * 1e-3), p.bar.L - w * 1e-3)  # a bin on a support: just inside it
@@ -628,9 +624,9 @@ class EnvBatch:
             # the tool's position at the start of this step decides the plant of the step
             moving = self.steps > 0
             self.position[moving] += self.feed[moving]
-            crossed = np.floor(self.position / cfg.traverse_bin).astype(np.int64) != self._bin
-            for e in np.flatnonzero(crossed).tolist():
-                self._follow_position(e)
+            bins = np.floor(self.position / cfg.traverse_bin).astype(np.int64)
+            for e in np.flatnonzero(bins != self._bin).tolist():
+                self._enter_bin(e, int(bins[e]))
         out = core.step(self.u)
         if self.obs_kind in (OBS_FULL, OBS_FULL_V1):
             self._s_del[:] = core.delayed_surface()

@@ -31,7 +31,13 @@ from lathe_env.evaluation.rollout import Policy, progress_bar, run_lockstep
 from lathe_env.evaluation.scoring import CHATTER_RMS_UM
 from lathe_env.params import TurningParams
 
-__all__ = ["PassResult", "simulate_pass"]
+__all__ = ["PassResult", "runs_of", "simulate_pass"]
+
+
+def runs_of(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
+    """The ``[start, stop)`` index ranges of the runs of True in ``mask`` (the chattering stretches of a pass)."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], np.asarray(mask, dtype=int), [0]])))
+    return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2], strict=True)]
 
 
 @dataclass(frozen=True)

@@ -235,5 +235,5 @@ def stability_gain(
         all_stable = m.stable.all(axis=0)
         bnd = np.where(all_stable, bs[-1], bnd)
         boundary[st] = bnd
-        gains[st] = float(np.nanmin(np.where(np.isnan(bnd), 0.0, bnd)) / floor)
+        gains[st] = float(np.min(np.nan_to_num(bnd, nan=0.0)) / floor)  # NaN: chatter at the first depth
     return StabilityGain(rpm=rpm, passive=passive, boundary=boundary, by_start=gains)
