@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -71,10 +72,18 @@ class EvalProtocol:
         """Runs per policy."""
         return len(self.rpm_grid) * len(self.b_ratios) * len(self.seeds) * max(1, len(self.positions))
 
-    def conditions(self, params: TurningParams | None = None) -> list[dict[str, Any]]:
+    def conditions(
+        self,
+        params: TurningParams | None = None,
+        variation: Callable[[TurningParams], TurningParams] | None = None,
+    ) -> list[dict[str, Any]]:
         """Every run of the grid: ``rpm``, ``b_ratio``, ``b0 = b_ratio * b_floor`` [m], ``b_lim`` (the passive
         limit of the run's machine at that speed) [m], ``seed``, its ``params``, and ``position`` [m] when the
-        grid has positions."""
+        grid has positions.
+
+        ``variation`` changes each run's machine last (after the bar's modes at the position and the cutting
+        condition are in it), e.g. a plant error of a robustness check; ``b_floor``, ``b0`` and ``b_lim`` stay
+        those of the nominal machine: the depths a machinist programmes do not know the error."""
         floor = self.floor(params)
         runs = []
         for position, machine in self.machines(params):
@@ -86,6 +95,8 @@ class EvalProtocol:
                         cut=machine.cut.replace(rpm=rpm, b0=ratio * floor),
                         sim=machine.sim.replace(episode_s=self.episode_s),
                     )
+                    if variation is not None:
+                        p = variation(p)
                     for seed in self.seeds:
                         runs.append(
                             {

@@ -38,7 +38,7 @@ chatter.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -116,10 +116,14 @@ def evaluate(
     name: str = "policy",
     progress: bool = False,
     env_kwargs: EnvConfig | Mapping[str, Any] | None = None,
+    variation: Callable[[TurningParams], TurningParams] | None = None,
 ) -> EvalResult:
-    """Score ``policy`` on every run of ``protocol`` (all runs in one lockstep batch). Deterministic."""
+    """Score ``policy`` on every run of ``protocol`` (all runs in one lockstep batch). Deterministic.
+
+    ``variation`` changes each run's machine after the protocol built it (:meth:`EvalProtocol.conditions`): the
+    plant errors of a robustness check, the policy unchanged."""
     proto = default_protocol() if protocol is None else protocol
-    runs = proto.conditions(params)
+    runs = proto.conditions(params, variation)
     plist = [r["params"] for r in runs]
     bar = progress_bar(progress, max(q.sim.max_steps for q in plist), f"evaluate {name}")
     on_step = (lambda _k: bar.update(1)) if bar else None
