@@ -4,12 +4,27 @@
 * :mod:`~lathe_env.evaluation.rollout`: any policy with SB3's ``predict`` on many lathes at once;
 * :mod:`~lathe_env.evaluation.metrics`: RMS, peak, growth rate, envelope, dominant frequency, settling time;
 * :mod:`~lathe_env.evaluation.scoring`: :func:`evaluate`, the per-run metrics and the chatter rule;
+* :mod:`~lathe_env.evaluation.robustness`: the robustness set (plant errors, the policy unchanged) and the held-out
+  grid;
 * :mod:`~lathe_env.evaluation.stability_maps`: the simulated stability boundary of any policy;
 * :mod:`~lathe_env.evaluation.tables`: the benchmark's Markdown tables and CSV.
 """
 
 from lathe_env.evaluation.bar_pass import PassResult, simulate_pass
 from lathe_env.evaluation.protocol import EvalProtocol, default_protocol
+from lathe_env.evaluation.robustness import (
+    HELD_OUT_B_RATIOS,
+    HELD_OUT_POSITIONS_V1,
+    HELD_OUT_RPM,
+    HELD_OUT_SEEDS,
+    ROBUSTNESS_V0,
+    ROBUSTNESS_V1,
+    PlantVariation,
+    RobustnessResult,
+    evaluate_robustness,
+    held_out_protocol,
+    robustness_variations,
+)
 from lathe_env.evaluation.rollout import PassivePolicy, Policy, record_episode, run_lockstep
 from lathe_env.evaluation.scoring import CHATTER_GROWTH, CHATTER_RMS_UM, METRICS, EvalResult, evaluate
 from lathe_env.evaluation.stability_maps import (
@@ -24,17 +39,28 @@ from lathe_env.evaluation.tables import runs_csv, seed_table, summary_table
 __all__ = [
     "CHATTER_GROWTH",
     "CHATTER_RMS_UM",
+    "HELD_OUT_B_RATIOS",
+    "HELD_OUT_POSITIONS_V1",
+    "HELD_OUT_RPM",
+    "HELD_OUT_SEEDS",
     "METRICS",
+    "ROBUSTNESS_V0",
+    "ROBUSTNESS_V1",
     "EvalProtocol",
     "EvalResult",
     "PassResult",
     "PassivePolicy",
+    "PlantVariation",
     "Policy",
+    "RobustnessResult",
     "StabilityGain",
     "StabilityMap",
     "default_protocol",
     "evaluate",
+    "evaluate_robustness",
+    "held_out_protocol",
     "record_episode",
+    "robustness_variations",
     "run_lockstep",
     "runs_csv",
     "seed_table",
