@@ -18,6 +18,7 @@ from lathe_env.cli.common import (
     LoadedPolicy,
     command_line,
     import_pid,
+    load_lqg,
     load_pid,
     load_policy,
     load_sb3,
@@ -63,19 +64,20 @@ def model_files(folder: Path) -> list[Path]:
 
 
 def policies_to_score(models: Path, version: int = 0) -> list[LoadedPolicy]:
-    """passive, pid (if ``agents.pid`` exists) and every model under ``models`` trained on rig ``version``, with
+    """passive, pid (if ``agents.pid`` exists), lqg and every model under ``models`` trained on rig ``version``, with
     unique names."""
     policies = [load_policy("passive")]
     if import_pid() is None:
         print("warning: agents.pid cannot be imported; the benchmark runs without the PID", file=sys.stderr)
     else:
         policies.append(load_pid(version))
+    policies.append(load_lqg(version))
     used = {lp.name for lp in policies}
     for f in model_files(models):
         lp = load_sb3(f)
         if int(lp.env_kwargs.get("version", 0)) != version:
             continue
-        if lp.name in used:  # same stem twice (or a model called passive/pid): name it by its relative path
+        if lp.name in used:  # same stem twice (or a model called passive/pid/lqg): name it by its relative path
             lp.name = f.relative_to(models).with_suffix("").as_posix()
         used.add(lp.name)
         policies.append(lp)

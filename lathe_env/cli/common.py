@@ -36,6 +36,7 @@ __all__ = [
     "field_docs",
     "import_pid",
     "load_attr",
+    "load_lqg",
     "load_pid",
     "load_policy",
     "load_sb3",
@@ -192,6 +193,22 @@ def load_pid(version: int = 0) -> LoadedPolicy:
     return LoadedPolicy("pid", pid, f"`agents.pid.{call}`, the paper's cascade PID with the {source}")
 
 
+def load_lqg(version: int = 0) -> LoadedPolicy:
+    """``agents.lqg.LQG(default_params(version))``: the scheduled LQG with its default weights."""
+    from agents.lqg import LQG  # the baseline's design needs scipy's Riccati solvers, imported when asked for
+
+    lqg = LQG(default_params(version))
+    w = ", ".join(f"{k} = {v:.3g}" for k, v in dataclasses.asdict(lqg.weights).items())
+    sensors = "acceleration, current and stroke" if version == 1 else "acceleration and current"
+    return LoadedPolicy(
+        "lqg",
+        lqg,
+        f"`agents.lqg.LQG(default_params({version}))`, a Kalman filter and LQR on the sampled delayed loop from the "
+        f"PID's sensors ({sensors}), scheduled on speed, width of cut{' and tool position' if version else ''}; "
+        f"weights {w}",
+    )
+
+
 def parse_env_kwargs(text: str | None) -> EnvConfig | None:
     """``--env-kwargs`` (a JSON object of env options, e.g. '{"history": 16, "action_volts": 0.01}') as an
     :class:`EnvConfig`; None when not given. Bad JSON or options are a :class:`CLIError`."""
@@ -261,22 +278,24 @@ def load_sb3(path: Path, env_config: EnvConfig | None = None, vecnormalize: str 
 def load_policy(
     spec: str, env_config: EnvConfig | None = None, vecnormalize: str | None = None, version: int = 0
 ) -> LoadedPolicy:
-    """``passive``, ``pid`` (the PID of rig ``version``), the path of an SB3 model ``.zip`` or ``module:attr``;
-    anything else is a :class:`CLIError`. ``env_config`` (``--env-kwargs``) gives the env options of a bare model
-    or your own policy."""
+    """``passive``, ``pid`` or ``lqg`` (the PID or the LQG of rig ``version``), the path of an SB3 model ``.zip``
+    or ``module:attr``; anything else is a :class:`CLIError`. ``env_config`` (``--env-kwargs``) gives the env
+    options of a bare model or your own policy."""
     if spec == "passive":
         return LoadedPolicy(
             "passive", PassivePolicy(), "valve voltage 0 at every step (the oil column is a closed hydraulic spring)"
         )
     if spec == "pid":
         return load_pid(version)
+    if spec == "lqg":
+        return load_lqg(version)
     path = Path(spec)
     if path.suffix.lower() == ".zip" or path.is_dir():  # a model file, or an rl-zoo3 run folder
         return load_sb3(path, env_config, vecnormalize)
     if ":" in spec and not path.exists():
         return load_attr(spec, env_config)
     raise CLIError(
-        f"unknown --policy {spec!r}: expected 'passive', 'pid', the path of an SB3 model .zip or module:attr"
+        f"unknown --policy {spec!r}: expected 'passive', 'pid', 'lqg', the path of an SB3 model .zip or module:attr"
     )
 
 

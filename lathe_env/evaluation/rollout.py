@@ -78,7 +78,10 @@ def run_lockstep(
     (the action at the end of the policy's own range, +-1), ``at_end_stop``, ``in_cut``, ``F_mp`` and ``F_ext``
     [N], ``t`` [s],
     and ``terminated`` (n_envs,). The env runs the rig version of the parameters (``EnvConfig.version``).
-    ``n_steps`` is the longest episode of the batch; a run that ends early holds all its last values to the end
+    A policy with a ``schedule(rpm, b0, position)`` method (a gain-scheduled controller, ``agents.lqg.LQG``)
+    is told each run's programmed speed [1/min], width of cut [m] and tool position [m] after the reset: what the
+    machine's control knows, never the run's drawn plant. ``n_steps`` is the longest episode of the batch; a run
+    that ends early holds all its last values to the end
     (the vector env's autoreset steps after it are discarded), so a run's record does not depend on which other
     runs share its batch.
     """
@@ -87,7 +90,10 @@ def run_lockstep(
     # the parameter sets fix the conditions: a trained policy's own randomisation must not redraw them
     cfg = EnvConfig.from_kwargs(env_kwargs).replace(randomize=None, version=plist[0].version)
     venv = TurningVectorEnv(n, plist, config=cfg)
-    obs, _ = venv.reset(seed=[int(s) for s in seeds], options=options)
+    obs, reset_info = venv.reset(seed=[int(s) for s in seeds], options=options)
+    schedule = getattr(policy, "schedule", None)
+    if callable(schedule):  # a scheduled controller learns what the machine knows of each run's condition
+        schedule(rpm=reset_info["rpm"], b0=reset_info["b0"], position=reset_info.get("position"))
     n_steps = max(q.sim.max_steps for q in plist)
     u_lim = np.array([q.valve.u_max for q in plist]) * (1.0 - 1e-9)
     keys = ("vibration", "u", "i", "x_v", "P_L", "stroke", "F_mp", "F_ext", "t", "position")

@@ -1,0 +1,169 @@
+"""The LQG baseline: its design model against the analytic lobes (and step halving), its law against its own
+linear model, its analytic lobes against the semi-discretisation, the scheduling (nominal model only), the null
+shift's cancellation and the errors of bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from agents.lqg import LQG, LQGWeights, delayed_model, design
+from lathe_env import stability
+from lathe_env.evaluation import run_lockstep
+from lathe_env.params import TurningParams, default_params
+from lathe_env.workpiece import bar_at
+
+
+def _model_limit(p: TurningParams, rpm: float) -> float:
+    """The passive stability limit of the design model (spectral radius of ``F`` = 1; the drift at 1 left out)."""
+
+    def rho(b: float) -> float:
+        F = delayed_model(p.replace(cut=p.cut.replace(rpm=rpm, b0=b))).F
+        lam = np.linalg.eigvals(F)
+        return float(np.max(np.abs(lam[np.abs(lam - 1.0) > 1e-9]))) - 1.0
+
+    ref = float(stability.b_lim(p, rpm))
+    return float(brentq(rho, 0.5 * ref, 1.5 * ref, xtol=1e-10))
+
+
+@pytest.mark.parametrize("version", [0, 1])
+def test_design_model_has_the_analytic_passive_limit_to_second_order_in_the_step(version: int) -> None:
+    """The model's delay and cutting force are right: its passive limit lies within 8 % of the analytic lobes at
+    the control rate, and halving the step (4 kHz) quarters the error (the delayed term at the period's midpoint:
+    second order, as the semi-discretisation's 1.7, 0.42, 0.11 % at 160, 320, 640 steps per delay)."""
+    p = default_params(version)
+    rpm = 1500.0
+    exact = float(stability.b_lim(p, rpm, df_hz=0.01))
+    e1 = _model_limit(p, rpm) / exact - 1.0
+    fast = p.replace(sim=p.sim.replace(control_hz=4000.0))
+    e2 = _model_limit(fast, rpm) / exact - 1.0
+    assert 0.0 < e1 < 0.08
+    assert 0.15 < e2 / e1 < 0.35
+
+
+def test_frequency_response_is_the_state_space_at_every_frequency() -> None:
+    """The eigen-decomposition path equals ``C (zI - A)^-1 B + D`` solved directly, times the hold."""
+    d = design(default_params(1).replace(cut=default_params(1).cut.replace(b0=3e-4)))
+    ss = d.discrete_state_space()
+    w = 2 * np.pi * np.array([10.0, 147.0, 151.3, 420.0, 990.0])
+    got = d.frequency_response(w)
+    z = np.exp(1j * w * d.Ts)
+    n = ss.A.shape[0]
+    for m in range(len(got)):
+        ref = np.array([ss.C[0] @ np.linalg.solve(zz * np.eye(n) - ss.A, ss.B[:, m]) + ss.D[0, m] for zz in z])
+        ref *= (1 - np.exp(-1j * w * d.Ts)) / (1j * w * d.Ts)
+        np.testing.assert_allclose(got[m], ref, rtol=1e-6)
+
+
+@pytest.mark.parametrize("version", [0, 1])
+def test_predict_is_the_linear_controller_below_saturation(version: int) -> None:
+    """Batched ``predict`` on scaled observations runs the linear law of ``discrete_state_space`` step by step."""
+    from lathe_env.envs.batch import ACC_SCALE, STROKE_SCALE
+
+    p = default_params(version)
+    lqg = LQG(p)
+    ss = lqg.discrete_state_space()
+    rng = np.random.default_rng(0)
+    n_steps = 60
+    y = rng.normal(size=(n_steps, len(ss.inputs))) * np.array([0.05, 1e-5, 1e-6][: len(ss.inputs)])
+    xc = np.zeros(ss.A.shape[0])
+    ref = []
+    for k in range(n_steps):
+        ref.append(float(ss.C[0] @ xc + ss.D[0] @ y[k]))
+        xc = ss.A @ xc + ss.B @ y[k]
+    i_scale = p.valve.u_max / p.valve.R
+    state = None
+    got = []
+    for k in range(n_steps):
+        obs = np.zeros((2, 8))
+        obs[:, 0], obs[:, 1] = y[k, 0] / ACC_SCALE, y[k, 1] / i_scale
+        if version == 1:
+            obs[:, 2] = y[k, 2] / STROKE_SCALE
+        act, state = lqg.predict(obs, state, np.array([k == 0] * 2))
+        got.append(float(act[0, 0]) * p.valve.u_max)
+        assert act[0, 0] == act[1, 0]
+    assert max(abs(r) for r in ref) < p.valve.u_max  # below saturation: the comparison is of the linear law
+    np.testing.assert_allclose(got, ref, rtol=1e-5, atol=1e-6 * max(abs(r) for r in ref))
+
+
+@pytest.mark.slow
+def test_lobes_of_a_design_agree_with_the_semi_discretisation() -> None:
+    """Two independent methods (frequency domain with the sample-and-hold, and the semi-discretised map with the
+    sampling and the latency exact) give one limit for a fixed design on the realistic rig."""
+    lqg = LQG(default_params(1))
+    m = lqg.machine(1500.0, 3e-4, 0.5)
+    d = lqg.design_for(1500.0, 3e-4, 0.5)
+    fd = float(stability.b_lim(m, 1500.0, controller=d, df_hz=0.05))
+    sd = stability.sd_b_lim(m, 1500.0, controller=d, bracket=(0.7 * fd, 1.3 * fd), tol=1e-3)
+    assert sd == pytest.approx(fd, rel=6e-3)
+
+
+def test_the_scheduled_limit_beats_the_passive_one_and_the_design_is_stable_there() -> None:
+    """At 1500 rpm the scheduled LQG's limit is the largest depth whose design holds: stable at the limit, not
+    at 1 % above it, and well above the passive limit (a model-based controller with the PID's sensors)."""
+    p = default_params(0)
+    lqg = LQG(p)
+    b = lqg.b_lim(1500.0, rtol=1e-2)
+    passive = float(stability.b_lim(p, 1500.0))
+    assert b > 3 * passive
+    at = float(stability.b_lim(lqg.machine(1500.0, b), 1500.0, controller=lqg.design_for(1500.0, b), df_hz=0.25))
+    assert at >= b
+    above = 1.03 * b
+    beyond = stability.b_lim(lqg.machine(1500.0, above), 1500.0, controller=lqg.design_for(1500.0, above), df_hz=0.25)
+    assert float(beyond) < above
+
+
+def test_schedule_takes_what_the_machine_knows_not_the_drawn_plant() -> None:
+    """run_lockstep tells the LQG each run's speed, depth and position; a run on a varied plant (k_ws + 20 %)
+    gets the same design as the nominal run: the LQG models the nominal machine only."""
+    p = bar_at(default_params(1), 0.3)
+    lqg = LQG(default_params(1))
+    nominal = p.replace(cut=p.cut.replace(rpm=1700.0, b0=2e-4), sim=p.sim.replace(episode_s=0.01))
+    varied = nominal.replace(mech=nominal.mech.replace(k_ws=1.2 * nominal.mech.k_ws))
+    run_lockstep(lqg, [nominal, varied], [0, 1], {"start": "entry", "position": 0.3})
+    assert lqg._scheduled == [(1700.0, 2e-4, 0.3)] * 2
+    assert len(lqg._cache) == 1
+    ref = design(bar_at(default_params(1), 0.3).replace(cut=nominal.cut))
+    np.testing.assert_allclose(next(iter(lqg._cache.values())).K, ref.K)
+
+
+def test_position_changes_the_design_on_v1_only() -> None:
+    """The bar is stiff near its supports: the v1 design at 0.1 m differs from mid-span's; v0 ignores it."""
+    v1 = LQG(default_params(1))
+    assert not np.allclose(v1.design_for(1500.0, 2e-4, 0.1).K[:5], v1.design_for(1500.0, 2e-4, 0.5).K[:5])
+    v0 = LQG(default_params(0))
+    assert v0.design_for(1500.0, 2e-4, 0.1) is v0.design_for(1500.0, 2e-4, 0.5)
+
+
+def test_the_null_shift_estimate_holds_the_stroke() -> None:
+    """A 2 % null shift (the catalogue maximum) is estimated and cancelled: the stroke's mean over the second
+    second stays within 20 um of its unbiased value; without the feedforward it drifts further."""
+    p = default_params(1)
+    q = bar_at(p, 0.5)
+    q = q.replace(cut=q.cut.replace(rpm=1600.0, b0=2.5e-4), sim=q.sim.replace(episode_s=2.0))
+    biased = q.replace(valve=q.valve.replace(null_bias=0.02))
+    lqg = LQG(p)
+    rec = run_lockstep(lqg, [q, biased], [0, 0], {"start": "entry", "position": 0.5})
+    half = rec["stroke"].shape[0] // 2
+    offset = float(np.mean(rec["stroke"][half:, 1]) - np.mean(rec["stroke"][half:, 0]))
+    assert abs(offset) < 20e-6
+    assert not rec["at_end_stop"].any()
+    # the same LQG without the null shift's feedforward (its last gain) leaves a larger offset
+    for d in lqg._cache.values():
+        d.K[-1] = 0.0
+    lqg._stacked_key = None
+    rec2 = run_lockstep(lqg, [biased], [0], {"start": "entry", "position": 0.5})
+    assert abs(float(np.mean(rec2["stroke"][half:, 0]) - np.mean(rec["stroke"][half:, 0]))) > 2 * abs(offset)
+
+
+def test_bad_input_is_a_clear_error() -> None:
+    lqg = LQG(default_params(0))
+    with pytest.raises(ValueError, match="one entry per env"):
+        lqg.schedule(rpm=[1500.0, 1600.0], b0=[2e-4])
+    with pytest.raises(ValueError, match="rpm must be finite"):
+        lqg.schedule(rpm=[float("nan")], b0=[2e-4])
+    with pytest.raises(ValueError, match="observation must be"):
+        lqg.predict(np.zeros((3, 1)))
+    with pytest.raises(ValueError, match="d_ref"):
+        LQGWeights(d_ref=0.0)
