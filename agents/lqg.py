@@ -386,15 +386,18 @@ class LQG:
             designs = [self.design_for(*c) for c in conds]
             N = max(d.F.shape[0] for d in designs)
             p = designs[0].H.shape[0]
-            st = {k: np.zeros(shape) for k, shape in (("A1", (n, N, N)), ("M", (n, N, p)), ("F", (n, N, N)),
-                                                      ("G", (n, N)), ("K", (n, N)))}  # fmt: skip
+            # fused: u = -(K A1 zp + K M y), zp+ = F A1 zp + F M y + G u with A1 = I - M H (one batched product
+            # of the big matrices a step: the step is memory-bound, 5 ms for 420 envs of 92 states)
+            st = {k: np.zeros(shape) for k, shape in (("FA1", (n, N, N)), ("FM", (n, N, p)), ("G", (n, N)),
+                                                      ("KA1", (n, N)), ("KM", (n, p)))}  # fmt: skip
             for e, d in enumerate(designs):
                 k = d.F.shape[0]
-                st["A1"][e, :k, :k] = np.eye(k) - d.M @ d.H
-                st["M"][e, :k] = d.M
-                st["F"][e, :k, :k] = d.F
+                A1 = np.eye(k) - d.M @ d.H
+                st["FA1"][e, :k, :k] = d.F @ A1
+                st["FM"][e, :k] = d.F @ d.M
                 st["G"][e, :k] = d.G
-                st["K"][e, :k] = d.K
+                st["KA1"][e, :k] = d.K @ A1
+                st["KM"][e] = d.K @ d.M
             self._stacked, self._stacked_key = st, key
         return self._stacked
 
@@ -416,16 +419,17 @@ class LQG:
             raise ValueError(f"observation must be (n_envs, obs_dim >= {need}) of the 'measured' kind, got {obs.shape}")
         n = obs.shape[0]
         st = self._stack(n)
-        N = st["F"].shape[1]
+        N = st["FA1"].shape[1]
         zp = np.zeros((n, N)) if state is None or np.shape(state) != (n, N) else np.array(state, dtype=np.float64)
         if episode_start is not None:
             zp[np.asarray(episode_start, dtype=bool).reshape(n)] = 0.0
         y = np.column_stack([obs[:, 0] * ACC_SCALE, obs[:, 1] * self.i_scale])
         if self.version == 1:
             y = np.column_stack([y, obs[:, 2] * STROKE_SCALE])
-        zh = np.einsum("nij,nj->ni", st["A1"], zp) + np.einsum("nij,nj->ni", st["M"], y)
-        u = np.clip(-np.einsum("ni,ni->n", st["K"], zh), -self.u_max, self.u_max)
-        zp = np.einsum("nij,nj->ni", st["F"], zh) + st["G"] * u[:, None]
+        u = np.clip(
+            -(np.einsum("ni,ni->n", st["KA1"], zp) + np.einsum("ni,ni->n", st["KM"], y)), -self.u_max, self.u_max
+        )
+        zp = np.matmul(st["FA1"], zp[:, :, None])[:, :, 0] + np.einsum("nij,nj->ni", st["FM"], y) + st["G"] * u[:, None]
         return (u / self.u_max).astype(np.float32)[:, None], zp
 
     def b_lim(self, rpm: float, *, position: float | None = None, df_hz: float = 0.25, rtol: float = 2e-3) -> float:

@@ -64,6 +64,7 @@ from lathe_env.figures import plot_learning_curve
 
 __all__ = [
     "HELD_OUT",
+    "HELD_OUT_POSITIONS_V1",
     "CheckpointError",
     "TrainConfig",
     "TrainResult",
@@ -78,6 +79,16 @@ __all__ = [
 #: depths (0.7, 1.2, 1.6, 2.0 x the passive floor), with other seeds, so that model selection never sees the
 #: benchmark.
 HELD_OUT = EvalProtocol(rpm_grid=(1300.0, 1700.0, 1900.0), b_ratios=(0.9, 1.4, 1.8), seeds=(101,), episode_s=1.0)
+#: ... on the realistic rig also at these tool positions [m from the tailstock end] (off the benchmark's 0.1, 0.5,
+#: 0.8 and the held-out grid's 0.3, 0.65 of :func:`lathe_env.evaluation.held_out_protocol`): 27 runs.
+HELD_OUT_POSITIONS_V1 = (0.2, 0.45, 0.7)
+
+
+def held_out(version: int) -> EvalProtocol:
+    """The model-selection grid of rig ``version`` (:data:`HELD_OUT`; on v1 at :data:`HELD_OUT_POSITIONS_V1`)."""
+    return dataclasses.replace(HELD_OUT, version=version, positions=HELD_OUT_POSITIONS_V1 if version == 1 else ())
+
+
 #: Score penalty per run with chatter [um], so that a policy that chatters never scores better than one that does
 #: not.
 CHATTER_PENALTY_UM = 100.0
@@ -248,8 +259,7 @@ def held_out_score(
     """Deterministic evaluation of ``model`` (with its env's current normaliser) on :data:`HELD_OUT`, on the
     rig its env runs (``env_kwargs`` are the env's full options, the id's registered ones included)."""
     policy = SB3Policy(model, normalization_stats(model.get_env()), env_kwargs, "eval", algo, residual_volts)
-    protocol = dataclasses.replace(HELD_OUT, version=policy.env_config.version)
-    s = evaluate(policy, protocol, env_kwargs=env_kwargs).summary()
+    s = evaluate(policy, held_out(policy.env_config.version), env_kwargs=env_kwargs).summary()
     chatter = (1.0 - s["no_chatter_frac"]) * s["n_runs"]
     score = (s["rms_um_mean"] * s["n_runs"] + CHATTER_PENALTY_UM * chatter) / s["n_runs"]
     return {
@@ -426,11 +436,13 @@ def train(
         "wall_s_this_session": round(wall, 1),
         "resumed_from": resumed_from,
         "final_eval": history[-1],
-        "held_out": dataclasses.asdict(dataclasses.replace(HELD_OUT, version=int(full_kwargs["version"]))),
+        "held_out": dataclasses.asdict(held_out(int(full_kwargs["version"]))),
     }
     save_policy(model, model_path, final, model.get_env())
     plot_learning_curve(
-        history, run_dir / f"{name}_curve.png", f"{name}: held-out evaluation ({len(HELD_OUT.conditions())} runs)"
+        history,
+        run_dir / f"{name}_curve.png",
+        f"{name}: held-out evaluation ({held_out(int(full_kwargs['version'])).n_runs} runs)",
     )
     if cfg.checkpoint_freq:
         write_checkpoint(model, run_dir, algo)

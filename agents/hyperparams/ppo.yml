@@ -20,3 +20,14 @@ lathe_env/TurningRandom-v0: &ppo_random
 lathe_env/Turning-v0:
   <<: *ppo_random
   n_timesteps: !!float 5e5
+
+# The realistic rig: as sac.yml's v1 entry (the whole +-3 V range, entry starts, effort_weight 10); the initial
+# action noise exp(-3) of the range, about 0.15 V.
+lathe_env/TurningRandom-v1: &ppo_random_v1
+  <<: *ppo_random
+  env_kwargs: {history: 16, start: entry, reward: log, effort_weight: 10.0}
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-3.0)"
+
+lathe_env/Turning-v1:
+  <<: *ppo_random_v1
+  n_timesteps: !!float 5e5

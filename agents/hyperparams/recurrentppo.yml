@@ -21,3 +21,14 @@ lathe_env/TurningRandom-v0: &rppo_random
 lathe_env/Turning-v0:
   <<: *rppo_random
   n_timesteps: !!float 5e5
+
+# The realistic rig: as sac.yml's v1 entry (the whole +-3 V range, entry starts, effort_weight 10), the default
+# 4-step history (the LSTM carries the rest).
+lathe_env/TurningRandom-v1: &rppo_random_v1
+  <<: *rppo_random
+  env_kwargs: {start: entry, reward: log, effort_weight: 10.0}
+  policy_kwargs: "dict(net_arch=[64, 64], lstm_hidden_size=64, log_std_init=-3.0, ortho_init=False)"
+
+lathe_env/Turning-v1:
+  <<: *rppo_random_v1
+  n_timesteps: !!float 5e5

@@ -28,3 +28,17 @@ lathe_env/TurningRandom-v0: &sac_random
 lathe_env/Turning-v0:
   <<: *sac_random
   n_timesteps: !!float 1e5
+
+# The realistic rig (issue 15): the amplifier's whole +-3 V range (the v1 valve is sized so that it is useful: the
+# PID's entry transient peaks near 1 V), episodes from tool entry (where the benchmark starts), the drawn
+# TurningRandom-v1 conditions (position along the bar, null bias, modal errors). effort_weight 10: 0.1 V RMS (3.3 %
+# of the range) costs as much as 1 um of vibration; log_std_init -3: exploration starts at about 0.15 V, not at
+# hammer blows of the whole range, and widens where it pays.
+lathe_env/TurningRandom-v1: &sac_random_v1
+  <<: *sac_random
+  env_kwargs: {history: 16, start: entry, reward: log, effort_weight: 10.0}
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-3.0)"
+
+lathe_env/Turning-v1:
+  <<: *sac_random_v1
+  n_timesteps: !!float 1e5

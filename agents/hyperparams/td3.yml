@@ -19,3 +19,14 @@ lathe_env/TurningRandom-v0: &td3_random
 lathe_env/Turning-v0:
   <<: *td3_random
   n_timesteps: !!float 1e5
+
+# The realistic rig: as sac.yml's v1 entry (the whole +-3 V range, entry starts, effort_weight 10); exploration
+# noise 0.05 of the range (0.15 V).
+lathe_env/TurningRandom-v1: &td3_random_v1
+  <<: *td3_random
+  env_kwargs: {history: 16, start: entry, reward: log, effort_weight: 10.0}
+  noise_std: 0.05
+
+lathe_env/Turning-v1:
+  <<: *td3_random_v1
+  n_timesteps: !!float 1e5

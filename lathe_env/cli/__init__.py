@@ -4,6 +4,7 @@ Commands (one ``@dataclass`` config each; ``python train.py COMMAND --help`` lis
 
     python train.py evaluate --policy passive|pid|PATH.zip [--out results] [--reduced] [--version 0|1]
     python train.py benchmark [--out results] [--reduced] [--models models] [--version 0|1]
+    python train.py robustness [--out results] [--reduced] [--models models] [--version 0|1]
     python train.py tune-pid [--trials N] [--seed S] [--out agents/pid_gains.json] [--method optuna|de] [--version 0|1]
     python train.py sweep --algo sac|td3|ppo|pid [--trials N] [--study NAME] [--storage URL] [--out runs/sweeps]
     python train.py train --algo sac --env lathe_env/TurningRandom-v0 [--timesteps N] [--seed S] [--out runs]
@@ -16,7 +17,8 @@ Commands (one ``@dataclass`` config each; ``python train.py COMMAND --help`` lis
 
 ``evaluate`` scores one policy with :func:`lathe_env.evaluation.evaluate` and writes ``OUT/eval_<name>.csv``;
 ``benchmark`` scores the passive holder, the cascade PID and every SB3 model under ``--models`` and writes
-``OUT/benchmark.md``, ``OUT/benchmark_runs.csv``, ``OUT/fig8.png`` and ``OUT/benchmark_bars.png``; ``tune-pid``
+``OUT/benchmark.md``, ``OUT/benchmark_runs.csv``, ``OUT/fig8.png`` and ``OUT/benchmark_bars.png``; ``robustness``
+runs the same policies, unchanged, on plant errors and on the held-out grid (``OUT/robustness.md``); ``tune-pid``
 tunes the PID gains (:func:`agents.pid.tune`); ``train`` trains an SB3 agent (:mod:`agents.training`); ``lobes``
 draws the analytic lobes with and without the PID; ``bar-map`` maps them along the bar (tool position x speed,
 passive and PID, the depth that holds over the whole bar) and simulates one pass per policy (``OUT/bar_map.md``,
@@ -41,7 +43,19 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from lathe_env.cli import bar_map, benchmark, demo, evaluate, lobes, rig_report, sweep, train, tune_pid, valve_sweep
+from lathe_env.cli import (
+    bar_map,
+    benchmark,
+    demo,
+    evaluate,
+    lobes,
+    rig_report,
+    robustness,
+    sweep,
+    train,
+    tune_pid,
+    valve_sweep,
+)
 from lathe_env.cli.common import CLIError, add_dataclass_arguments
 
 __all__ = ["COMMANDS", "CLIError", "build_parser", "main"]
@@ -50,6 +64,7 @@ __all__ = ["COMMANDS", "CLIError", "build_parser", "main"]
 COMMANDS: dict[str, tuple[type, Callable[[Any, Sequence[str]], int]]] = {
     "evaluate": (evaluate.EvaluateArgs, evaluate.run),
     "benchmark": (benchmark.BenchmarkArgs, benchmark.run),
+    "robustness": (robustness.RobustnessArgs, robustness.run),
     "train": (train.Args, train.run),
     "tune-pid": (tune_pid.TunePidArgs, tune_pid.run),
     "lobes": (lobes.LobesArgs, lobes.run),

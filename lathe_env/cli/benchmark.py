@@ -28,6 +28,7 @@ from lathe_env.cli.common import (
 )
 from lathe_env.evaluation import EvalProtocol, EvalResult, record_episode
 from lathe_env.evaluation.tables import (
+    best_baseline,
     position_table,
     protocol_text,
     runs_csv,
@@ -118,13 +119,17 @@ def markdown(
         *(
             [
                 "**Trained agents over their training seeds** (mean ± std over the seeds of each seed's mean over the "
-                "runs; the changes are of the means against the PID):",
+                "runs; the changes are of the means against the best baseline):",
                 "",
                 by_seed,
             ]
             if by_seed
             else []
         ),
+        "The stability gain of each policy from every start, its robustness (unchanged, on a fixed set of plant "
+        "errors) and the held-out grid (speeds and depths no tuner or trainer sees): `robustness.md`, written by "
+        f"`python train.py robustness --version {proto.version}`.",
+        "",
         f"Figures: `fig8.png` (the paper's Fig. 8 at the default condition of Turning-v{proto.version}, passive vs "
         "PID), "
         "`benchmark_bars.png` (the means of the table, error bars = std over the runs).",
@@ -166,9 +171,9 @@ def run(cfg: BenchmarkArgs, argv: Sequence[str]) -> int:
     passive = results[0]
 
     atomic_write(out / "benchmark_runs.csv", runs_csv([run for res in results for run in res.runs]))
-    table = summary_table(results, reference=passive)
-    pid_res = next((r for r in results if r.name == "pid"), None)
-    by_seed = seed_table(results, pid_res) if pid_res is not None and seed_groups(results) else ""
+    best = best_baseline(results)
+    table = summary_table(results, reference=[passive] + ([best] if best is not None else []))
+    by_seed = seed_table(results, best) if best is not None and seed_groups(results) else ""
     by_position = position_table(results)
     atomic_write(out / "benchmark.md", markdown(policies, proto, cfg.reduced, table, by_seed, argv, by_position))
 

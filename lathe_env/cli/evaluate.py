@@ -9,7 +9,7 @@ from pathlib import Path
 
 from lathe_env.atomic import atomic_write
 from lathe_env.cli.common import CLIError, load_policy, parse_env_kwargs, protocol, run_evaluation
-from lathe_env.evaluation.tables import position_table, runs_csv, summary_table
+from lathe_env.evaluation.tables import best_baseline, position_table, runs_csv, summary_table
 
 
 @dataclass
@@ -39,7 +39,8 @@ class EvaluateArgs:
 
 
 def run(cfg: EvaluateArgs, argv: Sequence[str]) -> int:
-    """Score one policy beside the passive holder and the PID, write ``OUT/eval_<name>.csv``, print the table."""
+    """Score one policy beside the passive holder, the PID and the LQG; write ``OUT/eval_<name>.csv``, print the
+    table."""
     if cfg.version is not None and cfg.version not in (0, 1):
         raise CLIError(f"--version must be 0 or 1, got {cfg.version}")
     lp = load_policy(cfg.policy, parse_env_kwargs(cfg.env_kwargs), cfg.vecnormalize, cfg.version or 0)
@@ -50,10 +51,10 @@ def run(cfg: EvaluateArgs, argv: Sequence[str]) -> int:
     t0 = time.perf_counter()
     proto = protocol(cfg.reduced, version)
     res = run_evaluation(lp, proto, cfg.progress)
-    # the rows a reader compares with, on the same protocol (the PID is the baseline of the "vs" column)
+    # the rows a reader compares with, on the same protocol (the better of PID and LQG is the "vs" baseline)
     baselines = [
         run_evaluation(load_policy(name, version=version), proto, cfg.progress)
-        for name in ("passive", "pid")
+        for name in ("passive", "pid", "lqg")
         if name != lp.name
     ]
     path = Path(cfg.out) / f"eval_{lp.name}.csv"
@@ -62,7 +63,8 @@ def run(cfg: EvaluateArgs, argv: Sequence[str]) -> int:
     print(f"{lp.name}: {lp.description}")
     print()
     rows = [*baselines, res]
-    print(summary_table(rows, reference=next(r for r in rows if r.name == "pid")))
+    best = best_baseline(rows)
+    print(summary_table(rows, reference=[r for r in (rows[0] if rows[0].name == "passive" else None, best) if r]))
     by_position = position_table(rows)
     if by_position:
         print(by_position)

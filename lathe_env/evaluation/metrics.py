@@ -12,7 +12,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["dominant_frequency", "envelope", "growth_rate", "peak", "rms", "settling_time"]
+__all__ = ["dominant_frequency", "envelope", "growth_fit", "growth_rate", "peak", "rms", "settling_time"]
 
 FloatArray = NDArray[np.float64]
 
@@ -30,12 +30,15 @@ def peak(v: ArrayLike) -> FloatArray | float:
     return float(r) if np.ndim(r) == 0 else r
 
 
-def growth_rate(msv: ArrayLike, dt: float, *, window: float = 0.02, skip: float = 0.5) -> FloatArray:
-    """Exponential growth rate [1/s] of a vibration from its mean-square samples ``msv`` (n_steps, ...).
+def growth_fit(msv: ArrayLike, dt: float, *, window: float = 0.02, skip: float = 0.5) -> tuple[FloatArray, FloatArray]:
+    """Exponential growth rate ``sigma`` [1/s] of a vibration from its mean-square samples ``msv`` (n_steps, ...)
+    and its standard error [1/s].
 
     The RMS over windows of ``window`` seconds (longer than a chatter period) is fitted by ``exp(sigma t)`` by
     least squares on its logarithm, after the first ``skip`` seconds (the entry transient of the non-critical
-    modes). ``sigma > 0``: chatter grows; ``sigma < 0``: it decays. Works on trailing batch axes.
+    modes). ``sigma > 0``: chatter grows; ``sigma < 0``: it decays. The standard error is the fit's, from its
+    residuals (``s / sqrt(sum (t - t_mean)^2)``): a flat noise floor's windows scatter, and their slope is zero
+    within it, while chatter's is many standard errors above zero. Works on trailing batch axes.
     """
     m = np.asarray(msv, dtype=float)
     w = max(1, round(window / dt))
@@ -45,11 +48,21 @@ def growth_rate(msv: ArrayLike, dt: float, *, window: float = 0.02, skip: float 
     r = np.sqrt(m[:n].reshape(n // w, w, *m.shape[1:]).mean(axis=1))
     t = (np.arange(n // w) + 0.5) * w * dt
     sel = t > skip
-    if sel.sum() < 3:
+    k = int(sel.sum())
+    if k < 3:
         raise ValueError(f"skip = {skip} s leaves fewer than 3 windows")
-    logr = np.log(np.maximum(r[sel], 1e-300)).reshape(int(sel.sum()), -1)
-    slope = np.polyfit(t[sel], logr, 1)[0]
-    return np.asarray(slope.reshape(m.shape[1:]))
+    logr = np.log(np.maximum(r[sel], 1e-300)).reshape(k, -1)
+    ts = t[sel]
+    (slope, icpt) = np.polyfit(ts, logr, 1)
+    resid = logr - (slope[None, :] * ts[:, None] + icpt[None, :])
+    stderr = np.sqrt(np.sum(resid**2, axis=0) / (k - 2) / np.sum((ts - ts.mean()) ** 2))
+    return np.asarray(slope.reshape(m.shape[1:])), np.asarray(stderr.reshape(m.shape[1:]))
+
+
+def growth_rate(msv: ArrayLike, dt: float, *, window: float = 0.02, skip: float = 0.5) -> FloatArray:
+    """Exponential growth rate [1/s] of a vibration from its mean-square samples ``msv`` (n_steps, ...): the
+    slope of :func:`growth_fit` (see there)."""
+    return growth_fit(msv, dt, window=window, skip=skip)[0]
 
 
 def envelope(t: ArrayLike, v: ArrayLike, window_s: float = 0.01) -> tuple[FloatArray, FloatArray]:

@@ -28,7 +28,11 @@ class EvalProtocol:
     rpm_grid: tuple[float, ...] = (1200.0, 1400.0, 1600.0, 1800.0, 2000.0)
     b_ratios: tuple[float, ...] = (0.7, 1.2, 1.6, 2.0)
     seeds: tuple[int, ...] = (0, 1, 2)
-    episode_s: float = 1.0
+    #: episode [s]: long enough for the slowest baseline to settle before the steady window
+    episode_s: float = 3.0
+    #: the steady window [s]: the last ``steady_s`` of the episode, where the steady metrics are measured; None:
+    #: the last third (1 s of the default 3 s)
+    steady_s: float | None = None
     start: str = "entry"
     #: rig version whose default machine the grid is built on (0: the paper's, 1: the realistic rig)
     version: int = 0
@@ -47,11 +51,18 @@ class EvalProtocol:
             raise ValueError("seeds must be non-empty")
         if not (math.isfinite(self.episode_s) and self.episode_s > 0):
             raise ValueError(f"episode_s must be finite and > 0, got {self.episode_s}")
+        if self.steady_s is not None and not (math.isfinite(self.steady_s) and 0 < self.steady_s <= self.episode_s):
+            raise ValueError(f"steady_s must be finite, > 0 and <= episode_s = {self.episode_s}, got {self.steady_s}")
         if self.start not in ("entry", "steady"):
             raise ValueError(f"start must be 'entry' or 'steady', got {self.start!r}")
         if any(not (math.isfinite(x) and x > 0) for x in self.positions):
             raise ValueError(f"positions must be finite and > 0 [m from the tailstock end], got {self.positions}")
         object.__setattr__(self, "positions", tuple(float(x) for x in self.positions))
+
+    @property
+    def steady_window(self) -> float:
+        """The steady window [s]: ``steady_s``, or the last third of the episode."""
+        return self.episode_s / 3.0 if self.steady_s is None else float(self.steady_s)
 
     def machines(self, params: TurningParams | None = None) -> list[tuple[float | None, TurningParams]]:
         """``(position, machine)`` of every position of the grid (``[(None, base)]`` without positions)."""
@@ -113,6 +124,7 @@ class EvalProtocol:
 
 
 def default_protocol(version: int = 0) -> EvalProtocol:
-    """The published protocol (:mod:`lathe_env.evaluation.scoring`): 5 speeds x 4 widths of cut x 3 seeds, 1 s
-    from entry; on the realistic rig (``version=1``) at each of :data:`POSITIONS_V1` along the bar too."""
+    """The published protocol (:mod:`lathe_env.evaluation.scoring`): 5 speeds x 4 widths of cut x 3 seeds, 3 s
+    from entry, the steady metrics over the last second; on the realistic rig (``version=1``) at each of
+    :data:`POSITIONS_V1` along the bar too."""
     return EvalProtocol(version=version, positions=POSITIONS_V1 if version == 1 else ())

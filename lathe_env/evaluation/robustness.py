@@ -446,7 +446,7 @@ HELD_OUT_SEEDS: tuple[int, ...] = (10, 11, 12)
 HELD_OUT_POSITIONS_V1: tuple[float, ...] = (0.3, 0.65)
 
 
-def held_out_protocol(version: int = 0, *, episode_s: float = 1.0) -> EvalProtocol:
+def held_out_protocol(version: int = 0, *, episode_s: float = 3.0) -> EvalProtocol:
     """The held-out grid of rig ``version``: :data:`HELD_OUT_RPM` x :data:`HELD_OUT_B_RATIOS` x
     :data:`HELD_OUT_SEEDS` (60 runs), on the realistic rig (``version=1``) at each of
     :data:`HELD_OUT_POSITIONS_V1` too (120 runs); ``episode_s`` [s] from tool entry, as the protocol.

@@ -13,23 +13,42 @@ Protocol (:func:`default_protocol`)
   chooses them (a depth relative to each speed's own limit would put the grid on the lobes' peaks at some speeds
   and in their troughs at others);
 * each run is one episode of ``lathe_env/Turning-v0`` physics at that condition, started with ``"entry"`` (the
-  tool enters the cut at ``t = 0``), 1 s long, deterministic actions;
+  tool enters the cut at ``t = 0``), 3 s long, deterministic actions;
 * on the realistic rig (``default_protocol(1)``) the grid is run at each tool position of
   :data:`~lathe_env.evaluation.protocol.POSITIONS_V1` (100, 500, 800 mm from the tailstock; the workpiece the
   bar's there), 180 runs, and ``b_floor`` is the smallest passive limit over the speeds and the positions.
 
-Metrics per run (vibration ``v = d - d_eq``, the relative displacement about the static equilibrium):
+Metrics per run (vibration ``v = d - d_eq``, the relative displacement about the static equilibrium), in
+steady state (over the protocol's steady window, the last third of the episode: 1 s of 3 s: long enough for the slowest
+baseline, the PID, to settle after tool entry):
 
-* ``rms_um``, ``peak_um``: RMS and peak of ``v`` over the second half of the episode [um];
+* ``rms_um``, ``peak_um``: RMS and peak of ``v`` in the steady window [um];
+* ``rms_quiet_um``: the same run's steady RMS without sensor noise [um] (``noise_floor=True``): the policy's noise
+  floor is ``rms_um`` against it (an RMS far above its quiet twin is the sensors' noise fed back, not chatter);
+* ``u_rms_V``: RMS servovalve voltage [V] and ``i_rms_pct``: RMS coil current [% of the rated ``i_max``], in the
+  steady window;
+* ``growth``, ``growth_se``: exponential growth rate of ``v`` in the steady window and its standard error [1/s]
+  (:func:`lathe_env.evaluation.metrics.growth_fit`, 50 ms windows); ``growth_quiet``, ``growth_quiet_se``: the
+  same of the quiet twin;
+
+and of the transient after entry, apart:
+
+* ``entry_peak_um``: peak of ``|v|`` over the whole episode [um];
 * ``settling_s``: the end of the last 10 ms window whose RMS exceeds 10 % of the largest window RMS of the run
   (the episode length when the vibration never settles) [s];
-* ``u_rms_V``: RMS servovalve voltage [V]; ``sat_frac``: fraction of control steps with the hardware at a limit
-  (the amplifier, the spool or the relief valve); ``own_sat_frac``: fraction of control steps with the policy's
-  action at the end of its own range (action +-1 = the env's ``action_volts``: a policy whose range is smaller
-  than the amplifier's, as the shipped SAC's 10 mV, saturates there long before the hardware does);
-* ``growth``: exponential growth rate of ``v`` over the second half [1/s] (:func:`lathe_env.stability.
-  growth_rate`); ``chatter``: ``growth > 0.1 /s`` with an RMS above 1 um (below that it is the sensor-noise
-  floor of a closed loop), or the tool left the cut, or the damage limit ended the run.
+* ``sat_frac``: fraction of control steps with the hardware at a limit (the amplifier, the spool or the relief
+  valve); ``own_sat_frac``: fraction of control steps with the policy's action at the end of its own range
+  (action +-1 = the env's ``action_volts``: a policy whose range is smaller than the amplifier's, as the shipped
+  SAC's 10 mV, saturates there long before the hardware does), both over the whole episode.
+
+``chatter``: the tool left the cut or the damage limit ended the run, or the vibration grows in the steady
+window. Chatter is a self-excited instability, which sensor noise does not cause: with ``noise_floor`` (the
+default) growth is read from the run's quiet twin (the same run without sensor noise), where a stable loop decays
+and an unstable one grows at many standard errors (``growth_quiet - 2 growth_quiet_se > CHATTER_GROWTH`` = 0.1 /s,
+above 0.1 /s with 97.5 % confidence, at a quiet RMS above 1 nm: below it the record is rounding). The noisy run's
+own fit cannot tell: a closed loop's noise floor, lifted above 1 um by sensor noise x10, scatters from window to
+window, and its fitted slope was 0.7 +- 0.2 /s over the third second of runs whose RMS stays flat over 10 s.
+Without the quiet twin: ``growth - 2 growth_se > CHATTER_GROWTH`` at an RMS above ``CHATTER_RMS_UM`` = 1 um.
 
 Per policy: the mean and standard deviation of each metric over the runs, and the fraction of runs without
 chatter.
@@ -46,20 +65,28 @@ import numpy as np
 from numpy.typing import NDArray
 
 from lathe_env.envs.config import EnvConfig
-from lathe_env.evaluation.metrics import growth_rate, peak, rms, settling_time
+from lathe_env.evaluation.metrics import growth_fit, peak, rms, settling_time
 from lathe_env.evaluation.protocol import EvalProtocol, default_protocol
 from lathe_env.evaluation.rollout import Policy, progress_bar, run_lockstep
 from lathe_env.params import TurningParams
 
-__all__ = ["CHATTER_GROWTH", "CHATTER_RMS_UM", "METRICS", "EvalResult", "evaluate"]
+__all__ = ["CHATTER_GROWTH", "CHATTER_RMS_UM", "METRICS", "EvalResult", "evaluate", "is_chatter"]
 
 #: Growth rate above which a run counts as chatter [1/s] (the default condition grows at about 1.75 /s).
 CHATTER_GROWTH = 0.1
-#: ... and whose RMS over the second half exceeds this [um]: below it the "growth" is the fit to the
+#: ... and whose RMS in the steady window exceeds this [um]: below it the "growth" is the fit to the
 #: sensor-noise floor of a closed loop (about 0.1-0.3 um), not chatter.
 CHATTER_RMS_UM = 1.0
-#: Metrics of a run, in table order.
-METRICS = ("rms_um", "peak_um", "settling_s", "u_rms_V", "sat_frac", "own_sat_frac", "growth")
+#: Metrics of a run, in table order (steady window first, then the transient).
+METRICS = (
+    "rms_um", "rms_quiet_um", "peak_um", "u_rms_V", "i_rms_pct", "growth", "growth_se", "growth_quiet",
+    "growth_quiet_se",
+    "entry_peak_um", "settling_s", "sat_frac", "own_sat_frac",
+)  # fmt: skip
+#: The quiet twin's RMS [um] below which its growth fit reads rounding, not vibration (1 nm).
+QUIET_RMS_UM = 1e-3
+#: Windows of the steady growth fit [s] (about 7 chatter periods: each window's RMS scatters little).
+GROWTH_WINDOW_S = 0.05
 
 
 @dataclass
@@ -73,7 +100,7 @@ class EvalResult:
         """Mean and standard deviation of every metric (``<m>_mean``, ``<m>_std``), ``no_chatter_frac``."""
         out: dict[str, float] = {}
         for m in METRICS:
-            vals = np.array([r[m] for r in self.runs], dtype=float)
+            vals = np.array([r.get(m, math.nan) for r in self.runs], dtype=float)
             out[f"{m}_mean"] = float(np.mean(vals))
             out[f"{m}_std"] = float(np.std(vals))
         out["no_chatter_frac"] = float(np.mean([not r["chatter"] for r in self.runs]))
@@ -81,31 +108,62 @@ class EvalResult:
         return out
 
 
+def _steady_growth(v: NDArray[np.float64], dt: float, steady: int) -> tuple[float, float]:
+    """Growth rate and its standard error [1/s] of ``v`` over its last ``steady`` samples (NaN if too short)."""
+    try:
+        # (a short test episode's window gets 5 fit windows at least)
+        g, se = growth_fit(v[-steady:] ** 2, dt, window=min(GROWTH_WINDOW_S, steady * dt / 5), skip=0.0)
+    except ValueError:
+        return math.nan, math.nan
+    return float(g), float(se)
+
+
 def _run_metrics(
     v: NDArray[np.float64],
     u: NDArray[np.float64],
+    i: NDArray[np.float64],
     sat: NDArray[np.bool_],
     dt: float,
+    steady: int,
+    i_max: float,
     own_sat: NDArray[np.bool_] | None = None,
 ) -> dict[str, Any]:
-    """The metrics of one run (module docstring) from its vibration, voltage and saturation records (``sat``:
-    the hardware's limits; ``own_sat``: the policy's own action range, none if not given)."""
-    n = v.shape[0]
-    half = v[n // 2 :]
-    settling = settling_time(v, dt, window_s=0.01, fraction=0.1)
-    try:
-        sigma = float(growth_rate(half**2, dt, window=0.02, skip=0.0))
-    except ValueError:
-        sigma = float("nan")
+    """The metrics of one run (module docstring) from its vibration [m], voltage [V], current [A] and saturation
+    records (``sat``: the hardware's limits; ``own_sat``: the policy's own action range, none if not given);
+    ``steady``: the samples of the steady window, ``i_max`` [A] the rated current."""
+    tail = v[-steady:]
+    sigma, sigma_se = _steady_growth(v, dt, steady)
     return {
-        "rms_um": float(rms(half)) * 1e6,
-        "peak_um": float(peak(half)) * 1e6,
-        "settling_s": float(settling),
-        "u_rms_V": float(rms(u)),
+        "rms_um": float(rms(tail)) * 1e6,
+        "peak_um": float(peak(tail)) * 1e6,
+        "u_rms_V": float(rms(u[-steady:])),
+        "i_rms_pct": 100.0 * float(rms(i[-steady:])) / i_max,
+        "growth": sigma,
+        "growth_se": sigma_se,
+        "entry_peak_um": float(peak(v)) * 1e6,
+        "settling_s": float(settling_time(v, dt, window_s=0.01, fraction=0.1)),
         "sat_frac": float(np.mean(sat)),
         "own_sat_frac": 0.0 if own_sat is None else float(np.mean(own_sat)),
-        "growth": sigma,
     }
+
+
+def _grows(g: float, se: float) -> bool:
+    return math.isfinite(g) and math.isfinite(se) and g - 2.0 * se > CHATTER_GROWTH
+
+
+def is_chatter(m: Mapping[str, Any]) -> bool:
+    """The chatter rule of the module docstring on one run's metrics (with ``left_cut`` and ``terminated``; the
+    quiet twin's ``growth_quiet``, ``growth_quiet_se``, ``rms_quiet_um`` when they are not NaN)."""
+    if m["terminated"] or m["left_cut"]:
+        return True
+    if math.isfinite(float(m.get("rms_quiet_um", math.nan))):
+        return m["rms_quiet_um"] > QUIET_RMS_UM and _grows(float(m["growth_quiet"]), float(m["growth_quiet_se"]))
+    return _grows(float(m["growth"]), float(m["growth_se"])) and m["rms_um"] > CHATTER_RMS_UM
+
+
+def _quiet(p: TurningParams) -> TurningParams:
+    """``p`` without sensor noise (the noise-floor twin of a run)."""
+    return p.replace(sensor=p.sensor.replace(acc_noise=0.0, current_noise=0.0, stroke_noise=0.0))
 
 
 def evaluate(
@@ -117,35 +175,49 @@ def evaluate(
     progress: bool = False,
     env_kwargs: EnvConfig | Mapping[str, Any] | None = None,
     variation: Callable[[TurningParams], TurningParams] | None = None,
+    noise_floor: bool = True,
 ) -> EvalResult:
     """Score ``policy`` on every run of ``protocol`` (all runs in one lockstep batch). Deterministic.
 
     ``variation`` changes each run's machine after the protocol built it (:meth:`EvalProtocol.conditions`): the
-    plant errors of a robustness check, the policy unchanged."""
+    plant errors of a robustness check, the policy unchanged. ``noise_floor``: run every condition a second time
+    without sensor noise, for ``rms_quiet_um`` (twice the cost; NaN when off)."""
     proto = default_protocol() if protocol is None else protocol
     runs = proto.conditions(params, variation)
     plist = [r["params"] for r in runs]
+    seeds = [r["seed"] for r in runs]
+    if noise_floor:
+        plist = plist + [_quiet(q) for q in plist]
+        seeds = seeds + seeds
     bar = progress_bar(progress, max(q.sim.max_steps for q in plist), f"evaluate {name}")
     on_step = (lambda _k: bar.update(1)) if bar else None
-    rec = run_lockstep(policy, plist, [r["seed"] for r in runs], {"start": proto.start}, on_step, env_kwargs)
+    rec = run_lockstep(policy, plist, seeds, {"start": proto.start}, on_step, env_kwargs)
     if bar is not None:
         bar.close()
-    dt = runs[0]["params"].sim.dt_control
+    p0 = runs[0]["params"]
+    dt = p0.sim.dt_control
+    steady = max(1, round(proto.steady_window / dt))
     result = EvalResult(name=name)
     for e, r in enumerate(runs):
-        m = _run_metrics(rec["vibration"][:, e], rec["u"][:, e], rec["sat"][:, e], dt, rec["own_sat"][:, e])
-        left_cut = not bool(rec["in_cut"][:, e].all())
-        term = bool(rec["terminated"][e])
-        growing = math.isfinite(m["growth"]) and m["growth"] > CHATTER_GROWTH and m["rms_um"] > CHATTER_RMS_UM
-        chatter = term or left_cut or growing
+        m = _run_metrics(
+            rec["vibration"][:, e], rec["u"][:, e], rec["i"][:, e], rec["sat"][:, e], dt, steady,
+            r["params"].valve.i_max, rec["own_sat"][:, e],
+        )  # fmt: skip
+        m["rms_quiet_um"] = m["growth_quiet"] = m["growth_quiet_se"] = math.nan
+        if noise_floor:
+            quiet = rec["vibration"][:, e + len(runs)]
+            m["rms_quiet_um"] = float(rms(quiet[-steady:])) * 1e6
+            m["growth_quiet"], m["growth_quiet_se"] = _steady_growth(quiet, dt, steady)
+        m["left_cut"] = not bool(rec["in_cut"][:, e].all())
+        m["terminated"] = bool(rec["terminated"][e])
         result.runs.append(
             {
                 "policy": name,
                 **{k: r[k] for k in ("position", "rpm", "b_ratio", "b0", "b_lim", "seed") if k in r},
-                **m,
-                "left_cut": left_cut,
-                "terminated": term,
-                "chatter": chatter,
+                **{k: m[k] for k in METRICS},
+                "left_cut": m["left_cut"],
+                "terminated": m["terminated"],
+                "chatter": is_chatter(m),
             }
         )
     return result

@@ -14,11 +14,12 @@ from typing import Any
 import numpy as np
 
 from lathe_env.evaluation.protocol import EvalProtocol
-from lathe_env.evaluation.scoring import CHATTER_GROWTH, CHATTER_RMS_UM, EvalResult
+from lathe_env.evaluation.scoring import CHATTER_GROWTH, EvalResult
 from lathe_env.params import default_params
 
 __all__ = [
     "TABLE_METRICS",
+    "best_baseline",
     "position_table",
     "protocol_text",
     "runs_csv",
@@ -29,10 +30,13 @@ __all__ = [
 
 #: Table columns: metric key of :data:`lathe_env.evaluation.METRICS`, header, decimals.
 TABLE_METRICS = (
-    ("rms_um", "RMS [um]", 2),
-    ("peak_um", "peak [um]", 2),
-    ("settling_s", "settling [s]", 3),
+    ("rms_um", "steady RMS [um]", 2),
+    ("rms_quiet_um", "quiet RMS [um]", 2),
+    ("peak_um", "steady peak [um]", 2),
     ("u_rms_V", "u_rms [V]", 2),
+    ("i_rms_pct", "i_rms [% i_max]", 2),
+    ("entry_peak_um", "entry peak [um]", 1),
+    ("settling_s", "settling [s]", 3),
     ("sat_frac", "sat hardware", 3),
     ("own_sat_frac", "sat own range", 3),
 )
@@ -55,28 +59,42 @@ def _fmt_pm(mean: float, std: float, decimals: int) -> str:
     return f"{mean:.{decimals}f} ± {std:.{decimals}f}"
 
 
-def summary_table(results: Sequence[EvalResult], reference: EvalResult | None = None) -> str:
-    """Markdown table, one row per policy: mean ± std of :data:`TABLE_METRICS`, chatter-free runs [%] and, with
-    ``reference``, the change of the mean RMS against it [%] (column ``RMS vs <reference name>``)."""
-    heads = ["policy", "runs", *(h for _, h, _ in TABLE_METRICS), "no chatter"]
-    if reference is not None:
-        heads.append(f"RMS vs {reference.name}")
+def _change(ratio: float) -> str:
+    """A ratio of means as a change in percent, or as a factor when it is more than ten times (``x2030``): a
+    four-digit percentage reads worse than the factor it is."""
+    if not math.isfinite(ratio):
+        return "n/a"
+    return f"x{ratio:.3g}" if ratio > 10.0 else f"{100.0 * (ratio - 1.0):+.1f} %"
+
+
+def summary_table(results: Sequence[EvalResult], reference: EvalResult | Sequence[EvalResult] | None = None) -> str:
+    """Markdown table, one row per policy: mean ± std of :data:`TABLE_METRICS`, chatter-free runs [%] and, for
+    each ``reference``, the change of the mean RMS against it [%] (column ``RMS vs <reference name>``)."""
+    refs = [] if reference is None else [reference] if isinstance(reference, EvalResult) else list(reference)
+    heads = ["policy", "runs", *(h for _, h, _ in TABLE_METRICS), "no chatter", *(f"RMS vs {r.name}" for r in refs)]
     lines = ["| " + " | ".join(heads) + " |", "|---|" + "---:|" * (len(heads) - 1)]
-    ref_rms = reference.summary()["rms_um_mean"] if reference is not None else math.nan
+    ref_rms = [r.summary()["rms_um_mean"] for r in refs]
     for res in results:
         s = res.summary()
         cells = [res.name, f"{int(s['n_runs'])}"]
         cells += [_fmt_pm(s[f"{k}_mean"], s[f"{k}_std"], d) for k, _, d in TABLE_METRICS]
         cells.append(f"{100.0 * s['no_chatter_frac']:.1f} %")
-        if reference is not None:
-            if res is reference:
+        for ref, rr in zip(refs, ref_rms, strict=True):
+            if res is ref:
                 cells.append("reference")
-            elif ref_rms > 0:
-                cells.append(f"{100.0 * (s['rms_um_mean'] / ref_rms - 1.0):+.1f} %")
+            elif rr > 0:
+                cells.append(_change(s["rms_um_mean"] / rr))
             else:
                 cells.append("n/a")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+def best_baseline(results: Sequence[EvalResult]) -> EvalResult | None:
+    """Of the model-based and PID baselines (the results named ``lqg``, ``pid``), the one with the lower mean
+    steady RMS: what a learned controller is measured against."""
+    baselines = [r for r in results if r.name in ("pid", "lqg")]
+    return min(baselines, key=lambda r: r.summary()["rms_um_mean"]) if baselines else None
 
 
 def position_table(results: Sequence[EvalResult]) -> str:
@@ -127,8 +145,8 @@ def seed_table(results: Sequence[EvalResult], reference: EvalResult) -> str:
         ok = np.array([x["no_chatter_frac"] for x in s])
         lines.append(
             f"| {name} | {len(group)} | {rms.mean():.3f} ± {rms.std():.3f} | {u.mean():.5f} ± {u.std():.5f} | "
-            f"{100 * ok.mean():.1f} ± {100 * ok.std():.1f} % | {100 * (rms.mean() / ref['rms_um_mean'] - 1):+.1f} % | "
-            f"{100 * (u.mean() / ref['u_rms_V_mean'] - 1):+.1f} % |"
+            f"{100 * ok.mean():.1f} ± {100 * ok.std():.1f} % | {_change(rms.mean() / ref['rms_um_mean'])} | "
+            f"{_change(u.mean() / ref['u_rms_V_mean'])} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -173,15 +191,20 @@ def protocol_text(proto: EvalProtocol, reduced: bool) -> str:
         + ").\n\n"
         "**Metrics** per run, with v = d - d_eq the vibration of the workpiece relative to the tool about the "
         "static equilibrium of steady cutting; the table gives mean ± std over the runs:\n\n"
-        "- RMS, peak: RMS and peak |v| over the second half of the episode [um] (`rms_um`, `peak_um`);\n"
-        "- settling: end of the last 10 ms window whose RMS exceeds 10 % of the largest window RMS of the run, "
-        "the episode length if the vibration never settles [s] (`settling_s`);\n"
-        "- u_rms: RMS servovalve voltage [V] (`u_rms_V`); sat hardware: fraction of control steps with the "
-        "voltage at the amplifier limit, the spool at its end stop or the relief valve open (`sat_frac`); sat own "
-        "range: fraction of control steps with the policy's action at the end of its own range, action +-1 = the "
-        "env's `action_volts` (`own_sat_frac`);\n"
-        f"- no chatter: runs without chatter [%]; chatter = growth rate of v over the second half "
-        f"> {CHATTER_GROWTH:g} 1/s with an RMS above {CHATTER_RMS_UM:g} um (below that it is the sensor-noise "
-        "floor of a closed loop), or the tool left the cut, or the damage limit ended the run;\n"
-        "- RMS vs passive: change of the mean RMS against the passive holder [%].\n"
+        f"- in steady state, over the last {proto.steady_window:g} s of each run: steady RMS, steady peak: RMS and "
+        "peak |v| [um] (`rms_um`, `peak_um`); quiet RMS: the same run's steady RMS without sensor noise, the "
+        "policy's noise floor is the steady RMS against it [um] (`rms_quiet_um`); u_rms, i_rms: RMS servovalve "
+        "voltage [V] and coil current [% of the rated current] (`u_rms_V`, `i_rms_pct`);\n"
+        "- of the transient after entry, over the whole run: entry peak: the largest |v| [um] (`entry_peak_um`); "
+        "settling: end of the last 10 ms window whose RMS exceeds 10 % of the largest window RMS of the run, "
+        "the episode length if the vibration never settles [s] (`settling_s`); sat hardware: fraction of control "
+        "steps with the voltage at the amplifier limit, the spool at its end stop or the relief valve open "
+        "(`sat_frac`); sat own range: fraction of control steps with the policy's action at the end of its own "
+        "range, action +-1 = the env's `action_volts` (`own_sat_frac`);\n"
+        f"- no chatter: runs without chatter [%]; chatter = the tool left the cut, or the damage limit ended the "
+        f"run, or the quiet twin's vibration grows in the steady window (growth rate > {CHATTER_GROWTH:g} 1/s with "
+        "97.5 % confidence: sensor noise does not cause chatter, and a noisy run's fit to its noise floor "
+        "scatters);\n"
+        "- RMS vs passive, RMS vs the best baseline: change of the mean steady RMS against the passive holder and "
+        "against the model-based or PID baseline with the lower mean steady RMS [%].\n"
     )

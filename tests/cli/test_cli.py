@@ -163,7 +163,7 @@ def test_benchmark_table_and_runs(bench: dict[str, Any]) -> None:
     rows = table_rows(md)
     assert "passive" in rows
     assert rows["passive"][0] == "4"  # runs
-    assert rows["passive"][-1] == "reference"
+    assert rows["passive"][-2] == "reference"  # RMS vs passive, then RMS vs the best baseline
     assert "python train.py benchmark --reduced" in md  # the command that produced it
     assert "1300, 1900 rpm" in md and "0.3 s" in md  # the protocol
     runs = read_csv(out / "benchmark_runs.csv")
@@ -173,8 +173,14 @@ def test_benchmark_table_and_runs(bench: dict[str, Any]) -> None:
     pytest.importorskip("agents.pid")
     assert "pid" in rows
     assert rows["pid"][0] == "4"
-    assert rows["pid"][-1].endswith("%")
+    assert rows["pid"][-2].endswith("%")
     assert sum(r["policy"] == "pid" for r in runs) == 4
+    # the LQG is scored too, and the better of the two baselines (lower mean steady RMS) is the last reference
+    assert "lqg" in rows and sum(r["policy"] == "lqg" for r in runs) == 4
+    rms = {name: float(rows[name][2].split(" ± ")[0]) for name in ("pid", "lqg")}
+    best = min(rms, key=lambda k: rms[k])
+    assert rows[best][-1] == "reference"
+    assert f"RMS vs {best}" in md
 
 
 def test_tune_pid_calls_the_tuner(
@@ -399,7 +405,7 @@ def test_progress_bars_only_on_a_terminal() -> None:
     assert show_progress(True) and not show_progress(False)
 
 
-def test_your_own_policy_is_scored_beside_passive_and_pid(
+def test_your_own_policy_is_scored_beside_passive_pid_and_lqg(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     # module:attr: a hand-written controller (here the valve held shut, so it must score exactly as passive)
@@ -413,9 +419,10 @@ def test_your_own_policy_is_scored_beside_passive_and_pid(
     out = tmp_path / "out"
     assert main(["evaluate", "--policy", "my_controller:Shut", "--reduced", "--out", str(out)]) == 0
     rows = table_rows(capsys.readouterr().out)
-    assert {"passive", "pid", "Shut"} <= set(rows)
+    assert {"passive", "pid", "lqg", "Shut"} <= set(rows)
     assert rows["Shut"][1:3] == rows["passive"][1:3]  # RMS and peak: the same runs
-    assert rows["pid"][-1] == "reference"
+    assert rows["passive"][-2] == "reference"
+    assert rows["lqg"][-1] == "reference"  # the better baseline on these runs (lower steady RMS)
     assert (out / "eval_Shut.csv").is_file()
 
 
@@ -503,3 +510,29 @@ def test_evaluate_on_v1(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     assert main(["evaluate", *spec, "--reduced", "--out", str(tmp_path)]) == 2
     assert "was made for rig version 1" in capsys.readouterr().err
     assert main(["evaluate", "--policy", "pid", "--version", "4", "--reduced", "--out", str(tmp_path)]) == 2
+
+
+def test_robustness_runs_every_policy_on_every_variation_and_the_held_out_grid(tmp_path: Path) -> None:
+    """``robustness --reduced``: one row per policy (passive, pid, lqg: no models in an empty folder), one column per
+    plant error, the held-out grid's table, and every run in the CSV tagged by grid and variation."""
+    from lathe_env.evaluation import ROBUSTNESS_V0
+
+    models = tmp_path / "models"
+    models.mkdir()
+    out = tmp_path / "out"
+    assert main(["robustness", "--reduced", "--out", str(out), "--models", str(models)]) == 0
+    assert {p.name for p in out.iterdir()} == {"robustness.md", "robustness_runs.csv"}
+    md = (out / "robustness.md").read_text(encoding="utf-8")
+    for v in ROBUSTNESS_V0:
+        assert (
+            f"| {v.name} "
+            in md.splitlines()[
+                md.splitlines().index(next(x for x in md.splitlines() if x.startswith("| policy | nominal")))
+            ]
+        )
+    runs = read_csv(out / "robustness_runs.csv")
+    assert {r["policy"] for r in runs} == {"passive", "pid", "lqg"}
+    rob = [r for r in runs if r["grid"] == "robustness"]
+    assert len(rob) == 3 * 4 * len(ROBUSTNESS_V0)
+    held = [r for r in runs if r["grid"] == "held-out"]
+    assert held and all(not 1200.0 <= float(r["rpm"]) <= 2000.0 for r in held)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -62,8 +63,9 @@ def test_default_protocol_has_60_conditions(p: TurningParams) -> None:
         assert isinstance(q, TurningParams)
         assert q.cut.b0 == pytest.approx(r["b0"], rel=1e-12)
         assert q.cut.rpm == r["rpm"]
-        assert q.sim.episode_s == proto.episode_s == 1.0
+        assert q.sim.episode_s == proto.episode_s == 3.0
         assert q.mech == p.mech and q.valve == p.valve and q.hydraulic == p.hydraulic
+    assert proto.steady_window == 1.0
 
 
 def test_protocol_floor_is_the_smallest_passive_limit(p: TurningParams) -> None:
@@ -212,11 +214,15 @@ def test_record_episode_traces(p: TurningParams) -> None:
 
 
 # ------------------------------------------------------------------------------------ metrics on known signals
-def _metrics(v: NDArray[np.float64], u: NDArray[np.float64] | None = None, sat: Any = None) -> dict[str, Any]:
+def _metrics(
+    v: NDArray[np.float64], u: NDArray[np.float64] | None = None, sat: Any = None, i: Any = None
+) -> dict[str, Any]:
+    """The metrics with the second half of the record as the steady window (rated current 1 A)."""
     n = v.shape[0]
     u = np.zeros(n) if u is None else u
+    i = np.zeros(n) if i is None else np.asarray(i, dtype=float)
     sat = np.zeros(n, dtype=bool) if sat is None else np.asarray(sat, dtype=bool)
-    return _run_metrics(v, u, sat, DT)
+    return _run_metrics(v, u, i, sat, DT, n // 2, 1.0)
 
 
 def test_metrics_of_a_pure_sine() -> None:
@@ -323,3 +329,65 @@ def test_saturation_of_the_policys_own_range_is_counted_apart_from_the_hardware(
     for run in full.runs:
         assert run["own_sat_frac"] == own
         assert run["sat_frac"] > 0.9
+
+
+# ------------------------------------------------------------------------ steady state, noise floor, chatter rule
+def test_growth_fit_standard_error_separates_a_floor_from_growth() -> None:
+    """White noise's fitted slope is zero within two standard errors; a 1.5 /s exponential is hundreds of them."""
+    from lathe_env.evaluation.metrics import growth_fit
+
+    rng = np.random.default_rng(0)
+    t = np.arange(2000) * DT
+    g, se = growth_fit(rng.normal(size=2000) ** 2, DT, window=0.05, skip=0.0)
+    assert abs(float(g)) < 2 * float(se)
+    g, se = growth_fit((np.exp(1.5 * t) * np.sin(2 * np.pi * 148.0 * t)) ** 2, DT, window=0.05, skip=0.0)
+    assert float(g) == pytest.approx(1.5, rel=1e-2)
+    assert float(g) > 100 * float(se)
+
+
+def test_steady_metrics_ignore_the_entry_transient() -> None:
+    """A decaying entry transient on a flat 1 um floor: steady RMS and peak are the floor's, the transient's peak
+    and settling are reported apart, and the current is counted against the rated current."""
+    n = 6000  # 3 s
+    t = np.arange(n) * DT
+    v = 20e-6 * np.exp(-5.0 * t) * np.sin(2 * np.pi * 148.0 * t) + 1e-6 * np.sin(2 * np.pi * 125.0 * t)
+    i = np.full(n, 0.003)
+    m = _run_metrics(v, np.zeros(n), i, np.zeros(n, dtype=bool), DT, 2000, 0.015)
+    assert m["rms_um"] == pytest.approx(1 / math.sqrt(2), rel=0.01)
+    assert m["peak_um"] == pytest.approx(1.0, rel=0.02)
+    assert m["entry_peak_um"] > 15.0
+    assert 0.3 < m["settling_s"] < 0.7
+    assert m["i_rms_pct"] == pytest.approx(20.0)
+
+
+def test_noise_x10_floor_is_not_chatter_and_quiet_twin_is_recorded() -> None:
+    """The PID with ten times the sensor noise: its steady RMS rises above 1 um but stays flat over 10 s; the rule
+    that fits the noisy run flags such runs (the fit scatters), the quiet twin's does not; and a passive run that
+    really grows is still chatter."""
+    from agents.pid import CascadePID
+    from lathe_env import default_params
+    from lathe_env.evaluation.scoring import CHATTER_RMS_UM, _grows
+
+    p = default_params()
+
+    def loud(q: TurningParams) -> TurningParams:
+        s = q.sensor
+        return q.replace(sensor=s.replace(acc_noise=10 * s.acc_noise, current_noise=10 * s.current_noise))
+
+    proto = EvalProtocol(rpm_grid=(1200.0, 1600.0, 2000.0), b_ratios=(1.2, 1.6, 2.0), seeds=(0,))
+    res = evaluate(CascadePID(p), proto, variation=loud)
+    assert max(r["rms_um"] for r in res.runs) > CHATTER_RMS_UM  # the floor is above the amplitude threshold
+    assert not any(r["chatter"] for r in res.runs)
+    # where the entry transient has settled the RMS is the noise's (near its limit, 2 x the floor at 1200 and
+    # 1600 rpm, the PID's transient decays at only 0.6 /s: the quiet twin there is 0.5 um in the third second)
+    settled = [r for r in res.runs if r["growth_quiet"] < -2.0]
+    assert len(settled) >= 6
+    assert all(r["rms_quiet_um"] < 0.01 * r["rms_um"] for r in settled)
+    noisy_fit = [_grows(r["growth"], r["growth_se"]) and r["rms_um"] > CHATTER_RMS_UM for r in res.runs]
+    assert any(noisy_fit)  # what the quiet twin is for
+    long = evaluate(CascadePID(p), dataclasses.replace(proto, episode_s=10.0, steady_s=5.0), variation=loud)
+    assert not any(r["chatter"] for r in long.runs)
+    for r3, r10 in zip(res.runs, long.runs, strict=True):  # flat: the 10 s steady RMS is the 3 s one within 40 %
+        assert r10["rms_um"] == pytest.approx(r3["rms_um"], rel=0.4)
+    grow = evaluate(PassivePolicy(), EvalProtocol(rpm_grid=(1800.0,), b_ratios=(1.6,), seeds=(0,)))
+    assert grow.runs[0]["chatter"]
