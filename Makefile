@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 TORCH   := torch==2.13.0
 
-.PHONY: setup test test-slow demo docs lint format bench clean
+.PHONY: setup test test-slow demo robustness docs lint format bench clean
 
 setup: $(STAMP)
 
@@ -34,6 +34,12 @@ demo: setup
 	$(BIN)/python train.py benchmark --out results
 	$(BIN)/python train.py lobes --out results
 	$(BIN)/python train.py demo --out results
+
+# the scores beyond the protocol (stability gain per start, plant errors, held-out grid): about 30 min on 2 cores,
+# so not part of `make demo`; writes results/robustness.md and results/v1/robustness.md
+robustness: setup
+	$(BIN)/python train.py robustness --version 1 --out results/v1
+	$(BIN)/python train.py robustness --out results
 
 # the site (mkdocs-material + mkdocstrings) into site/; --strict: any warning (a broken link, a docstring the
 # parser misreads) fails the build

@@ -41,6 +41,11 @@ linear controller ``xc+ = Ad xc + Bd y, u = Cd xc + Dd y`` with ``Ad = (F - G K_
 analysis (:func:`lathe_env.stability.lobes`, :func:`~lathe_env.stability.closed_loop_poles`,
 :func:`~lathe_env.stability.sd_b_lim`) reads it as it reads the PID's.
 
+Weights: the LQR's and the filter's weights trade nominal performance against robustness (a fast filter, a
+large ``force_noise``, wins nominally and chatters with one more step of latency). :func:`tune` chooses them for
+the worst plant error of the robustness set on the model-selection grid (``python train.py tune-lqg``;
+:data:`WEIGHTS_FILES`, read by :func:`default_weights`).
+
 Scheduling: the machine knows the programmed speed and width of cut, and the carriage's position; the design for
 each is cached. The model is always the *nominal* machine of ``params`` (never the run's drawn or varied plant):
 the errors a real machine has stay errors for the LQG too. :meth:`LQG.schedule` sets the condition of every env
@@ -59,9 +64,12 @@ Insperger, T., Stepan, G., Semi-discretization method for delayed systems, Int. 
 
 from __future__ import annotations
 
+import json
 import math
+import os
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -76,7 +84,23 @@ from lathe_env.plant.turning import plant_for
 from lathe_env.statespace import StateSpace
 from lathe_env.workpiece import bar_at
 
-__all__ = ["LQG", "DelayedModel", "LQGDesign", "LQGWeights", "delayed_model", "design"]
+__all__ = [
+    "LQG",
+    "WEIGHTS_FILES",
+    "DelayedModel",
+    "LQGDesign",
+    "LQGWeights",
+    "default_weights",
+    "delayed_model",
+    "design",
+    "tune",
+]
+
+#: Where :func:`tune` writes the chosen weights of each rig version and :class:`LQG` reads them.
+WEIGHTS_FILES = {0: Path(__file__).with_name("lqg_weights.json"), 1: Path(__file__).with_name("lqg_weights_v1.json")}
+#: The candidates of :func:`tune`: voltage weights ``u_ref`` [V] x the filter's force noise ``force_noise`` [N].
+U_REFS = (0.3, 1.0, 3.0)
+FORCE_NOISES = (0.1, 0.3, 1.0)
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
@@ -107,6 +131,19 @@ class LQGWeights:
         for name, v in asdict(self).items():
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ValueError(f"LQGWeights.{name} must be a finite number > 0, got {v!r}")
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> LQGWeights:
+        """Weights from a JSON file with a ``weights`` object (written by :func:`tune`)."""
+        with open(path, encoding="utf-8") as fh:
+            return cls(**{k: float(v) for k, v in json.load(fh)["weights"].items()})
+
+
+def default_weights(version: int = 0) -> LQGWeights:
+    """The weights :func:`tune` chose for rig ``version`` (:data:`WEIGHTS_FILES`); the built-in
+    :class:`LQGWeights` if the file is missing."""
+    path = WEIGHTS_FILES[version]
+    return LQGWeights.load(path) if path.exists() else LQGWeights()
 
 
 @dataclass(frozen=True, eq=False)
@@ -302,15 +339,17 @@ def design(params: TurningParams, weights: LQGWeights | None = None) -> LQGDesig
     W = np.outer(mdl.Gw, mdl.Gw) * wts.force_noise**2
     if mdl.n_ctrl < mdl.F.shape[0]:
         W[-1, -1] += wts.bias_walk**2
-    # the force noise reaches the accelerometer directly too (a_w = ... + w / m_w): counted as sensor noise
-    V = np.diag(mdl.y_noise**2)
+    # (the force noise reaches the v0 accelerometer directly too, a_w = ... + w / m_w: that cross-covariance is
+    # left out, so the filter trusts the acceleration a little more than it should)
+    if np.any(mdl.y_noise <= 0):
+        names = ", ".join(n for n, v in zip(mdl.sensors, mdl.y_noise, strict=True) if v <= 0)
+        raise ValueError(f"the LQG's Kalman filter needs sensor noise > 0 on every sensor it reads; zero on: {names}")
     # scale the sensors to unit noise for the solver (the gain is invariant to it)
     S = 1.0 / mdl.y_noise
     Hs = mdl.H * S[:, None]
     P = scipy.linalg.solve_discrete_are(mdl.F.T, Hs.T, W, np.eye(len(S)))
     Ms = P @ Hs.T @ np.linalg.inv(Hs @ P @ Hs.T + np.eye(len(S)))
     M = Ms * S[None, :]
-    del V
     return LQGDesign(F=mdl.F, G=mdl.G, H=mdl.H, M=M, K=K, u_max=params.valve.u_max, sensors=mdl.sensors, Ts=mdl.Ts)
 
 
@@ -323,13 +362,13 @@ class LQG:
         The nominal machine the designs model (its control rate, valve, sensors, rig version; on v1 the bar,
         whose modes at the scheduled position it takes).
     weights:
-        Design weights; default :class:`LQGWeights` (the same on both rig versions).
+        Design weights; default: those :func:`tune` chose for the rig version (:func:`default_weights`).
     """
 
     def __init__(self, params: TurningParams | None = None, weights: LQGWeights | None = None) -> None:
         self.params = default_params() if params is None else params
         self.version = self.params.version
-        self.weights = LQGWeights() if weights is None else weights
+        self.weights = default_weights(self.version) if weights is None else weights
         self.u_max = self.params.valve.u_max
         self.i_scale = self.params.valve.u_max / self.params.valve.R
         self._cache: dict[tuple[float, float, float | None], LQGDesign] = {}
@@ -460,3 +499,59 @@ class LQG:
             mid = 0.5 * (lo + hi)
             lo, hi = (mid, hi) if margin(mid) >= 1.0 else (lo, mid)
         return lo
+
+
+def tune(
+    version: int = 0,
+    out: str | os.PathLike[str] | None = None,
+    progress: bool = False,
+) -> tuple[LQGWeights, list[dict[str, Any]]]:
+    """Choose the LQG's weights for rig ``version`` for the worst case of the robustness set.
+
+    Each candidate of :data:`U_REFS` x :data:`FORCE_NOISES` runs, unchanged, on the nominal machine and under every
+    plant error of :func:`lathe_env.evaluation.robustness_variations` (:func:`lathe_env.evaluation.
+    evaluate_robustness`), on the model-selection grid (``agents.training.held_out(version)``: speeds, depths and
+    positions of neither the benchmark protocol nor the held-out grid), 3 s from entry. Chosen: the most
+    chatter-free runs in the worst variation, then the lowest mean steady RMS in the worst variation, then the
+    lowest nominal RMS. Writes the weights and every candidate's figures atomically to ``out`` (None: no file).
+    Returns the weights and one row per candidate.
+    """
+    import dataclasses as dc
+
+    from agents.training import held_out
+    from lathe_env.atomic import atomic_write
+    from lathe_env.evaluation import evaluate_robustness
+
+    p = default_params(version)
+    grid = dc.replace(held_out(version), episode_s=3.0)
+    rows: list[dict[str, Any]] = []
+    for u_ref in U_REFS:
+        for fn in FORCE_NOISES:
+            w = LQGWeights(u_ref=u_ref, force_noise=fn)
+            s = evaluate_robustness(LQG(p, w), grid, name="lqg", progress=progress).summary()
+            rows.append(
+                {
+                    "weights": asdict(w),
+                    "nominal_rms_um": s["nominal"]["rms_um_mean"],
+                    "nominal_no_chatter": s["nominal"]["no_chatter_frac"],
+                    "mean_rms_um": s["mean"]["rms_um_mean"],
+                    "worst_no_chatter": s["worst"]["no_chatter_frac"],
+                    "worst_chatter_variation": s["worst"]["chatter_variation"],
+                    "worst_rms_um": s["worst"]["rms_um_mean"],
+                    "worst_rms_variation": s["worst"]["rms_variation"],
+                }
+            )
+    best = min(rows, key=lambda r: (-r["worst_no_chatter"], r["worst_rms_um"], r["nominal_rms_um"]))
+    chosen = LQGWeights(**best["weights"])
+    if out is not None:
+        data = {
+            "weights": asdict(chosen),
+            "units": {"d_ref": "m", "u_ref": "V", "s_ref": "m", "force_noise": "N", "bias_walk": "1/step"},
+            "objective": "max worst-variation chatter-free fraction, then min worst-variation mean steady RMS, then "
+            "min nominal RMS, on agents.training.held_out(version) at 3 s (see agents.lqg.tune)",
+            "chosen": best,
+            "candidates": rows,
+            "command": f"python train.py tune-lqg --version {version} --out {out} --force",
+        }
+        atomic_write(out, json.dumps(data, indent=2) + "\n")
+    return chosen, rows

@@ -177,15 +177,16 @@ def plot_fig8(
 
 # ------------------------------------------------------------------------------------------------------ bars
 def plot_bars(results: Sequence[EvalResult], path: str | os.PathLike[str], title: str) -> None:
-    """Bar chart per policy: mean RMS and peak vibration, RMS voltage and chatter-free runs, error bars = std."""
+    """Bar chart per policy: mean steady RMS and peak vibration, steady RMS voltage (the steady window of the
+    protocol) and chatter-free runs, error bars = std."""
     names = [r.name for r in results]
     colors = policy_colors(names)
     # (label, unit, value of a run, top of the range, log scale): the vibrations and the voltage span decades
     # between the passive holder and a good controller, so they are drawn on log axes
     panels: list[tuple[str, str, Callable[[dict[str, Any]], float], float | None, bool]] = [
-        ("RMS vibration, 2nd half", "[µm], log scale", lambda r: float(r["rms_um"]), None, True),
-        ("peak vibration, 2nd half", "[µm], log scale", lambda r: float(r["peak_um"]), None, True),
-        ("RMS servovalve voltage", "[V], log scale", lambda r: float(r["u_rms_V"]), None, True),
+        ("steady RMS vibration", "[µm], log scale", lambda r: float(r["rms_um"]), None, True),
+        ("steady peak vibration", "[µm], log scale", lambda r: float(r["peak_um"]), None, True),
+        ("steady RMS servovalve voltage", "[V], log scale", lambda r: float(r["u_rms_V"]), None, True),
         ("chatter-free runs", "[%]", lambda r: 0.0 if r["chatter"] else 100.0, 100.0, False),
     ]
     fig = new_figure(max(10.0, 2.0 * (0.65 * len(results) + 1.2)), 7.0)

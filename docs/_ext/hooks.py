@@ -5,6 +5,10 @@
   adds every PNG of those folders to the site under the same paths and points the links at them.
 * ``<!-- parameter-table -->`` on a page becomes the table of every parameter: its default on each rig, unit and
   source, read from the field metadata of ``lathe_env.params`` (so the table is the code's, never a copy).
+* ``<!-- results-table results/benchmark.md | policy | runs | -->`` becomes the Markdown table of that result file
+  whose header row starts with the given text (the benchmark's tables on the pages are the files' own, as the
+  last ``make demo`` or ``train.py robustness`` wrote them, never a stale copy); a missing file or table fails
+  the build.
 """
 
 from __future__ import annotations
@@ -21,6 +25,19 @@ ROOT = Path(__file__).resolve().parents[2]
 FIGURE_DIRS = ("results", "models")
 _LINK = re.compile(r"\]\(\.\./(?P<path>(?:" + "|".join(FIGURE_DIRS) + r")/[^)\s]+\.png)\)")
 PARAMETER_TABLE = "<!-- parameter-table -->"
+_RESULTS_TABLE = re.compile(r"<!-- results-table (?P<path>\S+) (?P<head>\|.*?) -->")
+
+
+def results_table(path: str, head: str) -> str:
+    """The Markdown table of ``ROOT/path`` whose header row starts with ``head``."""
+    lines = (ROOT / path).read_text(encoding="utf-8").splitlines()
+    start = next((k for k, line in enumerate(lines) if line.startswith(head)), None)
+    if start is None:
+        raise ValueError(f"results-table: no table starting {head!r} in {path}")
+    end = start
+    while end < len(lines) and lines[end].startswith("|"):
+        end += 1
+    return "\n".join(lines[start:end])
 
 
 def on_files(files: Files, *, config: Any) -> Files:
@@ -59,5 +76,6 @@ def parameter_table() -> str:
 def on_page_markdown(markdown: str, **kwargs: Any) -> str:
     if PARAMETER_TABLE in markdown:
         markdown = markdown.replace(PARAMETER_TABLE, parameter_table())
+    markdown = _RESULTS_TABLE.sub(lambda m: results_table(m["path"], m["head"]), markdown)
     # the pages sit at the top of docs/, so ../results/x.png (the repository's path) is results/x.png in the site
     return _LINK.sub(lambda m: f"]({m['path']})", markdown)

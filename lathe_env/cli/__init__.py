@@ -6,6 +6,7 @@ Commands (one ``@dataclass`` config each; ``python train.py COMMAND --help`` lis
     python train.py benchmark [--out results] [--reduced] [--models models] [--version 0|1]
     python train.py robustness [--out results] [--reduced] [--models models] [--version 0|1]
     python train.py tune-pid [--trials N] [--seed S] [--out agents/pid_gains.json] [--method optuna|de] [--version 0|1]
+    python train.py tune-lqg [--version 0|1] [--out agents/lqg_weights.json --force]
     python train.py sweep --algo sac|td3|ppo|pid [--trials N] [--study NAME] [--storage URL] [--out runs/sweeps]
     python train.py train --algo sac --env lathe_env/TurningRandom-v0 [--timesteps N] [--seed S] [--out runs]
                           [--resume] [--save-to models]
@@ -53,6 +54,7 @@ from lathe_env.cli import (
     robustness,
     sweep,
     train,
+    tune_lqg,
     tune_pid,
     valve_sweep,
 )
@@ -67,6 +69,7 @@ COMMANDS: dict[str, tuple[type, Callable[[Any, Sequence[str]], int]]] = {
     "robustness": (robustness.RobustnessArgs, robustness.run),
     "train": (train.Args, train.run),
     "tune-pid": (tune_pid.TunePidArgs, tune_pid.run),
+    "tune-lqg": (tune_lqg.TuneLqgArgs, tune_lqg.run),
     "lobes": (lobes.LobesArgs, lobes.run),
     "bar-map": (bar_map.BarMapArgs, bar_map.run),
     "valve-sweep": (valve_sweep.ValveSweepArgs, valve_sweep.run),

@@ -130,8 +130,8 @@ def markdown(
         "errors) and the held-out grid (speeds and depths no tuner or trainer sees): `robustness.md`, written by "
         f"`python train.py robustness --version {proto.version}`.",
         "",
-        f"Figures: `fig8.png` (the paper's Fig. 8 at the default condition of Turning-v{proto.version}, passive vs "
-        "PID), "
+        f"Figures: `fig8.png` (the paper's Fig. 8 at the default condition of Turning-v{proto.version}, passive, "
+        "PID, LQG and the best trained model), "
         "`benchmark_bars.png` (the means of the table, error bars = std over the runs).",
         "",
     ]
@@ -139,9 +139,10 @@ def markdown(
 
 
 def draw_fig8(policies: Sequence[LoadedPolicy], results: Sequence[EvalResult], path: Path, version: int = 0) -> None:
-    """Fig. 8 at the default of rig ``version``: passive, pid and the trained model with the lowest mean RMS."""
+    """Fig. 8 at the default of rig ``version``: passive, pid, lqg and the trained model with the lowest mean
+    RMS."""
     p = default_params(version)
-    fig_policies = [lp for lp in policies if lp.name in ("passive", "pid")]
+    fig_policies = [lp for lp in policies if lp.name in ("passive", "pid", "lqg")]
     trained = [(res.summary()["rms_um_mean"], i) for i, res in enumerate(results) if policies[i] not in fig_policies]
     if trained:  # the trained model with the lowest mean RMS joins the figure
         fig_policies.append(policies[min(trained)[1]])
@@ -182,8 +183,9 @@ def run(cfg: BenchmarkArgs, argv: Sequence[str]) -> int:
     plot_bars(
         results,
         out / "benchmark_bars.png",
-        f"{'reduced' if cfg.reduced else 'default'} evaluation protocol, {n_runs} runs per policy; "
-        "error bars: std over the runs (clipped at the physical range)",
+        f"{'reduced' if cfg.reduced else 'default'} evaluation protocol, {n_runs} runs per policy, steady = the last "
+        f"{proto.steady_window:g} s of {proto.episode_s:g} s; error bars: std over the runs (clipped at the physical "
+        "range)",
     )
 
     print()

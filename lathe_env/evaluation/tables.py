@@ -64,6 +64,8 @@ def _change(ratio: float) -> str:
     four-digit percentage reads worse than the factor it is."""
     if not math.isfinite(ratio):
         return "n/a"
+    if ratio > 100.0:
+        return f"x{ratio:.0f}"
     return f"x{ratio:.3g}" if ratio > 10.0 else f"{100.0 * (ratio - 1.0):+.1f} %"
 
 

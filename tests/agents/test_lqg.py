@@ -4,6 +4,8 @@ shift's cancellation and the errors of bad input."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy.optimize import brentq
@@ -167,3 +169,60 @@ def test_bad_input_is_a_clear_error() -> None:
         lqg.predict(np.zeros((3, 1)))
     with pytest.raises(ValueError, match="d_ref"):
         LQGWeights(d_ref=0.0)
+
+
+def test_tune_picks_the_worst_case_best_and_writes_every_candidate(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The choice: most chatter-free runs in the worst variation first, then the lowest worst-variation RMS; the
+    file holds the weights, every candidate and the command (the robustness runs stubbed by their figures)."""
+    import json
+
+    import lathe_env.evaluation as ev
+    from agents import lqg as mod
+
+    def fake(policy: LQG, grid: object, **_: object) -> object:
+        w = policy.weights
+        worst_ok = 1.0 if w.force_noise < 0.5 else 0.5  # the fast filters fail one plant error
+        summary = {
+            "nominal": {"rms_um_mean": w.u_ref, "no_chatter_frac": 1.0},
+            "mean": {"rms_um_mean": 2 * w.u_ref},
+            "worst": {
+                "no_chatter_frac": worst_ok,
+                "chatter_variation": "latency +1 step",
+                "rms_um_mean": w.u_ref * w.force_noise,
+                "rms_variation": "sensor noise x3",
+            },
+        }
+        return type("R", (), {"summary": lambda self: summary})()
+
+    monkeypatch.setattr(ev, "evaluate_robustness", fake)
+    out = tmp_path / "w.json"
+    chosen, rows = mod.tune(0, out)
+    assert len(rows) == len(mod.U_REFS) * len(mod.FORCE_NOISES)
+    assert (chosen.u_ref, chosen.force_noise) == (0.3, 0.1)  # smallest worst RMS among the fully robust ones
+    data = json.loads(out.read_text())
+    assert data["weights"]["u_ref"] == 0.3 and len(data["candidates"]) == len(rows)
+    assert "tune-lqg --version 0" in data["command"]
+    assert LQGWeights.load(out) == chosen
+
+
+def test_the_shipped_weights_are_the_tuned_ones() -> None:
+    """LQG() reads the weights file of its rig version (written by tune-lqg), whose choice is among its own
+    candidates and is fully chatter-free in the worst variation, or the best there is."""
+    import json
+
+    from agents.lqg import WEIGHTS_FILES, default_weights
+
+    for version, path in WEIGHTS_FILES.items():
+        data = json.loads(path.read_text())
+        assert LQG(default_params(version)).weights == default_weights(version) == LQGWeights(**data["weights"])
+        best_ok = max(c["worst_no_chatter"] for c in data["candidates"])
+        assert data["chosen"]["worst_no_chatter"] == best_ok
+
+
+def test_a_design_without_sensor_noise_is_a_clear_error() -> None:
+    p = default_params(0)
+    quiet = p.replace(sensor=p.sensor.replace(current_noise=0.0))
+    with pytest.raises(ValueError, match=r"sensor noise > 0 .* zero on: i"):
+        design(quiet)

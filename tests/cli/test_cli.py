@@ -530,9 +530,31 @@ def test_robustness_runs_every_policy_on_every_variation_and_the_held_out_grid(t
                 md.splitlines().index(next(x for x in md.splitlines() if x.startswith("| policy | nominal")))
             ]
         )
+    # the stability gain per start and its worst, one row per policy
+    gain_rows = [x for x in md.splitlines() if x.startswith("| passive |") or x.startswith("| lqg |")][:2]
+    assert "| policy | 1 um kick | 10 um kick | 50 um kick | from entry | worst |" in md
+    worst = [float(c.strip().lstrip(">= ")) for c in (r.split("|")[-2] for r in gain_rows)]
+    assert worst[0] < worst[1]  # the passive holder's gain is below the LQG's
     runs = read_csv(out / "robustness_runs.csv")
     assert {r["policy"] for r in runs} == {"passive", "pid", "lqg"}
     rob = [r for r in runs if r["grid"] == "robustness"]
     assert len(rob) == 3 * 4 * len(ROBUSTNESS_V0)
     held = [r for r in runs if r["grid"] == "held-out"]
     assert held and all(not 1200.0 <= float(r["rpm"]) <= 2000.0 for r in held)
+
+
+def test_tune_lqg_never_replaces_a_weights_file_without_force(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    shipped = tmp_path / "lqg_weights.json"
+    shipped.write_text('{"kept": true}')
+    assert main(["tune-lqg", "--out", str(shipped)]) == 2
+    assert "pass --force" in capsys.readouterr().err and shipped.read_text() == '{"kept": true}'
+
+
+def test_changes_read_as_percentages_and_large_ones_as_factors() -> None:
+    from lathe_env.evaluation.tables import _change
+
+    assert _change(0.2) == "-80.0 %" and _change(3.5) == "+250.0 %"
+    assert _change(15.04) == "x15" and _change(2243.4) == "x2243"
+    assert _change(float("nan")) == "n/a"
