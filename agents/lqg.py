@@ -321,6 +321,36 @@ class LQGDesign:
         return tuple(C[:, m] * zoh for m in range(C.shape[1]))
 
 
+def _dare(A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray) -> FloatArray:
+    """The stabilising solution ``X`` of ``X = A' X A - A' X B (R + B' X B)^-1 B' X A + Q``.
+
+    scipy's generalized-Schur solver first; where it gives up on an ill-conditioned pencil (a few of the
+    Kalman filter's designs: the 100-sample delay line puts many eigenvalues near the origin), the
+    structure-preserving doubling algorithm (Chu, Fan, Lin, Wang 2004: quadratically convergent, no eigenvalue
+    ordering), accepted when its residual is below 1e-9 of ``|Q| + |A' X A|``."""
+    try:
+        return np.asarray(scipy.linalg.solve_discrete_are(A, B, Q, R))
+    except (ValueError, np.linalg.LinAlgError):
+        pass
+    n = A.shape[0]
+    Ak, Gk, Hk = A.copy(), B @ np.linalg.solve(R, B.T), Q.copy()
+    for _ in range(100):
+        Winv = np.linalg.inv(np.eye(n) + Gk @ Hk)
+        AW = Ak @ Winv
+        Ak, Gk, Hn = AW @ Ak, Gk + AW @ Gk @ Ak.T, Hk + Ak.T @ Hk @ Winv @ Ak
+        done = np.linalg.norm(Hn - Hk) <= 1e-13 * np.linalg.norm(Hn)
+        Hk = 0.5 * (Hn + Hn.T)
+        if done:
+            break
+    X = Hk
+    res = A.T @ X @ A - A.T @ X @ B @ np.linalg.solve(R + B.T @ X @ B, B.T @ X @ A) + Q - X
+    if not np.linalg.norm(res) <= 1e-9 * (np.linalg.norm(Q) + np.linalg.norm(A.T @ X @ A)):
+        raise ValueError(
+            f"the Riccati equation of the LQG design did not converge (residual {np.linalg.norm(res):.3g})"
+        )
+    return np.asarray(X)
+
+
 def design(params: TurningParams, weights: LQGWeights | None = None) -> LQGDesign:
     """The LQG of ``params`` at its own speed and width of cut (module docstring)."""
     wts = LQGWeights() if weights is None else weights
@@ -331,7 +361,7 @@ def design(params: TurningParams, weights: LQGWeights | None = None) -> LQGDesig
     if np.any(mdl.c_s):
         Q = Q + np.outer(mdl.c_s[:nc], mdl.c_s[:nc]) / wts.s_ref**2
     Rw = np.array([[1.0 / wts.u_ref**2]])
-    X = scipy.linalg.solve_discrete_are(F, G, Q, Rw)
+    X = _dare(F, G, Q, Rw)
     K = np.linalg.solve(Rw + G.T @ X @ G, G.T @ X @ F)[0]
     if mdl.n_ctrl < mdl.F.shape[0]:
         # cancel the estimated null shift at DC: a current of -beta i_max needs a voltage of -beta i_max / g_i
@@ -347,7 +377,7 @@ def design(params: TurningParams, weights: LQGWeights | None = None) -> LQGDesig
     # scale the sensors to unit noise for the solver (the gain is invariant to it)
     S = 1.0 / mdl.y_noise
     Hs = mdl.H * S[:, None]
-    P = scipy.linalg.solve_discrete_are(mdl.F.T, Hs.T, W, np.eye(len(S)))
+    P = _dare(mdl.F.T, Hs.T, W, np.eye(len(S)))
     Ms = P @ Hs.T @ np.linalg.inv(Hs @ P @ Hs.T + np.eye(len(S)))
     M = Ms * S[None, :]
     return LQGDesign(F=mdl.F, G=mdl.G, H=mdl.H, M=M, K=K, u_max=params.valve.u_max, sensors=mdl.sensors, Ts=mdl.Ts)
@@ -471,33 +501,30 @@ class LQG:
         zp = np.matmul(st["FA1"], zp[:, :, None])[:, :, 0] + np.einsum("nij,nj->ni", st["FM"], y) + st["G"] * u[:, None]
         return (u / self.u_max).astype(np.float32)[:, None], zp
 
-    def b_lim(self, rpm: float, *, position: float | None = None, df_hz: float = 0.25, rtol: float = 2e-3) -> float:
+    def b_lim(self, rpm: float, *, position: float | None = None, rtol: float = 2e-3) -> float:
         """The scheduled controller's analytic stability limit [m] at ``rpm`` [1/min]: the largest ``b0`` whose
-        own design is stable at ``b0`` (:func:`lathe_env.stability.b_lim` of the fixed design, linear loop,
-        frequency grid ``df_hz`` [Hz]), by bisection to ``rtol``; 0 when the design at the passive limit already
-        destabilises the loop without cutting. ``position`` [m]: the tool's place along the bar (v1)."""
+        own design is stable at ``b0``, by bisection to ``rtol`` on the semi-discretisation's spectral radius
+        (:func:`lathe_env.stability.sd_spectral_radius`: the sampled loop with its hold and latency exact). Not
+        the frequency-domain lobes: a design made for cutting at ``b0`` may be unstable without cutting, which
+        those lobes assume stable. ``position`` [m]: the tool's place along the bar (v1)."""
         from lathe_env import stability
 
-        def margin(b: float) -> float:
-            """``b_lim`` of the design made for ``b`` over ``b`` (> 1: stable at ``b``)."""
-            machine = self.machine(rpm, b, position)
-            ctrl = self.design_for(rpm, b, position)
-            try:
-                return float(stability.b_lim(machine, rpm, controller=ctrl, df_hz=df_hz)) / b
-            except ValueError:  # unstable without cutting
-                return 0.0
+        def stable(b: float) -> bool:
+            return (
+                stability.sd_spectral_radius(self.machine(rpm, b, position), b, self.design_for(rpm, b, position)) < 1.0
+            )
 
-        lo = float(stability.b_lim(self.machine(rpm, self.params.cut.b0, position), rpm, df_hz=df_hz))
-        if margin(lo) < 1.0:
+        lo = float(stability.b_lim(self.machine(rpm, self.params.cut.b0, position), rpm, df_hz=0.25))
+        if not stable(lo):
             return 0.0
         hi = 2.0 * lo
-        while margin(hi) >= 1.0:
+        while stable(hi):
             lo, hi = hi, 2.0 * hi
             if hi > 1e3 * lo:
                 break
         while hi - lo > rtol * hi:
             mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if margin(mid) >= 1.0 else (lo, mid)
+            lo, hi = (mid, hi) if stable(mid) else (lo, mid)
         return lo
 
 

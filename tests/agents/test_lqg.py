@@ -102,18 +102,15 @@ def test_lobes_of_a_design_agree_with_the_semi_discretisation() -> None:
 
 
 def test_the_scheduled_limit_beats_the_passive_one_and_the_design_is_stable_there() -> None:
-    """At 1500 rpm the scheduled LQG's limit is the largest depth whose design holds: stable at the limit, not
-    at 1 % above it, and well above the passive limit (a model-based controller with the PID's sensors)."""
+    """At 1500 rpm the scheduled LQG's limit is the largest depth whose design holds: its loop is stable there
+    (semi-discretisation), not at 3 % above it, and the limit is well above the passive one."""
     p = default_params(0)
     lqg = LQG(p)
     b = lqg.b_lim(1500.0, rtol=1e-2)
-    passive = float(stability.b_lim(p, 1500.0))
-    assert b > 3 * passive
-    at = float(stability.b_lim(lqg.machine(1500.0, b), 1500.0, controller=lqg.design_for(1500.0, b), df_hz=0.25))
-    assert at >= b
+    assert b > 3 * float(stability.b_lim(p, 1500.0))
+    assert stability.sd_spectral_radius(lqg.machine(1500.0, b), b, lqg.design_for(1500.0, b)) < 1.0
     above = 1.03 * b
-    beyond = stability.b_lim(lqg.machine(1500.0, above), 1500.0, controller=lqg.design_for(1500.0, above), df_hz=0.25)
-    assert float(beyond) < above
+    assert stability.sd_spectral_radius(lqg.machine(1500.0, above), above, lqg.design_for(1500.0, above)) >= 1.0
 
 
 def test_schedule_takes_what_the_machine_knows_not_the_drawn_plant() -> None:
@@ -126,7 +123,7 @@ def test_schedule_takes_what_the_machine_knows_not_the_drawn_plant() -> None:
     run_lockstep(lqg, [nominal, varied], [0, 1], {"start": "entry", "position": 0.3})
     assert lqg._scheduled == [(1700.0, 2e-4, 0.3)] * 2
     assert len(lqg._cache) == 1
-    ref = design(bar_at(default_params(1), 0.3).replace(cut=nominal.cut))
+    ref = design(bar_at(default_params(1), 0.3).replace(cut=nominal.cut), lqg.weights)
     np.testing.assert_allclose(next(iter(lqg._cache.values())).K, ref.K)
 
 
@@ -226,3 +223,39 @@ def test_a_design_without_sensor_noise_is_a_clear_error() -> None:
     quiet = p.replace(sensor=p.sensor.replace(current_noise=0.0))
     with pytest.raises(ValueError, match=r"sensor noise > 0 .* zero on: i"):
         design(quiet)
+
+
+def test_the_riccati_fallback_solves_where_the_schur_solver_gives_up(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The doubling algorithm gives scipy's Kalman gain where scipy works, and a stable design where scipy's
+    generalized-Schur ordering fails (v0, 1600 rpm, the passive floor: one of the grid's ill-conditioned pencils)."""
+    import scipy.linalg
+
+    from agents import lqg as mod
+
+    p = default_params(0)
+    weights = mod.default_weights(0)
+    ok = design(p, weights)
+
+    def refuse(*args: object) -> None:
+        raise ValueError("Reordering of (A, B) failed")
+
+    monkeypatch.setattr(scipy.linalg, "solve_discrete_are", refuse)
+    doubled = design(p, weights)
+    monkeypatch.undo()
+    # the same law: the LQR gain, the filter's acceleration gain, and the loop's spectral radius at the cut (the
+    # current's gain is ill-determined: nothing but the voltage drives the coil, so its variance tends to zero)
+    np.testing.assert_allclose(doubled.K, ok.K, rtol=2e-3, atol=1e-8 * np.abs(ok.K).max())
+    np.testing.assert_allclose(doubled.M[:, 0], ok.M[:, 0], rtol=1e-3, atol=1e-6 * np.abs(ok.M[:, 0]).max())
+    b0 = p.cut.b0
+    rho = [stability.sd_spectral_radius(p, b0, d) for d in (ok, doubled)]
+    assert rho[1] == pytest.approx(rho[0], abs=1e-4)
+    hard = p.replace(cut=p.cut.replace(rpm=1600.0, b0=1.49e-4))
+    d = design(hard, weights)  # scipy's solver fails here; the fallback does not
+    with pytest.raises(ValueError, match="Reordering"):
+        mdl = delayed_model(hard)
+        S = 1.0 / mdl.y_noise
+        W = np.outer(mdl.Gw, mdl.Gw) * weights.force_noise**2
+        scipy.linalg.solve_discrete_are(mdl.F.T, (mdl.H * S[:, None]).T, W, np.eye(len(S)))
+    poles = stability.closed_loop_poles(hard, d)
+    assert np.max(np.abs(poles)) <= 1.0 + 1e-9
+    assert float(stability.b_lim(hard, 1600.0, controller=d, df_hz=0.25)) > 1.49e-4
