@@ -42,13 +42,16 @@ and of the transient after entry, apart:
   SAC's 10 mV, saturates there long before the hardware does), both over the whole episode.
 
 ``chatter``: the tool left the cut or the damage limit ended the run, or the vibration grows in the steady
-window. Chatter is a self-excited instability, which sensor noise does not cause: with ``noise_floor`` (the
-default) growth is read from the run's quiet twin (the same run without sensor noise), where a stable loop decays
-and an unstable one grows at many standard errors (``growth_quiet - 2 growth_quiet_se > CHATTER_GROWTH`` = 0.1 /s,
-above 0.1 /s with 97.5 % confidence, at a quiet RMS above 1 nm: below it the record is rounding). The noisy run's
-own fit cannot tell: a closed loop's noise floor, lifted above 1 um by sensor noise x10, scatters from window to
-window, and its fitted slope was 0.7 +- 0.2 /s over the third second of runs whose RMS stays flat over 10 s.
-Without the quiet twin: ``growth - 2 growth_se > CHATTER_GROWTH`` at an RMS above ``CHATTER_RMS_UM`` = 1 um.
+window at an RMS above ``CHATTER_RMS_UM`` = 1 um. Chatter is a self-excited instability, which sensor noise does
+not cause: with ``noise_floor`` (the default) growth is read from the run's quiet twin (the same run without
+sensor noise), where a stable loop decays and an unstable one grows at many standard errors (``growth_quiet -
+2 growth_quiet_se > CHATTER_GROWTH`` = 0.1 /s, above 0.1 /s with 97.5 % confidence). The noisy run's own fit
+cannot tell: a closed loop's noise floor, lifted above 1 um by sensor noise x10, scatters from window to window,
+and its fitted slope was 0.7 +- 0.2 /s over the third second of runs whose RMS stays flat over 10 s. The 1 um
+floor: the entry transient starts every run at micrometres, so a linear instability is above it in the steady
+window; what grows below it is a valve's dead-band limit cycle building up at nanometres (the realistic rig's
+LQG at 2000 rpm, 2 x the floor, mid-span: 6 nm, growing at 0.15 /s), not chatter; its growth is in the
+``growth_quiet`` column. Without the quiet twin: ``growth - 2 growth_se > CHATTER_GROWTH`` at an RMS above 1 um.
 
 Per policy: the mean and standard deviation of each metric over the runs, and the fraction of runs without
 chatter.
@@ -74,8 +77,8 @@ __all__ = ["CHATTER_GROWTH", "CHATTER_RMS_UM", "METRICS", "EvalResult", "evaluat
 
 #: Growth rate above which a run counts as chatter [1/s] (the default condition grows at about 1.75 /s).
 CHATTER_GROWTH = 0.1
-#: ... and whose RMS in the steady window exceeds this [um]: below it the "growth" is the fit to the
-#: sensor-noise floor of a closed loop (about 0.1-0.3 um), not chatter.
+#: ... and whose RMS in the steady window exceeds this [um] (module docstring): below it a noisy run's "growth"
+#: is the fit to its sensor-noise floor, and a quiet twin's a valve's dead-band limit cycle building up.
 CHATTER_RMS_UM = 1.0
 #: Metrics of a run, in table order (steady window first, then the transient).
 METRICS = (
@@ -83,8 +86,6 @@ METRICS = (
     "growth_quiet_se",
     "entry_peak_um", "settling_s", "sat_frac", "own_sat_frac",
 )  # fmt: skip
-#: The quiet twin's RMS [um] below which its growth fit reads rounding, not vibration (1 nm).
-QUIET_RMS_UM = 1e-3
 #: Windows of the steady growth fit [s] (about 7 chatter periods: each window's RMS scatters little).
 GROWTH_WINDOW_S = 0.05
 
@@ -157,7 +158,7 @@ def is_chatter(m: Mapping[str, Any]) -> bool:
     if m["terminated"] or m["left_cut"]:
         return True
     if math.isfinite(float(m.get("rms_quiet_um", math.nan))):
-        return m["rms_quiet_um"] > QUIET_RMS_UM and _grows(float(m["growth_quiet"]), float(m["growth_quiet_se"]))
+        return m["rms_quiet_um"] > CHATTER_RMS_UM and _grows(float(m["growth_quiet"]), float(m["growth_quiet_se"]))
     return _grows(float(m["growth"]), float(m["growth_se"])) and m["rms_um"] > CHATTER_RMS_UM
 
 

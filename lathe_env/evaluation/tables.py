@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from lathe_env.evaluation.protocol import EvalProtocol
-from lathe_env.evaluation.scoring import CHATTER_GROWTH, EvalResult
+from lathe_env.evaluation.scoring import CHATTER_GROWTH, CHATTER_RMS_UM, EvalResult
 from lathe_env.params import default_params
 
 __all__ = [
@@ -205,8 +205,8 @@ def protocol_text(proto: EvalProtocol, reduced: bool) -> str:
         "range, action +-1 = the env's `action_volts` (`own_sat_frac`);\n"
         f"- no chatter: runs without chatter [%]; chatter = the tool left the cut, or the damage limit ended the "
         f"run, or the quiet twin's vibration grows in the steady window (growth rate > {CHATTER_GROWTH:g} 1/s with "
-        "97.5 % confidence: sensor noise does not cause chatter, and a noisy run's fit to its noise floor "
-        "scatters);\n"
+        f"97.5 % confidence, at an RMS above {CHATTER_RMS_UM:g} um: sensor noise does not cause chatter, a noisy "
+        "run's fit to its noise floor scatters, and below 1 um what grows is a dead-band limit cycle);\n"
         "- RMS vs passive, RMS vs the best baseline: change of the mean steady RMS against the passive holder and "
         "against the model-based or PID baseline with the lower mean steady RMS [%].\n"
     )

@@ -391,3 +391,20 @@ def test_noise_x10_floor_is_not_chatter_and_quiet_twin_is_recorded() -> None:
         assert r10["rms_um"] == pytest.approx(r3["rms_um"], rel=0.4)
     grow = evaluate(PassivePolicy(), EvalProtocol(rpm_grid=(1800.0,), b_ratios=(1.6,), seeds=(0,)))
     assert grow.runs[0]["chatter"]
+
+
+def test_chatter_rule_on_the_quiet_twin() -> None:
+    """Growth of the quiet twin is chatter above 1 um (a linear instability starts from the entry transient's
+    micrometres), not a dead-band limit cycle building up at nanometres; leaving the cut always is; without a
+    quiet twin the noisy run's fit decides."""
+    from lathe_env.evaluation.scoring import is_chatter
+
+    base = {"terminated": False, "left_cut": False, "rms_um": 0.008, "growth": 0.9, "growth_se": 0.2}
+    limit_cycle = {**base, "rms_quiet_um": 0.0057, "growth_quiet": 0.154, "growth_quiet_se": 0.0065}
+    assert not is_chatter(limit_cycle)
+    assert is_chatter({**limit_cycle, "rms_quiet_um": 2.0})
+    assert not is_chatter({**limit_cycle, "rms_quiet_um": 2.0, "growth_quiet": 0.11})  # not significant
+    assert is_chatter({**limit_cycle, "left_cut": True})
+    noisy_only = {**base, "rms_quiet_um": math.nan, "growth_quiet": math.nan, "growth_quiet_se": math.nan}
+    assert not is_chatter(noisy_only)  # 8 nm
+    assert is_chatter({**noisy_only, "rms_um": 3.0})
