@@ -142,7 +142,14 @@ def plot_fig8(
     axes[2].set_ylabel("cutting force\n$F_{mp}$ [N]")
     axes[2].set_xlabel("time since the tool entered the cut, t [s]")
     axes[0].legend(
-        handles, legend, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=len(traces), fontsize=8, frameon=False
+        # at most two entries a row: four long entries in one row would squeeze the axes to fit them
+        handles,
+        legend,
+        loc="lower center",
+        bbox_to_anchor=(0.5, 1.0),
+        ncol=min(len(traces), 3 if len(traces) == 3 else 2),
+        fontsize=8,
+        frameon=False,
     )
     fig.suptitle(title, fontsize=10)
     for ax in axes:
