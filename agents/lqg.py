@@ -284,14 +284,20 @@ class LQGDesign:
     sensors: tuple[str, ...]
     Ts: float
 
+    def fused(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``(F A1, F M, K A1, K M)`` with ``A1 = I - M H``: the law in terms of the prior ``z_pri`` and the
+        sensors, ``u = -(K A1 z_pri + K M y)``, ``z_pri+ = F A1 z_pri + F M y + G u`` (:meth:`LQG.predict` runs it
+        with ``u`` saturated; unsaturated it is :meth:`discrete_state_space`)."""
+        A1 = np.eye(self.F.shape[0]) - self.M @ self.H
+        return self.F @ A1, self.F @ self.M, self.K @ A1, self.K @ self.M
+
     def discrete_state_space(self) -> StateSpace:
         """The unsaturated controller ``xc+ = Ad xc + Bd y``, ``u = Cd xc + Dd y`` (``xc`` the filter's prior
-        estimate; inputs the sensors, output ``u`` [V])."""
-        n = self.F.shape[0]
-        closed = self.F - np.outer(self.G, self.K)
-        IMH = np.eye(n) - self.M @ self.H
+        estimate; inputs the sensors, output ``u`` [V]): ``Ad = (F - G K) A1``, ``Bd = (F - G K) M``,
+        ``Cd = -K A1``, ``Dd = -K M`` (:meth:`fused`)."""
+        FA1, FM, KA1, KM = self.fused()
         return StateSpace(
-            closed @ IMH, closed @ self.M, -(self.K @ IMH)[None, :], -(self.K @ self.M)[None, :], self.Ts,
+            FA1 - np.outer(self.G, KA1), FM - np.outer(self.G, KM), -KA1[None, :], -KM[None, :], self.Ts,
             inputs=self.sensors, outputs=("u",),
         )  # fmt: skip
 
@@ -461,12 +467,8 @@ class LQG:
                                                       ("KA1", (n, N)), ("KM", (n, p)))}  # fmt: skip
             for e, d in enumerate(designs):
                 k = d.F.shape[0]
-                A1 = np.eye(k) - d.M @ d.H
-                st["FA1"][e, :k, :k] = d.F @ A1
-                st["FM"][e, :k] = d.F @ d.M
+                st["FA1"][e, :k, :k], st["FM"][e, :k], st["KA1"][e, :k], st["KM"][e] = d.fused()
                 st["G"][e, :k] = d.G
-                st["KA1"][e, :k] = d.K @ A1
-                st["KM"][e] = d.K @ d.M
             self._stacked, self._stacked_key = st, key
         return self._stacked
 

@@ -63,8 +63,8 @@ def run(cfg: EvaluateArgs, argv: Sequence[str]) -> int:
     print(f"{lp.name}: {lp.description}")
     print()
     rows = [*baselines, res]
-    best = best_baseline(rows)
-    print(summary_table(rows, reference=[r for r in (rows[0] if rows[0].name == "passive" else None, best) if r]))
+    refs = [r for r in (next((r for r in rows if r.name == "passive"), None), best_baseline(rows)) if r is not None]
+    print(summary_table(rows, reference=refs))
     by_position = position_table(rows)
     if by_position:
         print(by_position)
