@@ -121,6 +121,7 @@ def check_killed_worker_is_retried(tmp_path: Path, url: str, name: str, heartbea
     for ``2 x heartbeat`` s), then ends FAIL, and the next worker re-runs the same parameters once."""
     n = 4
     args = sweep_args(name, tmp_path, n, "--storage", url, "--heartbeat", str(heartbeat))
+    n_params = len(load_space("pid"))
     first = start_worker(args, tmp_path / "killed.log", delay_s=30.0)  # every trial sleeps 30 s after sampling
     try:
         t_end = time.monotonic() + 30
@@ -132,7 +133,9 @@ def check_killed_worker_is_retried(tmp_path: Path, url: str, name: str, heartbea
                     trials = study_trials(url, name)
                 except KeyError:  # the study does not exist yet
                     continue
-            running = [t for t in trials if t.state == optuna.trial.TrialState.RUNNING and t.params]
+            # Every parameter of the space sampled: the worker writes them one by one, and a kill between two
+            # would leave the retry to draw the rest afresh (seen once in CI: 2 of 4 written when polled).
+            running = [t for t in trials if t.state == optuna.trial.TrialState.RUNNING and len(t.params) == n_params]
         assert running, (tmp_path / "killed.log").read_text()
         first.send_signal(signal.SIGKILL)  # in the middle of the trial: no chance to clean up
         first.wait(timeout=10)
