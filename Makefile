@@ -31,8 +31,10 @@ test-slow: setup
 demo: setup
 	$(BIN)/python train.py benchmark --version 1 --out results/v1
 	$(BIN)/python train.py rig-report --out results/v1
+	$(BIN)/python train.py response --version 1 --out results/v1
 	$(BIN)/python train.py benchmark --out results
 	$(BIN)/python train.py lobes --out results
+	$(BIN)/python train.py response --version 0 --out results
 	$(BIN)/python train.py demo --out results
 
 # the scores beyond the protocol (stability gain per start, plant errors, held-out grid): about 30 min on 2 cores,

@@ -15,6 +15,7 @@ Commands (one ``@dataclass`` config each; ``python train.py COMMAND --help`` lis
     python train.py valve-sweep [--out results] [--freqs 75,150,300] [--trials N]
     python train.py demo [--out results]
     python train.py rig-report [--out results/v1] [--seconds 1] [--bias-seconds 10] [--bias 0.02]
+    python train.py response [--out results/v1] [--models models] [--version 0|1]
 
 ``evaluate`` scores one policy with :func:`lathe_env.evaluation.evaluate` and writes ``OUT/eval_<name>.csv``;
 ``benchmark`` scores the passive holder, the cascade PID and every SB3 model under ``--models`` and writes
@@ -25,7 +26,9 @@ draws the analytic lobes with and without the PID; ``bar-map`` maps them along t
 passive and PID, the depth that holds over the whole bar) and simulates one pass per policy (``OUT/bar_map.md``,
 ``OUT/bar_map.png``, ``OUT/bar_pass.png``); ``valve-sweep`` re-tunes the PID per servovalve bandwidth;
 ``demo`` draws the passive reference (lobes, Fig. 8, ``summary.md``); ``rig-report`` shows what the PID puts on the
-realistic rig's hardware and what each of its nonidealities costs (``OUT/rig_report.md``). Every result file is
+realistic rig's hardware and what each of its nonidealities costs (``OUT/rig_report.md``); ``response`` draws
+the PID, the LQG and every trained model of a rig as linear laws (frequency responses, closed-loop compliance,
+analytic limits: ``OUT/response.md``, ``OUT/response.png``). Every result file is
 written atomically (temporary file in the same folder, then :func:`os.replace`). The same commands are the console
 script ``lathe-env``.
 
@@ -50,6 +53,7 @@ from lathe_env.cli import (
     demo,
     evaluate,
     lobes,
+    response,
     rig_report,
     robustness,
     sweep,
@@ -76,6 +80,7 @@ COMMANDS: dict[str, tuple[type, Callable[[Any, Sequence[str]], int]]] = {
     "sweep": (sweep.Args, sweep.run),
     "demo": (demo.DemoArgs, demo.run),
     "rig-report": (rig_report.RigReportArgs, rig_report.run),
+    "response": (response.ResponseArgs, response.run),
 }
 
 

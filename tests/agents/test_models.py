@@ -1,5 +1,6 @@
 """The shipped trained models: each loads, carries its record, and reproduces its rows of the committed benchmark
-(results/benchmark_runs.csv, written by `make demo`) when evaluated again on the default protocol."""
+of its rig (results/benchmark_runs.csv for TurningRandom-v0, results/v1/benchmark_runs.csv for TurningRandom-v1,
+written by `make demo`) when evaluated again on that rig's default protocol."""
 
 from __future__ import annotations
 
@@ -11,12 +12,20 @@ from typing import Any
 
 import pytest
 
-from agents.policy_files import load_policy
-from lathe_env.evaluation import evaluate
+from agents.policy_files import env_config_for, load_policy
+from lathe_env.evaluation import default_protocol, evaluate
 
 ROOT = Path(__file__).resolve().parents[2]
 MODELS = sorted((ROOT / "models").glob("*.zip"))
-RUNS_CSV = ROOT / "results" / "benchmark_runs.csv"
+#: Per rig version: the env id the models are trained on, the benchmark's runs and how many a policy has there.
+RIGS = {
+    0: ("TurningRandom-v0", ROOT / "results" / "benchmark_runs.csv", 60),
+    1: ("TurningRandom-v1", ROOT / "results" / "v1" / "benchmark_runs.csv", 180),
+}
+
+
+def _version(path: Path) -> int:
+    return 1 if "_TurningRandom-v1_" in path.stem else 0
 
 
 def test_models_are_shipped() -> None:
@@ -36,8 +45,10 @@ def test_model_record_is_complete(path: Path) -> None:
     meta = json.loads(path.with_suffix(".json").read_text())
     for key in ("algo", "env_id", "env_kwargs", "seed", "num_timesteps", "command", "hyperparams", "normalization"):
         assert key in meta, key
-    assert meta["env_id"] == "lathe_env/TurningRandom-v0"
-    assert path.stem == f"{meta['algo']}_TurningRandom-v0_seed{meta['seed']}"
+    env = RIGS[_version(path)][0]
+    assert meta["env_id"] == f"lathe_env/{env}"
+    assert env_config_for(meta["env_id"], meta["env_kwargs"]).version == _version(path)
+    assert path.stem == f"{meta['algo']}_{env}_seed{meta['seed']}"
     assert meta["command"].startswith("python train.py train")
     assert (path.parent / f"{path.stem}_curve.png").stat().st_size > 10_000
     assert path.stat().st_size < 2_000_000  # small files
@@ -45,14 +56,18 @@ def test_model_record_is_complete(path: Path) -> None:
 
 @pytest.mark.parametrize("path", MODELS, ids=[m.stem for m in MODELS])
 def test_model_reproduces_its_benchmark_rows(path: Path) -> None:
-    with RUNS_CSV.open() as fh:
+    version = _version(path)
+    _, runs_csv, n_rows = RIGS[version]
+    with runs_csv.open() as fh:
         recorded = [r for r in csv.DictReader(fh) if r["policy"] == path.stem]
-    assert len(recorded) == 60, f"{path.stem}: {len(recorded)} rows in {RUNS_CSV.name}; rerun `make demo`"
+    assert len(recorded) == n_rows, f"{path.stem}: {len(recorded)} rows in {runs_csv}; rerun `make demo`"
     policy = load_policy(path)
-    result = evaluate(policy, name=path.stem, env_kwargs=policy.env_kwargs)
+    result = evaluate(policy, default_protocol(version), name=path.stem, env_kwargs=policy.env_kwargs)
     assert len(result.runs) == len(recorded)
     for run, row in zip(result.runs, recorded, strict=True):
         assert (run["rpm"], run["b_ratio"], run["seed"]) == (float(row["rpm"]), float(row["b_ratio"]), int(row["seed"]))
+        if version == 1:
+            assert run["position"] == float(row["position"])
         # Not bit for bit across machines: numba compiles the kernel for the host CPU (its vector width and fused
         # multiply-adds change the last bits) and the float32 policy networks pass such differences on: the CSV's
         # PPO rows, written on another machine, reproduce here to 1.2e-4 (7.8e-4 in a chattering run). A wrong
@@ -67,7 +82,7 @@ def test_a_bare_model_file_needs_its_env_options(tmp_path: Path) -> None:
     # options passed explicitly
     from lathe_env.envs.config import EnvConfig
 
-    src = next(m for m in MODELS if m.stem.startswith("sac_"))
+    src = next(m for m in MODELS if m.stem.startswith("sac_TurningRandom-v0_"))
     bare = tmp_path / src.name
     bare.write_bytes(src.read_bytes())
     with pytest.raises(ValueError, match="no model record"):
@@ -80,7 +95,7 @@ def test_a_bare_model_file_needs_its_env_options(tmp_path: Path) -> None:
 
 def _copy_with_record(tmp_path: Path, edit: Any) -> Path:
     """A copy of the shipped SAC model whose record went through ``edit`` (dict -> dict, or a raw string)."""
-    src = next(m for m in MODELS if m.stem.startswith("sac_"))
+    src = next(m for m in MODELS if m.stem.startswith("sac_TurningRandom-v0_"))
     dst = tmp_path / src.name
     dst.write_bytes(src.read_bytes())
     record = json.loads(src.with_suffix(".json").read_text())

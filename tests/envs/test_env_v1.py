@@ -148,3 +148,46 @@ def test_vector_env_matches_sync_vector_env_bit_for_bit() -> None:
         for key in ("u", "stroke", "at_end_stop", "i"):
             if key in r1[4]:  # (a step on which every sub-env autoresets has the reset infos only)
                 assert np.array_equal(r1[4][key], r2[4][key]), f"step {k}: {key}"
+
+
+def test_random_v1_draws_each_quantity_in_its_range_and_nothing_else() -> None:
+    """What TurningRandom-v1 draws at a reset (its docs list it): the speed, the tool position, every mass,
+    damping and stiffness of the machine within +-10 % of the bar's values at that position (the second bar mode
+    with its first mode's factors), the width of cut as a ratio of the drawn machine's limit, the valve's null
+    shift. Each of them varies over 24 resets; the valve's threshold and hysteresis, the sensors, the latency and
+    the hydraulics stay at the rig's values."""
+    from lathe_env.envs.config import _SECOND_MODE
+    from lathe_env.workpiece import bar_at
+
+    env = gym.make("lathe_env/TurningRandom-v1")
+    base = lathe_env.default_params(1)
+    factors: dict[str, list[float]] = {}
+    drawn: dict[str, list[float]] = {k: [] for k in ("rpm", "position", "b_ratio", "null_bias")}
+    for seed in range(24):
+        _, info = env.reset(seed=seed)
+        p = env.unwrapped._batch.params[0]  # type: ignore[attr-defined]
+        at = bar_at(base, info["position"])
+        for k in drawn:
+            drawn[k].append(info[k])
+        for name, value in vars(p.mech).items():
+            ref = getattr(at.mech, name)
+            factors.setdefault(name, []).append(value / ref if ref else 1.0)
+        for name, first in _SECOND_MODE.items():
+            assert factors[name][-1] == pytest.approx(factors[first][-1], rel=1e-12)
+        assert (p.hydraulic, p.sensor, p.sim) == (base.hydraulic, base.sensor, base.sim)
+        assert p.valve == base.valve.replace(null_bias=info["null_bias"])
+        assert p.bar == base.bar
+    lo, hi = base.bar.working_range
+    ranges = {"rpm": (1200.0, 2000.0), "position": (lo, hi), "b_ratio": (0.5, 2.0), "null_bias": (-0.02, 0.02)}
+    for k, (a, b) in ranges.items():
+        v = np.asarray(drawn[k])
+        assert a <= v.min() and v.max() <= b, k
+        assert v.max() - v.min() > 0.4 * (b - a), k  # spread over the range, not one value
+    varied = [n for n, f in factors.items() if np.ptp(f) > 0]
+    for name, f in factors.items():
+        if getattr(base.mech, name) == 0:
+            continue  # a zero stays zero whatever its factor
+        assert 0.9 - 1e-12 <= min(f) and max(f) <= 1.1 + 1e-12, name
+        assert np.ptp(f) > 0.08, name
+    assert len(varied) >= 10, varied
+    env.close()

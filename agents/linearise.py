@@ -1,0 +1,181 @@
+r"""A trained policy's linearised law around the cutting equilibrium, as a linear controller.
+
+A policy with an observation history (``history = H`` control steps, newest first) acts as
+``a[k] = pi(o[k])`` with ``o[k]`` the normalised stack of the measured channels ``y_m[k - j]`` (``j = 0 .. H-1``)
+and, on the realistic rig (v1), of the actions already sent ``a[k - 1 - j]``. Around an operating point ``o*``
+(the steady closed loop at a cutting condition, without sensor noise) its first-order law is::
+
+    u[k] = sum_m sum_j b_mj y_m[k - j]  +  sum_j f_j u[k - 1 - j]          [V]
+
+    b_mj = u_a  d pi / d o_mj  /  s_m,      f_j = d pi / d o_(action, j)
+
+``u_a`` [V] the voltage of action 1 (the env's ``action_volts``, else ``u_max``), ``s_m`` the observation scale of
+channel ``m`` (``ACC_SCALE`` m/s^2, ``u_max / R`` A, ``STROKE_SCALE`` m), the derivatives through the observation
+normaliser (``VecNormalize``: ``1 / sqrt(var + eps)`` per entry) and the network (exact, by automatic
+differentiation of the deterministic action). Per input ``m`` that is the sampled transfer function::
+
+    C_m(z) = B_m(z) / (1 - F(z)),    B_m(z) = sum_j b_mj z^-j,    F(z) = sum_j f_j z^-(j+1)
+
+:class:`LinearisedPolicy` is a :class:`lathe_env.analysis.frequency.LinearController`
+(``frequency_response`` with the zero-order hold, ``discrete_state_space``), so the analysis closes the rig's
+loop with it as with the PID and the LQG (``closed_loop_frf``, ``lobes``). The linearisation holds for small
+signals: it says nothing of the policy's saturation or of the valve's dead band, which the simulator has.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from lathe_env import default_params
+from lathe_env.envs.batch import ACC_SCALE, STROKE_SCALE
+from lathe_env.envs.config import EnvConfig
+from lathe_env.envs.vector_env import TurningVectorEnv
+from lathe_env.params import TurningParams
+from lathe_env.statespace import StateSpace
+
+__all__ = ["LinearisedPolicy", "linearise", "operating_point"]
+
+FloatArray = NDArray[np.float64]
+ComplexArray = NDArray[np.complex128]
+
+
+@dataclass(frozen=True, eq=False)
+class LinearisedPolicy:
+    """``u[k] = sum_m sum_j b[m, j] y_m[k-j] + sum_j f[j] u[k-1-j]`` (see the module docstring).
+
+    ``inputs``: the plant outputs read (``("a_w", "i")`` on v0, ``("a_meas", "i", "stroke")`` on v1);
+    ``b`` (n_inputs, H) [V per unit of input: V/(m/s^2), V/A, V/m]; ``f`` (H,) [1] (zeros on v0, whose
+    observation has no actions); ``Ts`` [s] the control period; ``operating_point``: the raw observation the
+    law is the tangent at.
+    """
+
+    name: str
+    inputs: tuple[str, ...]
+    b: FloatArray
+    f: FloatArray
+    Ts: float
+    operating_point: FloatArray
+
+    @property
+    def history(self) -> int:
+        """``H``: how many control steps of each input the law reads."""
+        return int(self.b.shape[1])
+
+    def discrete_state_space(self) -> StateSpace:
+        """The law as ``xc+ = A xc + B y``, ``u = C xc + D y``: the state holds ``y_m[k-1 .. k-H+1]`` of every
+        input and ``u[k-1 .. k-H]`` (shift registers)."""
+        n_in, H = self.b.shape
+        ny = n_in * (H - 1)
+        n = ny + H
+        C = np.zeros(n)
+        for m in range(n_in):
+            C[m * (H - 1) : (m + 1) * (H - 1)] = self.b[m, 1:]
+        C[ny:] = self.f
+        D = self.b[:, 0].copy()
+        A = np.zeros((n, n))
+        B = np.zeros((n, n_in))
+        for m in range(n_in):
+            o = m * (H - 1)
+            if H > 1:
+                B[o, m] = 1.0  # y_m[k] becomes y_m[(k+1)-1]
+                for j in range(1, H - 1):
+                    A[o + j, o + j - 1] = 1.0
+        A[ny] = C  # u[k] = C xc + D y becomes u[(k+1)-1]
+        B[ny] = D
+        for j in range(1, H):
+            A[ny + j, ny + j - 1] = 1.0
+        return StateSpace(A, B, C[None, :], D[None, :], dt=self.Ts, inputs=self.inputs, outputs=("u",))
+
+    def frequency_response(self, omega: NDArray[np.float64]) -> tuple[ComplexArray, ...]:
+        """``C_m(e^{j omega Ts})`` times the zero-order hold ``(1 - e^{-j omega Ts}) / (j omega Ts)``, one array per
+        input [V per unit of input], from the polynomials directly (checked against the state space in the tests)."""
+        w = np.atleast_1d(np.asarray(omega, dtype=float))
+        H = self.history
+        zinv = np.exp(-1j * w[:, None] * self.Ts * np.arange(H)[None, :])  # z^-j, j = 0 .. H-1
+        den = 1.0 - (zinv * np.exp(-1j * w[:, None] * self.Ts)) @ self.f
+        zoh = np.where(w > 0, (1 - np.exp(-1j * w * self.Ts)) / (1j * np.where(w > 0, w, 1.0) * self.Ts), 1.0)
+        return tuple((zinv @ self.b[m]) / den * zoh for m in range(self.b.shape[0]))
+
+
+def operating_point(
+    policy: Any, params: TurningParams, env_config: EnvConfig, seconds: float = 2.0, seed: int = 0
+) -> FloatArray:
+    """The raw observation of the steady closed loop at ``params`` without sensor noise: ``seconds`` [s] from a
+    steady start (1 um off the cutting equilibrium), the last observation. A run that chatters or ends early
+    has no equilibrium to linearise about: ``ValueError``."""
+    quiet = params.replace(sensor=params.sensor.replace(acc_noise=0.0, current_noise=0.0, stroke_noise=0.0))
+    quiet = quiet.replace(sim=quiet.sim.replace(episode_s=max(seconds, quiet.sim.dt_control * 2)))
+    cfg = env_config.replace(randomize=None, version=params.version)
+    venv = TurningVectorEnv(1, [quiet], config=cfg)
+    who = getattr(policy, "name", "policy")
+    try:
+        obs, _ = venv.reset(seed=[seed], options={"start": "steady"})
+        n = round(seconds / quiet.sim.dt_control) - 1
+        state = None
+        start = np.ones(1, dtype=bool)
+        peak = 0.0
+        for _ in range(n):
+            act, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
+            start[:] = False
+            obs, _, term, trunc, info = venv.step(np.asarray(act, dtype=np.float64).reshape(1, -1))
+            if term[0] or trunc[0]:
+                raise ValueError(f"{who}: the run ended before {seconds} s: no equilibrium to linearise about")
+            peak = abs(float(info["vibration"][0])) if "vibration" in info else peak
+    finally:
+        venv.close()
+    if peak > 1e-6:
+        raise ValueError(f"{who}: still vibrating ({peak * 1e6:.3g} um) after {seconds} s: no equilibrium")
+    return np.asarray(obs[0], dtype=np.float64)
+
+
+def linearise(
+    policy: Any, params: TurningParams | None = None, operating: FloatArray | None = None
+) -> LinearisedPolicy:
+    """The tangent law of an :class:`agents.policy_files.SB3Policy` (a feed-forward SB3 model with an observation
+    history and the measured observation) at ``operating`` (a raw observation; default
+    :func:`operating_point` at ``params``, default the nominal machine of the model's rig).
+
+    Recurrent and residual policies and the full-state observation are refused with a one-line ``ValueError``
+    (their law is not a function of the observation alone, or not of a measured one)."""
+    import torch  # the SB3 extra: imported when used
+
+    cfg = policy.env_config
+    name = getattr(policy, "name", "policy")
+    if cfg.obs != "measured":
+        raise ValueError(f"{name}: only the measured observation is linearised, the model reads {cfg.obs!r}")
+    if getattr(policy, "residual_volts", None) is not None:
+        raise ValueError(f"{name}: a residual policy's law includes the PID; linearise its model alone")
+    if "Recurrent" in type(policy.model).__name__:
+        raise ValueError(f"{name}: a recurrent policy's law has the LSTM's state; not a function of the observation")
+    p = default_params(cfg.version) if params is None else params
+    o_star = operating_point(policy, p, cfg) if operating is None else np.asarray(operating, dtype=np.float64)
+    n_ch = 2 if cfg.version == 0 else 4
+    H = cfg.history
+    if o_star.shape != (n_ch * H,):
+        raise ValueError(f"{name}: operating point of shape {o_star.shape}, the observation has {n_ch * H} entries")
+    norm = policy.normalization
+    mean = np.zeros_like(o_star) if norm is None else np.asarray(norm["mean"], dtype=np.float64)
+    scale = np.ones_like(o_star) if norm is None else 1.0 / np.sqrt(np.asarray(norm["var"]) + norm["epsilon"])
+    z = (o_star - mean) * scale
+    clip = np.inf if norm is None else float(norm["clip_obs"])
+    inside = np.abs(z) < clip  # a clipped entry has no influence on small signals
+    net = policy.model.policy
+    net.set_training_mode(False)
+
+    def act(zt: Any) -> Any:
+        return net._predict(zt[None, :], deterministic=True).reshape(-1)[0]
+
+    zt = torch.tensor(np.clip(z, -clip, clip), dtype=torch.float32)
+    grad = torch.autograd.functional.jacobian(act, zt).detach().cpu().numpy().astype(np.float64)
+    dpi_do = grad * scale * inside  # d action / d raw observation entry
+    u_a = cfg.action_volts if cfg.action_volts is not None else p.valve.u_max
+    per_step = dpi_do.reshape(H, n_ch)  # rows: lag j (newest first); columns: channels
+    scales = [ACC_SCALE, p.valve.u_max / p.valve.R] + ([STROKE_SCALE] if n_ch == 4 else [])
+    b = np.stack([u_a * per_step[:, m] / scales[m] for m in range(len(scales))])
+    f = per_step[:, 3].copy() if n_ch == 4 else np.zeros(H)  # action sent: same units on both sides
+    inputs = ("a_w", "i") if cfg.version == 0 else ("a_meas", "i", "stroke")
+    return LinearisedPolicy(name=name, inputs=inputs, b=b, f=f, Ts=p.sim.dt_control, operating_point=o_star)
