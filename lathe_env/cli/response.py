@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,7 +45,6 @@ def run(cfg: ResponseArgs, argv: Sequence[str]) -> int:
 
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
     p = default_params(cfg.version)
     f = np.geomspace(5.0, 0.5 / p.sim.dt_control, 500)
     w = 2 * np.pi * f
@@ -99,7 +97,7 @@ def run(cfg: ResponseArgs, argv: Sequence[str]) -> int:
     lines = [
         f"# What each controller does: linear laws on Turning-v{cfg.version}",
         "",
-        f"Produced by `{command_line(argv)}` in {time.perf_counter() - t0:.0f} s; figure `response.png`.",
+        f"Produced by `{command_line(argv)}`; figure `response.png`.",
         "",
         "Every controller as the linear law it is (the PID, the LQG) or that it is for small signals (a trained "
         "model: its tangent at the steady cut without sensor noise, `agents.linearise`, exact derivatives of the "

@@ -57,7 +57,7 @@ class RandomConditions:
     (:func:`lathe_env.workpiece.bar_at`); each mass, damping and stiffness of ``params.mech`` scaled by an
     independent uniform factor in ``1 +- modal_spread`` (a second bar mode by its first mode's factors); then the
     width of cut ``b0 = r * b_lim`` with ``r`` uniform in ``b_ratio_range`` and ``b_lim`` the analytic passive
-    limit of the drawn machine at the drawn speed.
+    limit of the drawn machine at the drawn speed (or ``r * b_reference``, a fixed width of cut).
     """
 
     rpm_range: tuple[float, float] = (1200.0, 2000.0)
@@ -69,6 +69,12 @@ class RandomConditions:
     #: the tool's position along the bar, uniform in this range [m from the tailstock end]; ``None``: the
     #: workpiece of the parameters as given (``lathe_env/TurningRandom-v1`` draws over the bar's working length)
     position_range: tuple[float, float] | None = None
+    #: the width of cut the drawn ratio multiplies [m]; ``None``: the drawn machine's own analytic limit at the
+    #: drawn speed (and position). A fixed reference (a passive floor, as the evaluation protocols use) draws the
+    #: depths a pass along the whole bar is programmed with: with the local limit, cuts near the bar's stiff ends
+    #: are deep (up to 2 x 1.3 mm) and chatter at the tool's mode above the 1 kHz Nyquist frequency, which no
+    #: controller sampled at 2 kHz can suppress
+    b_reference: float | None = None
 
     def __post_init__(self) -> None:
         if self.position_range is not None:
@@ -90,6 +96,12 @@ class RandomConditions:
         lo, hi = self.b_ratio_range
         if not (math.isfinite(lo) and math.isfinite(hi) and 0 <= lo <= hi):
             raise ValueError(f"randomize.b_ratio_range must satisfy 0 <= lo <= hi, got {self.b_ratio_range}")
+        if self.b_reference is not None and not (
+            _real(self.b_reference) and math.isfinite(self.b_reference) and self.b_reference > 0
+        ):
+            raise ValueError(
+                f"randomize.b_reference must be a finite width of cut > 0 [m] or None, got {self.b_reference!r}"
+            )
         if not (_real(self.modal_spread) and 0 <= self.modal_spread < 1):
             raise ValueError(f"randomize.modal_spread must be in [0, 1), got {self.modal_spread!r}")
         lo, hi = self.null_bias_range
@@ -126,8 +138,9 @@ class RandomConditions:
         p = base.replace(mech=mech.replace(**changes), cut=base.cut.replace(rpm=rpm))
         limit = float(b_lim(p, rpm, df_hz=0.1))  # 2e-4 relative, 3 ms
         ratio = float(rng.uniform(*self.b_ratio_range))
-        p = p.replace(cut=p.cut.replace(b0=ratio * limit))
-        drawn = {"rpm": rpm, "b0": ratio * limit, "b_lim": limit, "b_ratio": ratio}
+        b0 = ratio * (limit if self.b_reference is None else float(self.b_reference))
+        p = p.replace(cut=p.cut.replace(b0=b0))
+        drawn = {"rpm": rpm, "b0": b0, "b_lim": limit, "b_ratio": ratio}
         if position is not None:
             drawn["position"] = position
         if self.null_bias_range != (0.0, 0.0):
@@ -222,8 +235,18 @@ class EnvConfig:
         if not (_real(tb) and math.isfinite(tb) and 1e-6 <= tb <= 0.1):
             raise ValueError(f"traverse_bin must be a number of metres in [1e-6, 0.1], got {tb!r}")
         object.__setattr__(self, "traverse_bin", float(tb))
+        if isinstance(self.randomize, Mapping):  # from a hyperparameter file or a JSON record
+            fields = {f.name for f in dataclasses.fields(RandomConditions)}
+            unknown = sorted(set(self.randomize) - fields)
+            if unknown:
+                raise ValueError(f"randomize: unknown fields {unknown}; known: {sorted(fields)}")
+            rnd = {k: tuple(v) if isinstance(v, list) else v for k, v in self.randomize.items()}
+            object.__setattr__(self, "randomize", RandomConditions(**rnd))
         if self.randomize is not None and not isinstance(self.randomize, RandomConditions):
-            raise ValueError(f"randomize must be a RandomConditions or None, got {type(self.randomize).__name__}")
+            raise ValueError(
+                "randomize must be a RandomConditions, a mapping of its fields or None, got "
+                f"{type(self.randomize).__name__}"
+            )
 
     # ------------------------------------------------------------------------------------------ construction
     @classmethod

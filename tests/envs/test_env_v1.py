@@ -4,6 +4,7 @@ the vector env against Gymnasium's sync vector env."""
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import warnings
 from typing import Any
@@ -191,3 +192,34 @@ def test_random_v1_draws_each_quantity_in_its_range_and_nothing_else() -> None:
         assert np.ptp(f) > 0.08, name
     assert len(varied) >= 10, varied
     env.close()
+
+
+def test_random_depths_against_a_fixed_reference() -> None:
+    """``b_reference`` draws the width of cut as a ratio of a fixed width (the protocols' passive floor) instead of
+    the drawn machine's local limit, which near the bar's stiff ends is 1.2-1.4 mm; the limit is still reported."""
+    ref = 1.5e-4
+    rnd = dataclasses.replace(lathe_env.RANDOM_V1, b_reference=ref)
+    env = gym.make("lathe_env/TurningRandom-v1", randomize=rnd)
+    local = gym.make("lathe_env/TurningRandom-v1")
+    for seed in range(6):
+        _, info = env.reset(seed=seed)
+        _, info_local = local.reset(seed=seed)
+        assert info["b0"] == pytest.approx(info["b_ratio"] * ref, rel=1e-12)
+        assert env.unwrapped._batch.params[0].cut.b0 == info["b0"]  # type: ignore[attr-defined]
+        # the same draws otherwise: the local-limit env's depth is the same ratio of its limit
+        assert info["b_lim"] == info_local["b_lim"] and info["b_ratio"] == info_local["b_ratio"]
+        assert info_local["b0"] == pytest.approx(info_local["b_ratio"] * info_local["b_lim"], rel=1e-12)
+    for bad in (0.0, -1e-4, float("nan"), "1e-4"):
+        with pytest.raises(ValueError, match="b_reference"):
+            dataclasses.replace(lathe_env.RANDOM_V1, b_reference=bad)
+
+
+def test_randomize_from_a_mapping() -> None:
+    """A hyperparameter file or a JSON record gives ``randomize`` as a mapping of its fields (lists for pairs)."""
+    from lathe_env.envs.config import EnvConfig, RandomConditions
+
+    cfg = EnvConfig(randomize={"rpm_range": [1300, 1900], "b_reference": 1.5e-4})
+    assert cfg.randomize == RandomConditions(rpm_range=(1300.0, 1900.0), b_reference=1.5e-4)
+    assert EnvConfig.from_dict(cfg.to_dict()) == cfg
+    with pytest.raises(ValueError, match=r"unknown fields \['rpm'\]"):
+        EnvConfig(randomize={"rpm": 1500})
