@@ -21,13 +21,18 @@ lathe_env/Turning-v0:
   <<: *ppo_random
   n_timesteps: !!float 5e5
 
-# The realistic rig: as sac.yml's v1 entry (the whole +-3 V range, entry starts, effort_weight 10); the initial
-# action noise exp(-3) of the range, about 0.15 V.
+# The realistic rig: as sac.yml's v1 entry (the whole +-3 V range, entry starts, depths as ratios of the passive
+# floor, the log reward to 0.001 um, the LQG's voltage weighting); the initial action noise exp(-5.5) of the
+# range, about 13 mV (the LQG's whole law uses 34 mV RMS).
 lathe_env/TurningRandom-v1: &ppo_random_v1
   <<: *ppo_random
-  env_kwargs: {history: 16, start: entry, reward: log, effort_weight: 10.0}
-  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-3.0)"
+  env_kwargs:
+    <<: &ppo_env_v1 {history: 16, start: entry, reward: log, effort_weight: 0.01, log_floor: 1.0e-8}
+    randomize: {rpm_range: [1200.0, 2000.0], b_ratio_range: [0.5, 2.0], modal_spread: 0.1,
+                null_bias_range: [-0.02, 0.02], position_range: [0.05, 0.95], b_reference: 1.501e-4}
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-5.5)"
 
 lathe_env/Turning-v1:
   <<: *ppo_random_v1
   n_timesteps: !!float 5e5
+  env_kwargs: *ppo_env_v1  # the fixed condition of Turning-v1: nothing drawn

@@ -22,13 +22,18 @@ lathe_env/Turning-v0:
   <<: *rppo_random
   n_timesteps: !!float 5e5
 
-# The realistic rig: as sac.yml's v1 entry (the whole +-3 V range, entry starts, effort_weight 10), the default
-# 4-step history (the LSTM carries the rest).
+# The realistic rig: as sac.yml's v1 entry (the whole +-3 V range, entry starts, depths as ratios of the passive
+# floor, the log reward to 0.001 um, the LQG's voltage weighting), the default 4-step history (the LSTM carries
+# the rest); initial action noise about 13 mV.
 lathe_env/TurningRandom-v1: &rppo_random_v1
   <<: *rppo_random
-  env_kwargs: {start: entry, reward: log, effort_weight: 10.0}
-  policy_kwargs: "dict(net_arch=[64, 64], lstm_hidden_size=64, log_std_init=-3.0, ortho_init=False)"
+  env_kwargs:
+    <<: &recurrentppo_env_v1 {start: entry, reward: log, effort_weight: 0.01, log_floor: 1.0e-8}
+    randomize: {rpm_range: [1200.0, 2000.0], b_ratio_range: [0.5, 2.0], modal_spread: 0.1,
+                null_bias_range: [-0.02, 0.02], position_range: [0.05, 0.95], b_reference: 1.501e-4}
+  policy_kwargs: "dict(net_arch=[64, 64], lstm_hidden_size=64, log_std_init=-5.5, ortho_init=False)"
 
 lathe_env/Turning-v1:
   <<: *rppo_random_v1
   n_timesteps: !!float 5e5
+  env_kwargs: *recurrentppo_env_v1  # the fixed condition of Turning-v1: nothing drawn

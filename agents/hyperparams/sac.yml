@@ -29,16 +29,26 @@ lathe_env/Turning-v0:
   <<: *sac_random
   n_timesteps: !!float 1e5
 
-# The realistic rig (issue 15): the amplifier's whole +-3 V range (the v1 valve is sized so that it is useful: the
-# PID's entry transient peaks near 1 V), episodes from tool entry (where the benchmark starts), the drawn
-# TurningRandom-v1 conditions (position along the bar, null bias, modal errors). effort_weight 10: 0.1 V RMS (3.3 %
-# of the range) costs as much as 1 um of vibration; log_std_init -3: exploration starts at about 0.15 V, not at
-# hammer blows of the whole range, and widens where it pays.
+# The realistic rig: the amplifier's whole +-3 V range (the v1 valve is sized so that it is useful: the PID's
+# entry transient peaks near 1 V), episodes from tool entry (where the benchmark starts), TurningRandom-v1's draws
+# (position along the bar, null bias, modal errors) with the depths as ratios of the passive floor (b_reference =
+# 0.1501 mm, the v1 protocol's): with the local limit, 16 % of the episodes cut near the bar's stiff ends at up to
+# 2 x 1.3 mm and chatter at the tool's mode above the 1 kHz Nyquist frequency, which no action can help.
+# Reward "log" with a floor of 1e-8 (0.001 um: the old 1e-4 made everything below 0.1 um free, and the LQG holds
+# 0.003 um) and effort_weight 0.01: the LQG's own weighting (1 um of vibration costs as much as 3 V). SAC's target
+# entropy -4 (a Gaussian of about 0.004 x 3 V = 13 mV before the squash; the default -1 keeps 0.09 x 3 V = 0.27 V
+# of exploration noise, more than the LQG's whole 34 mV), log_std_init -5.5 to start there; gamma 0.99.
 lathe_env/TurningRandom-v1: &sac_random_v1
   <<: *sac_random
-  env_kwargs: {history: 16, start: entry, reward: log, effort_weight: 10.0}
-  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-3.0)"
+  env_kwargs:
+    <<: &sac_env_v1 {history: 16, start: entry, reward: log, effort_weight: 0.01, log_floor: 1.0e-8}
+    randomize: {rpm_range: [1200.0, 2000.0], b_ratio_range: [0.5, 2.0], modal_spread: 0.1,
+                null_bias_range: [-0.02, 0.02], position_range: [0.05, 0.95], b_reference: 1.501e-4}
+  gamma: 0.99
+  target_entropy: -4.0
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-5.5)"
 
 lathe_env/Turning-v1:
   <<: *sac_random_v1
   n_timesteps: !!float 1e5
+  env_kwargs: *sac_env_v1  # the fixed condition of Turning-v1: nothing drawn

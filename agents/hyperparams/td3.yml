@@ -20,13 +20,19 @@ lathe_env/Turning-v0:
   <<: *td3_random
   n_timesteps: !!float 1e5
 
-# The realistic rig: as sac.yml's v1 entry (the whole +-3 V range, entry starts, effort_weight 10); exploration
-# noise 0.05 of the range (0.15 V).
+# The realistic rig: as sac.yml's v1 entry (the whole +-3 V range, entry starts, depths as ratios of the passive
+# floor, the log reward to 0.001 um, the LQG's voltage weighting); exploration noise 0.005 of the range (15 mV:
+# with 0.05 the actor ran into the +3 V end within 25k steps and stayed there).
 lathe_env/TurningRandom-v1: &td3_random_v1
   <<: *td3_random
-  env_kwargs: {history: 16, start: entry, reward: log, effort_weight: 10.0}
-  noise_std: 0.05
+  env_kwargs:
+    <<: &td3_env_v1 {history: 16, start: entry, reward: log, effort_weight: 0.01, log_floor: 1.0e-8}
+    randomize: {rpm_range: [1200.0, 2000.0], b_ratio_range: [0.5, 2.0], modal_spread: 0.1,
+                null_bias_range: [-0.02, 0.02], position_range: [0.05, 0.95], b_reference: 1.501e-4}
+  noise_std: 0.005
+  gamma: 0.99
 
 lathe_env/Turning-v1:
   <<: *td3_random_v1
   n_timesteps: !!float 1e5
+  env_kwargs: *td3_env_v1  # the fixed condition of Turning-v1: nothing drawn
