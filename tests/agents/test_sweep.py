@@ -337,6 +337,8 @@ def test_shipped_spaces_load_and_contain_the_current_settings() -> None:
         space = load_space(algo)
         base = _rl_baseline(space, read_hyperparams(algo, "lathe_env/TurningRandom-v0"))
         assert base is not None, algo  # --baseline queues the file's values
+        v1 = load_space(algo, ROOT / "agents" / "hyperparams" / "search_spaces_v1.yml")
+        assert _rl_baseline(v1, read_hyperparams(algo, "lathe_env/TurningRandom-v1")) is not None, algo
     pid = _pid_baseline(load_space("pid"))
     assert dataclasses.asdict(pid_gains_from(pid)) == pytest.approx(dataclasses.asdict(default_gains()))
 
