@@ -558,3 +558,26 @@ def test_changes_read_as_percentages_and_large_ones_as_factors() -> None:
     assert _change(0.2) == "-80.0 %" and _change(3.5) == "+250.0 %"
     assert _change(15.04) == "x15" and _change(2243.4) == "x2243"
     assert _change(float("nan")) == "n/a"
+
+
+def test_response_draws_every_controller_and_reports_what_it_cannot_linearise(tmp_path: Path) -> None:
+    """``response``: the PID and the LQG as their own laws, a model as its tangent law (the shipped v0 SAC), a
+    model without an equilibrium (the shipped PPO holds a limit cycle) listed, not drawn; the LQG's analytic gain
+    above the PID's (as the simulated gains of robustness.md)."""
+    pytest.importorskip("agents.pid")
+    root = Path(__file__).resolve().parents[2]
+    models = tmp_path / "models"
+    models.mkdir()
+    for stem in ("sac_TurningRandom-v0_seed0", "ppo_TurningRandom-v0_seed0"):
+        for ext in (".zip", ".json"):
+            (models / f"{stem}{ext}").write_bytes((root / "models" / f"{stem}{ext}").read_bytes())
+    out = tmp_path / "out"
+    assert main(["response", "--version", "0", "--out", str(out), "--models", str(models)]) == 0
+    md = (out / "response.md").read_text(encoding="utf-8")
+    rows = table_rows(md)
+    assert {"passive", "pid", "lqg", "sac_TurningRandom-v0_seed0"} <= set(rows)
+    gain = {name: float(rows[name][-1]) for name in ("passive", "pid", "lqg", "sac_TurningRandom-v0_seed0")}
+    assert gain["passive"] == 1.0 and 1.5 < gain["pid"] < gain["lqg"]
+    assert gain["sac_TurningRandom-v0_seed0"] > 1.5
+    assert "ppo_TurningRandom-v0_seed0: still vibrating" in md
+    assert (out / "response.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
