@@ -167,6 +167,8 @@ def linearise(
     net.set_training_mode(False)
 
     def act(zt: Any) -> Any:
+        # SB3's deterministic action as a tensor (predict() returns numpy): squashed for SAC and TD3, the mean for
+        # PPO, whose predict() clips to the action space (inactive at an equilibrium inside it)
         return net._predict(zt[None, :], deterministic=True).reshape(-1)[0]
 
     zt = torch.tensor(np.clip(z, -clip, clip), dtype=torch.float32)
