@@ -9,6 +9,8 @@ it)::
     evaluations.csv             held-out evaluation after every ``eval_freq`` steps
     checkpoints/step_<N>/       model.zip, vecnormalize.pkl, replay_buffer.pkl (off-policy), state.json
     <algo>_<env>_seed<S>.zip    the final model, with .json (config, normalisation, evaluation) and _curve.png
+    best/<algo>_<env>_seed<S>.zip  the model of the lowest model-selection score so far, with its .json
+                                (``selected``: that evaluation); ``--ship best --save-to models`` copies it
 
 Checkpoints (:mod:`agents.checkpoints`): every ``checkpoint_freq`` steps a ``step_<N>/`` folder is written
 whole or not at all (into a temporary folder, renamed into place; ``state.json`` lists every file with its size
@@ -126,7 +128,9 @@ class TrainConfig:
     tensorboard: bool = True
     """write TensorBoard logs to the run's tb/ folder"""
     save_to: str | None = None
-    """also copy the final model (.zip, .json, _curve.png) into this folder, e.g. models"""
+    """also copy the model (.zip, .json) and the learning curve (_curve.png) into this folder, e.g. models"""
+    ship: str = dataclasses.field(default="final", metadata={"choices": ("final", "best")})
+    """the model --save-to copies: the final one, or the best by the model-selection score (best/ in the run)"""
     torch_threads: int = 1
     """torch CPU threads (1: the small networks gain nothing from more, and the envs keep the other core)"""
     verbose: int = 0
@@ -188,6 +192,7 @@ def _callbacks() -> tuple[Any, Any]:
             run_dir: Path,
             history: list[dict[str, float]],
             on_eval: Callable[[int, float], None] | None,
+            config: dict[str, Any] | None = None,
         ) -> None:
             super().__init__()
             self.freq = freq
@@ -197,6 +202,9 @@ def _callbacks() -> tuple[Any, Any]:
             self.run_dir = run_dir
             self.history = history
             self.on_eval = on_eval
+            self.config = config
+            # a resumed run's best so far (its best/ model was saved then)
+            self.best = min((h["score"] for h in history), default=math.inf)
             self._next: float = 0
 
         def _init_callback(self) -> None:
@@ -218,6 +226,12 @@ def _callbacks() -> tuple[Any, Any]:
                 self.logger.record(f"eval/{key}", row[key])
             self.logger.dump(self.num_timesteps)
             write_evaluations(self.run_dir / "evaluations.csv", self.history)
+            if self.config is not None and row["score"] < self.best:
+                self.best = row["score"]
+                path = best_model_path(self.run_dir)
+                path.parent.mkdir(exist_ok=True)
+                meta = {**self.config, "num_timesteps": int(self.num_timesteps), "selected": dict(row)}
+                save_policy(self.model, path, meta, self.model.get_env())
             if self.on_eval is not None:
                 self.on_eval(self.num_timesteps, row["score"])
             return row
@@ -333,6 +347,7 @@ def train(
                 "checkpoints and model are replaced), or choose another --out"
             )
         shutil.rmtree(run_dir / "checkpoints", ignore_errors=True)
+        shutil.rmtree(best_model_path(run_dir).parent, ignore_errors=True)
     if not cfg.resume:  # a resume needs the run's folder: a wrong --out must not create one
         run_dir.mkdir(parents=True, exist_ok=True)
 
@@ -412,7 +427,7 @@ def train(
     HeldOutEval, Checkpointer = _callbacks()
     # the held-out evaluation sees every option of the env, the id's registered ones (its rig version) included
     full_kwargs = env_config_for(cfg.env, setup.env_kwargs).to_kwargs()
-    evaluator = HeldOutEval(cfg.eval_freq, full_kwargs, setup.residual_volts, algo, run_dir, history, on_eval)
+    evaluator = HeldOutEval(cfg.eval_freq, full_kwargs, setup.residual_volts, algo, run_dir, history, on_eval, config)
     callbacks = [evaluator]
     if cfg.checkpoint_freq:
         callbacks.append(Checkpointer(cfg.checkpoint_freq, run_dir, algo))
@@ -449,11 +464,17 @@ def train(
     if cfg.save_to:
         dest = Path(cfg.save_to)
         dest.mkdir(parents=True, exist_ok=True)
-        for suffix in (".zip", ".json", "_curve.png"):
-            src = run_dir / f"{name}{suffix}"
+        chosen = best_model_path(run_dir) if cfg.ship == "best" else model_path
+        for src in (chosen, chosen.with_suffix(".json"), run_dir / f"{name}_curve.png"):
             _copy_atomic(src, dest / src.name)
     venv.close()
     return TrainResult(run_dir, model_path, int(model.num_timesteps), wall, history, resumed_from)
+
+
+def best_model_path(run_dir: Path) -> Path:
+    """``<run>/best/<name>.zip``: the model with the lowest model-selection score so far (its record's ``selected``
+    holds that evaluation), saved at each evaluation that improves on it."""
+    return run_dir / "best" / f"{run_dir.name}.zip"
 
 
 def _copy_atomic(src: Path, dest: Path) -> None:

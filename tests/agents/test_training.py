@@ -522,3 +522,34 @@ def test_a_run_on_the_realistic_rig_is_evaluated_on_it(tmp_path: Path) -> None:
     assert meta["final_eval"]["rms_um"] > 0
     policy = load_policy(out / name / f"{name}.zip")
     assert policy.env_config.version == 1
+
+
+def test_the_best_model_by_the_selection_score_is_kept_and_shipped(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Every evaluation that lowers the model-selection score saves the model as ``best/`` (with that evaluation
+    in its record); ``--ship best --save-to`` copies it, not the final one. Scores are faked: 5, 2, 3 (at 256,
+    512 and 768 steps)."""
+    from agents import training
+
+    scores = iter([5.0, 2.0, 3.0])
+
+    def fake(model: Any, *a: Any, **k: Any) -> dict[str, float]:
+        s = next(scores)
+        return {"rms_um": s, "no_chatter": 1.0, "u_rms_V": 0.0, "score": s}
+
+    monkeypatch.setattr(training, "held_out_score", fake)
+    conf = write_conf(tmp_path, "ppo")
+    out, models = tmp_path / "runs", tmp_path / "models"
+    args = train_args("ppo", out, conf, 768, "--eval-freq", "256", "--no-tensorboard", "--checkpoint-freq", "0")
+    assert train.main([*args, "--ship", "best", "--save-to", str(models)]) == 0
+    name = "ppo_TurningRandom-v0_seed0"
+    rows = read_csv(out / name / "evaluations.csv")
+    assert [float(r["score"]) for r in rows] == [5.0, 2.0, 3.0]
+    best = json.loads((out / name / "best" / f"{name}.json").read_text())
+    assert best["selected"]["score"] == 2.0 and best["num_timesteps"] == int(float(rows[1]["step"]))
+    shipped = json.loads((models / f"{name}.json").read_text())
+    assert shipped["selected"]["score"] == 2.0  # the best, not the final (3.0)
+    assert json.loads((out / name / f"{name}.json").read_text())["final_eval"]["score"] == 3.0
+    assert (models / f"{name}.zip").read_bytes() == (out / name / "best" / f"{name}.zip").read_bytes()
+    assert load_policy(models / f"{name}.zip").name == name  # a complete record
