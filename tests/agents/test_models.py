@@ -35,9 +35,12 @@ def test_models_are_shipped() -> None:
     assert any(n.startswith("ppo_TurningRandom-v0_seed") for n in names), names
     seeds: dict[str, int] = {}
     for n in names:
-        algo = n.split("_TurningRandom-v0_seed")[0]
-        seeds[algo] = seeds.get(algo, 0) + 1
+        if "_TurningRandom-v0_seed" in n:
+            algo = n.split("_TurningRandom-v0_seed")[0]
+            seeds[algo] = seeds.get(algo, 0) + 1
     assert max(seeds.values()) >= 3, seeds
+    # the realistic rig: SAC models of TurningRandom-v1 (issue 15: the seeds and algorithms listed in the docs)
+    assert any(n.startswith("sac_TurningRandom-v1_seed") for n in names), names
 
 
 @pytest.mark.parametrize("path", MODELS, ids=[m.stem for m in MODELS])
