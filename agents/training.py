@@ -454,10 +454,12 @@ def train(
         "held_out": dataclasses.asdict(held_out(int(full_kwargs["version"]))),
     }
     save_policy(model, model_path, final, model.get_env())
+    best_step = min(history, key=lambda h: h["score"])["step"] if history else None
     plot_learning_curve(
         history,
         run_dir / f"{name}_curve.png",
-        f"{name}: held-out evaluation ({held_out(int(full_kwargs['version'])).n_runs} runs)",
+        f"{name}: model-selection grid ({held_out(int(full_kwargs['version'])).n_runs} runs)",
+        selected=best_step if cfg.ship == "best" else None,
     )
     if cfg.checkpoint_freq:
         write_checkpoint(model, run_dir, algo)

@@ -382,9 +382,11 @@ def plot_valve_sweep(
 
 
 # -------------------------------------------------------------------------------------------------- training
-def plot_learning_curve(rows: Sequence[Mapping[str, float]], path: str | os.PathLike[str], title: str) -> None:
+def plot_learning_curve(
+    rows: Sequence[Mapping[str, float]], path: str | os.PathLike[str], title: str, selected: float | None = None
+) -> None:
     """Held-out RMS vibration and chatter-free fraction against training steps (rows of ``evaluations.csv``:
-    ``step``, ``rms_um``, ``no_chatter``)."""
+    ``step``, ``rms_um``, ``no_chatter``); ``selected``: the step of the model kept (a vertical line)."""
     fig = new_figure(6.4, 3.6)
     ax = fig.subplots()
     steps = np.array([r["step"] for r in rows])
@@ -395,6 +397,9 @@ def plot_learning_curve(rows: Sequence[Mapping[str, float]], path: str | os.Path
     ax2.plot(steps, [100 * r["no_chatter"] for r in rows], "s--", color="C3", label="no chatter")
     ax2.set_ylabel("runs without chatter [%]", color="C3")
     ax2.set_ylim(-5, 105)
+    if selected is not None:
+        ax.axvline(selected, color="0.3", lw=1.0, ls=":", label=f"model kept: step {selected:.0f}")
+        ax.legend(fontsize=8, loc="lower left")
     ax.set_title(title, fontsize=9)
     ax.grid(True, alpha=0.3)
     save_png(fig, path)
