@@ -65,7 +65,8 @@ class StabilityMap:
 
     def boundary(self) -> FloatArray:
         """Per speed, the largest ``b0`` below which every grid point is stable (linear interpolation of the
-        growth rate to its zero between the last stable and the first unstable point) [m]; NaN if none."""
+        growth rate to its zero between the last stable and the first unstable point where it changes sign there,
+        else their midpoint; always between the two) [m]; NaN if none."""
         out = np.full(self.rpm.shape, np.nan)
         for j in range(self.rpm.size):
             bad = np.flatnonzero(~self.stable[:, j])
@@ -73,7 +74,10 @@ class StabilityMap:
                 continue
             i = bad[0]
             g0, g1 = self.growth[i - 1, j], self.growth[i, j]
-            a = g0 / (g0 - g1) if (g1 > g0 and not self.left_cut[i, j]) else 0.5
+            # the growth rate's zero only where it changes sign between the two points; a point stable by
+            # settling (a small limit cycle, growth about zero either sign) locates no zero: the midpoint. (The
+            # old test g1 > g0 extrapolated from two positive or two negative rates, to a negative boundary.)
+            a = g0 / (g0 - g1) if (g0 < 0.0 < g1 and not self.left_cut[i, j]) else 0.5
             out[j] = self.b0[i - 1] + a * (self.b0[i] - self.b0[i - 1])
         return out
 

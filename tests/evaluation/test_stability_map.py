@@ -40,3 +40,29 @@ def test_pid_map_boundary_within_5_percent(p: TurningParams, rpm: float) -> None
 def test_map_rejects_empty_grid(p: TurningParams) -> None:
     with pytest.raises(ValueError, match="non-empty"):
         stability.stability_map(PassivePolicy(), p, [], [1e-4])
+
+
+def test_the_boundary_lies_between_the_last_stable_and_the_first_unstable_depth() -> None:
+    """Interpolated to the growth rate's zero only where it changes sign; a point stable by settling (positive
+    growth, a small limit cycle) or two negative rates give the midpoint, never a depth outside the bracket (the
+    old rule extrapolated a 1 um-kick map of a SAC model to a negative boundary, gain -1.21)."""
+    import numpy as np
+
+    from lathe_env.evaluation import StabilityMap
+
+    b0 = np.array([1.0, 2.0, 3.0])
+    cases = {  # growth at (1, 2, 3) x 1e-4 m, stable flags -> boundary
+        "sign change": ([-2.0, -1.0, 1.0], [True, True, False], 2.5),
+        "settled, both positive": ([0.5, 5.0, 10.0], [True, True, False], 2.5),
+        "both negative": ([-3.0, -2.0, -1.0], [True, True, False], 2.5),
+    }
+    for name, (growth, stable, want) in cases.items():
+        m = StabilityMap(
+            rpm=np.array([1500.0]),
+            b0=b0 * 1e-4,
+            growth=np.array(growth)[:, None],
+            left_cut=np.zeros((3, 1), dtype=bool),
+            f_dominant=np.zeros((3, 1)),
+            stable=np.array(stable)[:, None],
+        )
+        assert m.boundary()[0] == pytest.approx(want * 1e-4), name
