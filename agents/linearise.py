@@ -34,6 +34,7 @@ from lathe_env import default_params
 from lathe_env.envs.batch import ACC_SCALE, STROKE_SCALE
 from lathe_env.envs.config import EnvConfig
 from lathe_env.envs.vector_env import TurningVectorEnv
+from lathe_env.evaluation.scoring import without_sensor_noise
 from lathe_env.params import TurningParams
 from lathe_env.statespace import StateSpace
 
@@ -107,7 +108,7 @@ def operating_point(
     """The raw observation of the steady closed loop at ``params`` without sensor noise: ``seconds`` [s] from a
     steady start (1 um off the cutting equilibrium), the last observation. A run that chatters or ends early
     has no equilibrium to linearise about: ``ValueError``."""
-    quiet = params.replace(sensor=params.sensor.replace(acc_noise=0.0, current_noise=0.0, stroke_noise=0.0))
+    quiet = without_sensor_noise(params)
     quiet = quiet.replace(sim=quiet.sim.replace(episode_s=max(seconds, quiet.sim.dt_control * 2)))
     cfg = env_config.replace(randomize=None, version=params.version)
     venv = TurningVectorEnv(1, [quiet], config=cfg)

@@ -313,12 +313,7 @@ class EnvConfig:
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> EnvConfig:
         """The config of :meth:`to_dict` (or any subset of options: the rest take their defaults)."""
-        d = dict(data)
-        rnd = d.get("randomize")
-        if isinstance(rnd, Mapping):
-            fields: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in rnd.items()}
-            d["randomize"] = RandomConditions(**fields)
-        return cls().replace(**d)
+        return cls().replace(**dict(data))  # a randomize mapping becomes RandomConditions in __post_init__
 
     def to_kwargs(self) -> dict[str, Any]:
         """The options as keyword arguments of ``gym.make`` / ``TurningEnv`` (all of them)."""

@@ -73,7 +73,15 @@ from lathe_env.evaluation.protocol import EvalProtocol, default_protocol
 from lathe_env.evaluation.rollout import Policy, progress_bar, run_lockstep
 from lathe_env.params import TurningParams
 
-__all__ = ["CHATTER_GROWTH", "CHATTER_RMS_UM", "METRICS", "EvalResult", "evaluate", "is_chatter"]
+__all__ = [
+    "CHATTER_GROWTH",
+    "CHATTER_RMS_UM",
+    "METRICS",
+    "EvalResult",
+    "evaluate",
+    "is_chatter",
+    "without_sensor_noise",
+]
 
 #: Growth rate above which a run counts as chatter [1/s] (the default condition grows at about 1.75 /s).
 CHATTER_GROWTH = 0.1
@@ -162,7 +170,7 @@ def is_chatter(m: Mapping[str, Any]) -> bool:
     return _grows(float(m["growth"]), float(m["growth_se"])) and m["rms_um"] > CHATTER_RMS_UM
 
 
-def _quiet(p: TurningParams) -> TurningParams:
+def without_sensor_noise(p: TurningParams) -> TurningParams:
     """``p`` without sensor noise (the noise-floor twin of a run)."""
     return p.replace(sensor=p.sensor.replace(acc_noise=0.0, current_noise=0.0, stroke_noise=0.0))
 
@@ -188,7 +196,7 @@ def evaluate(
     plist = [r["params"] for r in runs]
     seeds = [r["seed"] for r in runs]
     if noise_floor:
-        plist = plist + [_quiet(q) for q in plist]
+        plist = plist + [without_sensor_noise(q) for q in plist]
         seeds = seeds + seeds
     bar = progress_bar(progress, max(q.sim.max_steps for q in plist), f"evaluate {name}")
     on_step = (lambda _k: bar.update(1)) if bar else None
