@@ -156,8 +156,8 @@ def linearise(
     o_star = operating_point(policy, p, cfg) if operating is None else np.asarray(operating, dtype=np.float64)
     n_ch = 2 if cfg.version == 0 else 4
     H = cfg.history
-    if o_star.shape != (n_ch * H,):
-        raise ValueError(f"{name}: operating point of shape {o_star.shape}, the observation has {n_ch * H} entries")
+    if o_star.shape != (cfg.n_obs,):
+        raise ValueError(f"{name}: operating point of shape {o_star.shape}, the observation has {cfg.n_obs} entries")
     norm = policy.normalization
     mean = np.zeros_like(o_star) if norm is None else np.asarray(norm["mean"], dtype=np.float64)
     scale = np.ones_like(o_star) if norm is None else 1.0 / np.sqrt(np.asarray(norm["var"]) + norm["epsilon"])
@@ -176,7 +176,8 @@ def linearise(
     grad = torch.autograd.functional.jacobian(act, zt).detach().cpu().numpy().astype(np.float64)
     dpi_do = grad * scale * inside  # d action / d raw observation entry
     u_a = cfg.action_volts if cfg.action_volts is not None else p.valve.u_max
-    per_step = dpi_do.reshape(H, n_ch)  # rows: lag j (newest first); columns: channels
+    # the programmed condition (observe_condition), after the history, is constant in a cut: no small signal
+    per_step = dpi_do[: n_ch * H].reshape(H, n_ch)  # rows: lag j (newest first); columns: channels
     scales = [ACC_SCALE, p.valve.u_max / p.valve.R] + ([STROKE_SCALE] if n_ch == 4 else [])
     b = np.stack([u_a * per_step[:, m] / scales[m] for m in range(len(scales))])
     f = per_step[:, 3].copy() if n_ch == 4 else np.zeros(H)  # action sent: same units on both sides

@@ -20,7 +20,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from lathe_env.envs.config import EnvConfig, parse_reset_options
+from lathe_env.envs.config import CONDITION_SCALES, EnvConfig, parse_reset_options
 from lathe_env.params import TurningParams
 from lathe_env.plant import OUT, TurningCore
 from lathe_env.plant.turning import ACC_F, ACC_FD, I_COIL, N_STATES, P_L, X_B, X_CT, X_E, X_V, X_W
@@ -412,7 +412,9 @@ class EnvBatch:
         self.r_cap = (cfg.damage_limit / cfg.d_ref) ** 2
         self.core = TurningCore(n, plist)
         self.n_obs = cfg.n_obs
-        self.obs = np.zeros((n, self.n_obs))
+        # the kernels write the signals (the first cfg.n_signals columns, float64 and their float32 copy); the
+        # programmed condition, when observed, sits after them in obs32 and is written by _observe_condition
+        self.obs = np.zeros((n, cfg.n_signals))
         self.obs32 = np.zeros((n, self.n_obs), dtype=np.float32)
         self.steps = np.zeros(n, dtype=np.int64)
         self.max_steps = np.array([q.sim.max_steps for q in plist], dtype=np.int64)
@@ -436,6 +438,7 @@ class EnvBatch:
         #: the tool's position along the bar [m from the tailstock end] (:data:`DEFAULT_POSITION` when the
         #: episode runs the parameters' own workpiece values, which by default are the bar's there)
         self.position = np.full(n, DEFAULT_POSITION)
+        self.bar_len = np.array([q.bar.L for q in plist])  # [m]
         # a traverse (config.traverse): the feed [m per control step], the end of the pass [m], the bin the plant
         # is of, and what each bin's plant is made from
         self.feed = np.zeros(n)
@@ -526,6 +529,7 @@ class EnvBatch:
         if self.config.traverse:
             self._start_traverse(e)
         self._set_scales(e)
+        self._observe_condition(e)
         self.core.reset(e, start, perturbation)
         self.steps[e] = 0
         self.non_finite[e] = False
@@ -565,6 +569,18 @@ class EnvBatch:
         info = {"d_eq": d_eq, "d": d, "vibration": d - d_eq, "t": 0.0, **self.conditions[e]}
         info["position"] = float(self.position[e])
         return self.obs32[e].copy(), info
+
+    def _observe_condition(self, e: int) -> None:
+        """Write env ``e``'s programmed condition after its signals (``config.observe_condition``): the spindle
+        speed / 1000 rpm, the width of cut / 0.1 mm and the tool's position / ``bar.L``. The programmed values,
+        not the true plant: a drawn modal error or valve bias stays hidden, as from a scheduled controller."""
+        if not self.config.observe_condition:
+            return
+        p = self.params[e]
+        k = self.config.n_signals
+        self.obs32[e, k] = p.cut.rpm / CONDITION_SCALES[0]
+        self.obs32[e, k + 1] = p.cut.b0 / CONDITION_SCALES[1]
+        self.obs32[e, k + 2] = self.position[e] / p.bar.L
 
     def _start_traverse(self, e: int) -> None:
         """Set up env ``e``'s traverse from its reset position: the feed per control step, the end of the pass, and
@@ -627,6 +643,8 @@ class EnvBatch:
             bins = np.floor(self.position / cfg.traverse_bin).astype(np.int64)
             for e in np.flatnonzero(bins != self._bin).tolist():
                 self._enter_bin(e, int(bins[e]))
+            if cfg.observe_condition:  # the programmed position moves with the tool
+                self.obs32[:, cfg.n_signals + 2] = self.position / self.bar_len
         out = core.step(self.u)
         if self.obs_kind in (OBS_FULL, OBS_FULL_V1):
             self._s_del[:] = core.delayed_surface()

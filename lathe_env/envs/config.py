@@ -22,7 +22,9 @@ from lathe_env.plant import N_STATES
 from lathe_env.workpiece import bar_at
 
 __all__ = [
+    "CONDITION_SCALES",
     "MAX_PERTURBATION",
+    "N_CONDITION",
     "EnvConfig",
     "ObsMode",
     "RandomConditions",
@@ -34,6 +36,11 @@ __all__ = [
 #: Largest initial displacement of the workpiece a steady start accepts [m]: 1 cm, forty times the default
 #: damage limit; beyond it a lumped model of the bar means nothing.
 MAX_PERTURBATION = 1e-2
+
+#: The programmed condition of ``observe_condition``: the scales of the spindle speed [rpm] and the width of cut
+#: [m] (the position is observed as a fraction of the bar's length ``bar.L``)
+CONDITION_SCALES = (1000.0, 1e-4)
+N_CONDITION = 3
 
 ObsMode = Literal["measured", "full"]
 StartMode = Literal["entry", "steady"]
@@ -192,6 +199,10 @@ class EnvConfig:
     #: the width of the position bins of a traverse [m]: the plant is the bar's at the centre of the bin the tool
     #: is in (a discretisation per bin, cached)
     traverse_bin: float = 1e-3
+    #: append the programmed cutting condition to the observation, after the channels above: the spindle speed
+    #: [1000 rpm], the width of cut [0.1 mm] and the tool's position along the bar [bar lengths from the tailstock
+    #: end]; what the CNC program sets and a gain-scheduled controller (the LQG) is given
+    observe_condition: bool = False
 
     def __post_init__(self) -> None:
         if isinstance(self.version, bool) or self.version not in VERSIONS:
@@ -231,6 +242,9 @@ class EnvConfig:
         if not isinstance(self.traverse, bool | np.bool_):
             raise ValueError(f"traverse must be True or False, got {self.traverse!r}")
         object.__setattr__(self, "traverse", bool(self.traverse))
+        if not isinstance(self.observe_condition, bool | np.bool_):
+            raise ValueError(f"observe_condition must be True or False, got {self.observe_condition!r}")
+        object.__setattr__(self, "observe_condition", bool(self.observe_condition))
         tb = self.traverse_bin
         if not (_real(tb) and math.isfinite(tb) and 1e-6 <= tb <= 0.1):
             raise ValueError(f"traverse_bin must be a number of metres in [1e-6, 0.1], got {tb!r}")
@@ -320,11 +334,16 @@ class EnvConfig:
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
     @property
-    def n_obs(self) -> int:
-        """Length of the observation vector (:class:`lathe_env.envs.env.TurningEnv` documents the layouts)."""
+    def n_signals(self) -> int:
+        """Length of the observation without the programmed condition: the measured history or the state."""
         if self.version == 0:
             return 2 * self.history if self.obs == "measured" else N_STATES + 1
         return 4 * self.history if self.obs == "measured" else N_STATES + 6 + self.history
+
+    @property
+    def n_obs(self) -> int:
+        """Length of the observation vector (:class:`lathe_env.envs.env.TurningEnv` documents the layouts)."""
+        return self.n_signals + (N_CONDITION if self.observe_condition else 0)
 
 
 def parse_reset_options(

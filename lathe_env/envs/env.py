@@ -89,6 +89,11 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     | 11  | spool velocity x_v'                | -100 | 100 | omega_n     |
     | 12  | surface of the last pass s(t - tau) - d_eq | -100 | 100 | 10 um |
 
+    ``observe_condition=True`` appends the programmed cutting condition to either observation, three entries
+    after those above: the spindle speed [1000 rpm], the width of cut [0.1 mm] and the tool's position along the
+    bar [bar lengths from the tailstock end; it moves with a traverse]. These are the values the CNC program sets
+    (and the gain-scheduled LQG is given), not the true plant: a drawn modal error or valve bias stays hidden.
+
     Values are clipped to the bounds. The eliminator has no spring to ground, so an open valve moves it at up to
     ``K_q / A_p`` (1 m/s): its stroke and speed are scaled by 1 mm and that speed.
 

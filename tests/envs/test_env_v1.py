@@ -223,3 +223,46 @@ def test_randomize_from_a_mapping() -> None:
     assert EnvConfig.from_dict(cfg.to_dict()) == cfg
     with pytest.raises(ValueError, match=r"unknown fields \['rpm'\]"):
         EnvConfig(randomize={"rpm": 1500})
+
+
+@pytest.mark.parametrize("obs", ["measured", "full"])
+def test_observe_condition_appends_the_programmed_condition_and_changes_nothing_else(obs: str) -> None:
+    """``observe_condition=True``: the same signals as without it (same seed, same actions), then the drawn speed
+    / 1000 rpm, width / 0.1 mm and position / bar length of each episode, constant through it (the programmed
+    values: ``info`` gives them), in the vector env across its autoresets too."""
+    p = lathe_env.default_params(1)
+    q = p.replace(sim=p.sim.replace(episode_s=0.02))
+    kw: dict[str, Any] = {"version": 1, "randomize": lathe_env.RANDOM_V1, "obs": obs, "history": 2}
+    with_c = TurningVectorEnv(2, q, observe_condition=True, **kw)
+    without = TurningVectorEnv(2, q, **kw)
+    assert with_c.single_observation_space.shape == (without.single_observation_space.shape[0] + 3,)
+    o1, info = with_c.reset(seed=5)
+    o2, _ = without.reset(seed=5)
+    rng = np.random.default_rng(1)
+    seen: set[float] = set()
+    for _ in range(3 * q.sim.max_steps):
+        assert np.array_equal(o1[:, :-3], o2)
+        if "rpm" in info:
+            want = np.stack([info["rpm"] / 1000.0, info["b0"] / 1e-4, info["position"] / q.bar.L], axis=1)
+            np.testing.assert_allclose(o1[:, -3:], want, rtol=1e-6)
+            seen.update(info["rpm"].tolist())
+        a = rng.uniform(-1.0, 1.0, (2, 1)).astype(np.float32)
+        o1, _, _, _, info = with_c.step(a)
+        o2, *_ = without.step(a)
+    assert len(seen) >= 4  # new conditions after the autoresets, and the observation followed them
+
+
+def test_observe_condition_follows_the_tool_along_a_traverse() -> None:
+    env = gym.make("lathe_env/Turning-v1", observe_condition=True, traverse=True)
+    o, info = env.reset(seed=0)
+    assert o[-1] == pytest.approx(info["position"] / env.unwrapped.params.bar.L)
+    for _ in range(1200):
+        o, _, _, _, info = env.step(np.zeros(1, dtype=np.float32))
+    assert info["position"] > 0.05 + 1e-3  # the tool moved on (0.1 mm/rev x 25 rev/s x 0.6 s = 1.5 mm)
+    assert o[-1] == pytest.approx(info["position"] / env.unwrapped.params.bar.L, abs=1e-6)
+    assert o[-3:-1] == pytest.approx([1.5, 2.447], rel=1e-6)  # the default 1500 rpm and 0.2447 mm
+
+
+def test_observe_condition_must_be_a_bool() -> None:
+    with pytest.raises(ValueError, match="observe_condition must be True or False"):
+        gym.make("lathe_env/Turning-v1", observe_condition="yes")
