@@ -78,7 +78,9 @@ def policies_to_score(models: Path, version: int = 0) -> list[LoadedPolicy]:
         lp = load_sb3(f)
         if int(lp.env_kwargs.get("version", 0)) != version:
             continue
-        if lp.name in used:  # same stem twice (or a model called passive/pid/lqg): name it by its relative path
+        # a model in a subfolder (another set-up of the same algorithm and seed, such as condition/), or a stem
+        # already taken (a model called passive/pid/lqg), is named by its path relative to ``models``
+        if lp.name in used or f.parent != models:
             lp.name = f.relative_to(models).with_suffix("").as_posix()
         used.add(lp.name)
         policies.append(lp)

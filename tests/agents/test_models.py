@@ -16,7 +16,7 @@ from agents.policy_files import env_config_for, load_policy
 from lathe_env.evaluation import default_protocol, evaluate
 
 ROOT = Path(__file__).resolve().parents[2]
-MODELS = sorted((ROOT / "models").glob("*.zip"))
+MODELS = sorted((ROOT / "models").rglob("*.zip"))
 #: Per rig version: the env id the models are trained on, the benchmark's runs and how many a policy has there.
 RIGS = {
     0: ("TurningRandom-v0", ROOT / "results" / "benchmark_runs.csv", 60),
@@ -26,6 +26,13 @@ RIGS = {
 
 def _version(path: Path) -> int:
     return 1 if "_TurningRandom-v1_" in path.stem else 0
+
+
+def _name(path: Path) -> str:
+    """The benchmark's name of a model: its stem, or under a subfolder of models/ (another set-up of the same
+    algorithm and seed, such as condition/) its relative path, as `train.py benchmark` names it."""
+    rel = path.relative_to(ROOT / "models").with_suffix("")
+    return rel.as_posix() if rel.parent != Path(".") else path.stem
 
 
 def test_models_are_shipped() -> None:
@@ -43,7 +50,7 @@ def test_models_are_shipped() -> None:
     assert any(n.startswith("sac_TurningRandom-v1_seed") for n in names), names
 
 
-@pytest.mark.parametrize("path", MODELS, ids=[m.stem for m in MODELS])
+@pytest.mark.parametrize("path", MODELS, ids=[_name(m) for m in MODELS])
 def test_model_record_is_complete(path: Path) -> None:
     meta = json.loads(path.with_suffix(".json").read_text())
     for key in ("algo", "env_id", "env_kwargs", "seed", "num_timesteps", "command", "hyperparams", "normalization"):
@@ -57,15 +64,15 @@ def test_model_record_is_complete(path: Path) -> None:
     assert path.stat().st_size < 2_000_000  # small files
 
 
-@pytest.mark.parametrize("path", MODELS, ids=[m.stem for m in MODELS])
+@pytest.mark.parametrize("path", MODELS, ids=[_name(m) for m in MODELS])
 def test_model_reproduces_its_benchmark_rows(path: Path) -> None:
     version = _version(path)
     _, runs_csv, n_rows = RIGS[version]
     with runs_csv.open() as fh:
-        recorded = [r for r in csv.DictReader(fh) if r["policy"] == path.stem]
-    assert len(recorded) == n_rows, f"{path.stem}: {len(recorded)} rows in {runs_csv}; rerun `make demo`"
+        recorded = [r for r in csv.DictReader(fh) if r["policy"] == _name(path)]
+    assert len(recorded) == n_rows, f"{_name(path)}: {len(recorded)} rows in {runs_csv}; rerun `make demo`"
     policy = load_policy(path)
-    result = evaluate(policy, default_protocol(version), name=path.stem, env_kwargs=policy.env_kwargs)
+    result = evaluate(policy, default_protocol(version), name=_name(path), env_kwargs=policy.env_kwargs)
     assert len(result.runs) == len(recorded)
     for run, row in zip(result.runs, recorded, strict=True):
         assert (run["rpm"], run["b_ratio"], run["seed"]) == (float(row["rpm"]), float(row["b_ratio"]), int(row["seed"]))

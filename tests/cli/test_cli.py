@@ -581,3 +581,17 @@ def test_response_draws_every_controller_and_reports_what_it_cannot_linearise(tm
     assert gain["sac_TurningRandom-v0_seed0"] > 1.5
     assert "ppo_TurningRandom-v0_seed0: still vibrating" in md
     assert (out / "response.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_models_in_a_subfolder_are_named_by_their_path(tmp_path: Path) -> None:
+    """Two set-ups of one algorithm and seed (a model at the top and one under a subfolder, same stem) get
+    distinct names in the benchmark: the subfolder's by its relative path, whichever sorts first."""
+    from lathe_env.cli.benchmark import policies_to_score
+
+    src = Path(__file__).resolve().parents[2] / "models" / "sac_TurningRandom-v0_seed0"
+    for folder in (tmp_path, tmp_path / "condition"):
+        folder.mkdir(exist_ok=True)
+        for suffix in (".zip", ".json"):
+            (folder / src.name).with_suffix(suffix).write_bytes(src.with_suffix(suffix).read_bytes())
+    names = [lp.name for lp in policies_to_score(tmp_path, version=0)]
+    assert names[-2:] == ["condition/sac_TurningRandom-v0_seed0", "sac_TurningRandom-v0_seed0"], names
