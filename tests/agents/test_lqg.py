@@ -250,12 +250,12 @@ def test_the_riccati_fallback_solves_where_the_schur_solver_gives_up(monkeypatch
     rho = [stability.sd_spectral_radius(p, b0, d) for d in (ok, doubled)]
     assert rho[1] == pytest.approx(rho[0], abs=1e-4)
     hard = p.replace(cut=p.cut.replace(rpm=1600.0, b0=1.49e-4))
-    d = design(hard, weights)  # scipy's solver fails here; the fallback does not
-    with pytest.raises(ValueError, match="Reordering"):
-        mdl = delayed_model(hard)
-        S = 1.0 / mdl.y_noise
-        W = np.outer(mdl.Gw, mdl.Gw) * weights.force_noise**2
-        scipy.linalg.solve_discrete_are(mdl.F.T, (mdl.H * S[:, None]).T, W, np.eye(len(S)))
-    poles = stability.closed_loop_poles(hard, d)
-    assert np.max(np.abs(poles)) <= 1.0 + 1e-9
-    assert float(stability.b_lim(hard, 1600.0, controller=d, df_hz=0.25)) > 1.49e-4
+    # scipy's generalized-Schur ordering fails at this pencil with some LAPACK builds and solves it with others
+    # (whether it does is the host's): the design must be stable either way, and the fallback alone too
+    monkeypatch.setattr(scipy.linalg, "solve_discrete_are", refuse)
+    fallback = design(hard, weights)
+    monkeypatch.undo()
+    for d in (design(hard, weights), fallback):
+        poles = stability.closed_loop_poles(hard, d)
+        assert np.max(np.abs(poles)) <= 1.0 + 1e-9
+        assert float(stability.b_lim(hard, 1600.0, controller=d, df_hz=0.25)) > 1.49e-4
