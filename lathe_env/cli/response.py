@@ -33,7 +33,16 @@ class ResponseArgs:
     """rig version: 0 the paper's idealised rig, 1 the realistic rig"""
 
 
+#: a gain below this (V per m/s^2, V per mA) is nothing a valve resolves; its phase is rounding noise (the LQG's
+#: current gain: nothing but the voltage drives the coil, so the filter barely weighs the current sensor), and
+#: its digits change with the host's LAPACK build
+NEGLIGIBLE_GAIN = 1e-6
+
+
 def _fmt_c(c: complex) -> str:
+    """``|C| at phase`` of one frequency response value, ``< 1e-06`` for a negligible one."""
+    if abs(c) < NEGLIGIBLE_GAIN:
+        return f"< {NEGLIGIBLE_GAIN:g}"
     return f"{abs(c):.3g} at {math.degrees(np.angle(c)):+.0f} deg"
 
 

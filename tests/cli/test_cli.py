@@ -579,6 +579,8 @@ def test_response_draws_every_controller_and_reports_what_it_cannot_linearise(tm
     gain = {name: float(rows[name][-1]) for name in ("passive", "pid", "lqg", "sac_TurningRandom-v0_seed0")}
     assert gain["passive"] == 1.0 and 1.5 < gain["pid"] < gain["lqg"]
     assert gain["sac_TurningRandom-v0_seed0"] > 1.5
+    # the LQG's current gain is ~1e-9 V/mA, rounding noise whose digits vary by host: no phase printed for it
+    assert rows["lqg"][2] == "< 1e-06" and rows["pid"][2].endswith(" deg")
     assert "ppo_TurningRandom-v0_seed0: still vibrating" in md
     assert (out / "response.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
