@@ -177,7 +177,7 @@ def linearise(
     dpi_do = grad * scale * inside  # d action / d raw observation entry
     u_a = cfg.action_volts if cfg.action_volts is not None else p.valve.u_max
     # the programmed condition (observe_condition), after the history, is constant in a cut: no small signal
-    per_step = dpi_do[: n_ch * H].reshape(H, n_ch)  # rows: lag j (newest first); columns: channels
+    per_step = dpi_do[: cfg.n_signals].reshape(H, n_ch)  # rows: lag j (newest first); columns: channels
     scales = [ACC_SCALE, p.valve.u_max / p.valve.R] + ([STROKE_SCALE] if n_ch == 4 else [])
     b = np.stack([u_a * per_step[:, m] / scales[m] for m in range(len(scales))])
     f = per_step[:, 3].copy() if n_ch == 4 else np.zeros(H)  # action sent: same units on both sides

@@ -580,7 +580,7 @@ class EnvBatch:
         k = self.config.n_signals
         self.obs32[e, k] = p.cut.rpm / CONDITION_SCALES[0]
         self.obs32[e, k + 1] = p.cut.b0 / CONDITION_SCALES[1]
-        self.obs32[e, k + 2] = self.position[e] / p.bar.L
+        self.obs32[e, k + 2] = self.position[e] / self.bar_len[e]
 
     def _start_traverse(self, e: int) -> None:
         """Set up env ``e``'s traverse from its reset position: the feed per control step, the end of the pass, and
