@@ -48,3 +48,11 @@ ppo:
   ent_coef: {type: float, low: 0.0, high: 0.01}
   clip_range: {type: float, low: 0.1, high: 0.3}
   net_width: {type: categorical, choices: [32, 64, 128, 256]}
+
+# RecurrentPPO (sb3-contrib): batch sizes dividing n_steps x n_envs = 2048, and the LSTM's width
+recurrentppo:
+  learning_rate: {type: float, low: 5.0e-5, high: 1.0e-3, log: true}
+  gamma: {type: categorical, choices: [0.98, 0.99, 0.995, 0.999]}
+  batch_size: {type: categorical, choices: [64, 128, 256, 512]}
+  clip_range: {type: float, low: 0.1, high: 0.3}
+  policy_kwargs.lstm_hidden_size: {type: categorical, choices: [32, 64, 128]}

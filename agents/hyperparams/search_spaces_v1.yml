@@ -27,3 +27,13 @@ ppo:
   net_width: {type: categorical, choices: [64, 128, 256]}
   policy_kwargs.log_std_init: {type: float, low: -7.0, high: -3.0}
   env_kwargs.effort_weight: {type: float, low: 0.001, high: 0.1, log: true}
+
+# RecurrentPPO (sb3-contrib): the PPO ranges with batch sizes dividing n_steps x n_envs = 2048, and the LSTM's width
+recurrentppo:
+  learning_rate: {type: float, low: 5.0e-5, high: 1.0e-3, log: true}
+  gamma: {type: categorical, choices: [0.99, 0.995, 0.999]}
+  batch_size: {type: categorical, choices: [128, 256, 512]}
+  clip_range: {type: float, low: 0.1, high: 0.3}
+  policy_kwargs.lstm_hidden_size: {type: categorical, choices: [32, 64, 128]}
+  policy_kwargs.log_std_init: {type: float, low: -7.0, high: -3.0}
+  env_kwargs.effort_weight: {type: float, low: 0.001, high: 0.1, log: true}

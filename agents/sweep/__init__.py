@@ -9,15 +9,16 @@ One study lives in an Optuna storage; every worker is the same command pointed a
 Objective
     ``pid``: the gains are scored with :func:`agents.pid.tune`'s objective (analytic stability gain of the nominal
     machine and stable-width ratios on ``n_conditions`` drawn training conditions, capped; negated, so lower is
-    better), in the tuner's coordinates (:func:`agents.pid._gains_of`). RL (``sac``, ``td3``, ``ppo``): one
-    :func:`agents.training.train` run of ``timesteps`` steps on ``TurningRandom-v0`` with the sampled
+    better), in the tuner's coordinates (:func:`agents.pid._gains_of`). RL (``sac``, ``td3``, ``ppo``,
+    ``recurrentppo``): one :func:`agents.training.train` run of ``timesteps`` steps on ``--env`` with the sampled
     hyperparameters (the algorithm's entry of ``agents/hyperparams/<algo>.yml`` with the sampled keys replaced),
     scored by the held-out evaluation (:func:`agents.training.held_out_score`: RMS plus the chatter penalty, lower
     is better). Every held-out evaluation during training is reported to the trial, and Optuna's median pruner
     stops trials that do worse than the median of earlier ones at the same step.
 
 Search spaces
-    ``agents/hyperparams/search_spaces.yml`` (beside the hyperparameter files; its header explains the format).
+    ``agents/hyperparams/search_spaces.yml`` (beside the hyperparameter files; its header explains the format);
+    ``search_spaces_v1.yml`` for the realistic rig (``--env lathe_env/TurningRandom-v1``).
 
 Storage
     Default: SQLite, ``<out>/<study>.db``. Not Optuna's journal file: only RDB storages have heartbeats, and a

@@ -12,7 +12,7 @@ from agents.sweep.space import ParamSpec, load_space
 from agents.sweep.storage import _engine_url_and_kwargs
 
 #: Algorithms a sweep knows: the RL ones train with agents.training, ``pid`` evaluates gains analytically.
-ALGOS = ("sac", "td3", "ppo", "pid")
+ALGOS = ("sac", "td3", "ppo", "recurrentppo", "pid")
 _STUDY_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,99}$")
 #: Study attributes every worker must agree on (they define the objective).
 _IDENTITY = ("algo", "env", "seed", "timesteps", "eval_freq", "n_conditions", "space")
@@ -20,12 +20,12 @@ _IDENTITY = ("algo", "env", "seed", "timesteps", "eval_freq", "n_conditions", "s
 
 @dataclass
 class SweepConfig:
-    """Optuna sweep of RL hyperparameters (sac, td3, ppo) or PID gains (pid) on TurningRandom-v0, scored on
+    """Optuna sweep of RL hyperparameters (sac, td3, ppo, recurrentppo) or PID gains (pid), scored on
     held-out conditions; run the same command on several machines with one --storage to share the study."""
 
-    algo: str = field(metadata={"choices": ("sac", "td3", "ppo", "pid")})
-    """what to tune: sac, td3 or ppo (SB3 hyperparameters, a training run per trial) or pid (cascade PID gains,
-    agents.pid.tune's objective)"""
+    algo: str = field(metadata={"choices": ALGOS})
+    """what to tune: sac, td3, ppo or recurrentppo (SB3 / sb3-contrib hyperparameters, a training run per trial)
+    or pid (cascade PID gains, agents.pid.tune's objective)"""
     trials: int = 20
     """trials of the study in total, over all workers (COMPLETE or PRUNED; failed trials do not count)"""
     study: str | None = None

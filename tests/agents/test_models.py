@@ -1,10 +1,12 @@
 """The shipped trained models: each loads, carries its record, and reproduces its rows of the committed benchmark
 of its rig (results/benchmark_runs.csv for TurningRandom-v0, results/v1/benchmark_runs.csv for TurningRandom-v1,
-written by `make demo`) when evaluated again on that rig's default protocol."""
+written by `make demo`) when evaluated again on that rig's default protocol (on TurningRandom-v1 its first seed's
+60 runs)."""
 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -71,8 +73,14 @@ def test_model_reproduces_its_benchmark_rows(path: Path) -> None:
     with runs_csv.open() as fh:
         recorded = [r for r in csv.DictReader(fh) if r["policy"] == _name(path)]
     assert len(recorded) == n_rows, f"{_name(path)}: {len(recorded)} rows in {runs_csv}; rerun `make demo`"
+    protocol = default_protocol(version)
+    if version == 1:
+        # the realistic rig's 180 runs take ~45 s a model: its first seed's 60 (every speed, width and position)
+        # keep the suite inside its budget as models are added; every run is seeded by its own seed
+        protocol = dataclasses.replace(protocol, seeds=protocol.seeds[:1])
+        recorded = [r for r in recorded if int(r["seed"]) == protocol.seeds[0]]
     policy = load_policy(path)
-    result = evaluate(policy, default_protocol(version), name=_name(path), env_kwargs=policy.env_kwargs)
+    result = evaluate(policy, protocol, name=_name(path), env_kwargs=policy.env_kwargs)
     assert len(result.runs) == len(recorded)
     for run, row in zip(result.runs, recorded, strict=True):
         assert (run["rpm"], run["b_ratio"], run["seed"]) == (float(row["rpm"]), float(row["b_ratio"]), int(row["seed"]))

@@ -333,7 +333,7 @@ def test_shipped_spaces_load_and_contain_the_current_settings() -> None:
     from agents.sb3 import read_hyperparams
     from agents.sweep import _pid_baseline, _rl_baseline
 
-    for algo in ("sac", "td3", "ppo"):
+    for algo in ("sac", "td3", "ppo", "recurrentppo"):
         space = load_space(algo)
         base = _rl_baseline(space, read_hyperparams(algo, "lathe_env/TurningRandom-v0"))
         assert base is not None, algo  # --baseline queues the file's values
@@ -366,19 +366,22 @@ def test_rl_hyperparams_apply_sampled_values() -> None:
 
 
 # ------------------------------------------------------------------------------------------------ an RL sweep
-def test_tiny_ppo_sweep_writes_a_loadable_hyperparameter_file(tmp_path: Path) -> None:
+@pytest.mark.parametrize(("algo", "policy"), [("ppo", "MlpPolicy"), ("recurrentppo", "MlpLstmPolicy")])
+def test_tiny_ppo_sweep_writes_a_loadable_hyperparameter_file(tmp_path: Path, algo: str, policy: str) -> None:
     pytest.importorskip("stable_baselines3")
+    if algo == "recurrentppo":
+        pytest.importorskip("sb3_contrib")
     from agents.sb3 import read_hyperparams, setup_from_hyperparams
 
     env_id = "lathe_env/TurningRandom-v0"
-    conf = tmp_path / "ppo_tiny.yml"
+    conf = tmp_path / f"{algo}_tiny.yml"
     conf.write_text(
         yaml.safe_dump(
             {
                 env_id: {
                     "n_envs": 2,
                     "n_timesteps": 100000,
-                    "policy": "MlpPolicy",
+                    "policy": policy,
                     "normalize": "dict(norm_obs=True, norm_reward=True)",
                     "env_kwargs": {"action_volts": 0.05},
                     "n_steps": 32,
@@ -394,7 +397,7 @@ def test_tiny_ppo_sweep_writes_a_loadable_hyperparameter_file(tmp_path: Path) ->
     spaces.write_text(
         yaml.safe_dump(
             {
-                "ppo": {
+                algo: {
                     "learning_rate": {"type": "float", "low": 1e-4, "high": 1e-3, "log": True},
                     "net_width": {"type": "categorical", "choices": [8, 16]},
                 }
@@ -402,7 +405,7 @@ def test_tiny_ppo_sweep_writes_a_loadable_hyperparameter_file(tmp_path: Path) ->
         )
     )
     cfg = SweepConfig(
-        algo="ppo", trials=2, study="p", out=str(tmp_path), timesteps=64, eval_freq=32, conf_file=str(conf),
+        algo=algo, trials=2, study="p", out=str(tmp_path), timesteps=64, eval_freq=32, conf_file=str(conf),
         spaces=str(spaces), progress=False, heartbeat=1,
     )  # fmt: skip
     lines: list[str] = []
@@ -412,9 +415,9 @@ def test_tiny_ppo_sweep_writes_a_loadable_hyperparameter_file(tmp_path: Path) ->
     trials = study_trials(f"sqlite:///{tmp_path / 'p.db'}", "p")
     assert all(t.intermediate_values for t in trials)  # held-out evaluations were reported to the pruner
     assert (tmp_path / "p" / "trial_0000").is_dir()
-    hp = read_hyperparams("ppo", env_id, tmp_path / "p_best.yml")
+    hp = read_hyperparams(algo, env_id, tmp_path / "p_best.yml")
     assert hp["n_timesteps"] == 100000  # the file's budget, not the trial's
-    setup = setup_from_hyperparams("ppo", env_id, hp)
+    setup = setup_from_hyperparams(algo, env_id, hp)
     assert setup.algo_kwargs["policy_kwargs"]["net_arch"] == [res.best_params["net_width"]] * 2
     assert setup.algo_kwargs["learning_rate"](1.0) == pytest.approx(res.best_params["learning_rate"])
     assert sum(line.startswith("trial ") for line in lines) == 2
