@@ -55,7 +55,11 @@ DPI = 110
 
 #: Colours of the named policies (others cycle through the tab palette).
 POLICY_COLORS = {"passive": "tab:red", "pid": "tab:blue"}
-_CYCLE = ("tab:green", "tab:purple", "tab:orange", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
+#: the tableau colours first, then darker ones: a v1 benchmark draws up to a dozen policies, all distinct
+_CYCLE = (
+    "tab:green", "tab:purple", "tab:orange", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:gray",
+    "black", "darkgoldenrod", "navy", "darkred", "lime", "teal", "magenta", "sienna",
+)  # fmt: skip
 
 #: A trace of :func:`plot_fig8`: a name and its time records (``t`` [s], ``vibration`` [m], ``F_ext``, ``F_mp``
 #: [N], optionally ``terminated``), as :func:`lathe_env.evaluation.record_episode` returns them.

@@ -87,7 +87,11 @@ def run(cfg: ResponseArgs, argv: Sequence[str]) -> int:
             peak = f"{float(np.max(np.abs(g))) * 1e6:.3g} at {float(f[np.argmax(np.abs(g))]):.0f} Hz"
         except ValueError as exc:
             peak = f"({exc})"
-        bl = float(b_lim(p, p.cut.rpm, controller=ctrl))
+        try:
+            bl = float(b_lim(p, p.cut.rpm, controller=ctrl))
+            limit = f"{bl * 1e3:.4g} | {bl / b_passive:.2f}"
+        except ValueError as exc:  # a tangent law that does not hold the eliminator even without cutting
+            limit = f"{exc} | -"
         at = dict(zip(inputs, (c[0] for c in ctrl.frequency_response(w_chat)), strict=True))
         acc = "a_w" if "a_w" in at else "a_meas"
         s_dc = ""
@@ -95,7 +99,7 @@ def run(cfg: ResponseArgs, argv: Sequence[str]) -> int:
             s_dc = f"{abs(ctrl.frequency_response(np.array([2 * np.pi * 1.0]))[inputs.index('stroke')][0]) * 1e-3:.3g}"
         rows.append(
             f"| {name} | {how} | {_fmt_c(at[acc])} | {_fmt_c(at['i'] * 1e-3)} | {s_dc or '-'} | {peak} | "
-            f"{bl * 1e3:.4g} | {bl / b_passive:.2f} |"
+            f"{limit} |"
         )
     title = (
         f"Controllers of Turning-v{cfg.version} as linear laws (default condition: {p.cut.rpm:g} rpm"

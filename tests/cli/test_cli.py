@@ -585,6 +585,22 @@ def test_response_draws_every_controller_and_reports_what_it_cannot_linearise(tm
     assert (out / "response.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_response_reports_a_tangent_law_that_cannot_hold_the_eliminator(tmp_path: Path) -> None:
+    """The shipped TD3 v1 seed 0 damps in simulation, but its tangent law at the noise-free cut leaves the loop
+    marginally unstable without cutting: no analytic limit exists, and the row says so (a traceback before)."""
+    pytest.importorskip("agents.pid")
+    root = Path(__file__).resolve().parents[2]
+    models = tmp_path / "models"
+    models.mkdir()
+    for ext in (".zip", ".json"):
+        name = f"td3_TurningRandom-v1_seed0{ext}"
+        (models / name).write_bytes((root / "models" / name).read_bytes())
+    out = tmp_path / "out"
+    assert main(["response", "--version", "1", "--out", str(out), "--models", str(models)]) == 0
+    row = table_rows((out / "response.md").read_text(encoding="utf-8"))["td3_TurningRandom-v1_seed0"]
+    assert row[-2].startswith("the closed loop is unstable without cutting") and row[-1] == "-"
+
+
 def test_models_in_a_subfolder_are_named_by_their_path(tmp_path: Path) -> None:
     """Two set-ups of one algorithm and seed (a model at the top and one under a subfolder, same stem) get
     distinct names in the benchmark: the subfolder's by its relative path, whichever sorts first."""

@@ -58,6 +58,8 @@ def test_new_figure_and_save_png(tmp_path: Path) -> None:
 
 def test_policy_colors() -> None:
     assert policy_colors(["passive", "x", "pid", "y"]) == ["tab:red", "tab:green", "tab:blue", "tab:purple"]
+    many = policy_colors(["passive", "pid", *[f"model{i}" for i in range(16)]])
+    assert len(set(many)) == len(many)  # a dozen models and the baselines: no two share a colour
 
 
 def test_plot_fig8(tmp_path: Path) -> None:
