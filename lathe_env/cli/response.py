@@ -98,8 +98,7 @@ def run(cfg: ResponseArgs, argv: Sequence[str]) -> int:
         if "stroke" in inputs:
             s_dc = f"{abs(ctrl.frequency_response(np.array([2 * np.pi * 1.0]))[inputs.index('stroke')][0]) * 1e-3:.3g}"
         rows.append(
-            f"| {name} | {how} | {_fmt_c(at[acc])} | {_fmt_c(at['i'] * 1e-3)} | {s_dc or '-'} | {peak} | "
-            f"{limit} |"
+            f"| {name} | {how} | {_fmt_c(at[acc])} | {_fmt_c(at['i'] * 1e-3)} | {s_dc or '-'} | {peak} | {limit} |"
         )
     title = (
         f"Controllers of Turning-v{cfg.version} as linear laws (default condition: {p.cut.rpm:g} rpm"
