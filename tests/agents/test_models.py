@@ -48,8 +48,9 @@ def test_models_are_shipped() -> None:
             algo = n.split("_TurningRandom-v0_seed")[0]
             seeds[algo] = seeds.get(algo, 0) + 1
     assert max(seeds.values()) >= 3, seeds
-    # the realistic rig: SAC models of TurningRandom-v1 (issue 15: the seeds and algorithms listed in the docs)
-    assert any(n.startswith("sac_TurningRandom-v1_seed") for n in names), names
+    # the realistic rig (docs/benchmark.md lists them): SAC and TD3 over three training seeds each, PPO
+    v1_seeds = {a: sum(n.startswith(f"{a}_TurningRandom-v1_seed") for n in names) for a in ("sac", "td3", "ppo")}
+    assert v1_seeds["sac"] >= 3 and v1_seeds["td3"] >= 3 and v1_seeds["ppo"] >= 1, v1_seeds
 
 
 @pytest.mark.parametrize("path", MODELS, ids=[_name(m) for m in MODELS])
