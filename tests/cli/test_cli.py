@@ -389,7 +389,7 @@ def test_choices_are_shown_in_help(capsys: pytest.CaptureFixture[str]) -> None:
 
     cases = (
         (["train", "--help"], "{ppo,sac,td3,a2c,recurrentppo}"),
-        (["sweep", "--help"], "{sac,td3,ppo,pid}"),
+        (["sweep", "--help"], "{sac,td3,ppo,recurrentppo,pid}"),
         (["tune-pid", "--help"], "{optuna,de}"),
     )
     for argv, shown in cases:
