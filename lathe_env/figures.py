@@ -394,7 +394,12 @@ def plot_learning_curve(
     fig = new_figure(6.4, 3.6)
     ax = fig.subplots()
     steps = np.array([r["step"] for r in rows])
-    ax.semilogy(steps, [max(r["rms_um"], 1e-3) for r in rows], "o-", color="C0", label="RMS vibration")
+    rms = np.array([max(r["rms_um"], 1e-3) for r in rows])
+    ax.plot(steps, rms, "o-", color="C0", label="RMS vibration")
+    # A log axis only where the curve spans a decade: inside one, matplotlib labels minor ticks with
+    # mantissa-and-exponent strings that run into each other (a curve that stays at the passive level).
+    if rms.size and rms.max() > 10.0 * rms.min():
+        ax.set_yscale("log")
     ax.set_xlabel("training steps")
     ax.set_ylabel("held-out RMS vibration [um]", color="C0")
     ax2 = ax.twinx()

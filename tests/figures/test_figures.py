@@ -126,3 +126,19 @@ def test_plot_learning_curve(tmp_path: Path) -> None:
     rows = [{"step": 100.0 * k, "rms_um": 10.0 / (k + 1), "no_chatter": k / 3} for k in range(4)]
     plot_learning_curve(rows, tmp_path / "curve.png", "tiny run")
     assert_png(tmp_path / "curve.png")
+
+
+@pytest.mark.parametrize(("rms", "scale"), [([7.61, 7.78, 7.7], "linear"), ([10.0, 0.5, 0.01], "log")])
+def test_learning_curve_axis_is_log_only_over_a_decade(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, rms: list[float], scale: str
+) -> None:
+    """A curve inside one decade (a run that stays at the passive level) gets a linear axis, whose labels do
+    not collide; one spanning decades a log axis."""
+    import lathe_env.figures as figures
+
+    saved: list[object] = []
+    monkeypatch.setattr(figures, "save_png", lambda fig, path, **kw: saved.append(fig))
+    rows = [{"step": 1e4 * (k + 1), "rms_um": r, "no_chatter": 0.5} for k, r in enumerate(rms)]
+    plot_learning_curve(rows, tmp_path / "curve.png", "t")
+    (fig,) = saved
+    assert fig.axes[0].get_yscale() == scale  # type: ignore[attr-defined]
