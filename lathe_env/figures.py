@@ -391,6 +391,8 @@ def plot_learning_curve(
 ) -> None:
     """Held-out RMS vibration and chatter-free fraction against training steps (rows of ``evaluations.csv``:
     ``step``, ``rms_um``, ``no_chatter``); ``selected``: the step of the model kept (a vertical line)."""
+    from matplotlib.ticker import FuncFormatter
+
     fig = new_figure(6.4, 3.6)
     ax = fig.subplots()
     steps = np.array([r["step"] for r in rows])
@@ -401,6 +403,8 @@ def plot_learning_curve(
     if rms.size and rms.max() > 10.0 * rms.min():
         ax.set_yscale("log")
     ax.set_xlabel("training steps")
+    # steps in thousands: six-digit tick labels of a 200k-step run run into each other
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _pos: f"{x / 1e3:g}k"))
     ax.set_ylabel("held-out RMS vibration [um]", color="C0")
     ax2 = ax.twinx()
     ax2.plot(steps, [100 * r["no_chatter"] for r in rows], "s--", color="C3", label="no chatter")
@@ -408,7 +412,7 @@ def plot_learning_curve(
     ax2.set_ylim(-5, 105)
     if selected is not None:
         ax.axvline(selected, color="0.3", lw=1.0, ls=":", label=f"model kept: step {selected:.0f}")
-        ax.legend(fontsize=8, loc="lower left")
+        ax.legend(fontsize=8, loc="best")  # not over the curve's own points
     ax.set_title(title, fontsize=9)
     ax.grid(True, alpha=0.3)
     save_png(fig, path)

@@ -48,9 +48,11 @@ def test_models_are_shipped() -> None:
             algo = n.split("_TurningRandom-v0_seed")[0]
             seeds[algo] = seeds.get(algo, 0) + 1
     assert max(seeds.values()) >= 3, seeds
-    # the realistic rig (docs/benchmark.md lists them): SAC and TD3 over three training seeds each, PPO
-    v1_seeds = {a: sum(n.startswith(f"{a}_TurningRandom-v1_seed") for n in names) for a in ("sac", "td3", "ppo")}
-    assert v1_seeds["sac"] >= 3 and v1_seeds["td3"] >= 3 and v1_seeds["ppo"] >= 1, v1_seeds
+    # the realistic rig (docs/benchmark.md lists them): SAC, TD3 and PPO over three training seeds each, and
+    # RecurrentPPO (the best model of its sweep)
+    algos = ("sac", "td3", "ppo", "recurrentppo")
+    v1_seeds = {a: sum(n.startswith(f"{a}_TurningRandom-v1_seed") for n in names) for a in algos}
+    assert min(v1_seeds[a] for a in ("sac", "td3", "ppo")) >= 3 and v1_seeds["recurrentppo"] >= 1, v1_seeds
 
 
 @pytest.mark.parametrize("path", MODELS, ids=[_name(m) for m in MODELS])
@@ -62,7 +64,7 @@ def test_model_record_is_complete(path: Path) -> None:
     assert meta["env_id"] == f"lathe_env/{env}"
     assert env_config_for(meta["env_id"], meta["env_kwargs"]).version == _version(path)
     assert path.stem == f"{meta['algo']}_{env}_seed{meta['seed']}"
-    assert meta["command"].startswith("python train.py train")
+    assert meta["command"].startswith(("python train.py train", "python train.py sweep"))
     assert (path.parent / f"{path.stem}_curve.png").stat().st_size > 10_000
     assert path.stat().st_size < 2_000_000  # small files
 
