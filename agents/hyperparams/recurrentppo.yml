@@ -23,15 +23,23 @@ lathe_env/Turning-v0:
   n_timesteps: !!float 5e5
 
 # The realistic rig: as sac.yml's v1 entry (the whole +-3 V range, entry starts, depths as ratios of the passive
-# floor, the log reward to 0.001 um, the LQG's voltage weighting), the default 4-step history (the LSTM carries
-# the rest); initial action noise about 13 mV.
+# floor, the log reward to 0.001 um), the default 4-step history (the LSTM carries the rest). Learning rate, batch
+# size, clip range, LSTM width, initial action noise (exp(-6.16) of the range, about 6 mV) and voltage weight are
+# the best of the Optuna sweep `python train.py sweep --algo recurrentppo --env lathe_env/TurningRandom-v1 --spaces
+# agents/hyperparams/search_spaces_v1.yml --timesteps 200000 --eval-freq 50000` (2 trials of 200k steps,
+# results/sweeps/recurrentppo_v1.*): held-out score 28.9 against 33.6 for the hand-set start (lr 3e-4, batch 256,
+# clip 0.2, LSTM 64, 12 mV of noise, the LQG's weight 0.01). A weak choice: neither trial learned to damp, and
+# the best differs by one of the 27 runs not chattering. The shipped model is that trial's kept checkpoint.
 lathe_env/TurningRandom-v1: &rppo_random_v1
   <<: *rppo_random
   env_kwargs:
-    <<: &recurrentppo_env_v1 {start: entry, reward: log, effort_weight: 0.01, log_floor: 1.0e-8}
+    <<: &recurrentppo_env_v1 {start: entry, reward: log, effort_weight: 0.0237, log_floor: 1.0e-8}
     randomize: {rpm_range: [1200.0, 2000.0], b_ratio_range: [0.5, 2.0], modal_spread: 0.1,
                 null_bias_range: [-0.02, 0.02], position_range: [0.05, 0.95], b_reference: 1.501e-4}
-  policy_kwargs: "dict(net_arch=[64, 64], lstm_hidden_size=64, log_std_init=-5.5, ortho_init=False)"
+  learning_rate: lin_9.23e-4
+  batch_size: 512
+  clip_range: 0.209
+  policy_kwargs: "dict(net_arch=[64, 64], lstm_hidden_size=32, log_std_init=-6.16, ortho_init=False)"
 
 lathe_env/Turning-v1:
   <<: *rppo_random_v1

@@ -44,14 +44,17 @@ def _plots(study: Any, out: Path, name: str) -> list[Path]:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from optuna.trial import TrialState
     from optuna.visualization import matplotlib as ovm
 
     from lathe_env.figures import DPI, save_png  # lathe_env loads numba and gymnasium: imported when used
 
     written = []
+    # fANOVA's importances from a handful of trials are a guess: the title says how many it had
+    n_done = len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
     plots = (
         ("history", ovm.plot_optimization_history, "optimisation history (lower is better)"),
-        ("importances", ovm.plot_param_importances, "parameter importances (fANOVA)"),
+        ("importances", ovm.plot_param_importances, f"parameter importances (fANOVA, {n_done} trials)"),
     )
     for suffix, plot, title in plots:
         with warnings.catch_warnings():
