@@ -22,7 +22,11 @@ lathe_env/Turning-v0:
 
 # The realistic rig: as sac.yml's v1 entry (the whole +-3 V range, entry starts, depths as ratios of the passive
 # floor, the log reward to 0.001 um, the LQG's voltage weighting); exploration noise 0.005 of the range (15 mV:
-# with 0.05 the actor ran into the +3 V end within 25k steps and stayed there).
+# with 0.05 the actor ran into the +3 V end within 25k steps and stayed there). Kept after the Optuna sweep
+# `python train.py sweep --algo td3 --env lathe_env/TurningRandom-v1 --spaces agents/hyperparams/search_spaces_v1.yml
+# --trials 4 --timesteps 150000` (results/sweeps/td3_v1.*): its best trial at 150k steps (lr 6.8e-4, batch 512,
+# 80 mV of noise, 128 units, weight 0.0117), trained for 300k steps with seed 0, ends at 0.0755 um on the
+# model-selection grid where these settings reach 0.0112 um (the shipped seed 0).
 lathe_env/TurningRandom-v1: &td3_random_v1
   <<: *td3_random
   env_kwargs:
