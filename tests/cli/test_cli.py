@@ -586,9 +586,9 @@ def test_response_draws_every_controller_and_reports_what_it_cannot_linearise(tm
 
 
 def test_response_reports_a_tangent_law_that_cannot_hold_the_eliminator(tmp_path: Path) -> None:
-    """The shipped TD3 v1 seed 0 damps in the 3 s runs, but its tangent law at the noise-free cut has a real pole
-    at 1 + 9.4e-6 per step without cutting (the eliminator drifts, ~53 s): no analytic limit exists, and the row
-    says so (a traceback before)."""
+    """The shipped TD3 v1 seed 0 damps in simulation, but its tangent law at the noise-free cut has a real pole
+    at 1 + 9.4e-6 per step without cutting (a ~53 s divergence that 30 s runs with sensor noise do not show,
+    docs/benchmark.md): no analytic limit exists, and the row says so (a traceback before)."""
     pytest.importorskip("agents.pid")
     root = Path(__file__).resolve().parents[2]
     models = tmp_path / "models"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -136,9 +137,9 @@ def test_learning_curve_axis_is_log_only_over_a_decade(
     not collide; one spanning decades a log axis."""
     import lathe_env.figures as figures
 
-    saved: list[object] = []
+    saved: list[Any] = []
     monkeypatch.setattr(figures, "save_png", lambda fig, path, **kw: saved.append(fig))
     rows = [{"step": 1e4 * (k + 1), "rms_um": r, "no_chatter": 0.5} for k, r in enumerate(rms)]
     plot_learning_curve(rows, tmp_path / "curve.png", "t")
     (fig,) = saved
-    assert fig.axes[0].get_yscale() == scale  # type: ignore[attr-defined]
+    assert fig.axes[0].get_yscale() == scale
