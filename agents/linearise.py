@@ -149,7 +149,7 @@ def linearise(
     if cfg.obs != "measured":
         raise ValueError(f"{name}: only the measured observation is linearised, the model reads {cfg.obs!r}")
     if getattr(policy, "residual_volts", None) is not None:
-        raise ValueError(f"{name}: a residual policy's law includes the PID; linearise its model alone")
+        raise ValueError(f"{name}: a residual policy's law includes its base controller; linearise its model alone")
     if "Recurrent" in type(policy.model).__name__:
         raise ValueError(f"{name}: a recurrent policy's law has the LSTM's state; not a function of the observation")
     p = default_params(cfg.version) if params is None else params

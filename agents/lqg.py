@@ -503,6 +503,19 @@ class LQG:
         zp = np.matmul(st["FA1"], zp[:, :, None])[:, :, 0] + np.einsum("nij,nj->ni", st["FM"], y) + st["G"] * u[:, None]
         return (u / self.u_max).astype(np.float32)[:, None], zp
 
+    def sent(self, state: FloatArray, planned: ArrayLike, sent: ArrayLike) -> FloatArray:
+        """The filter's memory after :meth:`predict` when another voltage than its own went to the valve.
+
+        ``state`` is what :meth:`predict` returned with its action ``planned``; ``sent`` is the action that
+        was applied (both ``(n, 1)`` or ``(n,)``, voltage / u_max; a residual policy's sum,
+        :mod:`agents.residual`). The prior is ``z_pri[k+1] = F z_hat[k] + G u[k]`` with the voltage really
+        sent, so it moves by ``G (sent - planned) u_max``: the filter knows what the valve was told, and an
+        added voltage is not mistaken for a disturbance of the plant."""
+        n = np.shape(state)[0]
+        st = self._stack(n)
+        du = (np.asarray(sent, dtype=np.float64) - np.asarray(planned, dtype=np.float64)).reshape(n) * self.u_max
+        return np.asarray(state, dtype=np.float64) + st["G"] * du[:, None]
+
     def b_lim(self, rpm: float, *, position: float | None = None, rtol: float = 2e-3) -> float:
         """The scheduled controller's analytic stability limit [m] at ``rpm`` [1/min]: the largest ``b0`` whose
         own design is stable at ``b0``, by bisection to ``rtol`` on the semi-discretisation's spectral radius
@@ -547,7 +560,7 @@ def tune(
     """
     import dataclasses as dc
 
-    from agents.training import held_out
+    from agents.selection import held_out
     from lathe_env.atomic import atomic_write
     from lathe_env.evaluation import evaluate_robustness
 

@@ -25,7 +25,6 @@ from numpy.typing import NDArray
 from agents.sb3 import ALGOS, algo_class
 from lathe_env.atomic import atomic_output, atomic_write
 from lathe_env.envs.config import EnvConfig
-from lathe_env.params import default_params
 
 __all__ = [
     "SB3Policy",
@@ -83,17 +82,20 @@ class SB3Policy:
         name: str,
         algo: str,
         residual_volts: float | None = None,
+        residual_on: str = "pid",
     ) -> None:
         self.model = model
         self.residual_volts = residual_volts
+        self.residual_on = residual_on
         self.name = name
         self.algo = algo
         self.env_config = EnvConfig.from_kwargs(env_config)
-        self._pid: Any = None
+        self.residual: Any = None
         if residual_volts is not None:
-            from agents.pid import CascadePID
+            from agents.residual import ResidualController
 
-            self._pid = CascadePID(default_params(self.env_config.version))  # the PID of the model's rig
+            # the base of the model's rig (the tuned PID or the scheduled LQG)
+            self.residual = ResidualController(residual_volts, residual_on, self.env_config.version)
         self._norm = norm
         if norm is not None:
             self._mean = np.asarray(norm["mean"], dtype=np.float64)
@@ -130,18 +132,24 @@ class SB3Policy:
         deterministic: bool = True,
     ) -> tuple[NDArray[Any], Any]:
         """SB3's interface on raw TurningEnv observations ``(n_envs, obs_dim)``; a residual policy's ``state`` is
-        the pair (PID memory, model state)."""
-        if self._pid is None:
+        the pair (base controller's memory, model state) and its action the sum of :mod:`agents.residual`."""
+        if self.residual is None:
             return self.model.predict(
                 self.normalize(observation), state=state, episode_start=episode_start, deterministic=deterministic
             )
-        pid_state, model_state = (None, None) if state is None else state
-        base, pid_state = self._pid.predict(observation, pid_state, episode_start)
+        base_state, model_state = (None, None) if state is None else state
+        base, base_state = self.residual.base_action(observation, base_state, episode_start)
         act, model_state = self.model.predict(
             self.normalize(observation), state=model_state, episode_start=episode_start, deterministic=deterministic
         )
-        k = float(self.residual_volts or 0.0) / self._pid.u_max
-        return base + k * np.asarray(act, dtype=np.float32).reshape(base.shape), (pid_state, model_state)
+        sent, base_state = self.residual.combine(base, act, base_state)
+        return sent, (base_state, model_state)
+
+    def schedule(self, rpm: Any, b0: Any, position: Any = None) -> None:
+        """Each env's programmed condition, for a residual policy on the scheduled LQG
+        (:meth:`agents.lqg.LQG.schedule`; the evaluation calls it after each reset); otherwise nothing."""
+        if self.residual is not None:
+            self.residual.schedule(rpm, b0, position)
 
 
 def atomic_json(path: Path, data: dict[str, Any]) -> None:
@@ -365,6 +373,11 @@ def load_policy(
     residual = meta.get("residual_volts")
     if residual is not None and not _positive_number(residual):
         raise ValueError(f"{meta_path}: residual_volts must be a finite number > 0 or null, got {residual!r}")
+    from agents.residual import BASES
+
+    residual_on = meta.get("residual_on") or "pid"
+    if residual_on not in BASES:
+        raise ValueError(f"{meta_path}: residual_on must be one of {', '.join(BASES)} or null, got {residual_on!r}")
     algo = str(meta.get("algo", "")).lower()
     if algo and algo not in ALGOS:
         raise ValueError(f"{meta_path}: algo must be one of {sorted(ALGOS)}, got {algo!r}")
@@ -381,5 +394,5 @@ def load_policy(
             continue
         check_spaces(model, cfg, str(p))
         norm = check_normalization(meta.get("normalization"), cfg.n_obs, str(meta_path))
-        return SB3Policy(model, norm, cfg, p.stem, name, residual_volts=residual)
+        return SB3Policy(model, norm, cfg, p.stem, name, residual_volts=residual, residual_on=residual_on)
     raise ValueError(f"{p}: cannot load as {' / '.join(candidates)}: " + "; ".join(errors))

@@ -13,7 +13,8 @@ drives ``python train.py train`` and ``python -m rl_zoo3.train --conf-file agent
       policy_kwargs: "dict(net_arch=[64, 64])"              # evaluated with dict / nn (torch.nn) in scope
 
 ``residual_volts: 0.005`` (train.py only) makes a residual policy: the agent's action 1.0 adds 5 mV to the tuned
-cascade PID's voltage, so learning starts from the PID and refines it (files ``*_residual.yml``).
+cascade PID's voltage, so learning starts from the PID and refines it (files ``*_residual.yml``);
+``residual_on: lqg`` puts it on the scheduled LQG instead (:mod:`agents.residual`).
 
 Trained models and their records are :mod:`agents.policy_files`.
 """
@@ -59,7 +60,17 @@ RECURRENT = frozenset({"recurrentppo"})
 HYPERPARAMS_DIR = Path(__file__).resolve().with_name("hyperparams")
 #: Keys of the YAML entry that are not arguments of the algorithm's constructor.
 _SETUP_KEYS = frozenset(
-    {"n_envs", "n_timesteps", "policy", "normalize", "env_kwargs", "residual_volts", "noise_type", "noise_std"}
+    {
+        "n_envs",
+        "n_timesteps",
+        "policy",
+        "normalize",
+        "env_kwargs",
+        "residual_volts",
+        "residual_on",
+        "noise_type",
+        "noise_std",
+    }
 )
 _SCHEDULED = ("learning_rate", "clip_range", "clip_range_vf")
 
@@ -145,8 +156,10 @@ class Setup:
     hyperparams: dict[str, Any] = field(default_factory=dict)
     """the YAML entry as read (JSON-able), for the record"""
     residual_volts: float | None = None
-    """if set, the agent's action 1.0 adds this voltage to the tuned PID's (a residual policy; train.py only,
+    """if set, the agent's action 1.0 adds this voltage to the base controller's (a residual policy; train.py only,
     rl-zoo3 does not know the key)"""
+    residual_on: str = "pid"
+    """the base controller of a residual policy: ``"pid"`` or ``"lqg"`` (:mod:`agents.residual`)"""
 
 
 def setup_from_hyperparams(algo: str, env_id: str, hp: dict[str, Any]) -> Setup:
@@ -197,6 +210,13 @@ def setup_from_hyperparams(algo: str, env_id: str, hp: dict[str, Any]) -> Setup:
             raise ValueError(f"{where}: residual_volts must be > 0, got {hp['residual_volts']!r}")
         if "action_volts" in env_kwargs:
             raise ValueError(f"{where}: a residual policy acts in units of u_max; drop env_kwargs.action_volts")
+    from agents.residual import BASES
+
+    residual_on = str(hp.get("residual_on", "pid"))
+    if residual_on not in BASES:
+        raise ValueError(f"{where}: residual_on must be one of {', '.join(BASES)}, got {hp['residual_on']!r}")
+    if "residual_on" in hp and residual is None:
+        raise ValueError(f"{where}: residual_on needs residual_volts (the voltage of the agent's action 1.0)")
     return Setup(
         algo=algo.lower(),
         env_id=env_id,
@@ -208,6 +228,7 @@ def setup_from_hyperparams(algo: str, env_id: str, hp: dict[str, Any]) -> Setup:
         algo_kwargs=algo_kwargs,
         hyperparams=json.loads(json.dumps(hp, default=str)),  # the record; action_noise is rebuilt from it
         residual_volts=residual,
+        residual_on=residual_on,
     )
 
 
@@ -218,17 +239,19 @@ def make_training_env(
     env_kwargs: dict[str, Any],
     normalize: dict[str, Any] | None,
     residual_volts: float | None = None,
+    residual_on: str = "pid",
 ) -> Any:
     """``VecNormalize(VecMonitor(TurningSB3VecEnv))`` (no VecNormalize when ``normalize`` is None): ``n_envs``
     native sub-envs of ``env_id`` seeded ``seed + i``. With ``residual_volts`` the agent acts on top of the
-    tuned cascade PID (:func:`residual_wrapper`, inside the normaliser so that the PID sees raw measurements)."""
+    ``residual_on`` controller, the tuned cascade PID or the LQG (:func:`residual_wrapper`, inside the normaliser
+    so that the base sees raw measurements)."""
     from stable_baselines3.common.vec_env import VecNormalize
 
     from lathe_env.envs.sb3 import make_sb3_vec_env  # imports SB3: used only when training
 
     venv = make_sb3_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs)
     if residual_volts is not None:
-        venv = residual_wrapper(venv, residual_volts)
+        venv = residual_wrapper(venv, residual_volts, residual_on)
     if normalize is not None:
         venv = VecNormalize(venv, **normalize)
     return venv
@@ -243,47 +266,63 @@ def _rig_version(venv: Any) -> int:
     return int(getattr(config, "version", 0))
 
 
-def residual_wrapper(venv: Any, residual_volts: float) -> Any:
-    """``venv`` wrapped so that its action is the tuned PID's plus ``residual_volts`` x the agent's action.
+def residual_wrapper(venv: Any, residual_volts: float, base: str = "pid") -> Any:
+    """``venv`` wrapped so that its action is the base controller's (the tuned PID or the scheduled LQG of the
+    env's rig) plus ``residual_volts`` x the agent's action (:class:`agents.residual.ResidualController`).
 
-    The env's action must be the voltage over ``valve.u_max`` (no ``action_volts``), as the PID's is. The
-    PID's memory is cleared on the step after an episode ended (SB3 resets finished envs within the step).
+    The env's action must be the voltage over ``valve.u_max`` (no ``action_volts``), as the base's is. The base's
+    memory is cleared on the step after an episode ended (SB3 resets finished envs within the step); an LQG base is
+    scheduled on each new episode's programmed speed, width of cut and position (the reset info of the native
+    vector env, ``reset_infos``), as the evaluation schedules it.
     """
     from stable_baselines3.common.vec_env import VecEnvWrapper
 
-    from agents.pid import CascadePID
-    from lathe_env.params import default_params
+    from agents.residual import ResidualController
 
-    if not (math.isfinite(residual_volts) and residual_volts > 0):
-        raise ValueError(f"residual_volts must be finite and > 0, got {residual_volts!r}")
+    law = ResidualController(residual_volts, base, _rig_version(venv))
 
-    class ResidualPID(VecEnvWrapper):
-        """Action = tuned cascade PID + ``residual_volts / u_max`` x agent action (both in units of u_max)."""
+    class Residual(VecEnvWrapper):
+        """Action = base controller + ``residual_volts / u_max`` x agent action (both in units of u_max)."""
 
         def __init__(self, inner: Any) -> None:
             super().__init__(inner)
-            self.pid = CascadePID(default_params(_rig_version(inner)))  # the PID of the env's rig
-            self.k = residual_volts / self.pid.u_max
+            self.law = law
             self._obs: Any = None
             self._state: Any = None
             self._start = np.ones(self.num_envs, dtype=bool)
+            self._conds: list[tuple[float, float, float | None]] = []
+
+        def _schedule(self, envs: list[int]) -> None:
+            """Read the programmed condition of the envs just reset from the native env's reset infos."""
+            infos = self.venv.unwrapped.reset_infos
+            if not self._conds:
+                self._conds = [(0.0, 0.0, None)] * self.num_envs
+            for i in envs:
+                info = infos[i]
+                self._conds[i] = (float(info["rpm"]), float(info["b0"]), info.get("position"))
+            rpm, b0, pos = zip(*self._conds, strict=True)
+            self.law.schedule(rpm, b0, None if pos[0] is None else pos)
 
         def reset(self) -> Any:
             self._obs = self.venv.reset()
+            self._schedule(list(range(self.num_envs)))
             self._state = None
             self._start[:] = True
             return self._obs
 
         def step_async(self, actions: NDArray[Any]) -> None:
             assert self._obs is not None, "reset() before step()"
-            base, self._state = self.pid.predict(self._obs, self._state, self._start)
+            base, state = self.law.base_action(self._obs, self._state, self._start)
             self._start[:] = False
-            self.venv.step_async(base + self.k * np.asarray(actions, dtype=np.float32).reshape(base.shape))
+            sent, self._state = self.law.combine(base, actions, state)
+            self.venv.step_async(sent)
 
         def step_wait(self) -> Any:
             obs, rewards, dones, infos = self.venv.step_wait()
             self._obs = obs
             self._start = np.asarray(dones, dtype=bool).copy()
+            if self._start.any():
+                self._schedule(np.flatnonzero(self._start).tolist())
             return obs, rewards, dones, infos
 
-    return ResidualPID(venv)
+    return Residual(venv)

@@ -60,8 +60,9 @@ from agents.sb3 import (
     read_hyperparams,
     setup_from_hyperparams,
 )
+from agents.selection import HELD_OUT, HELD_OUT_POSITIONS_V1, held_out
 from lathe_env.atomic import atomic_output, atomic_write
-from lathe_env.evaluation import EvalProtocol, evaluate
+from lathe_env.evaluation import evaluate
 from lathe_env.figures import plot_learning_curve
 
 __all__ = [
@@ -76,20 +77,6 @@ __all__ = [
     "train",
     "write_checkpoint",
 ]
-
-#: Conditions of the evaluation during training: between the benchmark grid's speeds (1200, 1400, ... 2000) and
-#: depths (0.7, 1.2, 1.6, 2.0 x the passive floor), with other seeds, so that model selection never sees the
-#: benchmark.
-HELD_OUT = EvalProtocol(rpm_grid=(1300.0, 1700.0, 1900.0), b_ratios=(0.9, 1.4, 1.8), seeds=(101,), episode_s=1.0)
-#: ... on the realistic rig also at these tool positions [m from the tailstock end] (off the benchmark's 0.1, 0.5,
-#: 0.8 and the held-out grid's 0.3, 0.65 of :func:`lathe_env.evaluation.held_out_protocol`): 27 runs.
-HELD_OUT_POSITIONS_V1 = (0.2, 0.45, 0.7)
-
-
-def held_out(version: int) -> EvalProtocol:
-    """The model-selection grid of rig ``version`` (:data:`HELD_OUT`; on v1 at :data:`HELD_OUT_POSITIONS_V1`)."""
-    return dataclasses.replace(HELD_OUT, version=version, positions=HELD_OUT_POSITIONS_V1 if version == 1 else ())
-
 
 #: Score penalty per run with chatter [um], so that a policy that chatters never scores better than one that does
 #: not.
@@ -187,7 +174,7 @@ def _callbacks() -> tuple[Any, Any]:
             self,
             freq: int,
             env_kwargs: dict[str, Any],
-            residual_volts: float | None,
+            residual: tuple[float | None, str],
             algo: str,
             run_dir: Path,
             history: list[dict[str, float]],
@@ -197,7 +184,7 @@ def _callbacks() -> tuple[Any, Any]:
             super().__init__()
             self.freq = freq
             self.env_kwargs = env_kwargs
-            self.residual_volts = residual_volts
+            self.residual = residual  # (residual_volts, residual_on): see agents.residual
             self.algo = algo
             self.run_dir = run_dir
             self.history = history
@@ -219,7 +206,7 @@ def _callbacks() -> tuple[Any, Any]:
             return True
 
         def evaluate_now(self) -> dict[str, float]:
-            row = held_out_score(self.model, self.env_kwargs, self.algo, self.residual_volts)
+            row = held_out_score(self.model, self.env_kwargs, self.algo, *self.residual)
             row["step"] = float(self.num_timesteps)
             self.history.append(row)
             for key in ("rms_um", "no_chatter", "score", "u_rms_V"):
@@ -268,11 +255,13 @@ def _callbacks() -> tuple[Any, Any]:
 
 
 def held_out_score(
-    model: Any, env_kwargs: dict[str, Any], algo: str, residual_volts: float | None = None
+    model: Any, env_kwargs: dict[str, Any], algo: str, residual_volts: float | None = None, residual_on: str = "pid"
 ) -> dict[str, float]:
     """Deterministic evaluation of ``model`` (with its env's current normaliser) on :data:`HELD_OUT`, on the
     rig its env runs (``env_kwargs`` are the env's full options, the id's registered ones included)."""
-    policy = SB3Policy(model, normalization_stats(model.get_env()), env_kwargs, "eval", algo, residual_volts)
+    policy = SB3Policy(
+        model, normalization_stats(model.get_env()), env_kwargs, "eval", algo, residual_volts, residual_on
+    )
     s = evaluate(policy, held_out(policy.env_config.version), env_kwargs=env_kwargs).summary()
     chatter = (1.0 - s["no_chatter_frac"]) * s["n_runs"]
     score = (s["rms_um_mean"] * s["n_runs"] + CHATTER_PENALTY_UM * chatter) / s["n_runs"]
@@ -370,7 +359,13 @@ def train(
                 raise ValueError("an off-policy run's checkpoint without replay_buffer.pkl")
             # fresh episodes after the resume: offset the env seeds by the step count
             env = make_training_env(
-                cfg.env, setup.n_envs, cfg.seed + step, setup.env_kwargs, None, setup.residual_volts
+                cfg.env,
+                setup.n_envs,
+                cfg.seed + step,
+                setup.env_kwargs,
+                None,
+                setup.residual_volts,
+                setup.residual_on,
             )
             try:
                 if "vecnormalize.pkl" in state["files"]:
@@ -394,6 +389,7 @@ def train(
             setup.env_kwargs,
             setup.normalize,
             setup.residual_volts,
+            setup.residual_on,
         )
         try:
             model = cls(
@@ -414,6 +410,7 @@ def train(
         "env_kwargs": setup.env_kwargs,
         "env_config": env_config_for(cfg.env, setup.env_kwargs).to_dict(),
         "residual_volts": setup.residual_volts,
+        "residual_on": setup.residual_on if setup.residual_volts is not None else None,
         "seed": cfg.seed,
         "timesteps": setup.n_timesteps,
         "n_envs": setup.n_envs,
@@ -427,7 +424,8 @@ def train(
     HeldOutEval, Checkpointer = _callbacks()
     # the held-out evaluation sees every option of the env, the id's registered ones (its rig version) included
     full_kwargs = env_config_for(cfg.env, setup.env_kwargs).to_kwargs()
-    evaluator = HeldOutEval(cfg.eval_freq, full_kwargs, setup.residual_volts, algo, run_dir, history, on_eval, config)
+    residual = (setup.residual_volts, setup.residual_on)
+    evaluator = HeldOutEval(cfg.eval_freq, full_kwargs, residual, algo, run_dir, history, on_eval, config)
     callbacks = [evaluator]
     if cfg.checkpoint_freq:
         callbacks.append(Checkpointer(cfg.checkpoint_freq, run_dir, algo))

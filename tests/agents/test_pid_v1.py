@@ -114,7 +114,7 @@ def test_a_residual_policy_sits_on_the_pid_of_its_rig() -> None:
     for version in (0, 1):
         venv = make_sb3_vec_env(f"lathe_env/Turning-v{version}", n_envs=2, seed=0, env_kwargs={})
         wrapped = residual_wrapper(venv, 0.1)
-        assert wrapped.pid.version == version
+        assert wrapped.law.controller.version == version
         obs = wrapped.reset()
         wrapped.step_async(np.zeros((2, 1), np.float32))
         obs, *_ = wrapped.step_wait()
