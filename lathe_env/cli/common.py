@@ -268,7 +268,7 @@ def load_sb3(path: Path, env_config: EnvConfig | None = None, vecnormalize: str 
     changed = {k: v for k, v in pol.env_kwargs.items() if k != "randomize" and v != defaults[k]}
     opts = f", env options {changed}" if changed else ""
     norm = ", observations normalised as in training" if pol.normalization is not None else ""
-    residual = f", residual on the PID (+-{pol.residual_volts * 1e3:g} mV)" if pol.residual_volts else ""
+    residual = f", {pol.residual.describe()}" if pol.residual_volts else ""
     desc = f"SB3 {pol.algo.upper()} model `{path}`{opts}{norm}{residual}"
     if vecnormalize is not None:
         desc += f" (normaliser: {vecnormalize})"
