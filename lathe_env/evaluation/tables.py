@@ -52,11 +52,17 @@ def runs_csv(runs: Sequence[dict[str, Any]]) -> str:
     return buf.getvalue()
 
 
-def _fmt_pm(mean: float, std: float, decimals: int) -> str:
-    """``mean ± std`` with ``decimals`` decimals, more for a small mean (3 significant digits, at most 6)."""
+def _decimals(mean: float, decimals: int) -> int:
+    """``decimals``, more for a small ``mean`` (3 significant digits, at most 6)."""
     if math.isfinite(mean) and 0 < abs(mean) < 1:
-        decimals = min(6, max(decimals, 2 - math.floor(math.log10(abs(mean)))))
-    return f"{mean:.{decimals}f} ± {std:.{decimals}f}"
+        return min(6, max(decimals, 2 - math.floor(math.log10(abs(mean)))))
+    return decimals
+
+
+def _fmt_pm(mean: float, std: float, decimals: int) -> str:
+    """``mean ± std`` with ``decimals`` decimals, more for a small mean (:func:`_decimals`)."""
+    d = _decimals(mean, decimals)
+    return f"{mean:.{d}f} ± {std:.{d}f}"
 
 
 def _change(ratio: float) -> str:
@@ -137,7 +143,7 @@ def seed_table(results: Sequence[EvalResult], reference: EvalResult) -> str:
     lines = [
         f"| policy | seeds | RMS [um] | u_rms [V] | no chatter | RMS vs {reference.name} | u_rms vs {reference.name} |",
         "|---|---:|---:|---:|---:|---:|---:|",
-        f"| {reference.name} | - | {ref['rms_um_mean']:.3f} | {ref['u_rms_V_mean']:.5f} | "
+        f"| {reference.name} | - | {ref['rms_um_mean']:.{_decimals(ref['rms_um_mean'], 3)}f} | {ref['u_rms_V_mean']:.5f} | "
         f"{100 * ref['no_chatter_frac']:.1f} % | reference | reference |",
     ]
     for name, group in seed_groups(results).items():
@@ -146,7 +152,7 @@ def seed_table(results: Sequence[EvalResult], reference: EvalResult) -> str:
         u = np.array([x["u_rms_V_mean"] for x in s])
         ok = np.array([x["no_chatter_frac"] for x in s])
         lines.append(
-            f"| {name} | {len(group)} | {rms.mean():.3f} ± {rms.std():.3f} | {u.mean():.5f} ± {u.std():.5f} | "
+            f"| {name} | {len(group)} | {_fmt_pm(rms.mean(), rms.std(), 3)} | {u.mean():.5f} ± {u.std():.5f} | "
             f"{100 * ok.mean():.1f} ± {100 * ok.std():.1f} % | {_change(rms.mean() / ref['rms_um_mean'])} | "
             f"{_change(u.mean() / ref['u_rms_V_mean'])} |"
         )

@@ -132,7 +132,7 @@ def test_the_training_wrapper_with_zero_action_is_the_scheduled_lqg() -> None:
 def test_residual_on_in_the_hyperparameters_and_the_record(tmp_path: Path) -> None:
     hp = read_hyperparams("td3", ENV, Path("agents/hyperparams/td3_residual_lqg.yml"))
     setup = setup_from_hyperparams("td3", ENV, hp)
-    assert (setup.residual_volts, setup.residual_on) == (0.05, "lqg")
+    assert (setup.residual_volts, setup.residual_on) == (0.0727, "lqg")
     with pytest.raises(ValueError, match="residual_on must be one of pid, lqg"):
         setup_from_hyperparams("td3", ENV, {**hp, "residual_on": "mpc"})
     with pytest.raises(ValueError, match="residual_on needs residual_volts"):

@@ -346,6 +346,10 @@ def test_seed_table_groups_the_training_seeds() -> None:
     assert row[0] == "2"
     assert row[1] == f"{0.2:.3f} ± {0.1:.3f}"  # mean and std over the seeds of the seeds' mean RMS
     assert row[4] == f"{100 * (0.2 / 0.5 - 1):+.1f} %"
+    # nanometre-level models keep 3 significant digits (a residual on the LQG: 0.003 ± 0.000 says nothing)
+    small = [fake_result(f"td3_Y_seed{k}", [r, r], [False, False]) for k, r in enumerate((0.0027, 0.0029))]
+    row = table_rows(seed_table([pid, *small], pid))["td3_Y"]
+    assert row[1] == "0.00280 ± 0.00010"
 
 
 def test_runs_csv_keeps_every_key_in_order() -> None:
