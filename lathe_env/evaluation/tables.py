@@ -140,10 +140,11 @@ def seed_table(results: Sequence[EvalResult], reference: EvalResult) -> str:
     """Markdown table, one row per trained algorithm: mean and spread (std) over its training seeds of the mean
     RMS, the mean u_rms and the chatter-free fraction, and the changes against ``reference`` (the PID)."""
     ref = reference.summary()
+    ref_rms = f"{ref['rms_um_mean']:.{_decimals(ref['rms_um_mean'], 3)}f}"
     lines = [
         f"| policy | seeds | RMS [um] | u_rms [V] | no chatter | RMS vs {reference.name} | u_rms vs {reference.name} |",
         "|---|---:|---:|---:|---:|---:|---:|",
-        f"| {reference.name} | - | {ref['rms_um_mean']:.{_decimals(ref['rms_um_mean'], 3)}f} | {ref['u_rms_V_mean']:.5f} | "
+        f"| {reference.name} | - | {ref_rms} | {ref['u_rms_V_mean']:.5f} | "
         f"{100 * ref['no_chatter_frac']:.1f} % | reference | reference |",
     ]
     for name, group in seed_groups(results).items():
