@@ -67,6 +67,7 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -104,6 +105,11 @@ FORCE_NOISES = (0.1, 0.3, 1.0)
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
+
+#: Designs an :class:`LQG` keeps (least recently used dropped first; about 0.2 MB each at 100 states): the
+#: benchmark's and the held-out grid's 300 conditions of v1 fit, and a residual policy's training, which draws a
+#: new condition every episode, does not grow without bound.
+DESIGN_CACHE = 512
 
 #: The sensors of each rig version (the PID's signals; v1 with the stroke).
 SENSORS = {0: ("a_w", "i"), 1: ("a_meas", "i", "stroke")}
@@ -407,7 +413,7 @@ class LQG:
         self.weights = default_weights(self.version) if weights is None else weights
         self.u_max = self.params.valve.u_max
         self.i_scale = self.params.valve.u_max / self.params.valve.R
-        self._cache: dict[tuple[float, float, float | None], LQGDesign] = {}
+        self._cache: OrderedDict[tuple[float, float, float | None], LQGDesign] = OrderedDict()
         self._scheduled: list[tuple[float, float, float | None]] = []
         self._stacked: dict[str, FloatArray] = {}
         self._stacked_key: tuple[tuple[float, float, float | None], ...] | None = None
@@ -423,8 +429,12 @@ class LQG:
         key = (round(float(rpm), 6), round(float(b0) * 1e9) / 1e9, None if position is None else round(position, 6))
         if self.version == 0:
             key = (key[0], key[1], None)
-        if key not in self._cache:
+        if key in self._cache:
+            self._cache.move_to_end(key)
+        else:
             self._cache[key] = design(self.machine(*key), self.weights)
+            if len(self._cache) > DESIGN_CACHE:  # training draws a new condition every episode
+                self._cache.popitem(last=False)
         return self._cache[key]
 
     def discrete_state_space(self) -> StateSpace:

@@ -177,3 +177,19 @@ def test_where_no_lqg_can_be_designed_the_base_falls_back_to_a_narrower_cut() ->
     assert (rpm, pos) == (cond[0], cond[2]) and b0 == cond[1] / 2
     act, _ = law.base_action(np.zeros((2, 8)), None, np.ones(2, dtype=bool))
     assert np.all(np.isfinite(act))
+
+
+def test_the_lqg_keeps_a_bounded_number_of_designs(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A residual's training draws a new condition every episode: the LQG's design cache drops the least recently
+    used design beyond DESIGN_CACHE, and a kept design is returned as it was."""
+    import agents.lqg as lqg_module
+
+    monkeypatch.setattr(lqg_module, "DESIGN_CACHE", 2)
+    lqg = LQG(default_params(1))
+    first = lqg.design_for(1500.0, 1e-4, 0.3)
+    lqg.design_for(1600.0, 1e-4, 0.3)
+    assert lqg.design_for(1500.0, 1e-4, 0.3) is first  # used again: now the most recent
+    lqg.design_for(1700.0, 1e-4, 0.3)
+    assert len(lqg._cache) == 2
+    assert lqg.design_for(1500.0, 1e-4, 0.3) is first  # 1600 rpm was dropped, not 1500
+    assert (1600.0, 1e-4, 0.3) not in lqg._cache
