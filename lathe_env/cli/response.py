@@ -71,8 +71,8 @@ def run(cfg: ResponseArgs, argv: Sequence[str]) -> int:
             continue
         try:
             lin = linearise(lp.policy, p)
-        except ValueError as exc:
-            skipped.append(str(exc))
+        except ValueError as exc:  # named as the benchmark names it (a model in a subfolder by its path)
+            skipped.append(f"{lp.name}: {str(exc).split(': ', 1)[-1]}")
             continue
         controllers.append((lp.name, lin, f"tangent law at the steady cut, {lin.history} steps of history"))
     responses: dict[str, dict[str, Any]] = {}
