@@ -106,10 +106,12 @@ FORCE_NOISES = (0.1, 0.3, 1.0)
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
 
-#: Designs an :class:`LQG` keeps (least recently used dropped first; about 0.2 MB each at 100 states): the
-#: benchmark's and the held-out grid's 300 conditions of v1 fit, and a residual policy's training, which draws a
-#: new condition every episode, does not grow without bound.
+#: Designs kept for every :class:`LQG` of the process (least recently used dropped first; about 0.2 MB each at 100
+#: states): the benchmark's and the held-out grid's 300 conditions of v1 fit, the LQG and the residual policies on
+#: it share them (a design is a function of the nominal machine, the weights and the condition only), and a
+#: residual's training, which draws a new condition every episode, does not grow them without bound.
 DESIGN_CACHE = 512
+_DESIGNS: OrderedDict[tuple[TurningParams, LQGWeights, tuple[float, float, float | None]], LQGDesign] = OrderedDict()
 
 #: The sensors of each rig version (the PID's signals; v1 with the stroke).
 SENSORS = {0: ("a_w", "i"), 1: ("a_meas", "i", "stroke")}
@@ -413,7 +415,6 @@ class LQG:
         self.weights = default_weights(self.version) if weights is None else weights
         self.u_max = self.params.valve.u_max
         self.i_scale = self.params.valve.u_max / self.params.valve.R
-        self._cache: OrderedDict[tuple[float, float, float | None], LQGDesign] = OrderedDict()
         self._scheduled: list[tuple[float, float, float | None]] = []
         self._stacked: dict[str, FloatArray] = {}
         self._stacked_key: tuple[tuple[float, float, float | None], ...] | None = None
@@ -425,17 +426,25 @@ class LQG:
         return p.replace(cut=p.cut.replace(rpm=float(rpm), b0=float(b0)))
 
     def design_for(self, rpm: float, b0: float, position: float | None = None) -> LQGDesign:
-        """The (cached) design at a condition (:meth:`machine`)."""
-        key = (round(float(rpm), 6), round(float(b0) * 1e9) / 1e9, None if position is None else round(position, 6))
+        """The design at a condition (:meth:`machine`), cached for the process (:data:`DESIGN_CACHE`)."""
+        cond = (round(float(rpm), 6), round(float(b0) * 1e9) / 1e9, None if position is None else round(position, 6))
         if self.version == 0:
-            key = (key[0], key[1], None)
-        if key in self._cache:
-            self._cache.move_to_end(key)
+            cond = (cond[0], cond[1], None)
+        key = (self.params, self.weights, cond)
+        if key in _DESIGNS:
+            _DESIGNS.move_to_end(key)
         else:
-            self._cache[key] = design(self.machine(*key), self.weights)
-            if len(self._cache) > DESIGN_CACHE:  # training draws a new condition every episode
-                self._cache.popitem(last=False)
-        return self._cache[key]
+            _DESIGNS[key] = design(self.machine(*cond), self.weights)
+            if len(_DESIGNS) > DESIGN_CACHE:
+                _DESIGNS.popitem(last=False)
+        return _DESIGNS[key]
+
+    @property
+    def designs(self) -> dict[tuple[float, float, float | None], LQGDesign]:
+        """The cached designs of this LQG's machine and weights, by condition ``(rpm, b0, position)``."""
+        return {
+            c: d for (p, w, c), d in _DESIGNS.items() if w == self.weights and (p is self.params or p == self.params)
+        }
 
     def discrete_state_space(self) -> StateSpace:
         """The design at ``params``' own condition (:class:`lathe_env.stability.LinearController`)."""

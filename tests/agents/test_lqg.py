@@ -113,6 +113,17 @@ def test_the_scheduled_limit_beats_the_passive_one_and_the_design_is_stable_ther
     assert stability.sd_spectral_radius(lqg.machine(1500.0, above), above, lqg.design_for(1500.0, above)) >= 1.0
 
 
+@pytest.fixture
+def fresh_designs(monkeypatch: pytest.MonkeyPatch) -> None:
+    """An empty process-wide design cache for this test (designs are shared by every LQG of a process)."""
+    from collections import OrderedDict
+
+    import agents.lqg as lqg_module
+
+    monkeypatch.setattr(lqg_module, "_DESIGNS", OrderedDict())
+
+
+@pytest.mark.usefixtures("fresh_designs")
 def test_schedule_takes_what_the_machine_knows_not_the_drawn_plant() -> None:
     """run_lockstep tells the LQG each run's speed, depth and position; a run on a varied plant (k_ws + 20 %)
     gets the same design as the nominal run: the LQG models the nominal machine only."""
@@ -122,9 +133,9 @@ def test_schedule_takes_what_the_machine_knows_not_the_drawn_plant() -> None:
     varied = nominal.replace(mech=nominal.mech.replace(k_ws=1.2 * nominal.mech.k_ws))
     run_lockstep(lqg, [nominal, varied], [0, 1], {"start": "entry", "position": 0.3})
     assert lqg._scheduled == [(1700.0, 2e-4, 0.3)] * 2
-    assert len(lqg._cache) == 1
+    assert len(lqg.designs) == 1
     ref = design(bar_at(default_params(1), 0.3).replace(cut=nominal.cut), lqg.weights)
-    np.testing.assert_allclose(next(iter(lqg._cache.values())).K, ref.K)
+    np.testing.assert_allclose(next(iter(lqg.designs.values())).K, ref.K)
 
 
 def test_position_changes_the_design_on_v1_only() -> None:
@@ -135,6 +146,7 @@ def test_position_changes_the_design_on_v1_only() -> None:
     assert v0.design_for(1500.0, 2e-4, 0.1) is v0.design_for(1500.0, 2e-4, 0.5)
 
 
+@pytest.mark.usefixtures("fresh_designs")  # the test edits its designs: they must not leak into other tests
 def test_the_null_shift_estimate_holds_the_stroke() -> None:
     """A 2 % null shift (the catalogue maximum) is estimated and cancelled: the stroke's mean over the second
     second stays within 20 um of its unbiased value; without the feedforward it drifts further."""
@@ -149,7 +161,7 @@ def test_the_null_shift_estimate_holds_the_stroke() -> None:
     assert abs(offset) < 20e-6
     assert not rec["at_end_stop"].any()
     # the same LQG without the null shift's feedforward (its last gain) leaves a larger offset
-    for d in lqg._cache.values():
+    for d in lqg.designs.values():
         d.K[-1] = 0.0
     lqg._stacked_key = None
     rec2 = run_lockstep(lqg, [biased], [0], {"start": "entry", "position": 0.5})

@@ -180,16 +180,24 @@ def test_where_no_lqg_can_be_designed_the_base_falls_back_to_a_narrower_cut() ->
 
 
 def test_the_lqg_keeps_a_bounded_number_of_designs(monkeypatch: pytest.MonkeyPatch) -> None:
-    """A residual's training draws a new condition every episode: the LQG's design cache drops the least recently
-    used design beyond DESIGN_CACHE, and a kept design is returned as it was."""
+    """A residual's training draws a new condition every episode: the process-wide design cache drops the least
+    recently used design beyond DESIGN_CACHE, a kept design is returned as it was, and every LQG of the same
+    nominal machine and weights (the LQG baseline and the residuals on it) shares it."""
+    from collections import OrderedDict
+
     import agents.lqg as lqg_module
 
     monkeypatch.setattr(lqg_module, "DESIGN_CACHE", 2)
+    monkeypatch.setattr(lqg_module, "_DESIGNS", OrderedDict())
     lqg = LQG(default_params(1))
     first = lqg.design_for(1500.0, 1e-4, 0.3)
+    assert LQG(default_params(1)).design_for(1500.0, 1e-4, 0.3) is first  # shared by another instance
     lqg.design_for(1600.0, 1e-4, 0.3)
     assert lqg.design_for(1500.0, 1e-4, 0.3) is first  # used again: now the most recent
     lqg.design_for(1700.0, 1e-4, 0.3)
-    assert len(lqg._cache) == 2
+    assert len(lqg_module._DESIGNS) == 2
     assert lqg.design_for(1500.0, 1e-4, 0.3) is first  # 1600 rpm was dropped, not 1500
-    assert (1600.0, 1e-4, 0.3) not in lqg._cache
+    assert all(cond != (1600.0, 1e-4, 0.3) for _, _, cond in lqg_module._DESIGNS)
+    # another machine is another design
+    other = LQG(default_params(1).replace(sim=default_params(1).sim.replace(latency_steps=2)))
+    assert other.design_for(1500.0, 1e-4, 0.3) is not first
