@@ -86,7 +86,6 @@ class SB3Policy:
     ) -> None:
         self.model = model
         self.residual_volts = residual_volts
-        self.residual_on = residual_on
         self.name = name
         self.algo = algo
         self.env_config = EnvConfig.from_kwargs(env_config)
