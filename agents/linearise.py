@@ -20,10 +20,25 @@ differentiation of the deterministic action). Per input ``m`` that is the sample
 (``frequency_response`` with the zero-order hold, ``discrete_state_space``), so the analysis closes the rig's
 loop with it as with the PID and the LQG (``closed_loop_frf``, ``lobes``). The linearisation holds for small
 signals: it says nothing of the policy's saturation or of the valve's dead band, which the simulator has.
+
+A residual policy (:mod:`agents.residual`) sends ``u_s = u_base + r`` with ``r`` the network's term. Its law is
+the base controller's, ``xb+ = Ab xb + Bb y + g u_s``, ``u_base = Cb xb + Db y`` (the LQG's filter is fed the
+voltage sent, ``g = G``; the PID's memory does not read it, ``g = 0``), plus the network's tangent, whose action
+history is the sum sent::
+
+    u_s[k] = u_base[k] + sum_m sum_j b_mj y_m[k - j] + sum_j f_j u_s[k - 1 - j]
+
+    b_mj = r_V d pi / d o_mj / s_m,      f_j = (r_V / u_max) d pi / d o_(action, j)
+
+with ``r_V`` the residual's voltage of action 1. In ``z`` that is ``U_s = (P_m + B_m) / (1 - Q - F) Y_m`` with
+``P_m``, ``Q`` the base's transfer functions from sensor ``m`` and from ``u_s`` to ``u_base``;
+:class:`LinearisedResidual` holds it as one sampled state space. With the network's terms zero it is the base's
+own law (tested).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -38,7 +53,7 @@ from lathe_env.evaluation.scoring import without_sensor_noise
 from lathe_env.params import TurningParams
 from lathe_env.statespace import StateSpace
 
-__all__ = ["LinearisedPolicy", "linearise", "operating_point"]
+__all__ = ["LinearisedPolicy", "LinearisedResidual", "base_law", "linearise", "operating_point"]
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
@@ -98,8 +113,96 @@ class LinearisedPolicy:
         H = self.history
         zinv = np.exp(-1j * w[:, None] * self.Ts * np.arange(H)[None, :])  # z^-j, j = 0 .. H-1
         den = 1.0 - (zinv * np.exp(-1j * w[:, None] * self.Ts)) @ self.f
-        zoh = np.where(w > 0, (1 - np.exp(-1j * w * self.Ts)) / (1j * np.where(w > 0, w, 1.0) * self.Ts), 1.0)
-        return tuple((zinv @ self.b[m]) / den * zoh for m in range(self.b.shape[0]))
+        return tuple((zinv @ self.b[m]) / den * _zoh(w, self.Ts) for m in range(self.b.shape[0]))
+
+
+@dataclass(frozen=True, eq=False)
+class LinearisedResidual:
+    """A residual policy's small-signal law: its ``base`` controller's (a sampled :class:`StateSpace` with inputs
+    the sensors and ``"u_sent"``, output ``u_base`` [V]) plus the network's tangent ``residual`` (``b`` [V per unit
+    of input], ``f`` [V per V of the voltage sent]), closed through the voltage sent (module docstring);
+    ``base_name`` says which (``"lqg"``, ``"pid"``). A :class:`lathe_env.analysis.frequency.LinearController`."""
+
+    name: str
+    base: StateSpace
+    residual: LinearisedPolicy
+    base_name: str = "base"
+
+    def __post_init__(self) -> None:
+        if self.base.inputs != (*self.residual.inputs, "u_sent"):
+            raise ValueError(
+                f"{self.name}: the base reads {self.base.inputs}, the residual {self.residual.inputs} (+ u_sent)"
+            )
+        if np.any(self.base.D[:, -1] != 0.0):
+            raise ValueError(f"{self.name}: the base's output must not depend on the voltage sent at the same step")
+        if not math.isclose(self.base.dt, self.residual.Ts, rel_tol=1e-12):
+            raise ValueError(f"{self.name}: the base samples every {self.base.dt} s, the residual {self.residual.Ts} s")
+
+    @property
+    def inputs(self) -> tuple[str, ...]:
+        """The plant outputs read."""
+        return self.residual.inputs
+
+    @property
+    def history(self) -> int:
+        """``H``: the network's observation history [control steps]."""
+        return self.residual.history
+
+    @property
+    def Ts(self) -> float:
+        """The control period [s]."""
+        return self.residual.Ts
+
+    def discrete_state_space(self) -> StateSpace:
+        """``x = (xb, y_m[k-1 .. k-H+1], u_s[k-1 .. k-H])``: the base's state and the network's shift registers,
+        whose action register holds the voltage sent ``u_s = Cc x + Dc y``; the base is fed ``u_s``."""
+        tan = self.residual.discrete_state_space()
+        nb, nt = self.base.n_states, tan.n_states
+        n_in = len(self.inputs)
+        g = self.base.B[:, -1]
+        Cc = np.concatenate([self.base.C[0], tan.C[0]])
+        Dc = self.base.D[0, :n_in] + tan.D[0]
+        A = np.zeros((nb + nt, nb + nt))
+        A[:nb, :nb], A[nb:, nb:] = self.base.A, tan.A
+        B = np.vstack([self.base.B[:, :n_in], tan.B])
+        A[:nb] += np.outer(g, Cc)
+        B[:nb] += np.outer(g, Dc)
+        u_reg = nb + n_in * (self.history - 1)  # the register's newest entry: u_s[k] becomes u_s[(k+1)-1]
+        A[u_reg], B[u_reg] = Cc, Dc
+        return StateSpace(A, B, Cc[None, :], Dc[None, :], dt=self.Ts, inputs=self.inputs, outputs=("u",))
+
+    def frequency_response(self, omega: NDArray[np.float64]) -> tuple[ComplexArray, ...]:
+        """``C_m(e^{j omega Ts})`` of :meth:`discrete_state_space` times the zero-order hold, one array per input."""
+        w = np.atleast_1d(np.asarray(omega, dtype=float))
+        C = self.discrete_state_space().transfer(np.exp(1j * w * self.Ts))[:, 0, :]
+        return tuple(C[:, m] * _zoh(w, self.Ts) for m in range(C.shape[1]))
+
+
+def _zoh(w: NDArray[np.float64], Ts: float) -> ComplexArray:
+    """The zero-order hold ``(1 - e^{-j w Ts}) / (j w Ts)`` (1 at ``w = 0``)."""
+    return np.asarray(np.where(w > 0, (1 - np.exp(-1j * w * Ts)) / (1j * np.where(w > 0, w, 1.0) * Ts), 1.0))
+
+
+def base_law(residual: Any, params: TurningParams) -> StateSpace:
+    """The base of an :class:`agents.residual.ResidualController` as a sampled law with the voltage sent as its
+    last input: the LQG's design at ``params``' speed and width of cut (``xb`` the filter's prior, ``Ab = F A1``,
+    ``Bb = F M``, ``g = G``, ``Cb = -K A1``, ``Db = -K M``, :meth:`agents.lqg.LQGDesign.fused`); the PID's own
+    law with ``g = 0``."""
+    from agents.lqg import LQG  # the base's module: imported when used (this module loads without the agents)
+
+    ctrl = residual.controller
+    if isinstance(ctrl, LQG):
+        d = ctrl.design_for(params.cut.rpm, params.cut.b0)
+        FA1, FM, KA1, KM = d.fused()
+        return StateSpace(
+            FA1, np.column_stack([FM, d.G]), -KA1[None, :], np.append(-KM, 0.0)[None, :], d.Ts,
+            inputs=(*d.sensors, "u_sent"), outputs=("u",),
+        )  # fmt: skip
+    ss = ctrl.discrete_state_space()
+    return StateSpace(
+        ss.A, np.column_stack([ss.B, np.zeros(ss.n_states)]), ss.C, np.column_stack([ss.D, np.zeros(1)]), ss.dt,
+        inputs=(*ss.inputs, "u_sent"), outputs=ss.outputs,
+    )  # fmt: skip
 
 
 def operating_point(
@@ -135,12 +238,14 @@ def operating_point(
 
 def linearise(
     policy: Any, params: TurningParams | None = None, operating: FloatArray | None = None
-) -> LinearisedPolicy:
+) -> LinearisedPolicy | LinearisedResidual:
     """The tangent law of an :class:`agents.policy_files.SB3Policy` (a feed-forward SB3 model with an observation
     history and the measured observation) at ``operating`` (a raw observation; default
     :func:`operating_point` at ``params``, default the nominal machine of the model's rig).
 
-    Recurrent and residual policies and the full-state observation are refused with a one-line ``ValueError``
+    A residual policy's law is its base's plus the network's tangent (:class:`LinearisedResidual`), the base
+    scheduled on ``params``' speed and width of cut; ``params`` must then be the base's nominal machine at that
+    condition. Recurrent policies and the full-state observation are refused with a one-line ``ValueError``
     (their law is not a function of the observation alone, or not of a measured one)."""
     import torch  # the SB3 extra: imported when used
 
@@ -148,11 +253,15 @@ def linearise(
     name = getattr(policy, "name", "policy")
     if cfg.obs != "measured":
         raise ValueError(f"{name}: only the measured observation is linearised, the model reads {cfg.obs!r}")
-    if getattr(policy, "residual_volts", None) is not None:
-        raise ValueError(f"{name}: a residual policy's law includes its base controller; linearise its model alone")
     if "Recurrent" in type(policy.model).__name__:
         raise ValueError(f"{name}: a recurrent policy's law has the LSTM's state; not a function of the observation")
     p = default_params(cfg.version) if params is None else params
+    residual = getattr(policy, "residual", None)
+    if residual is not None:
+        nominal = residual.controller.params
+        if p.replace(cut=nominal.cut) != nominal:
+            raise ValueError(f"{name}: a residual policy is linearised on its base's nominal machine only")
+        policy.schedule([p.cut.rpm], [p.cut.b0])  # the base as the benchmark runs it at this condition
     o_star = operating_point(policy, p, cfg) if operating is None else np.asarray(operating, dtype=np.float64)
     n_ch = 2 if cfg.version == 0 else 4
     H = cfg.history
@@ -175,11 +284,16 @@ def linearise(
     zt = torch.tensor(np.clip(z, -clip, clip), dtype=torch.float32)
     grad = torch.autograd.functional.jacobian(act, zt).detach().cpu().numpy().astype(np.float64)
     dpi_do = grad * scale * inside  # d action / d raw observation entry
+    # the voltage of the network's action 1 [V], and of the observation's action entry 1 (the action sent)
     u_a = cfg.action_volts if cfg.action_volts is not None else p.valve.u_max
+    u_o = u_a
+    if residual is not None:
+        u_a, u_o = residual.residual_volts, p.valve.u_max
     # the programmed condition (observe_condition), after the history, is constant in a cut: no small signal
     per_step = dpi_do[: cfg.n_signals].reshape(H, n_ch)  # rows: lag j (newest first); columns: channels
     scales = [ACC_SCALE, p.valve.u_max / p.valve.R] + ([STROKE_SCALE] if n_ch == 4 else [])
     b = np.stack([u_a * per_step[:, m] / scales[m] for m in range(len(scales))])
-    f = per_step[:, 3].copy() if n_ch == 4 else np.zeros(H)  # action sent: same units on both sides
+    f = u_a / u_o * per_step[:, 3] if n_ch == 4 else np.zeros(H)  # [V per V of the voltage sent]
     inputs = ("a_w", "i") if cfg.version == 0 else ("a_meas", "i", "stroke")
-    return LinearisedPolicy(name=name, inputs=inputs, b=b, f=f, Ts=p.sim.dt_control, operating_point=o_star)
+    tangent = LinearisedPolicy(name=name, inputs=inputs, b=b, f=f, Ts=p.sim.dt_control, operating_point=o_star)
+    return tangent if residual is None else LinearisedResidual(name, base_law(residual, p), tangent, residual.base)

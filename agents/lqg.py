@@ -311,26 +311,9 @@ class LQGDesign:
 
     def frequency_response(self, omega: ArrayLike) -> tuple[ComplexArray, ...]:
         """``C_m(e^{j omega Ts})`` times the zero-order hold, one array per sensor (as
-        :meth:`agents.pid.CascadePID.frequency_response`). From the eigen-decomposition of ``Ad`` (a 100-state
-        law at 10^4-10^5 frequencies: a solve per frequency would take seconds), checked against direct solves at
-        8 of the frequencies; where they differ by more than 1e-6 (a defective ``Ad``), by direct solves."""
-        ss = self.discrete_state_space()
+        :meth:`agents.pid.CascadePID.frequency_response`), by :meth:`lathe_env.statespace.StateSpace.transfer`."""
         w = np.atleast_1d(np.asarray(omega, dtype=float))
-        z = np.exp(1j * w * self.Ts)
-        n = ss.A.shape[0]
-
-        def direct(zz: ComplexArray) -> ComplexArray:
-            X = np.linalg.solve(zz[:, None, None] * np.eye(n) - ss.A, np.broadcast_to(ss.B, (zz.size, *ss.B.shape)))
-            return np.asarray(np.einsum("j,wjk->wk", ss.C[0], X) + ss.D[0])
-
-        lam, V = np.linalg.eig(ss.A)
-        cV = ss.C[0] @ V
-        Vb = np.linalg.solve(V, ss.B.astype(complex))
-        C = (cV[None, :] / (z[:, None] - lam[None, :])) @ Vb + ss.D[0][None, :]
-        probe = np.unique(np.linspace(0, w.size - 1, min(8, w.size)).astype(int))
-        ref = direct(z[probe])
-        if np.max(np.abs(C[probe] - ref)) > 1e-6 * max(float(np.max(np.abs(ref))), 1e-300):
-            C = direct(z)
+        C = self.discrete_state_space().transfer(np.exp(1j * w * self.Ts))[:, 0, :]
         zoh = np.where(w > 0, (1 - np.exp(-1j * w * self.Ts)) / (1j * np.where(w > 0, w, 1.0) * self.Ts), 1.0)
         return tuple(C[:, m] * zoh for m in range(C.shape[1]))
 

@@ -92,3 +92,38 @@ class StateSpace:
     def state(self, name: str) -> int:
         """The index of the state ``name``."""
         return self._index(self.states, "state", name)
+
+    def transfer(self, z: NDArray[np.complex128]) -> NDArray[np.complex128]:
+        """``C (z I - A)^-1 B + D`` at each complex ``z`` (``s`` of a continuous system), shape
+        ``(len(z), p, m)``.
+
+        From the eigen-decomposition of ``A`` (a controller of 100-200 states at 10^4-10^5 frequencies: a solve
+        per frequency would take seconds), checked against direct solves at 8 of the points; where they differ by
+        more than 1e-6 of the largest value, or where ``A`` has no eigenbasis (a defective ``A``: a shift register),
+        by direct solves at every point."""
+        zz = np.atleast_1d(np.asarray(z, dtype=np.complex128))
+        n = self.n_states
+        if n == 0:
+            return np.broadcast_to(self.D.astype(np.complex128), (zz.size, *self.D.shape)).copy()
+
+        def direct(pts: NDArray[np.complex128]) -> NDArray[np.complex128]:
+            out = np.empty((pts.size, *self.D.shape), dtype=np.complex128)
+            for k0 in range(0, pts.size, 64):  # batched solves, 64 points at a time (memory)
+                zk = pts[k0 : k0 + 64]
+                X = np.linalg.solve(
+                    zk[:, None, None] * np.eye(n) - self.A, np.broadcast_to(self.B, (zk.size, *self.B.shape))
+                )
+                out[k0 : k0 + 64] = np.einsum("pi,wim->wpm", self.C, X) + self.D[None]
+            return out
+
+        lam, V = np.linalg.eig(self.A)
+        try:
+            Vb = np.linalg.solve(V, self.B.astype(np.complex128))
+        except np.linalg.LinAlgError:  # no eigenbasis (a shift register's Jordan block)
+            return direct(zz)
+        T = np.einsum("pi,wi,im->wpm", self.C @ V, 1.0 / (zz[:, None] - lam[None, :]), Vb) + self.D[None]
+        probe = np.unique(np.linspace(0, zz.size - 1, min(8, zz.size)).astype(int))
+        ref = direct(zz[probe])
+        if np.max(np.abs(T[probe] - ref)) > 1e-6 * max(float(np.max(np.abs(ref))), 1e-300):
+            T = direct(zz)
+        return np.asarray(T)

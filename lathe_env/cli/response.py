@@ -1,7 +1,7 @@
 """``python train.py response``: what each controller does, as a linear law: the frequency responses of the PID,
-the LQG and the tangent law of every trained model of a rig (``agents.linearise``) from each sensor to the valve
-voltage, the compliance of the loop each closes, and their analytic stability limits (``OUT/response.md``,
-``OUT/response.png``)."""
+the LQG and the tangent law of every trained model of a rig (``agents.linearise``; a residual model's with its base
+controller) from each sensor to the valve voltage, the compliance of the loop each closes, and their analytic
+stability limits (``OUT/response.md``, ``OUT/response.png``)."""
 
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ class ResponseArgs:
     out: str = "results/v1"
     """output folder: response.md, response.png"""
     models: str = "models"
-    """folder searched for SB3 models of the rig (recurrent and residual models are listed, not linearised)"""
+    """folder searched for SB3 models of the rig (recurrent models are listed, not linearised)"""
     version: int = dataclasses.field(default=1, metadata={"choices": ("0", "1")})
     """rig version: 0 the paper's idealised rig, 1 the realistic rig"""
 
@@ -48,7 +48,7 @@ def _fmt_c(c: complex) -> str:
 
 def run(cfg: ResponseArgs, argv: Sequence[str]) -> int:
     require_plotting("response")
-    from agents.linearise import linearise  # SB3 and torch: imported when used
+    from agents.linearise import LinearisedResidual, linearise  # SB3 and torch: imported when used
     from lathe_env.analysis.frequency import b_lim, closed_loop_frf, frf
     from lathe_env.figures import plot_controller_response
 
@@ -74,7 +74,10 @@ def run(cfg: ResponseArgs, argv: Sequence[str]) -> int:
         except ValueError as exc:  # named as the benchmark names it (a model in a subfolder by its path)
             skipped.append(f"{lp.name}: {str(exc).split(': ', 1)[-1]}")
             continue
-        controllers.append((lp.name, lin, f"tangent law at the steady cut, {lin.history} steps of history"))
+        how = f"tangent law at the steady cut, {lin.history} steps of history"
+        if isinstance(lin, LinearisedResidual):
+            how = f"{lin.base_name.upper()} + the network's {how}"
+        controllers.append((lp.name, lin, how))
     responses: dict[str, dict[str, Any]] = {}
     compliance: dict[str, Any] = {"passive": g_passive}
     rows = []
@@ -113,7 +116,8 @@ def run(cfg: ResponseArgs, argv: Sequence[str]) -> int:
         "",
         "Every controller as the linear law it is (the PID, the LQG) or that it is for small signals (a trained "
         "model: its tangent at the steady cut without sensor noise, `agents.linearise`, exact derivatives of the "
-        "network through its observation normaliser). Responses are from each sensor to the valve voltage, with "
+        "network through its observation normaliser; a residual model: its base's law plus that tangent, the base's "
+        "filter fed the sum sent). Responses are from each sensor to the valve voltage, with "
         "the sample-and-hold, without the rig's latency (the analysis adds it). The linear law says nothing of "
         "saturation or the valve's dead band and hysteresis, which the simulator has; the simulated scores are "
         "in `benchmark.md` and `robustness.md`.",

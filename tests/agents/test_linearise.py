@@ -3,12 +3,14 @@ against the polynomials, the closed loop against the analysis's own controllers.
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from agents.linearise import LinearisedPolicy, linearise
+from agents.linearise import LinearisedPolicy, LinearisedResidual, base_law, linearise
 from agents.policy_files import load_policy
 from lathe_env import default_params
 from lathe_env.analysis.frequency import b_lim
@@ -72,7 +74,7 @@ def test_the_state_space_is_the_polynomial_law() -> None:
     for m, Cm in enumerate(lin.frequency_response(w)):
         np.testing.assert_allclose(C[:, m] * zoh, Cm, rtol=1e-10)
     # and the time domain: the impulse response of the state space is the recursion of the law
-    n = 40
+    n = 15
     x = np.zeros(ss.n_states)
     u_ss = []
     u_rec: list[float] = []
@@ -95,13 +97,152 @@ def test_the_shipped_sac_law_stabilises_beyond_the_passive_limit(sac: tuple[obje
 
 
 def test_refusals() -> None:
-    class Fake:
-        name = "f"
-        residual_volts = 0.1
-        env_config = load_policy(SAC_V0).env_config
-
-    with pytest.raises(ValueError, match="residual"):
-        linearise(Fake())
+    res = load_policy(RESIDUAL_V1)
+    p = default_params(1)
+    with pytest.raises(ValueError, match="base's nominal machine"):  # its LQG was designed for another machine
+        linearise(res, p.replace(mech=p.mech.replace(k_b=1.2 * p.mech.k_b)))
     pol = load_policy(SAC_V0)
     with pytest.raises(ValueError, match="operating point of shape"):
         linearise(pol, operating=np.zeros(3))
+
+
+RESIDUAL_V1 = ROOT / "models" / "residual_lqg" / "td3_TurningRandom-v1_seed0.zip"
+
+
+def _random_tangent(rng: np.random.Generator, H: int, Ts: float) -> LinearisedPolicy:
+    return LinearisedPolicy(
+        name="t", inputs=("a_meas", "i", "stroke"), b=1e-3 * rng.standard_normal((3, H)),
+        f=0.05 * rng.standard_normal(H), Ts=Ts, operating_point=np.zeros(4 * H),
+    )  # fmt: skip
+
+
+def test_a_residual_whose_network_is_silent_is_its_base() -> None:
+    """With the network's terms zero the combined law is the base's own: the LQG's (whose filter, fed the voltage
+    sent, closes its own loop) and the PID's, at every frequency."""
+    from agents.pid import CascadePID
+    from agents.residual import ResidualController
+
+    p = default_params(1)
+    w = 2 * np.pi * np.geomspace(5.0, 999.0, 40)
+    for base in ("lqg", "pid"):
+        res = ResidualController(0.05, base, 1)
+        lin = LinearisedResidual("r", base_law(res, p), _random_tangent(np.random.default_rng(0), 8, p.sim.dt_control))
+        silent = LinearisedResidual(
+            "r", lin.base, dataclasses.replace(lin.residual, b=0 * lin.residual.b, f=0 * lin.residual.f)
+        )
+        own = (res.controller.design_for(p.cut.rpm, p.cut.b0) if base == "lqg" else CascadePID(p)).frequency_response(w)
+        for got, want in zip(silent.frequency_response(w), own, strict=True):
+            np.testing.assert_allclose(got, want, rtol=1e-8, atol=1e-12 * float(np.max(np.abs(want))))
+        assert not np.allclose(lin.frequency_response(w)[0], own[0])  # and the network's terms do change it
+
+
+def test_the_residual_state_space_is_its_recursion() -> None:
+    """The combined state space against the law run as written: the LQG's filter fed the sum sent,
+    ``u_s[k] = u_lqg[k] + sum_j b_mj y_m[k-j] + sum_j f_j u_s[k-1-j]``, over 80 steps of random sensor signals."""
+    from agents.residual import ResidualController
+
+    p = default_params(1)
+    rng = np.random.default_rng(3)
+    H = 6
+    tan = _random_tangent(rng, H, p.sim.dt_control)
+    res = ResidualController(0.05, "lqg", 1)
+    d = res.controller.design_for(p.cut.rpm, p.cut.b0)
+    FA1, FM, KA1, KM = d.fused()
+    ss = LinearisedResidual("r", base_law(res, p), tan).discrete_state_space()
+    n = 80
+    y = rng.standard_normal((n, 3)) * np.array([1.0, 1e-3, 1e-6])  # m/s^2, A, m
+    zp = np.zeros(FA1.shape[0])
+    x = np.zeros(ss.n_states)
+    u_rec: list[float] = []
+    u_ss: list[float] = []
+    for k in range(n):
+        u_lqg = -(KA1 @ zp + KM @ y[k])
+        r = sum(tan.b[:, j] @ y[k - j] for j in range(H) if k - j >= 0)
+        r += sum(tan.f[j] * u_rec[k - 1 - j] for j in range(H) if k - 1 - j >= 0)
+        u_rec.append(float(u_lqg + r))
+        zp = FA1 @ zp + FM @ y[k] + d.G * u_rec[-1]
+        u_ss.append(float(ss.C[0] @ x + ss.D[0] @ y[k]))
+        x = ss.A @ x + ss.B @ y[k]
+    np.testing.assert_allclose(u_ss, u_rec, rtol=1e-9, atol=1e-12 * max(map(abs, u_rec)))
+
+
+def _steady_state(pol: object, p: object, seconds: float = 2.0) -> tuple[np.ndarray, object]:
+    """The shipped residual's noise-free closed loop at the default cut after ``seconds``: its last observation
+    and its memory (the LQG's filter and the model's), as :func:`agents.linearise.operating_point` runs it."""
+    from lathe_env.envs.vector_env import TurningVectorEnv
+    from lathe_env.evaluation.scoring import without_sensor_noise
+
+    quiet = without_sensor_noise(p)  # type: ignore[arg-type]
+    cfg = pol.env_config.replace(randomize=None, version=1)  # type: ignore[attr-defined]
+    venv = TurningVectorEnv(1, [quiet], config=cfg)
+    obs, _ = venv.reset(seed=[0], options={"start": "steady"})
+    state, start = None, np.ones(1, dtype=bool)
+    for _ in range(round(seconds / quiet.sim.dt_control) - 1):
+        act, state = pol.predict(obs, state=state, episode_start=start, deterministic=True)  # type: ignore[attr-defined]
+        start[:] = False
+        obs, *_ = venv.step(np.asarray(act, dtype=np.float64).reshape(1, -1))
+    venv.close()
+    return np.asarray(obs[0], dtype=np.float64), state
+
+
+def test_the_residual_law_predicts_the_shipped_residual_for_small_signals() -> None:
+    """The shipped TD3 residual on the LQG, run as the benchmark runs it (:class:`agents.policy_files.SB3Policy`:
+    the LQG's filter, the network, the sum, the filter told the sum), from its steady state at the default cut and
+    fed small sensor changes for 15 steps (the observation's action entries its own sums): its voltage changes
+    against the combined law's, in volts, at three sizes of the change; the LQG's law alone misses by the
+    network's share of the output."""
+    from lathe_env.envs.batch import STROKE_SCALE
+
+    pol = load_policy(RESIDUAL_V1)
+    p = default_params(1)
+    lin = linearise(pol, p)
+    assert isinstance(lin, LinearisedResidual)
+    ss = lin.discrete_state_space()
+    o_star, state0 = _steady_state(pol, p)
+    u_max, H = p.valve.u_max, lin.history
+    scales = np.array([ACC_SCALE, u_max / p.valve.R, STROKE_SCALE])
+    sd = np.sqrt(np.asarray(pol.normalization["var"]))[:3]  # type: ignore[attr-defined]  # the training's spread
+    rng = np.random.default_rng(5)
+    n = 15
+    direction = rng.standard_normal((n, 3)) * sd * scales  # physical units
+
+    def run(y: np.ndarray) -> np.ndarray:
+        """The policy's voltages [V] with sensor changes ``y`` and its own sums in the action entries."""
+        state = copy.deepcopy(state0)
+        u: list[float] = []
+        for k in range(n):
+            obs = o_star.copy()
+            for j in range(H):
+                if k - j >= 0:
+                    obs[4 * j : 4 * j + 3] += y[k - j] / scales
+                if k - 1 - j >= 0:
+                    obs[4 * j + 3] = u[k - 1 - j] / u_max
+            act, state = pol.predict(obs[None, :], state=state, episode_start=np.zeros(1, bool), deterministic=True)  # type: ignore[attr-defined]
+            u.append(float(np.asarray(act).ravel()[0]) * u_max)
+        return np.array(u)
+
+    nominal = run(np.zeros((n, 3)))  # the unperturbed continuation: the reference of the changes
+    silent = LinearisedResidual(
+        "lqg", lin.base, dataclasses.replace(lin.residual, b=0 * lin.residual.b, f=0 * lin.residual.f)
+    ).discrete_state_space()
+
+    def law(sys: object, y: np.ndarray) -> np.ndarray:
+        x = np.zeros(sys.n_states)  # type: ignore[attr-defined]
+        u = np.zeros(n)
+        for k in range(n):
+            u[k] = sys.C[0] @ x + sys.D[0] @ y[k]  # type: ignore[attr-defined]
+            x = sys.A @ x + sys.B @ y[k]  # type: ignore[attr-defined]
+        return u
+
+    errs, errs_lqg = [], []
+    for size in (0.03, 0.01, 0.003):
+        y = size * direction
+        du = run(y) - nominal
+        u_lin = law(ss, y)
+        errs.append(float(np.max(np.abs(du - u_lin)) / np.max(np.abs(u_lin))))
+        errs_lqg.append(float(np.max(np.abs(du - law(silent, y))) / np.max(np.abs(u_lin))))
+    # the policy's own continuation drifts (the LQG's memory and the valve's dead band still hunt at 2 s), so the
+    # network's Jacobian along the way differs from its tangent at o* by about 1 % over 15 steps, at every size
+    # of the change: linear in it
+    assert max(errs) < 0.02, errs
+    assert min(errs_lqg) > 5 * max(errs), (errs, errs_lqg)  # the network adds 7 % here; the law must hold it

@@ -592,18 +592,25 @@ def test_response_draws_every_controller_and_reports_what_it_cannot_linearise(tm
 def test_response_reports_a_tangent_law_that_cannot_hold_the_eliminator(tmp_path: Path) -> None:
     """The shipped TD3 v1 seed 0 damps in simulation, but its tangent law at the noise-free cut has a real pole
     at 1 + 9.4e-6 per step without cutting (a ~53 s divergence that 30 s runs with sensor noise do not show,
-    docs/benchmark.md): no analytic limit exists, and the row says so (a traceback before)."""
+    docs/benchmark.md): no analytic limit exists, and the row says so (a traceback before). A residual model on
+    the LQG is drawn as the LQG's law plus its network's tangent: seed 0 reads the coil current, which the LQG
+    does not, and its analytic gain is the LQG's within 10 % (3.23 against 3.10 at the stop that shipped it)."""
     pytest.importorskip("agents.pid")
     root = Path(__file__).resolve().parents[2]
     models = tmp_path / "models"
-    models.mkdir()
+    (models / "residual_lqg").mkdir(parents=True)
     for ext in (".zip", ".json"):
-        name = f"td3_TurningRandom-v1_seed0{ext}"
-        (models / name).write_bytes((root / "models" / name).read_bytes())
+        for name in (f"td3_TurningRandom-v1_seed0{ext}", f"residual_lqg/td3_TurningRandom-v1_seed0{ext}"):
+            (models / name).write_bytes((root / "models" / name).read_bytes())
     out = tmp_path / "out"
     assert main(["response", "--version", "1", "--out", str(out), "--models", str(models)]) == 0
-    row = table_rows((out / "response.md").read_text(encoding="utf-8"))["td3_TurningRandom-v1_seed0"]
+    rows = table_rows((out / "response.md").read_text(encoding="utf-8"))
+    row = rows["td3_TurningRandom-v1_seed0"]
     assert row[-2].startswith("the closed loop is unstable without cutting") and row[-1] == "-"
+    res, lqg = rows["residual_lqg/td3_TurningRandom-v1_seed0"], rows["lqg"]
+    assert res[0].startswith("LQG + the network's tangent law")
+    assert lqg[2] == "< 1e-06" and float(res[2].split()[0]) > 1e-3  # V/mA from the coil current at the peak
+    assert abs(float(res[-1]) / float(lqg[-1]) - 1) < 0.1
 
 
 def test_models_in_a_subfolder_are_named_by_their_path(tmp_path: Path) -> None:
