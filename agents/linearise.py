@@ -45,6 +45,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from agents.lqg import LQG
 from lathe_env import default_params
 from lathe_env.envs.batch import ACC_SCALE, STROKE_SCALE
 from lathe_env.envs.config import EnvConfig
@@ -53,7 +54,7 @@ from lathe_env.evaluation.scoring import without_sensor_noise
 from lathe_env.params import TurningParams
 from lathe_env.statespace import StateSpace
 
-__all__ = ["LinearisedPolicy", "LinearisedResidual", "base_law", "linearise", "operating_point"]
+__all__ = ["LinearisedPolicy", "LinearisedResidual", "base_law", "linearise", "operating_point", "steady_state"]
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
@@ -188,8 +189,6 @@ def base_law(residual: Any, params: TurningParams) -> StateSpace:
     last input: the LQG's design at ``params``' speed and width of cut (``xb`` the filter's prior, ``Ab = F A1``,
     ``Bb = F M``, ``g = G``, ``Cb = -K A1``, ``Db = -K M``, :meth:`agents.lqg.LQGDesign.fused`); the PID's own
     law with ``g = 0``."""
-    from agents.lqg import LQG  # the base's module: imported when used (this module loads without the agents)
-
     ctrl = residual.controller
     if isinstance(ctrl, LQG):
         d = ctrl.design_for(params.cut.rpm, params.cut.b0)
@@ -211,6 +210,14 @@ def operating_point(
     """The raw observation of the steady closed loop at ``params`` without sensor noise: ``seconds`` [s] from a
     steady start (1 um off the cutting equilibrium), the last observation. A run that chatters or ends early
     has no equilibrium to linearise about: ``ValueError``."""
+    return steady_state(policy, params, env_config, seconds, seed)[0]
+
+
+def steady_state(
+    policy: Any, params: TurningParams, env_config: EnvConfig, seconds: float = 2.0, seed: int = 0
+) -> tuple[FloatArray, Any]:
+    """:func:`operating_point` and the policy's memory there (what its ``predict`` returned last: a residual's
+    base filter and model state), to continue the run from it."""
     quiet = without_sensor_noise(params)
     quiet = quiet.replace(sim=quiet.sim.replace(episode_s=max(seconds, quiet.sim.dt_control * 2)))
     cfg = env_config.replace(randomize=None, version=params.version)
@@ -233,7 +240,7 @@ def operating_point(
         venv.close()
     if peak > 1e-6:
         raise ValueError(f"{who}: still vibrating ({peak * 1e6:.3g} um) after {seconds} s: no equilibrium")
-    return np.asarray(obs[0], dtype=np.float64)
+    return np.asarray(obs[0], dtype=np.float64), state
 
 
 def linearise(

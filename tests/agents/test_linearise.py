@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents.linearise import LinearisedPolicy, LinearisedResidual, base_law, linearise
+from agents.linearise import LinearisedPolicy, LinearisedResidual, base_law, linearise, steady_state
 from agents.policy_files import load_policy
 from lathe_env import default_params
 from lathe_env.analysis.frequency import b_lim
@@ -166,25 +166,6 @@ def test_the_residual_state_space_is_its_recursion() -> None:
     np.testing.assert_allclose(u_ss, u_rec, rtol=1e-9, atol=1e-12 * max(map(abs, u_rec)))
 
 
-def _steady_state(pol: object, p: object, seconds: float = 2.0) -> tuple[np.ndarray, object]:
-    """The shipped residual's noise-free closed loop at the default cut after ``seconds``: its last observation
-    and its memory (the LQG's filter and the model's), as :func:`agents.linearise.operating_point` runs it."""
-    from lathe_env.envs.vector_env import TurningVectorEnv
-    from lathe_env.evaluation.scoring import without_sensor_noise
-
-    quiet = without_sensor_noise(p)  # type: ignore[arg-type]
-    cfg = pol.env_config.replace(randomize=None, version=1)  # type: ignore[attr-defined]
-    venv = TurningVectorEnv(1, [quiet], config=cfg)
-    obs, _ = venv.reset(seed=[0], options={"start": "steady"})
-    state, start = None, np.ones(1, dtype=bool)
-    for _ in range(round(seconds / quiet.sim.dt_control) - 1):
-        act, state = pol.predict(obs, state=state, episode_start=start, deterministic=True)  # type: ignore[attr-defined]
-        start[:] = False
-        obs, *_ = venv.step(np.asarray(act, dtype=np.float64).reshape(1, -1))
-    venv.close()
-    return np.asarray(obs[0], dtype=np.float64), state
-
-
 def test_the_residual_law_predicts_the_shipped_residual_for_small_signals() -> None:
     """The shipped TD3 residual on the LQG, run as the benchmark runs it (:class:`agents.policy_files.SB3Policy`:
     the LQG's filter, the network, the sum, the filter told the sum), from its steady state at the default cut and
@@ -198,7 +179,7 @@ def test_the_residual_law_predicts_the_shipped_residual_for_small_signals() -> N
     lin = linearise(pol, p)
     assert isinstance(lin, LinearisedResidual)
     ss = lin.discrete_state_space()
-    o_star, state0 = _steady_state(pol, p)
+    o_star, state0 = steady_state(pol, p, pol.env_config)  # type: ignore[attr-defined]
     u_max, H = p.valve.u_max, lin.history
     scales = np.array([ACC_SCALE, u_max / p.valve.R, STROKE_SCALE])
     sd = np.sqrt(np.asarray(pol.normalization["var"]))[:3]  # type: ignore[attr-defined]  # the training's spread

@@ -48,11 +48,10 @@ def test_models_are_shipped() -> None:
             algo = n.split("_TurningRandom-v0_seed")[0]
             seeds[algo] = seeds.get(algo, 0) + 1
     assert max(seeds.values()) >= 3, seeds
-    # the realistic rig (docs/benchmark.md lists them): SAC, TD3 and PPO over three training seeds each, and
-    # RecurrentPPO (the best model of its sweep)
+    # the realistic rig (docs/benchmark.md lists them): SAC, TD3, PPO and RecurrentPPO over three training seeds
     algos = ("sac", "td3", "ppo", "recurrentppo")
     v1_seeds = {a: sum(n.startswith(f"{a}_TurningRandom-v1_seed") for n in names) for a in algos}
-    assert min(v1_seeds[a] for a in ("sac", "td3", "ppo")) >= 3 and v1_seeds["recurrentppo"] >= 1, v1_seeds
+    assert min(v1_seeds.values()) >= 3, v1_seeds
     # TD3 as a residual on the scheduled LQG, three seeds, each with its base in the record
     residual = [m for m in MODELS if m.parent.name == "residual_lqg"]
     assert len(residual) >= 3, residual
