@@ -1,6 +1,6 @@
 # Best trial of the Optuna study 'sac_sweep' (sqlite:///runs/sweeps_v1/sac_sweep.db): trial 2, held-out score 0.20349 (baseline 0.67005; lower is better), 150000 training steps per trial.
 # Sampled: learning_rate=0.0006793, gamma=0.99, batch_size=512, tau=0.02999, net_width=128, target_entropy=-4.797, env_kwargs.effort_weight=0.007075.
-# Produced by `python train.py sweep --algo sac --env lathe_env/TurningRandom-v1 --spaces agents/hyperparams/search_spaces_v1.yml --trials 3 --timesteps 150000 --eval-freq 50000 --out runs/sweeps_v1 --no-progress`; n_timesteps is the base file's full budget.
+# Produced by `python train.py sweep --algo sac --env lathe_env/TurningRandom-v1 --spaces agents/hyperparams/search_spaces_v1.yml --trials 6 --timesteps 150000 --eval-freq 50000 --out runs/sweeps_v1 --no-progress`; n_timesteps is the base file's full budget.
 # Train with: python train.py train --algo sac --env lathe_env/TurningRandom-v1 --conf-file THIS_FILE
 lathe_env/TurningRandom-v1:
   n_envs: 4
