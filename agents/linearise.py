@@ -173,10 +173,19 @@ class LinearisedResidual:
         return StateSpace(A, B, Cc[None, :], Dc[None, :], dt=self.Ts, inputs=self.inputs, outputs=("u",))
 
     def frequency_response(self, omega: NDArray[np.float64]) -> tuple[ComplexArray, ...]:
-        """``C_m(e^{j omega Ts})`` of :meth:`discrete_state_space` times the zero-order hold, one array per input."""
+        """``C_m(e^{j omega Ts})`` times the zero-order hold, one array per input:
+        ``C_m = (P_m + B_m) / (1 - Q - F)`` (module docstring), the base's ``P_m``, ``Q`` from its own state space
+        and the network's polynomials directly. The combined state space has the network's shift registers, whose
+        matrix has no eigenbasis, and direct solves at every frequency make an analytic limit take minutes; it is
+        checked against this in the tests."""
         w = np.atleast_1d(np.asarray(omega, dtype=float))
-        C = self.discrete_state_space().transfer(np.exp(1j * w * self.Ts))[:, 0, :]
-        return tuple(C[:, m] * _zoh(w, self.Ts) for m in range(C.shape[1]))
+        z = np.exp(1j * w * self.Ts)
+        T = self.base.transfer(z)[:, 0, :]  # (w, n_in + 1): P_m, then Q
+        H = self.history
+        zinv = z[:, None] ** -np.arange(H)[None, :]  # z^-j, j = 0 .. H-1
+        den = 1.0 - T[:, -1] - (zinv / z[:, None]) @ self.residual.f
+        zoh = _zoh(w, self.Ts)
+        return tuple((T[:, m] + zinv @ self.residual.b[m]) / den * zoh for m in range(len(self.inputs)))
 
 
 def _zoh(w: NDArray[np.float64], Ts: float) -> ComplexArray:

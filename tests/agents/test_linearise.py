@@ -131,14 +131,18 @@ def test_a_residual_whose_network_is_silent_is_its_base() -> None:
             "r", lin.base, dataclasses.replace(lin.residual, b=0 * lin.residual.b, f=0 * lin.residual.f)
         )
         own = (res.controller.design_for(p.cut.rpm, p.cut.b0) if base == "lqg" else CascadePID(p)).frequency_response(w)
+        # two routes: the LQG's own law closes its filter's loop in the state space; the residual's opens it and
+        # closes it by the division 1 / (1 - Q), through the eigenvectors of the filter with its delay line
+        # (ill-conditioned): they agree to 1e-7
         for got, want in zip(silent.frequency_response(w), own, strict=True):
-            np.testing.assert_allclose(got, want, rtol=1e-8, atol=1e-12 * float(np.max(np.abs(want))))
+            np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-12 * float(np.max(np.abs(want))))
         assert not np.allclose(lin.frequency_response(w)[0], own[0])  # and the network's terms do change it
 
 
 def test_the_residual_state_space_is_its_recursion() -> None:
     """The combined state space against the law run as written: the LQG's filter fed the sum sent,
-    ``u_s[k] = u_lqg[k] + sum_j b_mj y_m[k-j] + sum_j f_j u_s[k-1-j]``, over 80 steps of random sensor signals."""
+    ``u_s[k] = u_lqg[k] + sum_j b_mj y_m[k-j] + sum_j f_j u_s[k-1-j]``, over 80 steps of random sensor signals;
+    and its frequency response against the state space's transfer."""
     from agents.residual import ResidualController
 
     p = default_params(1)
@@ -164,6 +168,12 @@ def test_the_residual_state_space_is_its_recursion() -> None:
         u_ss.append(float(ss.C[0] @ x + ss.D[0] @ y[k]))
         x = ss.A @ x + ss.B @ y[k]
     np.testing.assert_allclose(u_ss, u_rec, rtol=1e-9, atol=1e-12 * max(map(abs, u_rec)))
+    # and frequency_response (the base's transfer functions and the network's polynomials) is that state space
+    w = 2 * np.pi * np.geomspace(5.0, 999.0, 60)
+    zoh = (1 - np.exp(-1j * w * ss.dt)) / (1j * w * ss.dt)
+    T = ss.transfer(np.exp(1j * w * ss.dt))[:, 0, :]
+    for m, Cm in enumerate(LinearisedResidual("r", base_law(res, p), tan).frequency_response(w)):
+        np.testing.assert_allclose(Cm, T[:, m] * zoh, rtol=1e-6)
 
 
 def test_the_residual_law_predicts_the_shipped_residual_for_small_signals() -> None:
