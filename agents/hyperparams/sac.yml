@@ -35,18 +35,28 @@ lathe_env/Turning-v0:
 # 0.1501 mm, the v1 protocol's): with the local limit, 16 % of the episodes cut near the bar's stiff ends at up to
 # 2 x 1.3 mm and chatter at the tool's mode above the 1 kHz Nyquist frequency, which no action can help.
 # Reward "log" with a floor of 1e-8 (0.001 um: the old 1e-4 made everything below 0.1 um free, and the LQG holds
-# 0.003 um) and effort_weight 0.01: the LQG's own weighting (1 um of vibration costs as much as 3 V). SAC's target
-# entropy -4 (a Gaussian of about 0.004 x 3 V = 13 mV before the squash; the default -1 keeps 0.09 x 3 V = 0.27 V
-# of exploration noise, more than the LQG's whole 34 mV), log_std_init -5.5 to start there; gamma 0.99.
+# 0.003 um). log_std_init -5.5 starts the Gaussian at about 0.004 x 3 V = 13 mV before the squash (the default
+# keeps 0.27 V of exploration noise, more than the LQG's whole 34 mV); gamma 0.99.
+# The learning rate, batch, tau, width, target entropy and voltage weight are the best trial (2) of the Optuna
+# sweep `python train.py sweep --algo sac --env lathe_env/TurningRandom-v1 --spaces
+# agents/hyperparams/search_spaces_v1.yml --trials 6 --timesteps 150000 --eval-freq 50000` (results/sweeps/sac_v1.*),
+# rounded to 3 digits: held-out score 0.203 against 0.670 for the hand-set start (lr 3e-4, batch 256, tau 0.01,
+# 64 units, target entropy -4, the LQG's weight 0.01: 1 um of vibration costs as much as 3 V). Trained for 300k
+# steps with seed 0 these settings reach 0.0162 um on the model-selection grid at 200k and 0.0215 at 300k (the
+# hand-set seed 0: 0.061 at 200k), so the budget is 200k steps.
 lathe_env/TurningRandom-v1: &sac_random_v1
   <<: *sac_random
+  n_timesteps: !!float 2e5
   env_kwargs:
-    <<: &sac_env_v1 {history: 16, start: entry, reward: log, effort_weight: 0.01, log_floor: 1.0e-8}
+    <<: &sac_env_v1 {history: 16, start: entry, reward: log, effort_weight: 0.00707, log_floor: 1.0e-8}
     randomize: {rpm_range: [1200.0, 2000.0], b_ratio_range: [0.5, 2.0], modal_spread: 0.1,
                 null_bias_range: [-0.02, 0.02], position_range: [0.05, 0.95], b_reference: 1.501e-4}
+  learning_rate: !!float 6.79e-4
+  batch_size: 512
   gamma: 0.99
-  target_entropy: -4.0
-  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-5.5)"
+  tau: 0.03
+  target_entropy: -4.8
+  policy_kwargs: "dict(net_arch=[128, 128], log_std_init=-5.5)"
 
 lathe_env/Turning-v1:
   <<: *sac_random_v1
