@@ -631,9 +631,16 @@ def plot_controller_response(
     ax.set_ylabel("closed-loop compliance |D/F| [um/N]", fontsize=8)
     ax.set_xlabel("frequency [Hz]")
     ax.grid(True, which="both", alpha=0.25)
-    ax.legend(fontsize=8, loc="lower left")
-    axes[0, 0].legend(fontsize=8, loc="best")
     for r in range(1, len(inputs)):
         axes[r, 2].set_axis_off()
+    # one legend for every panel, in the empty column below the compliance (with a dozen controllers a legend on
+    # a panel covers its curves)
+    from matplotlib.lines import Line2D  # optional dependency, imported where figures are drawn
+
+    handles = [Line2D([], [], color=colors[n], lw=1.4, label=n) for n in names]
+    if chatter_hz is not None:
+        handles.append(Line2D([], [], color="0.4", lw=0.8, ls=":", label=f"passive peak {chatter_hz:.0f} Hz"))
+    where = axes[1, 2] if len(inputs) > 1 else ax
+    where.legend(handles=handles, fontsize=8, loc="upper left", frameon=len(inputs) == 1)
     fig.suptitle(title, fontsize=10)
     save_png(fig, path)
