@@ -1,7 +1,8 @@
 # SAC on TurningRandom-v1 with the programmed cutting condition in the observation (observe_condition: the spindle
 # speed, the width of cut and the tool's position along the bar, what the gain-scheduled LQG is given); every other
-# setting is sac.yml's TurningRandom-v1 entry (its comments say why). The policy still sees neither the drawn modal
-# errors nor the valve's null bias. Train:
+# setting is the hand-set one sac.yml's TurningRandom-v1 entry had before the SAC sweep's settings replaced it (lr
+# 3e-4, batch 256, tau 0.01, 64 units, target entropy -4, voltage weight 0.01; sac.yml's comments say why). The
+# policy still sees neither the drawn modal errors nor the valve's null bias. Train:
 #   python train.py train --algo sac --env lathe_env/TurningRandom-v1 --conf-file agents/hyperparams/sac_condition.yml
 lathe_env/TurningRandom-v1:
   n_envs: 4
