@@ -37,8 +37,9 @@ demo: setup
 	$(BIN)/python train.py response --version 0 --out results
 	$(BIN)/python train.py demo --out results
 
-# the scores beyond the protocol (stability gain per start, plant errors, held-out grid): about 30 min on 2 cores,
-# so not part of `make demo`; writes results/robustness.md and results/v1/robustness.md
+# the scores beyond the protocol (stability gain per start, plant errors, held-out grid): about 1 h with the shipped
+# models (on v1, 805 s for passive, PID, LQG and three SAC models at one thread; 19 v1 models are shipped), so not
+# part of `make demo`; writes results/robustness.md and results/v1/robustness.md
 robustness: setup
 	$(BIN)/python train.py robustness --version 1 --out results/v1
 	$(BIN)/python train.py robustness --out results
