@@ -52,7 +52,7 @@ from lathe_env.envs.config import EnvConfig
 from lathe_env.envs.vector_env import TurningVectorEnv
 from lathe_env.evaluation.scoring import without_sensor_noise
 from lathe_env.params import TurningParams
-from lathe_env.statespace import StateSpace
+from lathe_env.statespace import StateSpace, zero_order_hold
 
 __all__ = ["LinearisedPolicy", "LinearisedResidual", "base_law", "linearise", "operating_point", "steady_state"]
 
@@ -114,7 +114,8 @@ class LinearisedPolicy:
         H = self.history
         zinv = np.exp(-1j * w[:, None] * self.Ts * np.arange(H)[None, :])  # z^-j, j = 0 .. H-1
         den = 1.0 - (zinv * np.exp(-1j * w[:, None] * self.Ts)) @ self.f
-        return tuple((zinv @ self.b[m]) / den * _zoh(w, self.Ts) for m in range(self.b.shape[0]))
+        zoh = zero_order_hold(w, self.Ts)
+        return tuple((zinv @ self.b[m]) / den * zoh for m in range(self.b.shape[0]))
 
 
 @dataclass(frozen=True, eq=False)
@@ -184,13 +185,8 @@ class LinearisedResidual:
         H = self.history
         zinv = z[:, None] ** -np.arange(H)[None, :]  # z^-j, j = 0 .. H-1
         den = 1.0 - T[:, -1] - (zinv / z[:, None]) @ self.residual.f
-        zoh = _zoh(w, self.Ts)
+        zoh = zero_order_hold(w, self.Ts)
         return tuple((T[:, m] + zinv @ self.residual.b[m]) / den * zoh for m in range(len(self.inputs)))
-
-
-def _zoh(w: NDArray[np.float64], Ts: float) -> ComplexArray:
-    """The zero-order hold ``(1 - e^{-j w Ts}) / (j w Ts)`` (1 at ``w = 0``)."""
-    return np.asarray(np.where(w > 0, (1 - np.exp(-1j * w * Ts)) / (1j * np.where(w > 0, w, 1.0) * Ts), 1.0))
 
 
 def base_law(residual: Any, params: TurningParams) -> StateSpace:

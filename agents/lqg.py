@@ -82,7 +82,7 @@ from lathe_env.envs.batch import ACC_SCALE, STROKE_SCALE
 from lathe_env.params import TurningParams, default_params
 from lathe_env.plant.maps import step_maps
 from lathe_env.plant.turning import plant_for
-from lathe_env.statespace import StateSpace
+from lathe_env.statespace import StateSpace, zero_order_hold
 from lathe_env.workpiece import bar_at
 
 __all__ = [
@@ -314,7 +314,7 @@ class LQGDesign:
         :meth:`agents.pid.CascadePID.frequency_response`), by :meth:`lathe_env.statespace.StateSpace.transfer`."""
         w = np.atleast_1d(np.asarray(omega, dtype=float))
         C = self.discrete_state_space().transfer(np.exp(1j * w * self.Ts))[:, 0, :]
-        zoh = np.where(w > 0, (1 - np.exp(-1j * w * self.Ts)) / (1j * np.where(w > 0, w, 1.0) * self.Ts), 1.0)
+        zoh = zero_order_hold(w, self.Ts)
         return tuple(C[:, m] * zoh for m in range(C.shape[1]))
 
 

@@ -41,7 +41,7 @@ from lathe_env.envs.batch import ACC_SCALE, STROKE_SCALE
 from lathe_env.envs.config import RandomConditions
 from lathe_env.evaluation import metrics, run_lockstep
 from lathe_env.params import TurningParams, default_params
-from lathe_env.statespace import StateSpace
+from lathe_env.statespace import StateSpace, zero_order_hold
 
 __all__ = [
     "GAINS_FILE",
@@ -214,7 +214,7 @@ class CascadePID:
         z = np.exp(1j * w * Ts)
         X = np.linalg.solve(z[:, None, None] * np.eye(4) - Ad, np.broadcast_to(Bd, (w.size, 4, m)).astype(complex))
         C = np.einsum("j,wjk->wk", Cd, X) + Dd
-        zoh = np.where(w > 0, (1 - np.exp(-1j * w * Ts)) / (1j * np.where(w > 0, w, 1.0) * Ts), 1.0)
+        zoh = zero_order_hold(w, Ts)
         return tuple(C[:, j] * zoh for j in range(m))
 
     def predict(

@@ -16,9 +16,16 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["StateSpace"]
+__all__ = ["StateSpace", "zero_order_hold"]
 
 FloatArray = NDArray[np.float64]
+
+
+def zero_order_hold(omega: NDArray[np.float64], Ts: float) -> NDArray[np.complex128]:
+    """The zero-order hold of a sampled controller seen from continuous time, ``(1 - e^{-j omega Ts}) /
+    (j omega Ts)`` (1 at ``omega = 0``), at each ``omega`` [rad/s] for the sample time ``Ts`` [s]."""
+    w = np.atleast_1d(np.asarray(omega, dtype=float))
+    return np.asarray(np.where(w > 0, (1 - np.exp(-1j * w * Ts)) / (1j * np.where(w > 0, w, 1.0) * Ts), 1.0))
 
 
 @dataclass(frozen=True, eq=False)

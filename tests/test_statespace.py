@@ -1,11 +1,12 @@
 """``StateSpace.transfer``: the transfer matrix against a closed form and against direct solves, including a
-system without an eigenbasis (a shift register, as a policy's observation history)."""
+system without an eigenbasis (a shift register, as a policy's observation history); ``zero_order_hold`` against
+its closed form."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from lathe_env.statespace import StateSpace
+from lathe_env.statespace import StateSpace, zero_order_hold
 
 
 def test_a_first_order_system_has_its_closed_form() -> None:
@@ -34,3 +35,12 @@ def test_transfer_against_direct_solves_with_and_without_an_eigenbasis() -> None
     C[0, -1] = 1.0
     delay = StateSpace(A, B, C, np.zeros((1, 1)), dt=1e-3)
     np.testing.assert_allclose(delay.transfer(z)[:, 0, 0], z**-H, rtol=1e-12)
+
+
+def test_zero_order_hold_is_a_sinc_with_half_a_period_of_delay() -> None:
+    """``(1 - e^{-j w T}) / (j w T) = sinc(w T / 2) e^{-j w T / 2}``: the hold's gain and its delay of ``T / 2``."""
+    Ts = 5e-4
+    w = np.array([0.0, 1.0, 2 * np.pi * 145.0, np.pi / Ts, 1.9 * np.pi / Ts])
+    x = w * Ts / 2
+    sinc = np.where(x > 0, np.sin(x) / np.where(x > 0, x, 1.0), 1.0)
+    np.testing.assert_allclose(zero_order_hold(w, Ts), sinc * np.exp(-1j * x), rtol=1e-12, atol=1e-15)
