@@ -41,17 +41,24 @@ and of the transient after entry, apart:
   (action +-1 = the env's ``action_volts``: a policy whose range is smaller than the amplifier's, as the shipped
   SAC's 10 mV, saturates there long before the hardware does), both over the whole episode.
 
-``chatter``: the tool left the cut or the damage limit ended the run, or the vibration grows in the steady
-window at an RMS above ``CHATTER_RMS_UM`` = 1 um. Chatter is a self-excited instability, which sensor noise does
-not cause: with ``noise_floor`` (the default) growth is read from the run's quiet twin (the same run without
-sensor noise), where a stable loop decays and an unstable one grows at many standard errors (``growth_quiet -
-2 growth_quiet_se > CHATTER_GROWTH`` = 0.1 /s, above 0.1 /s with 97.5 % confidence). The noisy run's own fit
-cannot tell: a closed loop's noise floor, lifted above 1 um by sensor noise x10, scatters from window to window,
-and its fitted slope was 0.7 +- 0.2 /s over the third second of runs whose RMS stays flat over 10 s. The 1 um
-floor: the entry transient starts every run at micrometres, so a linear instability is above it in the steady
-window; what grows below it is a valve's dead-band limit cycle building up at nanometres (the realistic rig's
-LQG at 2000 rpm, 2 x the floor, mid-span: 6 nm, growing at 0.15 /s), not chatter; its growth is in the
-``growth_quiet`` column. Without the quiet twin: ``growth - 2 growth_se > CHATTER_GROWTH`` at an RMS above 1 um.
+``chatter``: the tool left the cut or the damage limit ended the run, or the vibration is sustained in the
+steady window at an RMS above ``CHATTER_RMS_UM`` = 1 um: it grows, or it stays, and does not die out. Chatter is a
+self-excited vibration, which sensor noise does not cause: with ``noise_floor`` (the default) it is read from the
+run's quiet twin (the same run without sensor noise, where nothing excites the loop but the cut itself). A run
+whose quiet twin is above 1 um in the steady window chatters unless that vibration decays faster than
+``CHATTER_GROWTH`` = 0.1 /s with 97.5 % confidence (``growth_quiet + 2 growth_quiet_se < -CHATTER_GROWTH``): what
+is left of the entry transient then dies out. A sustained vibration is chatter whether it grows (a linear
+instability) or has stopped growing: a saturated actuator or the tool's loss of contact bounds chatter in a limit
+cycle (the realistic rig's LQG with the holder body 20 % stiffer, 1800 rpm, 2 x the floor, mid-span: 5.8 um RMS,
+growth 0.013 +- 0.006 /s, the amplifier at its limit in 40 % of the steps), and a slow instability grows too slowly
+to be told from one in a 1 s window (the passive holder with the bar 20 % softer: 2.7 um, 0.069 +- 0.004 /s).
+The noisy run's own fit cannot tell chatter from noise: a closed loop's noise floor, lifted above 1 um by sensor
+noise x10, scatters from window to window, and its fitted slope was 0.7 +- 0.2 /s over the third second of runs
+whose RMS stays flat over 10 s. The 1 um floor: the entry transient starts every run at micrometres, so chatter
+is above it in the steady window; what lives below it is a valve's dead-band limit cycle at nanometres (the
+realistic rig's LQG at 2000 rpm, 2 x the floor, mid-span: 6 nm, growing at 0.15 /s), not chatter; its growth is in
+the ``growth_quiet`` column. Without the quiet twin the same rule reads the noisy run (``rms_um``, ``growth``,
+``growth_se``), and a noise floor above 1 um then counts as chatter: it cannot be told from a limit cycle there.
 
 Per policy: the mean and standard deviation of each metric over the runs, and the fraction of runs without
 chatter.
@@ -83,10 +90,12 @@ __all__ = [
     "without_sensor_noise",
 ]
 
-#: Growth rate above which a run counts as chatter [1/s] (the default condition grows at about 1.75 /s).
+#: Decay rate a vibration above ``CHATTER_RMS_UM`` must beat, with 97.5 % confidence, not to count as chatter
+#: [1/s] (module docstring; the passive default condition grows at about 1.75 /s, a stable cut's entry transient
+#: decays at several /s).
 CHATTER_GROWTH = 0.1
-#: ... and whose RMS in the steady window exceeds this [um] (module docstring): below it a noisy run's "growth"
-#: is the fit to its sensor-noise floor, and a quiet twin's a valve's dead-band limit cycle building up.
+#: RMS in the steady window above which a sustained vibration is chatter [um] (module docstring): below it lives a
+#: valve's dead-band limit cycle, at nanometres.
 CHATTER_RMS_UM = 1.0
 #: Metrics of a run, in table order (steady window first, then the transient).
 METRICS = (
@@ -156,18 +165,23 @@ def _run_metrics(
     }
 
 
-def _grows(g: float, se: float) -> bool:
-    return math.isfinite(g) and math.isfinite(se) and g - 2.0 * se > CHATTER_GROWTH
+def _dies_out(g: float, se: float) -> bool:
+    """Growth rate ``g`` +- ``se`` [1/s] below ``-CHATTER_GROWTH`` with 97.5 % confidence: the vibration decays
+    (a NaN fit, a window too short to fit, proves nothing and does not)."""
+    return math.isfinite(g) and math.isfinite(se) and g + 2.0 * se < -CHATTER_GROWTH
 
 
 def is_chatter(m: Mapping[str, Any]) -> bool:
     """The chatter rule of the module docstring on one run's metrics (with ``left_cut`` and ``terminated``; the
-    quiet twin's ``growth_quiet``, ``growth_quiet_se``, ``rms_quiet_um`` when they are not NaN)."""
+    quiet twin's ``growth_quiet``, ``growth_quiet_se``, ``rms_quiet_um`` when they are not NaN): the tool left the
+    cut or the run ended, or the steady RMS is above ``CHATTER_RMS_UM`` and does not die out."""
     if m["terminated"] or m["left_cut"]:
         return True
     if math.isfinite(float(m.get("rms_quiet_um", math.nan))):
-        return m["rms_quiet_um"] > CHATTER_RMS_UM and _grows(float(m["growth_quiet"]), float(m["growth_quiet_se"]))
-    return _grows(float(m["growth"]), float(m["growth_se"])) and m["rms_um"] > CHATTER_RMS_UM
+        rms_um, g, se = float(m["rms_quiet_um"]), float(m["growth_quiet"]), float(m["growth_quiet_se"])
+    else:
+        rms_um, g, se = float(m["rms_um"]), float(m["growth"]), float(m["growth_se"])
+    return rms_um > CHATTER_RMS_UM and not _dies_out(g, se)
 
 
 def without_sensor_noise(p: TurningParams) -> TurningParams:

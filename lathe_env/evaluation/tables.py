@@ -211,9 +211,10 @@ def protocol_text(proto: EvalProtocol, reduced: bool) -> str:
         "(`sat_frac`); sat own range: fraction of control steps with the policy's action at the end of its own "
         "range, action +-1 = the env's `action_volts` (`own_sat_frac`);\n"
         f"- no chatter: runs without chatter [%]; chatter = the tool left the cut, or the damage limit ended the "
-        f"run, or the quiet twin's vibration grows in the steady window (growth rate > {CHATTER_GROWTH:g} 1/s with "
-        f"97.5 % confidence, at an RMS above {CHATTER_RMS_UM:g} um: sensor noise does not cause chatter, a noisy "
-        "run's fit to its noise floor scatters, and below 1 um what grows is a dead-band limit cycle);\n"
+        f"run, or the quiet twin's vibration is sustained in the steady window at an RMS above {CHATTER_RMS_UM:g} "
+        f"um: growing or steady, not decaying faster than {CHATTER_GROWTH:g} 1/s with 97.5 % confidence (a "
+        "saturated limit cycle is chatter too; sensor noise does not cause chatter, and below 1 um lives a "
+        "dead-band limit cycle);\n"
         "- RMS vs passive, RMS vs the best baseline: change of the mean steady RMS against the passive holder and "
         "against the model-based or PID baseline with the lower mean steady RMS [%].\n"
     )

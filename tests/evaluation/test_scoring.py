@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import math
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -366,7 +368,7 @@ def test_noise_x10_floor_is_not_chatter_and_quiet_twin_is_recorded() -> None:
     really grows is still chatter."""
     from agents.pid import CascadePID
     from lathe_env import default_params
-    from lathe_env.evaluation.scoring import CHATTER_RMS_UM, _grows
+    from lathe_env.evaluation.scoring import CHATTER_RMS_UM, _dies_out
 
     p = default_params()
 
@@ -383,7 +385,7 @@ def test_noise_x10_floor_is_not_chatter_and_quiet_twin_is_recorded() -> None:
     settled = [r for r in res.runs if r["growth_quiet"] < -2.0]
     assert len(settled) >= 6
     assert all(r["rms_quiet_um"] < 0.01 * r["rms_um"] for r in settled)
-    noisy_fit = [_grows(r["growth"], r["growth_se"]) and r["rms_um"] > CHATTER_RMS_UM for r in res.runs]
+    noisy_fit = [r["rms_um"] > CHATTER_RMS_UM and not _dies_out(r["growth"], r["growth_se"]) for r in res.runs]
     assert any(noisy_fit)  # what the quiet twin is for
     long = evaluate(CascadePID(p), dataclasses.replace(proto, episode_s=10.0, steady_s=5.0), variation=loud)
     assert not any(r["chatter"] for r in long.runs)
@@ -394,17 +396,88 @@ def test_noise_x10_floor_is_not_chatter_and_quiet_twin_is_recorded() -> None:
 
 
 def test_chatter_rule_on_the_quiet_twin() -> None:
-    """Growth of the quiet twin is chatter above 1 um (a linear instability starts from the entry transient's
-    micrometres), not a dead-band limit cycle building up at nanometres; leaving the cut always is; without a
-    quiet twin the noisy run's fit decides."""
-    from lathe_env.evaluation.scoring import is_chatter
+    """A quiet twin's vibration above 1 um is chatter unless it dies out (decays faster than 0.1 /s with 97.5 %
+    confidence): growing, or held in a saturated limit cycle. Below 1 um a dead-band limit cycle building up at
+    nanometres is not; leaving the cut always is; without a quiet twin the noisy run is read the same way.
+    The cases are runs of the shipped v1 tables (results/v1/robustness_runs.csv)."""
+    from lathe_env.evaluation.scoring import CHATTER_GROWTH, is_chatter
 
     base = {"terminated": False, "left_cut": False, "rms_um": 0.008, "growth": 0.9, "growth_se": 0.2}
     limit_cycle = {**base, "rms_quiet_um": 0.0057, "growth_quiet": 0.154, "growth_quiet_se": 0.0065}
-    assert not is_chatter(limit_cycle)
-    assert is_chatter({**limit_cycle, "rms_quiet_um": 2.0})
-    assert not is_chatter({**limit_cycle, "rms_quiet_um": 2.0, "growth_quiet": 0.11})  # not significant
+    assert not is_chatter(limit_cycle)  # the LQG's 6 nm dead-band cycle at 2000 rpm, 2 x the floor
+    assert is_chatter({**limit_cycle, "rms_quiet_um": 2.0})  # the same growth at 2 um: a linear instability
     assert is_chatter({**limit_cycle, "left_cut": True})
+    # the LQG with the holder body 20 % stiffer (k_b +20 %), 1800 rpm, 2 x the floor, mid-span: a saturated
+    # limit cycle at 5.8 um, flat
+    saturated = {**base, "rms_um": 5.81, "rms_quiet_um": 5.81, "growth_quiet": 0.013, "growth_quiet_se": 0.006}
+    assert is_chatter(saturated)
+    # the passive holder with the bar 20 % softer (k_ws -20 %), 1200 rpm, 1.2 x the floor: a slow instability,
+    # 0.069 +- 0.004 /s
+    assert is_chatter({**saturated, "rms_quiet_um": 2.66, "growth_quiet": 0.069, "growth_quiet_se": 0.004})
+    # what is left of an entry transient that dies out is not chatter, at any size, and the margin is the
+    # decay rate's 97.5 % bound
+    decaying = {**saturated, "growth_quiet": -2.2, "growth_quiet_se": 0.05}
+    assert not is_chatter(decaying)
+    edge = -CHATTER_GROWTH - 2 * 0.01
+    assert not is_chatter({**saturated, "growth_quiet": edge - 1e-3, "growth_quiet_se": 0.01})
+    assert is_chatter({**saturated, "growth_quiet": edge + 1e-3, "growth_quiet_se": 0.01})
+    assert is_chatter({**saturated, "growth_quiet": math.nan, "growth_quiet_se": math.nan})  # no fit, no proof
     noisy_only = {**base, "rms_quiet_um": math.nan, "growth_quiet": math.nan, "growth_quiet_se": math.nan}
     assert not is_chatter(noisy_only)  # 8 nm
     assert is_chatter({**noisy_only, "rms_um": 3.0})
+    assert not is_chatter({**noisy_only, "rms_um": 3.0, "growth": -2.2, "growth_se": 0.05})
+
+
+RESULTS = Path(__file__).resolve().parents[2] / "results"
+#: Every shipped table of runs the chatter rule decides (benchmark and robustness, both rig versions).
+SHIPPED_RUNS = sorted(RESULTS.glob("**/*_runs.csv"))
+
+
+def _shipped_rows(path: Path) -> list[dict[str, Any]]:
+    """The runs of a shipped CSV with the chatter rule's inputs as numbers and flags."""
+    rows = []
+    with path.open(newline="") as f:
+        for r in csv.DictReader(f):
+            m: dict[str, Any] = dict(r)
+            for k in (
+                "rms_um",
+                "rms_quiet_um",
+                "growth",
+                "growth_se",
+                "growth_quiet",
+                "growth_quiet_se",
+                "b0",
+                "b_lim",
+            ):
+                m[k] = float(r[k])
+            for k in ("left_cut", "terminated", "chatter"):
+                m[k] = r[k] == "True"
+            rows.append(m)
+    return rows
+
+
+def test_shipped_tables_are_decided_by_the_chatter_rule() -> None:
+    """Every run of every shipped runs CSV carries the verdict of today's rule (a changed rule needs its tables
+    rerun, or they report what the rule no longer says)."""
+    from lathe_env.evaluation.scoring import is_chatter
+
+    assert len(SHIPPED_RUNS) >= 4
+    for path in SHIPPED_RUNS:
+        rows = _shipped_rows(path)
+        stale = [r for r in rows if r["chatter"] != is_chatter(r)]
+        assert not stale, f"{path.relative_to(RESULTS)}: {len(stale)} of {len(rows)} runs, first {stale[0]}"
+
+
+@pytest.mark.parametrize("table", ["benchmark_runs.csv", "v1/benchmark_runs.csv"])
+def test_passive_verdicts_are_the_analytic_lobes(table: str) -> None:
+    """The passive holder chatters exactly where the analytic boundary says it must, b0 > b_lim (section 2), on
+    every benchmark run of the rig, a slow instability 0.3 % beyond the boundary included (v1: 1200 rpm, 1.6 x the
+    floor, mid-span, 0.039 /s, which a rule that waits for growth above 0.1 /s missed). Runs within 1e-4 of the
+    boundary, where the vibration neither grows nor decays, may go either way."""
+    from lathe_env.evaluation.scoring import is_chatter
+
+    rows = [r for r in _shipped_rows(RESULTS / table) if r["policy"] == "passive"]
+    decided = [r for r in rows if abs(r["b0"] / r["b_lim"] - 1.0) > 1e-4]
+    assert len(decided) >= 0.9 * len(rows)
+    assert [is_chatter(r) for r in decided] == [r["b0"] > r["b_lim"] for r in decided]
+    assert sum(r["b0"] > r["b_lim"] for r in decided) >= 18
