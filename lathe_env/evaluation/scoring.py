@@ -48,10 +48,11 @@ run's quiet twin (the same run without sensor noise, where nothing excites the l
 whose quiet twin is above 1 um in the steady window chatters unless that vibration decays faster than
 ``CHATTER_GROWTH`` = 0.1 /s with 97.5 % confidence (``growth_quiet + 2 growth_quiet_se < -CHATTER_GROWTH``): what
 is left of the entry transient then dies out. A sustained vibration is chatter whether it grows (a linear
-instability) or has stopped growing: a saturated actuator or the tool's loss of contact bounds chatter in a limit
-cycle (the realistic rig's LQG with the holder body 20 % stiffer, 1800 rpm, 2 x the floor, mid-span: 5.8 um RMS,
-growth 0.013 +- 0.006 /s, the amplifier at its limit in 40 % of the steps), and a slow instability grows too slowly
-to be told from one in a 1 s window (the passive holder with the bar 20 % softer: 2.7 um, 0.069 +- 0.004 /s).
+instability) or has stopped growing: a saturated actuator bounds chatter in a limit cycle (the realistic rig's
+LQG with the holder body 20 % stiffer, 1800 rpm, 2 x the floor, mid-span: 5.8 um RMS, growth 0.013 +- 0.006 /s,
+the amplifier at its limit in 40 % of the steps), and a slow instability grows too little in a 1 s window to be
+told from a limit cycle (the passive holder with the bar 20 % softer, 1200 rpm, 1.2 x the floor: 2.7 um,
+0.069 +- 0.004 /s).
 The noisy run's own fit cannot tell chatter from noise: a closed loop's noise floor, lifted above 1 um by sensor
 noise x10, scatters from window to window, and its fitted slope was 0.7 +- 0.2 /s over the third second of runs
 whose RMS stays flat over 10 s. The 1 um floor: the entry transient starts every run at micrometres, so chatter
