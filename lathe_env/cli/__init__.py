@@ -16,6 +16,7 @@ Commands (one ``@dataclass`` config each; ``python train.py COMMAND --help`` lis
     python train.py demo [--out results]
     python train.py rig-report [--out results/v1] [--seconds 1] [--bias-seconds 10] [--bias 0.02]
     python train.py response [--out results/v1] [--models models] [--version 0|1]
+    python train.py headroom [--runs A_runs.csv,B_runs.csv] [--baseline lqg] [--out results/v1/headroom.md]
 
 ``evaluate`` scores one policy with :func:`lathe_env.evaluation.evaluate` and writes ``OUT/eval_<name>.csv``;
 ``benchmark`` scores the passive holder, the cascade PID and every SB3 model under ``--models`` and writes
@@ -28,7 +29,9 @@ passive and PID, the depth that holds over the whole bar) and simulates one pass
 ``demo`` draws the passive reference (lobes, Fig. 8, ``summary.md``); ``rig-report`` shows what the PID puts on the
 realistic rig's hardware and what each of its nonidealities costs (``OUT/rig_report.md``); ``response`` draws
 the PID, the LQG and every trained model of a rig as linear laws (frequency responses, closed-loop compliance,
-analytic limits: ``OUT/response.md``, ``OUT/response.png``). Every result file is
+analytic limits: ``OUT/response.md``, ``OUT/response.png``); ``headroom`` splits every policy's mean steady RMS
+on the shipped per-run tables into the noise it feeds back where the passive machine survives, the vibration it
+holds and its chatter runs (``results/v1/headroom.md``). Every result file is
 written atomically (temporary file in the same folder, then :func:`os.replace`). The same commands are the console
 script ``lathe-env``.
 
@@ -52,6 +55,7 @@ from lathe_env.cli import (
     benchmark,
     demo,
     evaluate,
+    headroom,
     lobes,
     response,
     rig_report,
@@ -81,6 +85,7 @@ COMMANDS: dict[str, tuple[type, Callable[[Any, Sequence[str]], int]]] = {
     "demo": (demo.DemoArgs, demo.run),
     "rig-report": (rig_report.RigReportArgs, rig_report.run),
     "response": (response.ResponseArgs, response.run),
+    "headroom": (headroom.HeadroomArgs, headroom.run),
 }
 
 

@@ -7,7 +7,9 @@
 * :mod:`~lathe_env.evaluation.robustness`: the robustness set (plant errors, the policy unchanged) and the held-out
   grid;
 * :mod:`~lathe_env.evaluation.stability_maps`: the simulated stability boundary of any policy;
-* :mod:`~lathe_env.evaluation.tables`: the benchmark's Markdown tables and CSV.
+* :mod:`~lathe_env.evaluation.tables`: the benchmark's Markdown tables and CSV;
+* :mod:`~lathe_env.evaluation.headroom`: where a policy's steady RMS comes from (noise fed back, vibration held,
+  chatter), read from the per-run tables.
 """
 
 from lathe_env.evaluation.bar_pass import PassResult, simulate_pass
