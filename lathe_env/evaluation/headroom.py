@@ -7,9 +7,10 @@ split in three, and the mean in three parts that add up to it::
     mean = (1/N) sum_{r in S} rms_r  +  (1/N) sum_{r in U} rms_r  +  (1/N) sum_{r in C} rms_r
 
 - ``S``, *passive survives*: the passive twin does not chatter and neither does the policy. There is no vibration
-  to suppress (the passive twin's steady RMS is the entry transient's tail, below 1e-6 um on the shipped tables),
-  and what the policy shows is what it makes: its sensors' noise fed back and, on the realistic rig, the valve's
-  play (the run's quiet RMS, without sensor noise, separates the two).
+  to suppress but the entry transient's tail (the passive twin's steady RMS: 0.03 um on average over these runs
+  of the v1 benchmark, from slow decays near the passive limit), and what the policy shows beyond it is what it
+  makes: its sensors' noise fed back and, on the realistic rig, the valve's play (the run's quiet RMS, without
+  sensor noise, separates the two).
 - ``U``, *held*: the passive twin chatters, the policy does not: the vibration the policy suppresses and what it
   leaves.
 - ``C``, *policy chatters*: the chatter rule of :mod:`lathe_env.evaluation.scoring` counts the run.
