@@ -83,7 +83,10 @@ def _flag(value: str, what: str) -> bool:
 
 
 def _float(value: str, what: str) -> float:
-    x = float(value)
+    try:
+        x = float(value)
+    except ValueError:
+        x = math.nan
     if not math.isfinite(x):
         raise ValueError(f"{what}: not a finite number: {value!r}")
     return x
@@ -97,7 +100,12 @@ def rms_sources(rows: Sequence[dict[str, str]], reference: str = "passive") -> l
         # (a column a table does not have is the same for all its runs: tables of several files mix)
         return tuple(r.get(c, "") for c in RUN_KEY)
 
-    twins = {key(r): r for r in rows if r["policy"] == reference}
+    twins: dict[tuple[str, ...], dict[str, str]] = {}
+    for r in rows:
+        if r["policy"] == reference:
+            if key(r) in twins:
+                raise ValueError(f"two {reference!r} runs at {key(r)}: the tables hold the same run twice")
+            twins[key(r)] = r
     groups: dict[tuple[str, str], list[dict[str, str]]] = {}
     for r in rows:
         groups.setdefault((r["policy"], r["grid"]), []).append(r)

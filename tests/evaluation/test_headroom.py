@@ -93,6 +93,9 @@ def test_errors_name_what_is_wrong(tmp_path: Path) -> None:
     bad.write_text(bad.read_text(encoding="utf-8").replace("False", "maybe"), encoding="utf-8")
     with pytest.raises(ValueError, match=r"chatter must be True or False, got 'maybe'"):
         rms_sources(read_runs([bad]))
+    twice = _write(tmp_path / "twice.csv", [("", "passive", 1200, 0.1, False)])
+    with pytest.raises(ValueError, match="two 'passive' runs at"):
+        rms_sources(read_runs([twice, twice]))
     nan = _write(tmp_path / "nan.csv", [("", "passive", 1200, math.nan, False), ("", "ctl", 1200, 0.3, False)])
     with pytest.raises(ValueError, match="not a finite number"):
         rms_sources(read_runs([nan]))
