@@ -43,7 +43,8 @@ REQUIRED = ("policy", "rms_um", "rms_quiet_um", "chatter")
 @dataclass(frozen=True)
 class RmsSources:
     """One policy on one protocol grid (module docstring); RMS figures in um, the parts are contributions to
-    ``mean`` (they add up to it), ``quiet_S`` the mean quiet RMS over the runs of ``S``."""
+    ``mean`` (they add up to it); ``quiet_S`` the quiet RMS of the runs of ``S`` as the same contribution
+    (summed over ``S``, over all ``n`` runs), comparable with ``part_S``."""
 
     policy: str
     grid: str
@@ -137,7 +138,7 @@ def rms_sources(rows: Sequence[dict[str, str]], reference: str = "passive") -> l
         mean = sum(_float(r["rms_um"], policy) for r in runs) / n
         src = RmsSources(
             policy=policy, grid=grid, n=n, mean=mean, n_S=counts["S"], part_S=parts["S"],
-            quiet_S=quiet_S / counts["S"] if counts["S"] else math.nan, n_U=counts["U"], part_U=parts["U"],
+            quiet_S=quiet_S / n, n_U=counts["U"], part_U=parts["U"],
             n_C=counts["C"], part_C=parts["C"], switch_bound=mean - saved / n,
         )  # fmt: skip
         out.append(src)
@@ -153,7 +154,7 @@ def sources_table(sources: Sequence[RmsSources], baseline: str | None = None) ->
     (a policy name) the mean's and the switch bound's change against that policy's mean on the same grid."""
     base = {s.grid: s.mean for s in sources if s.policy == baseline}
     head = (
-        "| grid | policy | runs | mean RMS [um] | passive survives: runs, part [um], quiet RMS [um] "
+        "| grid | policy | runs | mean RMS [um] | passive survives: runs, part [um], its quiet part [um] "
         "| held: runs, part [um] | policy chatters: runs, part [um] | switch bound [um] |"
     )
     if base:

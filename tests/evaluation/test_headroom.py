@@ -46,7 +46,7 @@ def test_hand_computed_parts(tmp_path: Path) -> None:
     assert ctl.grid == "bench" and ctl.n == 3 and (ctl.n_S, ctl.n_U, ctl.n_C) == (1, 1, 1)
     assert ctl.mean == pytest.approx(7.7 / 3)
     assert (ctl.part_S, ctl.part_U, ctl.part_C) == pytest.approx((0.1, 0.4 / 3, 7.0 / 3))
-    assert ctl.quiet_S == pytest.approx(0.03)
+    assert ctl.quiet_S == pytest.approx(0.03 / 3)
     assert ctl.switch_bound == pytest.approx((7.7 - 0.2) / 3)
 
 
