@@ -45,10 +45,10 @@ def run(cfg: HeadroomArgs, argv: Sequence[str]) -> int:
         "Each run against its passive twin (same condition, plant error and seed). *Passive survives*: neither "
         "chatters, the policy's RMS there is what it makes (sensor noise fed back; the quiet part, the same runs "
         "without sensor noise, is the valve's play). *Held*: the passive twin chatters, the policy does not. "
-        "*Policy chatters*: the chatter rule counts the run. A part is its runs' RMS summed over all runs of the grid: the three add "
-        "up to the mean. *Switch bound*: the mean if the policy were silent (the passive twin's RMS) on every run "
-        "of *passive survives* where that is the smaller; an oracle (it knows each run's plant and outcome), a "
-        "bound on what engaging only where the cut needs it could gain, not a controller "
+        "*Policy chatters*: the chatter rule counts the run. A part is its runs' RMS summed over all runs of the "
+        "grid: the three add up to the mean. *Switch bound*: the mean if the policy were silent (the passive "
+        "twin's RMS) on every run of *passive survives* where that is the smaller; an oracle (it knows each run's"
+        " plant and outcome), a bound on what engaging only where the cut needs it could gain, not a controller "
         "(`lathe_env.evaluation.headroom`).\n\n" + table
     )
     Path(cfg.out).parent.mkdir(parents=True, exist_ok=True)
