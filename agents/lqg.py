@@ -69,7 +69,7 @@ import math
 import os
 from collections import OrderedDict
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -91,7 +91,6 @@ __all__ = [
     "DelayedModel",
     "LQGDesign",
     "LQGWeights",
-    "QuietBelow",
     "default_weights",
     "delayed_model",
     "design",
@@ -146,30 +145,6 @@ class LQGWeights:
         """Weights from a JSON file with a ``weights`` object (written by :func:`tune`)."""
         with open(path, encoding="utf-8") as fh:
             return cls(**{k: float(v) for k, v in json.load(fh)["weights"].items()})
-
-
-@dataclass(frozen=True)
-class QuietBelow:
-    """Where the nominal passive cut is far inside its limit, a quieter filter (an option of :class:`LQG`).
-
-    At a condition whose width of cut is below ``margin`` times the nominal machine's passive limit there
-    (``b0 < margin * b_lim(rpm)``, :func:`lathe_env.stability.b_lim` at the tool's position), the design uses
-    ``force_noise`` [N] for the Kalman filter's process noise instead of the weights' own. There the cut is
-    stable without control, and the filter's gain only feeds the sensors' noise to the valve: a smaller assumed
-    force makes a slower filter that passes less of it (the steady RMS of such a run is what the controller
-    makes, :mod:`lathe_env.evaluation.headroom`). ``margin`` < 1 keeps a plant error of the robustness set's size
-    (+-20 %) on the stable side of the passive limit, where a slow filter is still safe.
-    """
-
-    margin: float = 0.5
-    force_noise: float = 0.03
-
-    def __post_init__(self) -> None:
-        if not (isinstance(self.margin, int | float) and math.isfinite(self.margin) and 0 < self.margin < 1):
-            raise ValueError(f"QuietBelow.margin must be a number in (0, 1), got {self.margin!r}")
-        fn = self.force_noise
-        if not (isinstance(fn, int | float) and math.isfinite(fn) and fn > 0):
-            raise ValueError(f"QuietBelow.force_noise must be a finite number > 0, got {fn!r}")
 
 
 def default_weights(version: int = 0) -> LQGWeights:
@@ -415,20 +390,12 @@ class LQG:
         whose modes at the scheduled position it takes).
     weights:
         Design weights; default: those :func:`tune` chose for the rig version (:func:`default_weights`).
-    quiet:
-        Optional: a quieter filter where the nominal passive cut is far inside its limit (:class:`QuietBelow`);
-        None (default): the same weights at every condition.
     """
 
-    def __init__(
-        self, params: TurningParams | None = None, weights: LQGWeights | None = None, quiet: QuietBelow | None = None
-    ) -> None:
+    def __init__(self, params: TurningParams | None = None, weights: LQGWeights | None = None) -> None:
         self.params = default_params() if params is None else params
         self.version = self.params.version
         self.weights = default_weights(self.version) if weights is None else weights
-        self.quiet = quiet
-        self._quiet_weights = None if quiet is None else replace(self.weights, force_noise=quiet.force_noise)
-        self._quiet_at: dict[tuple[float, float, float | None], bool] = {}
         self.u_max = self.params.valve.u_max
         self.i_scale = self.params.valve.u_max / self.params.valve.R
         self._scheduled: list[tuple[float, float, float | None]] = []
@@ -446,34 +413,21 @@ class LQG:
         cond = (round(float(rpm), 6), round(float(b0) * 1e9) / 1e9, None if position is None else round(position, 6))
         if self.version == 0:
             cond = (cond[0], cond[1], None)
-        weights = self.weights_for(*cond)
-        key = (self.params, weights, cond)
+        key = (self.params, self.weights, cond)
         if key in _DESIGNS:
             _DESIGNS.move_to_end(key)
         else:
-            _DESIGNS[key] = design(self.machine(*cond), weights)
+            _DESIGNS[key] = design(self.machine(*cond), self.weights)
             if len(_DESIGNS) > DESIGN_CACHE:
                 _DESIGNS.popitem(last=False)
         return _DESIGNS[key]
 
-    def weights_for(self, rpm: float, b0: float, position: float | None = None) -> LQGWeights:
-        """The weights of the design at a condition: :attr:`weights`, or with :attr:`quiet` its quieter filter
-        where ``b0`` is below ``quiet.margin`` times the nominal passive limit there (:class:`QuietBelow`)."""
-        if self.quiet is None or self._quiet_weights is None:
-            return self.weights
-        cond = (rpm, b0, position)
-        if cond not in self._quiet_at:  # (one passive limit per condition: the schedule asks every episode)
-            from lathe_env.analysis.frequency import b_lim
-
-            limit = float(b_lim(self.machine(rpm, b0, position), rpm))
-            self._quiet_at[cond] = b0 < self.quiet.margin * limit
-        return self._quiet_weights if self._quiet_at[cond] else self.weights
-
     @property
     def designs(self) -> dict[tuple[float, float, float | None], LQGDesign]:
         """The cached designs of this LQG's machine and weights, by condition ``(rpm, b0, position)``."""
-        own = (self.weights, self._quiet_weights)
-        return {c: d for (p, w, c), d in _DESIGNS.items() if w in own and (p is self.params or p == self.params)}
+        return {
+            c: d for (p, w, c), d in _DESIGNS.items() if w == self.weights and (p is self.params or p == self.params)
+        }
 
     def discrete_state_space(self) -> StateSpace:
         """The design at ``params``' own condition (:class:`lathe_env.stability.LinearController`)."""

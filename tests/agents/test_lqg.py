@@ -4,14 +4,13 @@ shift's cancellation and the errors of bad input."""
 
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from agents.lqg import LQG, LQGWeights, QuietBelow, delayed_model, design
+from agents.lqg import LQG, LQGWeights, delayed_model, design
 from lathe_env import stability
 from lathe_env.evaluation import run_lockstep
 from lathe_env.params import TurningParams, default_params
@@ -272,54 +271,3 @@ def test_the_riccati_fallback_solves_where_the_schur_solver_gives_up(monkeypatch
         poles = stability.closed_loop_poles(hard, d)
         assert np.max(np.abs(poles)) <= 1.0 + 1e-9
         assert float(stability.b_lim(hard, 1600.0, controller=d, df_hz=0.25)) > 1.49e-4
-
-
-def test_quiet_below_is_checked() -> None:
-    for bad in (0.0, 1.0, -0.5, float("nan")):
-        with pytest.raises(ValueError, match=r"QuietBelow\.margin must be a number in"):
-            QuietBelow(margin=bad)
-    with pytest.raises(ValueError, match=r"QuietBelow\.force_noise must be a finite number > 0"):
-        QuietBelow(force_noise=0.0)
-
-
-def test_quiet_below_takes_the_quiet_filter_where_the_passive_margin_is_large() -> None:
-    """The decision is its definition, ``b0 < margin * b_lim`` on the nominal machine at the tool's position
-    (the analytic passive limit computed here); the quiet design differs in its filter only (same LQR gain,
-    a slower Kalman filter); without the option every condition has the weights' own design."""
-    p = default_params(1)
-    quiet = QuietBelow(margin=0.5, force_noise=0.03)
-    lqg, plain = LQG(p, quiet=quiet), LQG(p)
-    for rpm, b0, pos in ((1600.0, 1.0e-4, 0.1), (1600.0, 3.0e-4, 0.5), (1200.0, 1.05e-4, 0.5)):
-        limit = float(stability.b_lim(bar_at(p, pos).replace(cut=p.cut.replace(rpm=rpm, b0=b0)), rpm))
-        expect_quiet = b0 < 0.5 * limit
-        w = lqg.weights_for(rpm, b0, pos)
-        assert (w.force_noise == 0.03) is expect_quiet and plain.weights_for(rpm, b0, pos) == plain.weights
-        assert w == (replace(lqg.weights, force_noise=0.03) if expect_quiet else lqg.weights)
-    d_q, d_n = lqg.design_for(1600.0, 1.0e-4, 0.1), plain.design_for(1600.0, 1.0e-4, 0.1)
-    assert lqg.weights_for(1600.0, 1.0e-4, 0.1).force_noise == 0.03  # far inside: 0.1 mm against about 1 mm
-    np.testing.assert_allclose(d_q.K, d_n.K)
-    # the law from the acceleration, 10 Hz-1 kHz: more than 10 x smaller (0.042 against 0.97 V/(m/s^2) at 150 Hz)
-    w = 2 * np.pi * np.array([10.0, 150.0, 600.0, 1000.0])
-    assert np.all(np.abs(d_q.frequency_response(w)[0]) < 0.1 * np.abs(d_n.frequency_response(w)[0]))
-    assert lqg.design_for(1600.0, 3.0e-4, 0.5) is plain.design_for(1600.0, 3.0e-4, 0.5)  # beyond the limit: the same
-
-
-def test_the_quiet_filter_feeds_back_less_sensor_noise_and_still_holds_mid_span() -> None:
-    """Near a support (0.1 m, 0.1 mm: a fifth of the passive limit) the shipped LQG's steady RMS is its sensors'
-    noise fed back; the quiet filter there leaves less than a tenth of it. Mid-span beyond the passive limit
-    (0.5 m, 0.3 mm) the option changes nothing: the same RMS, no chatter."""
-    p = default_params(1)
-    runs = []
-    for pos, b0 in ((0.1, 1.0e-4), (0.5, 3.0e-4)):
-        q = bar_at(p, pos)
-        runs.append(q.replace(cut=q.cut.replace(rpm=1600.0, b0=b0), sim=q.sim.replace(episode_s=2.0)))
-    steady: dict[str, list[float]] = {}
-    for name, pol in (("lqg", LQG(p)), ("quiet", LQG(p, quiet=QuietBelow()))):
-        for pos, run in zip((0.1, 0.5), runs, strict=True):
-            rec = run_lockstep(pol, [run], [0], {"start": "entry", "position": pos})
-            v = rec["vibration"][:, 0]
-            steady.setdefault(name, []).append(float(np.sqrt(np.mean(v[-v.shape[0] // 2 :] ** 2))))
-    assert steady["quiet"][0] < 0.1 * steady["lqg"][0]
-    assert steady["lqg"][0] > 1e-10  # the shipped LQG's noise is really there (0.8 nm)
-    assert steady["quiet"][1] == pytest.approx(steady["lqg"][1], rel=1e-9)
-    assert steady["lqg"][1] < 1e-7
