@@ -504,8 +504,24 @@ class EnvBatch:
         statistics). Options: ``start`` (``"entry"`` or ``"steady"``; default the batch's ``start``),
         ``perturbation`` [m] and ``position`` [m from the tailstock end; default the config's]: the workpiece is then
         the bar's there (:func:`lathe_env.workpiece.bar_at`) and, with ``config.traverse``, the tool moves on from it.
+        ``at_position`` [m]: the parameters already hold the bar's modes at that position (an evaluation run's,
+        a plant error perhaps applied to them): reported in ``info`` and observed, the parameters unchanged.
         """
-        start, perturbation, position = parse_reset_options(options, self.config.start)
+        opts = {} if options is None else dict(options)
+        at_position = opts.pop("at_position", None)
+        start, perturbation, position = parse_reset_options(opts, self.config.start)
+        if at_position is not None:
+            # a run whose parameters already hold the bar's modes at a position (an evaluation protocol's run,
+            # perhaps with a plant error on them): the env reports and observes the position and leaves the
+            # parameters as they are (``position`` would recompute the modes and undo the error)
+            if position is not None or self.config.traverse or self.config.randomize is not None:
+                raise ValueError(
+                    "options['at_position'] is for fixed parameters that hold the bar's modes there: not with "
+                    "options['position'], a traverse or a randomised env"
+                )
+            if not (isinstance(at_position, int | float | np.floating) and math.isfinite(float(at_position))):
+                raise ValueError(f"options['at_position'] must be a finite number [m], got {at_position!r}")
+            self.base_params[e].bar.check_position(float(at_position), "options['at_position']")
         if position is None:
             position = self.config.position
         base = self.base_params[e]
@@ -524,6 +540,8 @@ class EnvBatch:
             self.conditions[e] = {"rpm": p.cut.rpm, "b0": p.cut.b0}
             if position is not None:
                 self.conditions[e]["position"] = position
+            elif at_position is not None:
+                self.conditions[e]["position"] = float(at_position)
         # without a position, the parameters' own workpiece values: the defaults are the bar's at DEFAULT_POSITION
         self.position[e] = self.conditions[e].get("position", DEFAULT_POSITION)
         if self.config.traverse:

@@ -125,7 +125,10 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     mode reduced to the cutting point: stiff near the supports, soft mid-span). Without a position the env runs
     the parameters' own workpiece values; the defaults are the bar's at mid-span,
     :data:`lathe_env.workpiece.DEFAULT_POSITION` = 0.5 m, within 0.2 %. ``TurningRandom-v1`` draws the position
-    over the bar's working length (``params.bar.working_range``) at every reset.
+    over the bar's working length (``params.bar.working_range``) at every reset. ``reset(options={"at_position":
+    metres})`` is for parameters that already hold the bar's modes at a position (``bar_at`` applied, perhaps a
+    plant error after it: the evaluation protocols' runs): the env reports and observes that position, what the
+    machine knows, and leaves the parameters as they are.
 
     ``traverse=True`` moves the tool along the bar during the episode at the real feed, ``cut.a0`` [m/rev] x
     ``rpm / 60`` (2.5 mm/s at the defaults), toward the chuck, from the reset's position (default: the start of

@@ -134,8 +134,8 @@ class TurningVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
 
         ``seed``: ``None`` (keep each sub-env's generator; fresh entropy the first time), an int (sub-env ``i``
         gets ``seed + i``) or a list of ``num_envs`` ints or ``None``. Other options go to every reset sub-env
-        (``start``, ``perturbation``, ``position``, as :meth:`TurningEnv.reset`; ``position`` may also be a sequence
-        of ``num_envs`` positions, one per sub-env).
+        (``start``, ``perturbation``, ``position``, ``at_position``, as :meth:`TurningEnv.reset`; ``position`` and
+        ``at_position`` may also be a sequence of ``num_envs`` positions, one per sub-env).
         """
         n = self.num_envs
         if seed is None:
@@ -157,21 +157,21 @@ class TurningVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
                 raise ValueError("options['reset_mask'] must select at least one sub-env")
         if seed is not None:
             self._np_random, self._np_random_seed = seeding.np_random(seeds[0] if isinstance(seeds[0], int) else None)
-        positions = opts.get("position")
-        if positions is not None and np.ndim(positions) == 1:
-            if len(positions) != n:
-                raise ValueError(
-                    f"options['position']: a sequence must have num_envs={n} entries, got {len(positions)}"
-                )
-        else:
-            positions = None  # one position for all (or none): the option goes to every sub-env as it is
+        per_env: dict[str, Any] = {}
+        for name in ("position", "at_position"):
+            values = opts.get(name)
+            if values is not None and np.ndim(values) == 1:
+                if len(values) != n:
+                    raise ValueError(f"options[{name!r}]: a sequence must have num_envs={n} entries, got {len(values)}")
+                per_env[name] = values
+            # (one position for all, or none: the option goes to every sub-env as it is)
         infos: dict[str, Any] = {}
         for i in np.flatnonzero(mask).tolist():
             s = seeds[i]
             if s is not None or self._rngs[i] is None:
                 self._rngs[i] = seeding.np_random(s)[0]
-            if positions is not None:
-                opts["position"] = positions[i]
+            for name, values in per_env.items():
+                opts[name] = values[i]
             _, info = self._batch.reset(i, self._rng(i), opts)
             infos = self._add_info(infos, info, i)
         self._autoreset[mask] = False

@@ -215,7 +215,13 @@ def evaluate(
         seeds = seeds + seeds
     bar = progress_bar(progress, max(q.sim.max_steps for q in plist), f"evaluate {name}")
     on_step = (lambda _k: bar.update(1)) if bar else None
-    rec = run_lockstep(policy, plist, seeds, {"start": proto.start}, on_step, env_kwargs)
+    options: dict[str, Any] = {"start": proto.start}
+    if runs and "position" in runs[0]:
+        # each run's parameters hold the bar's modes at its position (and its plant error): the env is told where
+        # the tool is, so that a scheduled controller and an observed condition see it, without recomputing them
+        at = [r["position"] for r in runs]
+        options["at_position"] = at + at if noise_floor else at
+    rec = run_lockstep(policy, plist, seeds, options, on_step, env_kwargs)
     if bar is not None:
         bar.close()
     p0 = runs[0]["params"]

@@ -5,6 +5,7 @@ shift's cancellation and the errors of bad input."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -271,3 +272,32 @@ def test_the_riccati_fallback_solves_where_the_schur_solver_gives_up(monkeypatch
         poles = stability.closed_loop_poles(hard, d)
         assert np.max(np.abs(poles)) <= 1.0 + 1e-9
         assert float(stability.b_lim(hard, 1600.0, controller=d, df_hz=0.25)) > 1.49e-4
+
+
+def test_the_evaluation_runs_the_design_of_each_runs_position() -> None:
+    """Scored on the realistic rig's protocol, the LQG runs the design of each run's tool position (the bar is
+    10 x stiffer near a support than mid-span): at 100 and 800 mm its own design there, whose steady output is
+    far below the mid-span design's run at the same place (its sensors' noise fed back through a law made for the
+    soft bar)."""
+    from lathe_env.evaluation import EvalProtocol, evaluate
+
+    p = default_params(1)
+    proto = EvalProtocol(
+        rpm_grid=(1600.0,), b_ratios=(0.7,), seeds=(0,), episode_s=1.0, version=1, positions=(0.1, 0.5, 0.8)
+    )
+    lqg = LQG(p)
+    res = evaluate(lqg, proto, noise_floor=False)
+    assert [c[2] for c in lqg._scheduled] == [0.1, 0.5, 0.8]
+    b0 = proto.conditions()[0]["b0"]
+    for x in (0.1, 0.8):
+        assert (1600.0, round(b0 * 1e9) / 1e9, x) in lqg.designs
+    # the mid-span design where the tool is at 100 mm (what a controller that ignored the position would run)
+    class MidSpan(LQG):
+        def schedule(self, rpm: Any, b0: Any, position: Any = None) -> None:
+            super().schedule(rpm, b0, [0.5] * len(rpm))
+
+    mid = evaluate(MidSpan(p), proto, noise_floor=False)
+    u_own = [r["u_rms_V"] for r in res.runs]
+    u_mid = [r["u_rms_V"] for r in mid.runs]
+    assert u_own[0] < 0.7 * u_mid[0] and u_own[2] < 0.7 * u_mid[2]
+    assert u_own[1] == pytest.approx(u_mid[1], rel=1e-12)

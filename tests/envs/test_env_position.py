@@ -131,3 +131,54 @@ def test_v1_runs_two_bar_modes_and_observes_the_second() -> None:
     with pytest.raises(ValueError, match=re.escape("bar.n_modes = 2")):
         p0 = lathe_env.default_params(0)
         gym.make("lathe_env/Turning-v0", params=p0.replace(bar=p0.bar.replace(n_modes=2)), obs="full")
+
+
+def test_at_position_reports_the_position_and_keeps_the_parameters() -> None:
+    """An evaluation run's parameters already hold the bar's modes at its position, and perhaps a plant error
+    after them (here k_ws + 20 %): ``at_position`` reports and observes the position, the parameters stay (a
+    ``position`` option would recompute the modes and undo the error)."""
+    p = bar_at(lathe_env.default_params(1), 0.2)
+    varied = p.replace(mech=p.mech.replace(k_ws=1.2 * p.mech.k_ws))
+    env = gym.make("lathe_env/Turning-v1", params=varied, observe_condition=True)
+    obs, info = env.reset(seed=0, options={"at_position": 0.2})
+    assert info["position"] == 0.2
+    assert _unwrapped_params(env) == varied
+    bar_len = env.unwrapped._batch.bar_len[0]  # type: ignore[attr-defined]
+    assert obs[-1] == pytest.approx(0.2 / bar_len)  # the observed condition: the position over the bar's length
+    _, info = env.reset(seed=0)  # without it, the parameters' own values are reported as mid-span's
+    assert info["position"] == DEFAULT_POSITION
+    env.close()
+
+
+@pytest.mark.parametrize(
+    ("options", "kwargs", "message"),
+    [
+        ({"at_position": 0.2, "position": 0.3}, {}, "not with options['position']"),
+        ({"at_position": 0.2}, {"traverse": True}, "a traverse"),
+        ({"at_position": float("nan")}, {}, "options['at_position'] must be a finite number"),
+        ({"at_position": "mid"}, {}, "options['at_position'] must be a finite number"),
+        ({"at_position": 1.5}, {}, "options['at_position']"),
+    ],
+)
+def test_bad_at_position_is_refused_naming_the_option(
+    options: dict[str, object], kwargs: dict[str, object], message: str
+) -> None:
+    env = gym.make("lathe_env/Turning-v1", **kwargs)
+    with pytest.raises(ValueError, match=re.escape(message)):
+        env.reset(seed=0, options=options)
+    env.close()
+    rand = gym.make("lathe_env/TurningRandom-v1")
+    with pytest.raises(ValueError, match="a randomised env"):
+        rand.reset(seed=0, options={"at_position": 0.2})
+    rand.close()
+
+
+def test_vector_env_takes_one_at_position_per_env() -> None:
+    params = [bar_at(lathe_env.default_params(1), x) for x in (0.1, 0.5, 0.8)]
+    venv = TurningVectorEnv(3, params, version=1)
+    _, info = venv.reset(seed=0, options={"at_position": [0.1, 0.5, 0.8]})
+    np.testing.assert_array_equal(info["position"], [0.1, 0.5, 0.8])
+    assert [venv._batch.params[e] for e in range(3)] == params
+    with pytest.raises(ValueError, match=r"options\['at_position'\]: a sequence must have num_envs=3 entries"):
+        venv.reset(seed=0, options={"at_position": [0.1, 0.5]})
+    venv.close()

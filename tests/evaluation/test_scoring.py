@@ -481,3 +481,33 @@ def test_passive_verdicts_are_the_analytic_lobes(table: str) -> None:
     assert len(decided) >= 0.9 * len(rows)
     assert [is_chatter(r) for r in decided] == [r["b0"] > r["b_lim"] for r in decided]
     assert sum(r["b0"] > r["b_lim"] for r in decided) >= 18
+
+
+class _SchedulingSpy:
+    """Voltage 0, and a record of what :meth:`schedule` was told (the interface of a scheduled controller)."""
+
+    def __init__(self) -> None:
+        self.told: list[tuple[list[float], list[float], list[float] | None]] = []
+
+    def schedule(self, rpm: Any, b0: Any, position: Any = None) -> None:
+        self.told.append((list(rpm), list(b0), None if position is None else list(position)))
+
+    def predict(
+        self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> Any:
+        return np.zeros((np.shape(observation)[0], 1), dtype=np.float32), state
+
+
+def test_a_scheduled_controller_is_told_each_runs_position() -> None:
+    """On the realistic rig's protocol every run's parameters hold the bar's modes at its position; the env is
+    told the position, so a scheduled controller (the LQG) gets each run's own, the noise-free twins' too, and
+    not the parameters' default (mid-span), also under a plant error."""
+    proto = EvalProtocol(
+        rpm_grid=(1500.0,), b_ratios=(0.7,), seeds=(0,), episode_s=0.02, version=1, positions=(0.1, 0.5, 0.8)
+    )
+    spy = _SchedulingSpy()
+    evaluate(spy, proto)
+    assert spy.told[-1][2] == [0.1, 0.5, 0.8] * 2
+    spy = _SchedulingSpy()
+    evaluate(spy, proto, variation=lambda p: p.replace(mech=p.mech.replace(k_ws=1.2 * p.mech.k_ws)), noise_floor=False)
+    assert spy.told[-1][2] == [0.1, 0.5, 0.8]
