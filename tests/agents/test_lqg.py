@@ -291,6 +291,7 @@ def test_the_evaluation_runs_the_design_of_each_runs_position() -> None:
     b0 = proto.conditions()[0]["b0"]
     for x in (0.1, 0.8):
         assert (1600.0, round(b0 * 1e9) / 1e9, x) in lqg.designs
+
     # the mid-span design where the tool is at 100 mm (what a controller that ignored the position would run)
     class MidSpan(LQG):
         def schedule(self, rpm: Any, b0: Any, position: Any = None) -> None:
