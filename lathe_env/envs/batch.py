@@ -522,7 +522,7 @@ class EnvBatch:
             if not (isinstance(at_position, int | float | np.floating) and math.isfinite(float(at_position))):
                 raise ValueError(f"options['at_position'] must be a finite number [m], got {at_position!r}")
             self.base_params[e].bar.check_position(float(at_position), "options['at_position']")
-        if position is None:
+        elif position is None:  # (the env's own position is a default; a run that says where it is wins)
             position = self.config.position
         base = self.base_params[e]
         if position is None and self.config.traverse:

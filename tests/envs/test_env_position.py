@@ -148,6 +148,11 @@ def test_at_position_reports_the_position_and_keeps_the_parameters() -> None:
     _, info = env.reset(seed=0)  # without it, the parameters' own values are reported as mid-span's
     assert info["position"] == DEFAULT_POSITION
     env.close()
+    # the env's own position option is a default: a run that says where it is wins, and keeps its parameters
+    env = gym.make("lathe_env/Turning-v1", params=varied, position=0.6)
+    _, info = env.reset(seed=0, options={"at_position": 0.2})
+    assert info["position"] == 0.2 and _unwrapped_params(env) == varied
+    env.close()
 
 
 @pytest.mark.parametrize(
