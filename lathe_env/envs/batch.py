@@ -507,21 +507,17 @@ class EnvBatch:
         ``at_position`` [m]: the parameters already hold the bar's modes at that position (an evaluation run's,
         a plant error perhaps applied to them): reported in ``info`` and observed, the parameters unchanged.
         """
-        opts = {} if options is None else dict(options)
-        at_position = opts.pop("at_position", None)
-        start, perturbation, position = parse_reset_options(opts, self.config.start)
+        start, perturbation, position, at_position = parse_reset_options(options, self.config.start)
         if at_position is not None:
             # a run whose parameters already hold the bar's modes at a position (an evaluation protocol's run,
             # perhaps with a plant error on them): the env reports and observes the position and leaves the
             # parameters as they are (``position`` would recompute the modes and undo the error)
-            if position is not None or self.config.traverse or self.config.randomize is not None:
+            if self.config.traverse or self.config.randomize is not None:
                 raise ValueError(
                     "options['at_position'] is for fixed parameters that hold the bar's modes there: not with "
-                    "options['position'], a traverse or a randomised env"
+                    "a traverse or a randomised env"
                 )
-            if not (isinstance(at_position, int | float | np.floating) and math.isfinite(float(at_position))):
-                raise ValueError(f"options['at_position'] must be a finite number [m], got {at_position!r}")
-            self.base_params[e].bar.check_position(float(at_position), "options['at_position']")
+            self.base_params[e].bar.check_position(at_position, "options['at_position']")
         elif position is None:  # (the env's own position is a default; a run that says where it is wins)
             position = self.config.position
         base = self.base_params[e]
@@ -541,7 +537,7 @@ class EnvBatch:
             if position is not None:
                 self.conditions[e]["position"] = position
             elif at_position is not None:
-                self.conditions[e]["position"] = float(at_position)
+                self.conditions[e]["position"] = at_position
         # without a position, the parameters' own workpiece values: the defaults are the bar's at DEFAULT_POSITION
         self.position[e] = self.conditions[e].get("position", DEFAULT_POSITION)
         if self.config.traverse:

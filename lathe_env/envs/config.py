@@ -348,16 +348,24 @@ class EnvConfig:
 
 def parse_reset_options(
     options: dict[str, Any] | None, default_start: str = "entry"
-) -> tuple[StartMode, float, float | None]:
-    """``(start, perturbation, position)`` from ``reset(options=...)`` (``position`` ``None`` when not given);
-    unknown keys and bad values raise ``ValueError`` (a position is checked against the bar by the env)."""
+) -> tuple[StartMode, float, float | None, float | None]:
+    """``(start, perturbation, position, at_position)`` from ``reset(options=...)`` (the positions ``None`` when
+    not given; at most one of them); unknown keys and bad values raise ``ValueError`` (a position is checked
+    against the bar by the env)."""
     options = {} if options is None else options
-    unknown = set(options) - {"start", "perturbation", "position"}
+    known = ("start", "perturbation", "position", "at_position")
+    unknown = set(options) - set(known)
     if unknown:
-        raise ValueError(f"unknown reset options {sorted(unknown)}; known: 'start', 'perturbation', 'position'")
-    position = options.get("position")
-    if position is not None and not (_real(position) and math.isfinite(float(position))):
-        raise ValueError(f"options['position'] must be a finite number [m from the tailstock end], got {position!r}")
+        raise ValueError(f"unknown reset options {sorted(unknown)}; known: {', '.join(map(repr, known))}")
+    position, at_position = options.get("position"), options.get("at_position")
+    for name, value in (("position", position), ("at_position", at_position)):
+        if value is not None and not (_real(value) and math.isfinite(float(value))):
+            raise ValueError(f"options[{name!r}] must be a finite number [m from the tailstock end], got {value!r}")
+    if position is not None and at_position is not None:
+        raise ValueError(
+            "options['at_position'] is for fixed parameters that hold the bar's modes there: not with "
+            "options['position']"
+        )
     start = options.get("start", default_start)
     if start not in ("entry", "steady"):
         raise ValueError(f"options['start'] must be 'entry' or 'steady', got {start!r}")
@@ -366,4 +374,9 @@ def parse_reset_options(
         raise ValueError(
             f"options['perturbation'] must be a finite number [m] within +-{MAX_PERTURBATION:g}, got {raw!r}"
         )
-    return cast(StartMode, start), float(raw), None if position is None else float(position)
+    return (
+        cast(StartMode, start),
+        float(raw),
+        None if position is None else float(position),
+        None if at_position is None else float(at_position),
+    )
