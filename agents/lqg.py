@@ -81,7 +81,7 @@ from lathe_env.analysis.frequency import measured_outputs
 from lathe_env.envs.batch import ACC_SCALE, STROKE_SCALE
 from lathe_env.params import TurningParams, default_params
 from lathe_env.plant.maps import step_maps
-from lathe_env.plant.turning import plant_for
+from lathe_env.plant.rigs import plant_for
 from lathe_env.statespace import StateSpace, zero_order_hold
 from lathe_env.workpiece import bar_at
 

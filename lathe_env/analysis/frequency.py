@@ -42,7 +42,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from lathe_env.params import TurningParams
 from lathe_env.plant.maps import step_maps
-from lathe_env.plant.turning import plant_for
+from lathe_env.plant.rigs import plant_for
 from lathe_env.statespace import StateSpace
 
 __all__ = [

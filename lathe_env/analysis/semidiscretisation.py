@@ -23,7 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 from lathe_env.analysis.frequency import LinearController, _controller_loop, b_lim, measured_outputs
 from lathe_env.params import TurningParams
 from lathe_env.plant.maps import step_maps
-from lathe_env.plant.turning import plant_for
+from lathe_env.plant.rigs import plant_for
 
 __all__ = ["sd_b_lim", "sd_spectral_radius", "semi_discretisation_map", "spectral_radius"]
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from lathe_env.analysis.frequency import b_lim
 from lathe_env.params import VERSIONS, TurningParams
-from lathe_env.plant import N_STATES
+from lathe_env.plant.rigs import plant_for, rig_for
 from lathe_env.workpiece import bar_at
 
 __all__ = [
@@ -151,8 +151,11 @@ class RandomConditions:
         if position is not None:
             drawn["position"] = position
         if self.null_bias_range != (0.0, 0.0):
-            if base.version == 0:
-                raise ValueError("randomize.null_bias_range needs the realistic rig (version 1): v0's valve is ideal")
+            if plant_for(base).valve(base) is None:
+                raise ValueError(
+                    "randomize.null_bias_range needs the realistic rig (version 1), or another whose valve has an "
+                    f"input stage: rig {rig_for(base).name}'s valve is ideal"
+                )
             bias = float(rng.uniform(*self.null_bias_range))
             p = p.replace(valve=p.valve.replace(null_bias=bias))
             drawn["null_bias"] = bias
@@ -299,18 +302,22 @@ class EnvConfig:
                     f"params are of rig version {q.version} but the env is version {self.version} (pass "
                     f"version={q.version}, or lathe_env.default_params(version={self.version}))"
                 )
-            if q.version == 1 and q.sim.latency_steps > self.history:
+            rig = rig_for(q)
+            if rig.min_history_is_latency and q.sim.latency_steps > self.history:
                 raise ValueError(
                     f"history = {self.history} is shorter than sim.latency_steps = {q.sim.latency_steps}: the "
                     "observation must hold every command not yet applied"
                 )
             if self.position is not None:
                 q.bar.check_position(self.position, "position")
-            if q.bar.n_modes == 2 and self.obs == "full" and q.version == 0:
-                raise ValueError(
-                    "obs='full' of the idealised rig (version 0) has no place for the bar's second mode: with "
-                    "bar.n_modes = 2 use obs='measured' or the realistic rig (version 1)"
-                )
+            if self.obs == "full":
+                read = {c.a for c in rig.full} | {c.b for c in rig.full}
+                unread = [s for s in plant_for(q).state_names if s not in read]
+                if unread:
+                    raise ValueError(
+                        f"obs='full' of rig {rig.name} has no place for the states {unread} of its plant with "
+                        f"bar.n_modes = {q.bar.n_modes}: use obs='measured' or a rig that observes them"
+                    )
         if self.action_volts is not None:
             u_max = min(q.valve.u_max for q in params)
             if self.action_volts > u_max:
@@ -336,9 +343,7 @@ class EnvConfig:
     @property
     def n_signals(self) -> int:
         """Length of the observation without the programmed condition: the measured history or the state."""
-        if self.version == 0:
-            return 2 * self.history if self.obs == "measured" else N_STATES + 1
-        return 4 * self.history if self.obs == "measured" else N_STATES + 6 + self.history
+        return rig_for(self.version).n_signals(self.obs, self.history)
 
     @property
     def n_obs(self) -> int:

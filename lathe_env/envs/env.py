@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 from lathe_env.envs.batch import ACC_SCALE, OBS_BOUND, POS_SCALE, STROKE_SCALE, VEL_SCALE, EnvBatch
 from lathe_env.envs.config import EnvConfig, RandomConditions
 from lathe_env.envs.render import TraceRenderer
+from lathe_env.envs.task import as_real_actions
 from lathe_env.params import TurningParams, default_params
 from lathe_env.plant import OUT, TurningCore
 
@@ -267,7 +268,7 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             frame = frame.f_back
 
     def step(self, action: Any) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
-        a = np.asarray(action, dtype=np.float64)
+        a = np.asarray(as_real_actions(action), dtype=np.float64)
         if a.size != 1:
             raise ValueError(f"action must have exactly one element (shape (1,)), got shape {a.shape}")
         val = float(a.reshape(-1)[0])

@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 
 from lathe_env.envs.batch import OBS_BOUND, STEP_INFO_KEYS, EnvBatch
 from lathe_env.envs.config import EnvConfig
+from lathe_env.envs.task import as_real_actions
 from lathe_env.params import TurningParams, default_params
 
 __all__ = ["TurningVectorEnv"]
@@ -198,7 +199,7 @@ class TurningVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArr
             raise RuntimeError(
                 f"sub-env {e} ended and autoreset_mode is DISABLED: reset it with options={{'reset_mask': mask}}"
             )
-        self._actions[:] = np.reshape(actions, n)
+        self._actions[:] = np.reshape(as_real_actions(actions, "actions"), n)
         if resetting is not None:
             self._actions[resetting] = 0.0  # ignored: these sub-envs are reset below (may be NaN, say)
         b.set_actions(self._actions)

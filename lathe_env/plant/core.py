@@ -20,8 +20,9 @@ from numpy.typing import NDArray
 from lathe_env.params import TurningParams
 from lathe_env.plant import kernel
 from lathe_env.plant.maps import KERNEL_SCALARS, Discretisation, discretise
+from lathe_env.plant.rigs import plant_for
 from lathe_env.plant.rules import Plant
-from lathe_env.plant.turning import PLANT, plant_for
+from lathe_env.plant.turning import PLANT
 
 __all__ = ["OUT", "PARALLEL_MIN_ENVS", "StartMode", "TurningCore", "out_columns", "simulate"]
 
@@ -79,7 +80,7 @@ class TurningCore:
 
     Each env has its own :class:`TurningParams` (set with :meth:`set_params`); discretisations are cached per
     parameter set, so switching between a few conditions costs one matrix exponential each, once. All envs of a
-    core run the same rig version (its plant, :func:`lathe_env.plant.turning.plant_for`, unless ``plant`` is
+    core run the same rig version (its plant, :func:`lathe_env.plant.rigs.plant_for`, unless ``plant`` is
     given). With ``sim.latency_steps = L`` the voltage given to :meth:`step` acts ``L`` control steps later (the
     DAC is written at the next sample); until then the amplifier holds the earlier commands (0 after a reset).
 

@@ -4,7 +4,8 @@ This module is everything that is specific to the machine: its state names, its 
 exact discretisation of :mod:`lathe_env.plant.maps` uses), where the cutting force acts, what the sensors
 measure, and its nonlinear sub-step rules (the hard limits of :class:`lathe_env.plant.rules.Clamp`). The
 integrator and the kernel (:mod:`lathe_env.plant.kernel`, :class:`lathe_env.plant.core.TurningCore`) read
-the :data:`PLANT` object and do not know which plant they run; a variant of the rig is another such module.
+the :data:`PLANT` object and do not know which plant they run; a variant of the rig is another such module, and
+:mod:`lathe_env.plant.rigs` registers each rig's plants with its sensors and observations.
 
 Model (SI units; paper eqs. 2-14, with the stiffness matrix made symmetric, see below)
 -------------------------------------------------------------------------------------
@@ -53,7 +54,7 @@ Its linear part for the analysis (:func:`analysis_model_v1`) has the input stage
 i_max`` and the stops open. The controller's latency (``sim.latency_steps``) is the core's
 (:class:`lathe_env.plant.core.TurningCore`), not the plant's.
 
-Two bending modes of the bar (``bar.n_modes = 2``, :data:`PLANTS` of either rig)
+Two bending modes of the bar (``bar.n_modes = 2``, the ``*_BAR2`` plants of either rig)
 ---------------------------------------------------------------------------------
 Near the supports the bar's first mode alone is too stiff at the cut (``lathe_env.workpiece``: -31 % of the
 static compliance at 0.1 m, -26 % at 0.7 m). With ``bar.n_modes = 2`` the workpiece at the cut is the sum of two
@@ -87,7 +88,6 @@ __all__ = [
     "N_STATES",
     "N_STATES_V1",
     "PLANT",
-    "PLANTS",
     "PLANT_BAR2",
     "PLANT_V1",
     "PLANT_V1_BAR2",
@@ -102,7 +102,6 @@ __all__ = [
     "linear_model",
     "linear_model_v1",
     "mechanical_matrices",
-    "plant_for",
     "static_equilibrium",
     "stop_v1",
     "valve_v1",
@@ -284,8 +283,10 @@ def static_equilibrium(p: TurningParams) -> tuple[FloatArray, float]:
         K[1, 1] += 1.0 / (1.0 / m.k_ws + 1.0 / m.k_ws2) - m.k_ws
     F0 = p.cut.b0 * p.cut.k_s * p.cut.a0
     q = np.linalg.solve(K[:3, :3], np.array([-F0, F0, 0.0]))
-    n = (N_STATES_V1 if p.version == 1 else N_STATES) + (2 if two else 0)
-    x = np.zeros(n)  # the filter of v1 reads 0: no acceleration
+    # the realistic rig's plant has the accelerometer's filter states (its parameters have a filter corner; the
+    # ideal rig's are validated to have none), which read 0 in equilibrium: no acceleration
+    n = (N_STATES_V1 if p.sensor.aa_cutoff_hz > 0 else N_STATES) + (2 if two else 0)
+    x = np.zeros(n)
     x[X_CT], x[X_W], x[X_B], x[X_E] = q[0], q[1], q[2], q[2]
     if two and m.m_w2 > 0:
         x[n - 2] = (K[1, 1] - m.k_w) * q[1] / m.k_ws2  # z = F_w / k_ws2, the bar's force F_w = k_bar x_w
@@ -311,7 +312,7 @@ def energy(p: TurningParams, x: FloatArray) -> FloatArray:
         xw, vw, z, vz = x[..., X_W], x[..., V_W], x[..., -2], x[..., -1]
         total = total - 0.5 * (m.m_w * vw**2 + m.k_ws * xw**2)
         total = total + 0.5 * (m.m_w * (vw - vz) ** 2 + m.k_ws * (xw - z) ** 2 + m.m_w2 * vz**2 + m.k_ws2 * z**2)
-    if p.version == 1:
+    if p.hydraulic.stroke_max > 0:  # a cylinder with end stops (the realistic rig; 0: none)
         pen = np.maximum(np.abs(x[..., X_E] - x[..., X_B]) - p.hydraulic.stroke_max, 0.0)
         total = total + 0.5 * p.hydraulic.k_stop * pen**2
     return np.asarray(total)
@@ -393,12 +394,3 @@ PLANT_V1_BAR2 = dataclasses.replace(
     state_scale=np.concatenate([STATE_SCALE_V1, BAR2_SCALE]),
     n_core=None,
 )
-
-#: The plant of each rig version and number of bar modes.
-PLANTS = {(0, 1): PLANT, (1, 1): PLANT_V1, (0, 2): PLANT_BAR2, (1, 2): PLANT_V1_BAR2}
-
-
-def plant_for(p: TurningParams) -> Plant:
-    """The plant of the rig version of ``p`` (:attr:`TurningParams.version`) and of its bar's modes
-    (``p.bar.n_modes``)."""
-    return PLANTS[(p.version, p.bar.n_modes)]

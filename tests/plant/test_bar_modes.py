@@ -12,7 +12,8 @@ from lathe_env.analysis.frequency import b_lim, frf
 from lathe_env.evaluation.metrics import growth_rate
 from lathe_env.evaluation.rollout import PassivePolicy, run_lockstep
 from lathe_env.plant import TurningCore
-from lathe_env.plant.turning import energy, plant_for, static_equilibrium
+from lathe_env.plant.rigs import plant_for
+from lathe_env.plant.turning import energy, static_equilibrium
 from lathe_env.workpiece import bar_at, receptance, static_compliance
 
 W = 2 * np.pi * np.array([20.0, 120.0, 127.0, 160.0, 300.0, 411.0, 600.0, 1100.0])

@@ -1,0 +1,160 @@
+"""The step info of the environments, every key listed once (:data:`STEP_INFO`), for one env or for a batch.
+
+Each key reads one signal, by name: a state of the plant (``"state"``), a column of the core's per-step output
+(``"output"``), or a per-env value the batch keeps (``"env"``: ``d_eq``, ``u``, ``t``, ``rpm``, ``b0``,
+``position``; flags ``action_clipped``, ``non_finite``). ``vibration`` is ``d - d_eq``. Flags are True when their
+output column is > 0 (a limit acted in any sub-step). All values in SI units (``TurningEnv`` documents them).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from lathe_env.params import TurningParams
+from lathe_env.plant.core import out_columns
+from lathe_env.plant.rules import Plant
+
+__all__ = ["ENV_FLAGS", "ENV_VALUES", "STEP_INFO", "STEP_INFO_KEYS", "InfoPlan"]
+
+Source = Literal["state", "output", "env", "vibration"]
+
+#: The per-env values and flags of the batch that the info reads (in these orders: :class:`InfoPlan`).
+ENV_VALUES = ("d_eq", "u", "t", "rpm", "b0", "position")
+ENV_FLAGS = ("action_clipped", "non_finite")
+
+#: Every key of the per-step ``info``: (key, source, signal name, is a flag). Every env has all of them at every
+#: step.
+STEP_INFO: tuple[tuple[str, Source, str, bool], ...] = (
+    ("x_w", "state", "x_w", False),
+    ("x_ct", "state", "x_ct", False),
+    ("d", "output", "d", False),
+    ("vibration", "vibration", "d", False),
+    ("d_eq", "env", "d_eq", False),
+    ("F_mp", "output", "F_mp", False),
+    ("F_ext", "output", "F_ext", False),
+    ("u", "env", "u", False),  # the voltage applied (with latency, an earlier command)
+    ("i", "state", "i", False),
+    ("x_v", "state", "x_v", False),
+    ("P_L", "state", "P_L", False),
+    ("in_cut", "output", "in_cut", True),
+    ("cut_fraction", "output", "cut_fraction", False),
+    ("t", "env", "t", False),
+    ("action_clipped", "env", "action_clipped", True),
+    ("spool_saturated", "output", "spool_saturated", True),
+    ("pressure_saturated", "output", "pressure_saturated", True),
+    ("at_end_stop", "output", "at_end_stop", True),
+    ("stroke", "output", "stroke", False),
+    ("non_finite", "env", "non_finite", True),
+    ("rpm", "env", "rpm", False),
+    ("b0", "env", "b0", False),
+    ("position", "env", "position", False),
+)
+#: Keys of the per-step ``info``, in order.
+STEP_INFO_KEYS = tuple(k for k, *_ in STEP_INFO)
+
+_SRC = {"state": 0, "output": 1, "env": 2, "vibration": 3}
+
+
+class InfoPlan:
+    """:data:`STEP_INFO` resolved for a plant: each key's source and index (into the states, the output
+    columns, :data:`ENV_VALUES` or :data:`ENV_FLAGS`)."""
+
+    def __init__(self, plant: Plant, params: TurningParams) -> None:
+        cols = out_columns(plant, params)
+        states = plant.state_names
+        num: list[tuple[str, int, int]] = []
+        flags: list[tuple[str, int, int]] = []
+        for key, src, name, is_flag in STEP_INFO:
+            if src == "state":
+                j = states.index(name)
+            elif src in ("output", "vibration"):
+                j = cols.index(name)
+            else:
+                j = (ENV_FLAGS if is_flag else ENV_VALUES).index(name)
+            (flags if is_flag else num).append((key, _SRC[src], j))
+        self.num_keys = tuple(k for k, _, _ in num)
+        self.flag_keys = tuple(k for k, _, _ in flags)
+        self._num = tuple((s, j) for _, s, j in num)
+        self._flag = tuple((s, j) for _, s, j in flags)
+        self.num_src = np.array([s for s, _ in self._num], dtype=np.int64)
+        self.num_idx = np.array([j for _, j in self._num], dtype=np.int64)
+        self.flag_src = np.array([s for s, _ in self._flag], dtype=np.int64)
+        self.flag_idx = np.array([j for _, j in self._flag], dtype=np.int64)
+        self._d_eq = ENV_VALUES.index("d_eq")
+
+    def one(self, x: list[float], out: list[float], values: list[float], flags: list[bool]) -> dict[str, Any]:
+        """The info of one env from its state, output row, :data:`ENV_VALUES` and :data:`ENV_FLAGS` (lists of
+        Python scalars), in :data:`STEP_INFO_KEYS` order."""
+        d_eq = values[self._d_eq]
+        src: tuple[list[Any], ...] = (x, out, values)
+        num = {k: (src[s][j] if s < 3 else out[j] - d_eq) for k, (s, j) in zip(self.num_keys, self._num, strict=True)}
+        flag = {
+            k: (out[j] > 0.0 if s == 1 else bool(flags[j]))
+            for k, (s, j) in zip(self.flag_keys, self._flag, strict=True)
+        }
+        merged = {**num, **flag}
+        return {k: merged[k] for k in STEP_INFO_KEYS}
+
+    def batch(
+        self, x: NDArray[np.float64], out: NDArray[np.float64], values: tuple[NDArray[np.float64], ...],
+        flags: tuple[NDArray[np.bool_], ...],
+    ) -> dict[str, NDArray[Any]]:  # fmt: skip
+        """The infos of all envs as arrays ``(n,)`` (Gymnasium's batched info, without the masks). One numba
+        call fills them all (building 23 arrays one by one costs more than the physics step of a few hundred
+        envs); each key gets a row of one fresh block."""
+        n = x.shape[0]
+        num = np.empty((len(self.num_keys), n))
+        flag = np.empty((len(self.flag_keys), n), dtype=np.bool_)
+        _fill(x, out, values, flags, self.num_src, self.num_idx, self.flag_src, self.flag_idx, self._d_eq, num, flag)
+        info = dict(zip(self.num_keys, num, strict=True))
+        info.update(zip(self.flag_keys, flag, strict=True))
+        return info
+
+
+@numba.njit(cache=True)
+def _fill(
+    x: NDArray[np.float64],
+    out: NDArray[np.float64],
+    values: tuple[NDArray[np.float64], ...],
+    flags: tuple[NDArray[np.bool_], ...],
+    num_src: NDArray[np.int64],
+    num_idx: NDArray[np.int64],
+    flag_src: NDArray[np.int64],
+    flag_idx: NDArray[np.int64],
+    d_eq_row: int,
+    num: NDArray[np.float64],
+    flag: NDArray[np.bool_],
+) -> None:
+    """Row ``r`` of ``num`` from source ``num_src[r]`` (0 state, 1 output, 2 env value, 3 output - d_eq) at
+    ``num_idx[r]``; row ``r`` of ``flag`` from ``flag_src[r]`` (1: output column > 0, else an env flag)."""
+    n = x.shape[0]
+    for r in range(num_src.shape[0]):
+        s = num_src[r]
+        j = num_idx[r]
+        if s == 0:
+            for e in range(n):
+                num[r, e] = x[e, j]
+        elif s == 1:
+            for e in range(n):
+                num[r, e] = out[e, j]
+        elif s == 2:
+            v = values[j]
+            for e in range(n):
+                num[r, e] = v[e]
+        else:
+            d_eq = values[d_eq_row]
+            for e in range(n):
+                num[r, e] = out[e, j] - d_eq[e]
+    for r in range(flag_src.shape[0]):
+        j = flag_idx[r]
+        if flag_src[r] == 1:
+            for e in range(n):
+                flag[r, e] = out[e, j] > 0.0
+        else:
+            f = flags[j]
+            for e in range(n):
+                flag[r, e] = f[e]

@@ -1,0 +1,119 @@
+"""The rig registry: the only place that knows the rig versions (``TurningParams.version``).
+
+* :data:`RIG_V0`: the paper's idealised rig (``lathe_env/Turning-v0``), frozen;
+* :data:`RIG_V1`: the realistic rig (``lathe_env/Turning-v1``): the valve's input stage, end stops with a stroke
+  sensor (LVDT), the accelerometer's anti-aliasing filter, latency, the bar along its length.
+
+A new rig is one plant module, one parameter group and one entry here (:data:`RIGS`); the environments,
+controllers and tools read what differs from the :class:`~lathe_env.plant.rig.Rig` that :func:`rig_for`
+returns.
+"""
+
+from __future__ import annotations
+
+from lathe_env.params import VERSIONS, TurningParams
+from lathe_env.plant.rig import (
+    ACC_SCALE,
+    PLAY_SCALE,
+    POS_SCALE,
+    STROKE_SCALE,
+    VEL_SCALE,
+    Channel,
+    Rig,
+    StateColumn,
+    _const,
+    aa_rate_scale,
+    current_scale,
+)
+from lathe_env.plant.rules import Plant
+from lathe_env.plant.turning import PLANT, PLANT_BAR2, PLANT_V1, PLANT_V1_BAR2
+
+__all__ = ["RIGS", "RIG_V0", "RIG_V1", "plant_for", "rig_for"]
+
+_CURRENT = Channel("i", "state", "i", current_scale, "current_noise", "A", "coil current i")
+
+#: The 13 columns of the paper's model in the ``"full"`` observation: the 12 states about the equilibrium (the
+#: eliminator's position and speed relative to the holder: the stroke and the piston speed) and the delayed surface.
+_FULL_V0 = (
+    StateColumn("x_ct", "deviation", _const(POS_SCALE), "x_ct", unit="m"),
+    StateColumn("x_w", "deviation", _const(POS_SCALE), "x_w", unit="m"),
+    StateColumn("x_b", "deviation", _const(POS_SCALE), "x_b", unit="m"),
+    StateColumn("stroke", "relative", _const(STROKE_SCALE), "x_e", "x_b", unit="m"),
+    StateColumn("v_ct", "deviation", _const(VEL_SCALE), "v_ct", unit="m/s"),
+    StateColumn("v_w", "deviation", _const(VEL_SCALE), "v_w", unit="m/s"),
+    StateColumn("v_b", "deviation", _const(VEL_SCALE), "v_b", unit="m/s"),
+    StateColumn("piston_speed", "relative", lambda p: p.hydraulic.K_q / p.hydraulic.A_p, "v_e", "v_b", unit="m/s"),
+    StateColumn("P_L", "deviation", lambda p: p.hydraulic.P_s, "P_L", unit="Pa"),
+    StateColumn("i", "deviation", current_scale, "i", unit="A"),
+    StateColumn("x_v", "deviation", _const(1.0), "x_v", unit="1"),
+    StateColumn("xdot_v", "deviation", lambda p: p.valve.omega_n, "xdot_v", unit="1/s"),
+    StateColumn("surface", "surface", _const(POS_SCALE), unit="m"),
+)
+
+#: The paper's idealised rig (version 0): an ideal valve, no stops, no filter, no latency.
+RIG_V0 = Rig(
+    version=0,
+    name="v0",
+    description="the paper's idealised rig: an ideal oversized valve, no end stops, no sensor filter, no latency",
+    plants={1: PLANT, 2: PLANT_BAR2},
+    sensors=(
+        Channel("a_w", "output", "a_w", _const(ACC_SCALE), "acc_noise", "m/s^2", "workpiece acceleration x_w''"),
+        _CURRENT,
+    ),
+    full=_FULL_V0,
+)
+
+#: The realistic rig (version 1): the measured channels are what its hardware has (the filtered acceleration,
+#: the coil current, the LVDT on the stroke) and the action just sent (one control period of latency: the
+#: observation holds what the problem needs to stay Markov).
+RIG_V1 = Rig(
+    version=1,
+    name="v1",
+    description=(
+        "the realistic rig: a micro servovalve with threshold, hysteresis and null bias, cylinder end stops, the "
+        "accelerometer's anti-aliasing filter, one control period of latency, the bar along its length"
+    ),
+    plants={1: PLANT_V1, 2: PLANT_V1_BAR2},
+    sensors=(
+        Channel(
+            "a_meas",
+            "output",
+            "a_meas",
+            _const(ACC_SCALE),
+            "acc_noise",
+            "m/s^2",
+            "workpiece acceleration after the anti-aliasing filter",
+        ),
+        _CURRENT,
+        Channel("stroke", "output", "stroke", _const(STROKE_SCALE), "stroke_noise", "m", "stroke x_e - x_b (LVDT)"),
+        Channel("action", "action", "", _const(1.0), None, "1", "the action sent (not yet applied: latency)"),
+    ),
+    full=(
+        *_FULL_V0,
+        StateColumn("a_f", "raw", _const(ACC_SCALE), "a_f", unit="m/s^2"),
+        StateColumn("adot_f", "raw", aa_rate_scale, "adot_f", unit="m/s^3"),
+        StateColumn("play", "play", _const(PLAY_SCALE), unit="1"),
+        StateColumn("x_w2", "deviation", _const(POS_SCALE), "x_w2", unit="m"),
+        StateColumn("v_w2", "raw", _const(VEL_SCALE), "v_w2", unit="m/s"),
+    ),
+    full_action_history=True,
+    along_bar=True,
+    min_history_is_latency=True,
+)
+
+#: Every rig by its version.
+RIGS: dict[int, Rig] = {0: RIG_V0, 1: RIG_V1}
+assert tuple(RIGS) == VERSIONS, "every rig version of the parameters has a rig"
+
+
+def rig_for(p: TurningParams | int) -> Rig:
+    """The rig of parameters ``p`` (their :attr:`TurningParams.version`) or of a version number."""
+    version = p.version if isinstance(p, TurningParams) else p
+    if isinstance(version, bool) or version not in RIGS:
+        raise ValueError(f"rig version must be one of {tuple(RIGS)}, got {version!r}")
+    return RIGS[version]
+
+
+def plant_for(p: TurningParams) -> Plant:
+    """The plant of the rig of ``p`` for its bar's modes (``p.bar.n_modes``)."""
+    return rig_for(p).plant(p.bar.n_modes)
