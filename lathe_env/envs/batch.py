@@ -74,19 +74,25 @@ def _post_step(
     src, idx, noise_col, ch_scale = channels
     kind, col_a, col_b, full_scale, action_history = columns
     steps, max_steps, scalars, reward, terminated, truncated, bad_state = task
-    for e in range(x.shape[0]):
-        steps[e] += 1
-        if measured:
+    # one loop per layout: a branch between the two observers inside one loop ran it 9 x slower (measured)
+    if measured:
+        for e in range(x.shape[0]):
+            steps[e] += 1
             row = min(steps[e], max_steps[e])
-            observe_measured(e, obs, obs32, x, out, act[e], src, idx, noise_col, ch_scale, noise[row, e])
-        else:
+            observe_measured(e, obs, obs32, x, out, act[e], src, idx, noise_col, ch_scale, noise, row)
+            reward_env(
+                e, False, out[e, _MSV], out[e, _MAX_ABS_V], steps, max_steps, a, scalars, reward, terminated, truncated
+            )
+    else:
+        for e in range(x.shape[0]):
+            steps[e] += 1
             observe_full(
                 e, obs, obs32, x, x_eq, s_del[e], d_eq[e], play[e], act[e], kind, col_a, col_b, full_scale,
                 action_history,
             )  # fmt: skip
-        reward_env(
-            e, False, out[e, _MSV], out[e, _MAX_ABS_V], steps, max_steps, a, scalars, reward, terminated, truncated
-        )
+            reward_env(
+                e, False, out[e, _MSV], out[e, _MAX_ABS_V], steps, max_steps, a, scalars, reward, terminated, truncated
+            )
     for e in range(x.shape[0]):
         bad = non_finite(e, x, out)
         bad_state[e] = bad
@@ -328,7 +334,7 @@ class EnvBatch:
         """The step info of env ``e`` (Python scalars, SI units; keys :data:`STEP_INFO_KEYS`)."""
         core = self.core
         values = [float(self.d_eq[e]), float(core.u[e]), float(core.t[e]), float(self.rpm[e]), float(self.b0[e])]
-        values.append(float(self.position[e]))
+        values.append(float(self.position[e]))  # (in the order of lathe_env.envs.info.ENV_VALUES)
         flags = [bool(self.clipped[e]), bool(self.non_finite[e])]
         return self._info.one(core.x[e].tolist(), out[e].tolist(), values, flags)
 

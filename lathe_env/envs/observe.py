@@ -55,12 +55,13 @@ def observe_measured(
     idx: IntArray,
     noise_col: IntArray,
     scale: FloatArray,
-    noise_row: FloatArray,
+    noise: FloatArray,
+    row: int,
 ) -> None:
     """Shift env ``e``'s measured history by one block (newest first) and put the channels now in front.
 
     Channel ``c`` reads ``out[e, idx[c]]`` (``src[c] = 0``), ``x[e, idx[c]]`` (``1``) or ``act`` (``2``), adds
-    ``noise_row[noise_col[c]]`` when ``noise_col[c] >= 0``, and is divided by ``scale[e, c]``; the new block is
+    ``noise[row, e, noise_col[c]]`` when ``noise_col[c] >= 0``, and is divided by ``scale[e, c]``; the new block is
     written clipped to ``obs32``."""
     n_ch = src.shape[0]
     for j in range(obs.shape[1] - 1, n_ch - 1, -1):
@@ -76,7 +77,7 @@ def observe_measured(
             v = act
         q = noise_col[c]
         if q >= 0:
-            v = v + noise_row[q]
+            v = v + noise[row, e, q]
         v = v / scale[e, c]
         obs[e, c] = v
         obs32[e, c] = min(max(v, -OBS_BOUND), OBS_BOUND)
@@ -164,6 +165,7 @@ class Observer:
         self.channel_scale = np.zeros((n, len(ch)))
         # a reset's measurement of t = 0 in the output columns the channels read (the last step's are not it)
         self._out_now = np.zeros((n, int(self.idx.max()) + 1))
+        self._noise_now = np.zeros((1, n, len(self.noise_fields)))
         self.full_scale = np.zeros((n, len(full)))
 
     @property
@@ -185,15 +187,17 @@ class Observer:
 
     def reset_measured(
         self, e: int, obs: FloatArray, obs32: NDArray[np.float32], x: FloatArray, probes: Sequence[float],
-        history: int, noise_row: FloatArray,
+        history: int, first_noise: FloatArray,
     ) -> None:  # fmt: skip
         """Fill env ``e``'s measured history with its first measurement (the probes now, ``probes`` in channel
-        order; action 0)."""
+        order; action 0) and the episode's first noise draws ``first_noise`` ``(n_noise,)``."""
         out_now = self._out_now
+        self._noise_now[0, e] = first_noise
         for j, v in enumerate(probes):
             if self.src[j] == _SRC_OUTPUT:
                 out_now[e, self.idx[j]] = v
         for _ in range(history):
             observe_measured(
-                e, obs, obs32, x, out_now, 0.0, self.src, self.idx, self.noise_col, self.channel_scale, noise_row
-            )
+                e, obs, obs32, x, out_now, 0.0, self.src, self.idx, self.noise_col, self.channel_scale,
+                self._noise_now, 0,
+            )  # fmt: skip
