@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from lathe_env.params import TurningParams
-from lathe_env.plant.core import out_columns
+from lathe_env.plant.columns import out_columns
 from lathe_env.plant.kernel import compile_kernel
 from lathe_env.plant.rules import Plant
 

@@ -3,7 +3,7 @@ advances all of them with one call into the kernel (:mod:`lathe_env.plant.kernel
 
 It is the only place where time advances; the environments (:mod:`lathe_env.envs`), the rollouts and the
 stability maps all step a :class:`TurningCore`. It does not know which plant it runs: the plant is a
-:class:`~lathe_env.plant.rules.Plant` (default :data:`lathe_env.plant.turning.PLANT`).
+:class:`~lathe_env.plant.rules.Plant` (default: the rig's, :func:`lathe_env.plant.rigs.plant_for`).
 """
 
 from __future__ import annotations
@@ -21,10 +21,10 @@ from lathe_env.params import TurningParams
 from lathe_env.plant import kernel
 from lathe_env.plant.maps import KERNEL_SCALARS, Discretisation, discretise
 from lathe_env.plant.rigs import plant_for
+from lathe_env.plant.columns import COMMON_COLUMNS, OUT, out_columns
 from lathe_env.plant.rules import Plant
-from lathe_env.plant.turning import PLANT
 
-__all__ = ["OUT", "PARALLEL_MIN_ENVS", "StartMode", "TurningCore", "out_columns", "simulate"]
+__all__ = ["COMMON_COLUMNS", "OUT", "PARALLEL_MIN_ENVS", "StartMode", "TurningCore", "out_columns", "simulate"]
 
 FloatArray = NDArray[np.float64]
 StartMode = Literal["entry", "steady"]
@@ -46,33 +46,6 @@ _PROBE_BURST = 8
 _THREADED_MARGIN = 0.9
 #: The serial and the threaded kernel.
 _KERNELS = (kernel.step_serial, kernel.step_parallel)
-
-
-def out_columns(plant: Plant, params: TurningParams) -> tuple[str, ...]:
-    """Names of the columns of :meth:`TurningCore.step`'s output: the kernel's base columns, the plant's probes,
-    its limit flags."""
-    return tuple(kernel.BASE_COLUMNS._fields) + plant.probes + plant.limit_names(params)
-
-
-class OUT:
-    """Columns of the per-control-step output of :meth:`TurningCore.step`, the same for both rig versions (values at
-    the end of the step unless said otherwise); ``out[:, OUT.D]`` is the column of all envs."""
-
-    D = kernel.BASE_COLUMNS.d  #: relative displacement d = x_w - x_ct [m]
-    F_MP = kernel.BASE_COLUMNS.F_mp  #: cutting force [N]
-    MSV = kernel.BASE_COLUMNS.msv  #: mean over the sub-steps of (d - d_eq)^2 [m^2]
-    IN_CUT = kernel.BASE_COLUMNS.in_cut  #: 1.0 if the tool is in the cut
-    CUT_FRACTION = kernel.BASE_COLUMNS.cut_fraction  #: fraction of the sub-steps in cut
-    MAX_ABS_V = kernel.BASE_COLUMNS.max_abs_v  #: max over the sub-steps of |d - d_eq| [m]
-    S = kernel.BASE_COLUMNS.s  #: surface just cut s(t) [m]
-    ACC_W = kernel.N_BASE_COLUMNS + PLANT.probes.index("a_w")  #: workpiece acceleration x_w'' [m/s^2]
-    F_EXT = kernel.N_BASE_COLUMNS + PLANT.probes.index("F_ext")  #: actuator force A_p P_L [N]
-    ACC_MEAS = kernel.N_BASE_COLUMNS + PLANT.probes.index("a_meas")  #: what the accelerometer reads [m/s^2]
-    STROKE = kernel.N_BASE_COLUMNS + PLANT.probes.index("stroke")  #: eliminator stroke x_e - x_b [m]
-    SPOOL_SAT = kernel.N_BASE_COLUMNS + len(PLANT.probes)  #: 1.0 if the spool hit its stop in any sub-step
-    PRESSURE_SAT = SPOOL_SAT + 1  #: 1.0 if the relief valve limited P_L in any sub-step
-    AT_END_STOP = PRESSURE_SAT + 1  #: 1.0 if the eliminator was on a cylinder end stop in any sub-step (v1)
-    N = AT_END_STOP + 1
 
 
 class TurningCore:

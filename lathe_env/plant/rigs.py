@@ -12,6 +12,7 @@ returns.
 from __future__ import annotations
 
 from lathe_env.params import VERSIONS, TurningParams
+from lathe_env.plant.columns import COMMON_COLUMNS, out_columns
 from lathe_env.plant.rig import (
     ACC_SCALE,
     PLAY_SCALE,
@@ -28,7 +29,7 @@ from lathe_env.plant.rig import (
 from lathe_env.plant.rules import Plant
 from lathe_env.plant.turning import PLANT, PLANT_BAR2, PLANT_V1, PLANT_V1_BAR2
 
-__all__ = ["RIGS", "RIG_V0", "RIG_V1", "plant_for", "rig_for"]
+__all__ = ["RIGS", "RIG_V0", "RIG_V1", "check_rig", "plant_for", "rig_for"]
 
 _CURRENT = Channel("i", "state", "i", current_scale, "current_noise", "A", "coil current i")
 
@@ -104,6 +105,20 @@ RIG_V1 = Rig(
 #: Every rig by its version.
 RIGS: dict[int, Rig] = {0: RIG_V0, 1: RIG_V1}
 assert tuple(RIGS) == VERSIONS, "every rig version of the parameters has a rig"
+
+
+def check_rig(rig: Rig, params: TurningParams) -> None:
+    """``ValueError`` unless every plant of ``rig`` reports the common output columns first
+    (:data:`lathe_env.plant.core.COMMON_COLUMNS`, what :class:`~lathe_env.plant.core.OUT` names) and its channels
+    read signals the plant has (``params``: a parameter set of the rig, for the limit flags)."""
+    for n_modes, plant in rig.plants.items():
+        cols = out_columns(plant, params)
+        if cols[: len(COMMON_COLUMNS)] != COMMON_COLUMNS:
+            raise ValueError(f"rig {rig.name} ({n_modes} bar mode(s)): output columns {cols} do not start with {COMMON_COLUMNS}")
+        for c in rig.sensors:
+            known = cols if c.source == "output" else plant.state_names
+            if c.source != "action" and c.ref not in known:
+                raise ValueError(f"rig {rig.name}: channel {c.name} reads {c.source} {c.ref!r}, which the plant lacks")
 
 
 def rig_for(p: TurningParams | int) -> Rig:
