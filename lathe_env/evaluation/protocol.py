@@ -12,6 +12,7 @@ import numpy as np
 
 from lathe_env.analysis.frequency import b_lim
 from lathe_env.params import TurningParams, default_params
+from lathe_env.plant.rigs import rig_for
 from lathe_env.workpiece import bar_at
 
 __all__ = ["POSITIONS_V1", "EvalProtocol", "default_protocol"]
@@ -127,4 +128,4 @@ def default_protocol(version: int = 0) -> EvalProtocol:
     """The published protocol (:mod:`lathe_env.evaluation.scoring`): 5 speeds x 4 widths of cut x 3 seeds, 3 s
     from entry, the steady metrics over the last second; on the realistic rig (``version=1``) at each of
     :data:`POSITIONS_V1` along the bar too."""
-    return EvalProtocol(version=version, positions=POSITIONS_V1 if version == 1 else ())
+    return EvalProtocol(version=version, positions=POSITIONS_V1 if rig_for(version).along_bar else ())

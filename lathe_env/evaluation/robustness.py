@@ -47,6 +47,7 @@ from lathe_env.evaluation.protocol import EvalProtocol, default_protocol
 from lathe_env.evaluation.rollout import Policy
 from lathe_env.evaluation.scoring import EvalResult, evaluate
 from lathe_env.params import VERSIONS, TurningParams, default_params
+from lathe_env.plant.rigs import rig_for
 
 __all__ = [
     "HELD_OUT_B_RATIOS",
@@ -260,7 +261,7 @@ def robustness_variations(version: int = 0) -> tuple[PlantVariation, ...]:
     """The robustness set of rig ``version``: :data:`ROBUSTNESS_V0` (0) or :data:`ROBUSTNESS_V1` (1)."""
     if isinstance(version, bool) or version not in VERSIONS:
         raise ValueError(f"version must be one of {VERSIONS}, got {version!r}")
-    return ROBUSTNESS_V0 if version == 0 else ROBUSTNESS_V1
+    return {0: ROBUSTNESS_V0, 1: ROBUSTNESS_V1}[version]  # the robustness set registered for each rig
 
 
 # ------------------------------------------------------------------------------------------------------ results
@@ -477,5 +478,5 @@ def held_out_protocol(version: int = 0, *, episode_s: float = 3.0) -> EvalProtoc
         seeds=HELD_OUT_SEEDS,
         episode_s=episode_s,
         version=version,
-        positions=HELD_OUT_POSITIONS_V1 if version == 1 else (),
+        positions=HELD_OUT_POSITIONS_V1 if rig_for(version).along_bar else (),
     )

@@ -16,6 +16,7 @@ import numpy as np
 from lathe_env.evaluation.protocol import EvalProtocol
 from lathe_env.evaluation.scoring import CHATTER_GROWTH, CHATTER_RMS_UM, EvalResult
 from lathe_env.params import default_params
+from lathe_env.plant.rigs import rig_for
 
 __all__ = [
     "TABLE_METRICS",
@@ -192,11 +193,7 @@ def protocol_text(proto: EvalProtocol, reduced: bool) -> str:
         f"steps at {p.sim.control_hz:g} Hz), started with `{proto.start!r}`"
         + (" (the tool enters the cut at t = 0)" if proto.start == "entry" else "")
         + ", deterministic actions, the measured observation ("
-        + (
-            "filtered acceleration, coil current, stroke and the action sent; one control period of latency"
-            if proto.version == 1
-            else "acceleration and coil current"
-        )
+        + rig_for(proto.version).observation_summary
         + ").\n\n"
         "**Metrics** per run, with v = d - d_eq the vibration of the workpiece relative to the tool about the "
         "static equilibrium of steady cutting; the table gives mean ± std over the runs:\n\n"

@@ -19,9 +19,9 @@ from numpy.typing import NDArray
 
 from lathe_env.params import TurningParams
 from lathe_env.plant import kernel
+from lathe_env.plant.columns import COMMON_COLUMNS, OUT, out_columns
 from lathe_env.plant.maps import KERNEL_SCALARS, Discretisation, discretise
 from lathe_env.plant.rigs import plant_for
-from lathe_env.plant.columns import COMMON_COLUMNS, OUT, out_columns
 from lathe_env.plant.rules import Plant
 
 __all__ = ["COMMON_COLUMNS", "OUT", "PARALLEL_MIN_ENVS", "StartMode", "TurningCore", "out_columns", "simulate"]

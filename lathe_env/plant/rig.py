@@ -118,13 +118,16 @@ class Rig:
     ``sensors`` are the channels of the ``"measured"`` observation, one block of them per step of its history
     (newest first); ``full`` are the columns of the ``"full"`` observation, followed by the actions of the last
     ``history`` steps when ``full_action_history``. ``along_bar``: the rig models the bar along its length (the
-    tool's position sets the workpiece's modes, and protocols run positions). ``min_history_is_latency``: the
+    tool's position sets the workpiece's modes, and protocols run positions). ``observation_summary`` says in a
+    few words what the measured observation holds (the benchmark's protocol text). ``min_history_is_latency``: the
     measured history must hold every command not yet applied (``history >= sim.latency_steps``).
     """
 
     version: int
     name: str
     description: str
+    #: what the ``"measured"`` observation holds, in a few words (the benchmark's protocol text)
+    observation_summary: str
     plants: Mapping[int, Plant]
     sensors: tuple[Channel, ...]
     full: tuple[StateColumn, ...]

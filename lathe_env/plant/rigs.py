@@ -56,6 +56,7 @@ RIG_V0 = Rig(
     version=0,
     name="v0",
     description="the paper's idealised rig: an ideal oversized valve, no end stops, no sensor filter, no latency",
+    observation_summary="acceleration and coil current",
     plants={1: PLANT, 2: PLANT_BAR2},
     sensors=(
         Channel("a_w", "output", "a_w", _const(ACC_SCALE), "acc_noise", "m/s^2", "workpiece acceleration x_w''"),
@@ -73,6 +74,9 @@ RIG_V1 = Rig(
     description=(
         "the realistic rig: a micro servovalve with threshold, hysteresis and null bias, cylinder end stops, the "
         "accelerometer's anti-aliasing filter, one control period of latency, the bar along its length"
+    ),
+    observation_summary=(
+        "filtered acceleration, coil current, stroke and the action sent; one control period of latency"
     ),
     plants={1: PLANT_V1, 2: PLANT_V1_BAR2},
     sensors=(
@@ -114,7 +118,9 @@ def check_rig(rig: Rig, params: TurningParams) -> None:
     for n_modes, plant in rig.plants.items():
         cols = out_columns(plant, params)
         if cols[: len(COMMON_COLUMNS)] != COMMON_COLUMNS:
-            raise ValueError(f"rig {rig.name} ({n_modes} bar mode(s)): output columns {cols} do not start with {COMMON_COLUMNS}")
+            raise ValueError(
+                f"rig {rig.name} ({n_modes} bar mode(s)): output columns {cols} do not start with {COMMON_COLUMNS}"
+            )
         for c in rig.sensors:
             known = cols if c.source == "output" else plant.state_names
             if c.source != "action" and c.ref not in known:
