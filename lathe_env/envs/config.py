@@ -17,6 +17,7 @@ from typing import Any, Literal, Self, cast
 import numpy as np
 
 from lathe_env.analysis.frequency import b_lim
+from lathe_env.envs.task import REWARDS
 from lathe_env.params import VERSIONS, TurningParams
 from lathe_env.plant.rigs import plant_for, rig_for
 from lathe_env.workpiece import bar_at
@@ -44,6 +45,7 @@ N_CONDITION = 3
 
 ObsMode = Literal["measured", "full"]
 StartMode = Literal["entry", "steady"]
+#: The reward kinds by name (their definitions and codes: :data:`lathe_env.envs.task.REWARDS`).
 RewardKind = Literal["quadratic", "log"]
 
 
@@ -186,7 +188,7 @@ class EnvConfig:
     action_volts: float | None = None
     #: where resets without options start
     start: StartMode = "entry"
-    #: ``"quadratic"`` or ``"log"``
+    #: the reward kind, one of :data:`lathe_env.envs.task.REWARDS` (``"quadratic"``, ``"log"``)
     reward: RewardKind = "quadratic"
     #: the floor of the log reward
     log_floor: float = 1e-4
@@ -231,8 +233,8 @@ class EnvConfig:
             if not (_real(av) and math.isfinite(av) and av > 0):
                 raise ValueError(f"action_volts must be a finite number > 0 or None, got {av!r}")
             object.__setattr__(self, "action_volts", float(av))
-        if self.reward not in ("quadratic", "log"):
-            raise ValueError(f"reward must be 'quadratic' or 'log', got {self.reward!r}")
+        if self.reward not in REWARDS:
+            raise ValueError(f"reward must be one of {', '.join(map(repr, REWARDS))}, got {self.reward!r}")
         if self.start not in ("entry", "steady"):
             raise ValueError(f"start must be 'entry' or 'steady', got {self.start!r}")
         pos = self.position

@@ -64,7 +64,7 @@ def test_log_reward_is_the_log_of_the_quadratic_one(p: TurningParams) -> None:
         assert rl == -math.log(1e-4 - rq)
     # the same order of preference: a quieter step has a larger reward under both
     assert -math.log(1e-4 + 1e-3) > -math.log(1e-4 + 1e-2)
-    with pytest.raises(ValueError, match="reward must be 'quadratic' or 'log'"):
+    with pytest.raises(ValueError, match="reward must be one of 'quadratic', 'log'"):
         TurningEnv(p, reward="cubic")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="log_floor must be finite and > 0"):
         TurningEnv(p, reward="log", log_floor=0.0)
