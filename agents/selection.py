@@ -3,7 +3,7 @@ Optuna sweep and the LQG's tuning score candidates on (:func:`held_out`).
 
 Its speeds, depths, seeds and (on v1) tool positions are those of neither the benchmark protocol nor the held-out
 grid of :func:`lathe_env.evaluation.held_out_protocol`, so that choosing a model never sees the conditions it is
-reported on. A module of its own so that the controllers (:mod:`agents.lqg`) and the training
+reported on. A module of its own so that the tuners (:mod:`agents.tuning.lqg`) and the training
 (:mod:`agents.training`) can both read it without importing each other.
 """
 

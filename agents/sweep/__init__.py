@@ -9,7 +9,7 @@ One study lives in an Optuna storage; every worker is the same command pointed a
 Objective
     ``pid``: the gains are scored with :func:`agents.pid.tune`'s objective (analytic stability gain of the nominal
     machine and stable-width ratios on ``n_conditions`` drawn training conditions, capped; negated, so lower is
-    better), in the tuner's coordinates (:func:`agents.pid._gains_of`). RL (``sac``, ``td3``, ``ppo``,
+    better), in the tuner's coordinates (:func:`agents.tuning.pid._gains_of`). RL (``sac``, ``td3``, ``ppo``,
     ``recurrentppo``): one :func:`agents.training.train` run of ``timesteps`` steps on ``--env`` with the sampled
     hyperparameters (the algorithm's entry of ``agents/hyperparams/<algo>.yml`` with the sampled keys replaced),
     scored by the held-out evaluation (:func:`agents.training.held_out_score`: RMS plus the chatter penalty, lower

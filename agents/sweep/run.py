@@ -116,7 +116,7 @@ def run_sweep(cfg: SweepConfig, command: str = "", log: Callable[[str], None] | 
         ran["n"] += 1
         if algo == "pid":
             if pid_objective is None:
-                from agents.pid import TuneObjective  # loads lathe_env (numba): imported when used
+                from agents.tuning.pid import TuneObjective  # loads lathe_env (numba): imported when used
 
                 pid_objective = TuneObjective(cfg.n_conditions, cfg.seed)
             return pid_objective(pid_gains_from(params))

@@ -134,14 +134,14 @@ def load_space(algo: str, path: str | os.PathLike[str] | None = None) -> list[Pa
 
 # --------------------------------------------------------------------------------------------------- PID space
 def _pid_names() -> list[str]:
-    from agents.pid import _SPACE  # agents.pid loads lathe_env (numba): imported when used
+    from agents.tuning.pid import _SPACE  # agents.tuning.pid loads lathe_env (numba): imported when used
 
     return [f"z_{name}" for name, _, _ in _SPACE] + ["log10_kp_i"]
 
 
 def pid_gains_from(params: dict[str, float]) -> Any:
     """:class:`agents.pid.PIDGains` from sampled tuner coordinates; missing ones stay at the shipped gains."""
-    from agents.pid import _gains_of, _x_of, default_gains  # loads lathe_env (numba): imported when used
+    from agents.tuning.pid import _gains_of, _x_of, default_gains  # loads lathe_env (numba): imported when used
 
     x = _x_of(default_gains())
     for j, name in enumerate(_pid_names()):
@@ -151,7 +151,7 @@ def pid_gains_from(params: dict[str, float]) -> Any:
 
 
 def _pid_baseline(specs: list[ParamSpec]) -> dict[str, Any]:
-    from agents.pid import _x_of, default_gains  # loads lathe_env (numba): imported when used
+    from agents.tuning.pid import _x_of, default_gains  # loads lathe_env (numba): imported when used
 
     x = _x_of(default_gains())
     names = _pid_names()

@@ -119,7 +119,7 @@ def fresh_designs(monkeypatch: pytest.MonkeyPatch) -> None:
     """An empty process-wide design cache for this test (designs are shared by every LQG of a process)."""
     from collections import OrderedDict
 
-    import agents.lqg as lqg_module
+    import agents.baselines.lqg as lqg_module
 
     monkeypatch.setattr(lqg_module, "_DESIGNS", OrderedDict())
 

@@ -185,7 +185,7 @@ def test_the_lqg_keeps_a_bounded_number_of_designs(monkeypatch: pytest.MonkeyPat
     nominal machine and weights (the LQG baseline and the residuals on it) shares it."""
     from collections import OrderedDict
 
-    import agents.lqg as lqg_module
+    import agents.baselines.lqg as lqg_module
 
     monkeypatch.setattr(lqg_module, "DESIGN_CACHE", 2)
     monkeypatch.setattr(lqg_module, "_DESIGNS", OrderedDict())

@@ -425,7 +425,7 @@ def test_tiny_ppo_sweep_writes_a_loadable_hyperparameter_file(tmp_path: Path, al
 
 def test_pid_objective_is_the_tuners(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """The sweep scores gains exactly as agents.pid.tune does (its objective is caught from its _search call)."""
-    import agents.pid as pid
+    import agents.tuning.pid as pid
 
     caught: dict[str, Any] = {}
 
