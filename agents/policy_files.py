@@ -372,11 +372,12 @@ def load_policy(
     residual = meta.get("residual_volts")
     if residual is not None and not _positive_number(residual):
         raise ValueError(f"{meta_path}: residual_volts must be a finite number > 0 or null, got {residual!r}")
-    from agents.residual import BASES
+    from agents.baselines.registry import residual_bases
 
+    bases = residual_bases()
     residual_on = meta.get("residual_on") or "pid"
-    if residual_on not in BASES:
-        raise ValueError(f"{meta_path}: residual_on must be one of {', '.join(BASES)} or null, got {residual_on!r}")
+    if residual_on not in bases:
+        raise ValueError(f"{meta_path}: residual_on must be one of {', '.join(bases)} or null, got {residual_on!r}")
     algo = str(meta.get("algo", "")).lower()
     if algo and algo not in ALGOS:
         raise ValueError(f"{meta_path}: algo must be one of {sorted(ALGOS)}, got {algo!r}")

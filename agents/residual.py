@@ -6,13 +6,14 @@ A residual policy sends the base controller's voltage plus a bounded learned ter
 
 with ``a[k]`` in [-1, 1] the agent's action and ``r = residual_volts / u_max``. Learning then starts from the base
 controller (an agent whose action is 0 *is* the base) and only has to find what the base misses: the drawn plant
-errors, the valve's nonlinearity, the latency. Two bases:
+errors, the valve's nonlinearity, the latency. The bases are the baselines of :mod:`agents.baselines.registry`
+that a residual can sit on (:data:`BASES`):
 
-- ``"pid"``: the tuned cascade PID of the rig (:class:`agents.pid.CascadePID`);
-- ``"lqg"``: the scheduled LQG (:class:`agents.lqg.LQG`). It is told each episode's programmed speed, width of cut
-  and tool position (what the machine's control knows, as in the evaluation), and its Kalman filter is told the
-  voltage really sent (:meth:`agents.lqg.LQG.sent`), so the added term is a known input, not a disturbance the
-  filter would try to explain and fight.
+- ``"pid"``: the tuned cascade PID of the rig (:class:`agents.baselines.pid.CascadePID`);
+- ``"lqg"``: the scheduled LQG (:class:`agents.baselines.lqg.LQG`). It is told each episode's programmed speed,
+  width of cut and tool position (what the machine's control knows, as in the evaluation), and its Kalman filter
+  is told the voltage really sent (:meth:`agents.baselines.lqg.LQG.sent`), so the added term is a known input,
+  not a disturbance the filter would try to explain and fight.
 
 :class:`ResidualController` holds the law; the training wrapper (:func:`agents.sb3.residual_wrapper`) and the
 loaded policy (:class:`agents.policy_files.SB3Policy`) both use it, so training and evaluation run the same sum.
@@ -21,19 +22,20 @@ loaded policy (:class:`agents.policy_files.SB3Policy`) both use it, so training 
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from agents.lqg import LQG
-from agents.pid import CascadePID
+from agents.baselines.lqg import LQG
+from agents.baselines.pid import CascadePID
+from agents.baselines.registry import make_baseline, residual_bases
 from lathe_env.params import default_params
 
 __all__ = ["BASES", "ResidualController"]
 
-#: The base controllers a residual policy can sit on.
-BASES = ("pid", "lqg")
+#: The base controllers a residual policy can sit on (:func:`agents.baselines.registry.residual_bases`).
+BASES = residual_bases()
 
 
 class ResidualController:
@@ -44,7 +46,7 @@ class ResidualController:
     residual_volts:
         The voltage of the agent's action 1.0 [V], finite and > 0.
     base:
-        ``"pid"`` or ``"lqg"``.
+        One of :data:`BASES`: ``"pid"`` or ``"lqg"``.
     version:
         Rig version (0 or 1): the base is that rig's tuned PID or LQG on its nominal machine.
     """
@@ -57,12 +59,12 @@ class ResidualController:
         self.base = base
         self.residual_volts = float(residual_volts)
         params = default_params(version)
-        self.controller: CascadePID | LQG = CascadePID(params) if base == "pid" else LQG(params)
+        self.controller = cast(CascadePID | LQG, make_baseline(base, params=params))
         self.u_max = params.valve.u_max
         self.k = self.residual_volts / self.u_max
 
     def schedule(self, rpm: ArrayLike, b0: ArrayLike, position: ArrayLike | None = None) -> None:
-        """Tell an LQG base each env's programmed condition (:meth:`agents.lqg.LQG.schedule`); the PID has no
+        """Tell an LQG base each env's programmed condition (:meth:`agents.baselines.lqg.LQG.schedule`); the PID has no
         schedule.
 
         Where no LQG can be designed (the Riccati equation has no stabilising solution: at twice the local limit
@@ -92,7 +94,8 @@ class ResidualController:
 
     def combine(self, base: NDArray[Any], action: NDArray[Any], state: Any) -> tuple[NDArray[np.float32], Any]:
         """The action sent, ``clip(base + k a, -1, 1)`` ``(n, 1)``, and the base's memory after it: the LQG's
-        filter is told the sum (:meth:`agents.lqg.LQG.sent`); the PID's memory does not depend on its output."""
+        filter is told the sum (:meth:`agents.baselines.lqg.LQG.sent`); the PID's memory does not depend on its
+        output."""
         base = np.asarray(base, dtype=np.float32).reshape(-1, 1)
         act = np.asarray(action, dtype=np.float32).reshape(base.shape)
         sent = np.clip(base + np.float32(self.k) * act, -1.0, 1.0).astype(np.float32)

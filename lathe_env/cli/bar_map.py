@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.baselines.registry import legend_names, palette
 from lathe_env.analysis.along_bar import BarLobes, lobes_along_bar
 from lathe_env.atomic import atomic_write
 from lathe_env.cli.common import CLIError, command_line, require_pid, require_plotting
@@ -327,6 +328,8 @@ def run(cfg: BarMapArgs, argv: Sequence[str]) -> int:
         b0=b0,
         labels=[label for _, label, _ in policies],
         speeds=speeds,
+        palette=palette(),
+        legend=legend_names(),
         title=(
             f"Analytic stable depth of cut along the bar (Turning-v{cfg.version}); whole-bar limit over "
             f"{cfg.rpm_min:.0f}-{cfg.rpm_max:.0f} rpm: {_span(mp)} mm passive, {_span(mc)} mm with the PID"
@@ -334,7 +337,7 @@ def run(cfg: BarMapArgs, argv: Sequence[str]) -> int:
     )
     if passes:
         fr = ", ".join(
-            f"{'PID' if name == 'pid' else name} {100 * res.chatter_free_fraction:.1f} %" for name, res in passes
+            f"{legend_names().get(name, name)} {100 * res.chatter_free_fraction:.1f} %" for name, res in passes
         )
         plot_bar_pass(
             passes,
@@ -345,6 +348,8 @@ def run(cfg: BarMapArgs, argv: Sequence[str]) -> int:
                 f"{cfg.pass_rpm:.0f} rpm, {cfg.segments} pieces; chatter-free: {fr}"
             ),
             chatter_rms_um=CHATTER_RMS_UM,
+            palette=palette(),
+            legend=legend_names(),
         )
     md.append(f"Total wall time {time.perf_counter() - t_start:.0f} s.")
     md.append("")

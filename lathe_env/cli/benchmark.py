@@ -5,22 +5,19 @@ the table (``benchmark.md``), every run (``benchmark_runs.csv``) and the figures
 from __future__ import annotations
 
 import dataclasses
-import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from agents.baselines.registry import baseline_names, compared_names, palette
 from lathe_env import __version__
 from lathe_env.atomic import atomic_write
 from lathe_env.cli.common import (
     CLIError,
     LoadedPolicy,
     command_line,
-    import_pid,
-    load_lqg,
-    load_pid,
-    load_policy,
+    load_baseline,
     load_sb3,
     protocol,
     require_plotting,
@@ -65,14 +62,9 @@ def model_files(folder: Path) -> list[Path]:
 
 
 def policies_to_score(models: Path, version: int = 0) -> list[LoadedPolicy]:
-    """passive, pid (if ``agents.pid`` exists), lqg and every model under ``models`` trained on rig ``version``, with
-    unique names."""
-    policies = [load_policy("passive")]
-    if import_pid() is None:
-        print("warning: agents.pid cannot be imported; the benchmark runs without the PID", file=sys.stderr)
-    else:
-        policies.append(load_pid(version))
-    policies.append(load_lqg(version))
+    """Every registered baseline (:func:`agents.baselines.registry.baseline_names`: passive, pid, lqg) on rig
+    ``version`` and every model under ``models`` trained on it, with unique names."""
+    policies = [load_baseline(name, version) for name in baseline_names()]
     used = {lp.name for lp in policies}
     for f in model_files(models):
         lp = load_sb3(f)
@@ -141,10 +133,10 @@ def markdown(
 
 
 def draw_fig8(policies: Sequence[LoadedPolicy], results: Sequence[EvalResult], path: Path, version: int = 0) -> None:
-    """Fig. 8 at the default of rig ``version``: passive, pid, lqg and the trained model with the lowest mean
-    RMS."""
+    """Fig. 8 at the default of rig ``version``: the baselines (passive, pid, lqg) and the trained model with the
+    lowest mean RMS."""
     p = default_params(version)
-    fig_policies = [lp for lp in policies if lp.name in ("passive", "pid", "lqg")]
+    fig_policies = [lp for lp in policies if lp.name in baseline_names()]
     trained = [(res.summary()["rms_um_mean"], i) for i, res in enumerate(results) if policies[i] not in fig_policies]
     if trained:  # the trained model with the lowest mean RMS joins the figure
         fig_policies.append(policies[min(trained)[1]])
@@ -158,7 +150,7 @@ def draw_fig8(policies: Sequence[LoadedPolicy], results: Sequence[EvalResult], p
         f"Fig. 8 at the Turning-v{version} default: {p.cut.rpm:.0f} rpm, $b_0$ = {p.cut.b0 * 1e3:.4f} mm = "
         f"{p.cut.b0 / limit:.2f} x $b_{{lim}}$; tool enters the cut at t = 0, seed 0"
     )
-    plot_fig8(traces, path, title=title)
+    plot_fig8(traces, path, title=title, palette=palette())
 
 
 def run(cfg: BenchmarkArgs, argv: Sequence[str]) -> int:
@@ -174,7 +166,7 @@ def run(cfg: BenchmarkArgs, argv: Sequence[str]) -> int:
     passive = results[0]
 
     atomic_write(out / "benchmark_runs.csv", runs_csv([run for res in results for run in res.runs]))
-    best = best_baseline(results)
+    best = best_baseline(results, compared_names())
     table = summary_table(results, reference=[passive] + ([best] if best is not None else []))
     by_seed = seed_table(results, best) if best is not None and seed_groups(results) else ""
     by_position = position_table(results)
@@ -188,6 +180,7 @@ def run(cfg: BenchmarkArgs, argv: Sequence[str]) -> int:
         f"{'reduced' if cfg.reduced else 'default'} evaluation protocol, {n_runs} runs per policy, steady = the last "
         f"{proto.steady_window:g} s of {proto.episode_s:g} s; error bars: std over the runs (clipped at the physical "
         "range)",
+        palette=palette(),
     )
 
     print()

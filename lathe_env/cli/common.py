@@ -1,5 +1,6 @@
 """What the commands share: the error they raise, the dataclass -> argparse translation, loading a policy by
-its command-line name, the protocol of ``--reduced`` and the command line recorded in the result files."""
+its command-line name (a baseline of :mod:`agents.baselines.registry`, a model file, ``module:attr``), the
+protocol of ``--reduced`` and the command line recorded in the result files."""
 
 from __future__ import annotations
 
@@ -22,10 +23,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from agents.baselines.registry import baseline, baseline_names
 from agents.policy_files import load_policy as load_sb3_policy
 from lathe_env.envs import EnvConfig
-from lathe_env.evaluation import EvalProtocol, EvalResult, PassivePolicy, Policy, default_protocol, evaluate
-from lathe_env.params import default_params
+from lathe_env.evaluation import EvalProtocol, EvalResult, Policy, default_protocol, evaluate
 
 __all__ = [
     "REDUCED_PROTOCOL",
@@ -36,6 +37,7 @@ __all__ = [
     "field_docs",
     "import_pid",
     "load_attr",
+    "load_baseline",
     "load_lqg",
     "load_pid",
     "load_policy",
@@ -176,37 +178,25 @@ def require_pid(what: str) -> Any:
     return mod
 
 
+def load_baseline(name: str, version: int = 0) -> LoadedPolicy:
+    """The registered baseline ``name`` (:mod:`agents.baselines.registry`) on the nominal machine of rig
+    ``version``, described as the reports print it; an unknown name is a :class:`CLIError` listing the known."""
+    try:
+        b = baseline(name)
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+    policy = b.make(version)
+    return LoadedPolicy(b.name, policy, b.describe(policy))
+
+
 def load_pid(version: int = 0) -> LoadedPolicy:
     """``agents.pid.CascadePID(default_params(version))`` with the tuned gains of that rig version."""
-    mod = require_pid("--policy 'pid'")
-    pid = mod.CascadePID(default_params(version))
-    files = getattr(mod, "GAINS_FILES", {0: getattr(mod, "GAINS_FILE", None)})
-    gains_file = files.get(version)
-    if gains_file is not None and not Path(gains_file).exists():
-        source = f"built-in default gains ({Path(gains_file).name} not found; run `python train.py tune-pid`)"
-    else:
-        source = f"tuned gains of agents/{Path(gains_file).name if gains_file else 'pid_gains.json'}"
-    gains = getattr(pid, "gains", None)
-    if gains is not None and dataclasses.is_dataclass(gains) and not isinstance(gains, type):
-        source += ": " + ", ".join(f"{k} = {v:.4g}" for k, v in dataclasses.asdict(gains).items())
-    call = "CascadePID()" if version == 0 else f"CascadePID(default_params({version}))"
-    return LoadedPolicy("pid", pid, f"`agents.pid.{call}`, the paper's cascade PID with the {source}")
+    return load_baseline("pid", version)
 
 
 def load_lqg(version: int = 0) -> LoadedPolicy:
     """``agents.lqg.LQG(default_params(version))``: the scheduled LQG with its default weights."""
-    from agents.lqg import LQG  # the baseline's design needs scipy's Riccati solvers, imported when asked for
-
-    lqg = LQG(default_params(version))
-    w = ", ".join(f"{k} = {v:.3g}" for k, v in dataclasses.asdict(lqg.weights).items())
-    sensors = "acceleration, current and stroke" if version == 1 else "acceleration and current"
-    return LoadedPolicy(
-        "lqg",
-        lqg,
-        f"`agents.lqg.LQG(default_params({version}))`, a Kalman filter and LQR on the sampled delayed loop from the "
-        f"PID's sensors ({sensors}), scheduled on speed, width of cut{' and tool position' if version else ''}; "
-        f"weights {w}",
-    )
+    return load_baseline("lqg", version)
 
 
 def parse_env_kwargs(text: str | None) -> EnvConfig | None:
@@ -278,25 +268,19 @@ def load_sb3(path: Path, env_config: EnvConfig | None = None, vecnormalize: str 
 def load_policy(
     spec: str, env_config: EnvConfig | None = None, vecnormalize: str | None = None, version: int = 0
 ) -> LoadedPolicy:
-    """``passive``, ``pid`` or ``lqg`` (the PID or the LQG of rig ``version``), the path of an SB3 model ``.zip``
-    or ``module:attr``; anything else is a :class:`CLIError`. ``env_config`` (``--env-kwargs``) gives the env
-    options of a bare model or your own policy."""
-    if spec == "passive":
-        return LoadedPolicy(
-            "passive", PassivePolicy(), "valve voltage 0 at every step (the oil column is a closed hydraulic spring)"
-        )
-    if spec == "pid":
-        return load_pid(version)
-    if spec == "lqg":
-        return load_lqg(version)
+    """A registered baseline's name (:func:`agents.baselines.registry.baseline_names`: ``passive``, ``pid``,
+    ``lqg``, on rig ``version``), the path of an SB3 model ``.zip`` or ``module:attr``; anything else is a
+    :class:`CLIError`. ``env_config`` (``--env-kwargs``) gives the env options of a bare model or your own
+    policy."""
+    if spec in baseline_names():
+        return load_baseline(spec, version)
     path = Path(spec)
     if path.suffix.lower() == ".zip" or path.is_dir():  # a model file, or an rl-zoo3 run folder
         return load_sb3(path, env_config, vecnormalize)
     if ":" in spec and not path.exists():
         return load_attr(spec, env_config)
-    raise CLIError(
-        f"unknown --policy {spec!r}: expected 'passive', 'pid', 'lqg', the path of an SB3 model .zip or module:attr"
-    )
+    names = ", ".join(repr(name) for name in baseline_names())
+    raise CLIError(f"unknown --policy {spec!r}: expected {names}, the path of an SB3 model .zip or module:attr")
 
 
 def run_evaluation(lp: LoadedPolicy, proto: EvalProtocol, progress: bool | None = None) -> EvalResult:

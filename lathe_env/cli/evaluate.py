@@ -7,8 +7,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from agents.baselines.registry import baseline_names, compared_names
 from lathe_env.atomic import atomic_write
-from lathe_env.cli.common import CLIError, load_policy, parse_env_kwargs, protocol, run_evaluation
+from lathe_env.cli.common import CLIError, load_baseline, load_policy, parse_env_kwargs, protocol, run_evaluation
 from lathe_env.evaluation.tables import best_baseline, position_table, runs_csv, summary_table
 
 
@@ -17,7 +18,8 @@ class EvaluateArgs:
     """Score one policy on the evaluation protocol (lathe_env.evaluation) and write OUT/eval_<name>.csv."""
 
     policy: str
-    """'passive' (valve voltage 0), 'pid' (agents.pid.CascadePID with the tuned gains), the path of a
+    """a baseline: 'passive' (valve voltage 0), 'pid' (agents.pid.CascadePID with the tuned gains) or 'lqg' (the
+    scheduled LQG; agents.baselines.registry), the path of a
     Stable-Baselines3 model .zip (with its .json record; algorithm from the record or the file name prefix
     ppo_/sac_/td3_/a2c_/recurrentppo_; the policy's name is the file stem) or module:attr (your own policy object
     with predict, or a class or factory that makes one)"""
@@ -53,8 +55,8 @@ def run(cfg: EvaluateArgs, argv: Sequence[str]) -> int:
     res = run_evaluation(lp, proto, cfg.progress)
     # the rows a reader compares with, on the same protocol (the better of PID and LQG is the "vs" baseline)
     baselines = [
-        run_evaluation(load_policy(name, version=version), proto, cfg.progress)
-        for name in ("passive", "pid", "lqg")
+        run_evaluation(load_baseline(name, version), proto, cfg.progress)
+        for name in baseline_names()
         if name != lp.name
     ]
     path = Path(cfg.out) / f"eval_{lp.name}.csv"
@@ -63,7 +65,8 @@ def run(cfg: EvaluateArgs, argv: Sequence[str]) -> int:
     print(f"{lp.name}: {lp.description}")
     print()
     rows = [*baselines, res]
-    refs = [r for r in (next((r for r in rows if r.name == "passive"), None), best_baseline(rows)) if r is not None]
+    passive = next((r for r in rows if r.name == "passive"), None)
+    refs = [r for r in (passive, best_baseline(rows, compared_names())) if r is not None]
     print(summary_table(rows, reference=refs))
     by_position = position_table(rows)
     if by_position:

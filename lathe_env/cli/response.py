@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.baselines.registry import palette
 from lathe_env.atomic import atomic_write
 from lathe_env.cli.benchmark import policies_to_score
 from lathe_env.cli.common import CLIError, command_line, require_plotting
@@ -48,7 +49,7 @@ def _fmt_c(c: complex) -> str:
 
 def run(cfg: ResponseArgs, argv: Sequence[str]) -> int:
     require_plotting("response")
-    from agents.linearise import LinearisedResidual, linearise  # SB3 and torch: imported when used
+    from agents.baselines.linearise import LinearisedResidual, linearise  # SB3 and torch: imported when used
     from lathe_env.analysis.frequency import b_lim, closed_loop_frf, frf
     from lathe_env.figures import plot_controller_response
 
@@ -107,7 +108,9 @@ def run(cfg: ResponseArgs, argv: Sequence[str]) -> int:
         f"Controllers of Turning-v{cfg.version} as linear laws (default condition: {p.cut.rpm:g} rpm"
         f"{', bar mid-span' if cfg.version else ''}); dotted: the passive compliance peak"
     )
-    plot_controller_response(f, responses, compliance, out / "response.png", title=title, chatter_hz=f_chat)
+    plot_controller_response(
+        f, responses, compliance, out / "response.png", title=title, chatter_hz=f_chat, palette=palette()
+    )
     acc_name = "a_w" if cfg.version == 0 else "a_meas"
     lines = [
         f"# What each controller does: linear laws on Turning-v{cfg.version}",

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from agents.baselines.registry import compared_names
 from lathe_env import __version__
 from lathe_env.atomic import atomic_write
 from lathe_env.cli.benchmark import policies_to_score
@@ -129,7 +130,7 @@ def run(cfg: RobustnessArgs, argv: Sequence[str]) -> int:
     runs = [{**run, "grid": "robustness"} for r in rob for res in r.results.values() for run in res.runs]
     runs += [{**run, "grid": "held-out"} for res in held_res for run in res.runs]
     atomic_write(out / "robustness_runs.csv", runs_csv(runs))
-    best = best_baseline(held_res)
+    best = best_baseline(held_res, compared_names())
     passive = held_res[0]
     rob_md = robustness_table(rob)
     held_md = summary_table(held_res, reference=[passive] + ([best] if best is not None else []))

@@ -8,7 +8,7 @@ import csv
 import io
 import math
 import re
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from typing import Any
 
 import numpy as np
@@ -98,10 +98,11 @@ def summary_table(results: Sequence[EvalResult], reference: EvalResult | Sequenc
     return "\n".join(lines) + "\n"
 
 
-def best_baseline(results: Sequence[EvalResult]) -> EvalResult | None:
-    """Of the model-based and PID baselines (the results named ``lqg``, ``pid``), the one with the lower mean
-    steady RMS: what a learned controller is measured against."""
-    baselines = [r for r in results if r.name in ("pid", "lqg")]
+def best_baseline(results: Sequence[EvalResult], names: Collection[str]) -> EvalResult | None:
+    """Of the results named as a baseline in ``names`` (the caller's: the command line passes the compared
+    baselines of ``agents.baselines.registry``, the PID and the LQG), the one with the lower mean steady RMS: what
+    a learned controller is measured against; None when no result is one of them."""
+    baselines = [r for r in results if r.name in names]
     return min(baselines, key=lambda r: r.summary()["rms_um_mean"]) if baselines else None
 
 

@@ -11,6 +11,7 @@ import pytest
 from lathe_env.evaluation import METRICS, EvalResult, StabilityMap
 from lathe_env.figures import (
     fig8_label,
+    legend_name,
     new_figure,
     plot_bars,
     plot_controller_lobes,
@@ -58,9 +59,13 @@ def test_new_figure_and_save_png(tmp_path: Path) -> None:
 
 
 def test_policy_colors() -> None:
-    assert policy_colors(["passive", "x", "pid", "y"]) == ["tab:red", "tab:green", "tab:blue", "tab:purple"]
-    many = policy_colors(["passive", "pid", *[f"model{i}" for i in range(16)]])
+    fixed = {"passive": "tab:red", "pid": "tab:blue"}
+    assert policy_colors(["passive", "x", "pid", "y"], fixed) == ["tab:red", "tab:green", "tab:blue", "tab:purple"]
+    many = policy_colors(["passive", "pid", *[f"model{i}" for i in range(16)]], fixed)
     assert len(set(many)) == len(many)  # a dozen models and the baselines: no two share a colour
+    # the figures know no policy by name: without a palette every name takes the cycle
+    assert policy_colors(["passive", "pid"]) == ["tab:green", "tab:purple"]
+    assert legend_name("pid") == "pid" and legend_name("pid", {"pid": "PID"}) == "PID"
 
 
 def test_plot_fig8(tmp_path: Path) -> None:
@@ -135,7 +140,7 @@ def test_learning_curve_axis_is_log_only_over_a_decade(
 ) -> None:
     """A curve inside one decade (a run that stays at the passive level) gets a linear axis, whose labels do
     not collide; one spanning decades a log axis."""
-    import lathe_env.figures as figures
+    import lathe_env.figures.training as figures
 
     saved: list[Any] = []
     monkeypatch.setattr(figures, "save_png", lambda fig, path, **kw: saved.append(fig))
