@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import importlib.util
 import math
 import sys
@@ -47,3 +48,19 @@ def p() -> TurningParams:
 @pytest.fixture
 def p1() -> TurningParams:
     return one_dof(lathe_env.default_params())
+
+
+def read_csv(path: Path) -> list[dict[str, str]]:
+    """The rows of the CSV file ``path`` as dicts (the per-run tables the commands write)."""
+    with open(path, newline="", encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
+def table_rows(md: str) -> dict[str, list[str]]:
+    """The rows of the Markdown tables in ``md`` by their first cell."""
+    rows = {}
+    for line in md.splitlines():
+        if line.startswith("| ") and not line.startswith("|---"):
+            cells = [c.strip() for c in line.strip().strip("|").split("|")]
+            rows[cells[0]] = cells[1:]
+    return rows

@@ -1,45 +1,27 @@
 """The command line (:mod:`lathe_env.cli`) through its real entry point ``main([...])`` on the reduced protocol,
-into temporary folders; the documented ``python train.py`` shim and the ``lathe-env`` console script; the tables of
-:mod:`lathe_env.evaluation.tables`."""
+into temporary folders: ``evaluate``, the policy names it takes, the documented ``python train.py`` shim and the
+``lathe-env`` console script, the manners every command shares. The benchmark and the other commands:
+``test_benchmark.py``, ``test_commands.py``."""
 
 from __future__ import annotations
 
-import csv
 import importlib
 import json
 import subprocess
 import sys
 import tomllib
 from pathlib import Path
-from typing import Any
 
 import pytest
-from conftest import load_script
+from conftest import load_script, read_csv, table_rows
 
 from lathe_env.cli import main
 from lathe_env.cli.common import REDUCED_PROTOCOL
-from lathe_env.evaluation import METRICS, EvalResult, PassivePolicy, evaluate
-from lathe_env.evaluation.tables import TABLE_METRICS, protocol_text, runs_csv, seed_groups, seed_table, summary_table
+from lathe_env.evaluation import METRICS, PassivePolicy, evaluate
 
 ROOT = Path(__file__).resolve().parents[2]
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
-BENCH_FILES = {"benchmark.md", "benchmark_runs.csv", "fig8.png", "benchmark_bars.png"}
 DEMO_FILES = {"lobes_passive.png", "fig8_passive.png", "summary.md"}
-
-
-def read_csv(path: Path) -> list[dict[str, str]]:
-    with open(path, newline="", encoding="utf-8") as fh:
-        return list(csv.DictReader(fh))
-
-
-def table_rows(md: str) -> dict[str, list[str]]:
-    """The rows of the Markdown tables in ``md`` by their first cell."""
-    rows = {}
-    for line in md.splitlines():
-        if line.startswith("| ") and not line.startswith("|---"):
-            cells = [c.strip() for c in line.strip().strip("|").split("|")]
-            rows[cells[0]] = cells[1:]
-    return rows
 
 
 # -------------------------------------------------------------------------------------------------- evaluate
@@ -81,6 +63,29 @@ def test_unknown_policy_exits_2(bad: str, tmp_path: Path, capsys: pytest.Capture
     assert repr(bad) in err or bad in err
     assert "error" in err
     assert not any(tmp_path.iterdir())
+
+
+def test_the_policy_names_come_from_the_registry(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A baseline added to the registry is a --policy name of the commands, listed when a name is unknown, and
+    scored by the benchmark beside the others; the default names are the registry's."""
+    from agents.baselines import registry
+    from lathe_env.cli.benchmark import policies_to_score
+    from lathe_env.cli.common import load_policy
+
+    assert [load_policy(name).name for name in registry.baseline_names()] == ["passive", "pid", "lqg"]
+    zero = registry.Baseline(
+        "zero", "practical", "voltage 0 under another name", lambda p: PassivePolicy(), lambda pol: "voltage 0",
+        compared=False, residual_base=False,
+    )  # fmt: skip
+    monkeypatch.setattr(registry, "BASELINES", {**registry.BASELINES, "zero": zero})
+    lp = load_policy("zero")
+    assert (lp.name, lp.description) == ("zero", "voltage 0")
+    assert [lp.name for lp in policies_to_score(tmp_path / "no-models")] == ["passive", "pid", "lqg", "zero"]
+    assert main(["evaluate", "--policy", "zer0", "--reduced", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "'passive', 'pid', 'lqg', 'zero'" in err and "\n" not in err.strip()
 
 
 def test_missing_model_file_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -136,125 +141,6 @@ def test_sb3_model_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     assert read_csv(out / "eval_mymodel.csv") == [{**r, "policy": "mymodel"} for r in rows]
 
 
-# ------------------------------------------------------------------------------------------------- benchmark
-@pytest.fixture(scope="module")
-def bench(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
-    root = tmp_path_factory.mktemp("bench")
-    models = root / "models"
-    models.mkdir()
-    out = root / "out"
-    rc = main(["benchmark", "--reduced", "--out", str(out), "--models", str(models)])
-    return {"rc": rc, "out": out}
-
-
-def test_benchmark_writes_its_files(bench: dict[str, Any]) -> None:
-    out: Path = bench["out"]
-    assert bench["rc"] == 0
-    assert {p.name for p in out.iterdir()} == BENCH_FILES  # and no temporary file left behind
-    for name in ("fig8.png", "benchmark_bars.png"):
-        data = (out / name).read_bytes()
-        assert data[:8] == PNG_MAGIC, name
-        assert len(data) > 10_000, name
-
-
-def test_benchmark_table_and_runs(bench: dict[str, Any]) -> None:
-    out: Path = bench["out"]
-    md = (out / "benchmark.md").read_text(encoding="utf-8")
-    rows = table_rows(md)
-    assert "passive" in rows
-    assert rows["passive"][0] == "4"  # runs
-    assert rows["passive"][-2] == "reference"  # RMS vs passive, then RMS vs the best baseline
-    assert "python train.py benchmark --reduced" in md  # the command that produced it
-    assert "1300, 1900 rpm" in md and "0.3 s" in md  # the protocol
-    runs = read_csv(out / "benchmark_runs.csv")
-    assert sum(r["policy"] == "passive" for r in runs) == 4
-    assert len(runs) == 4 * len({r["policy"] for r in runs})
-
-    pytest.importorskip("agents.pid")
-    assert "pid" in rows
-    assert rows["pid"][0] == "4"
-    assert rows["pid"][-2].endswith("%")
-    assert sum(r["policy"] == "pid" for r in runs) == 4
-    # the LQG is scored too, and the better of the two baselines (lower mean steady RMS) is the last reference
-    assert "lqg" in rows and sum(r["policy"] == "lqg" for r in runs) == 4
-    rms = {name: float(rows[name][2].split(" ± ")[0]) for name in ("pid", "lqg")}
-    best = min(rms, key=lambda k: rms[k])
-    assert rows[best][-1] == "reference"
-    assert f"RMS vs {best}" in md
-
-
-def test_tune_pid_calls_the_tuner(
-    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    pid = pytest.importorskip("agents.pid")
-    calls: list[dict[str, Any]] = []
-
-    def fake_tune(**kwargs: Any) -> Any:
-        calls.append(kwargs)
-        return pid.PIDGains()
-
-    monkeypatch.setattr(pid, "tune", fake_tune)
-    out = tmp_path / "gains.json"
-    assert main(["tune-pid", "--method", "de", "--trials", "7", "--seed", "3", "--out", str(out)]) == 0
-    assert calls == [{"n_trials": 7, "seed": 3, "out": str(out), "progress": False}]  # no terminal under pytest: no bar
-    printed = capsys.readouterr().out
-    for name in pid.PIDGains.__dataclass_fields__:
-        assert f"| {name} |" in printed
-
-
-def test_tune_pid_is_a_sweep_by_default(
-    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    pid = pytest.importorskip("agents.pid")
-    sweep = pytest.importorskip("agents.sweep")
-    seen: list[Any] = []
-
-    def fake_run_sweep(cfg: Any, command: str = "") -> Any:
-        seen.append(cfg)
-        pid.PIDGains().save(cfg.gains_out, {})
-        return None
-
-    monkeypatch.setattr(sweep, "run_sweep", fake_run_sweep)
-    out = tmp_path / "gains.json"
-    assert main(["tune-pid", "--trials", "5", "--seed", "2", "--out", str(out)]) == 0
-    (cfg,) = seen
-    assert (cfg.algo, cfg.trials, cfg.seed, cfg.gains_out, cfg.study) == ("pid", 5, 2, str(out), "tune-pid_seed2")
-    assert "| kp_a |" in capsys.readouterr().out
-    assert main(["tune-pid", "--method", "newton"]) == 2
-    assert main(["tune-pid", "--method", "de", "--storage", "sqlite:///x.db"]) == 2
-
-
-def test_lobes_writes_diagram_and_gain(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    code = main(["lobes", "--out", str(tmp_path), "--n-rpm", "41"])
-    assert code == 0
-    assert (tmp_path / "lobes_pid.png").read_bytes()[:8] == PNG_MAGIC
-    out = capsys.readouterr().out
-    gain = float(out.split("stability gain (min over 1200-2000 rpm, PID / passive):")[1].split()[0])
-    assert gain > 1.5  # the issue's goal for the tuned PID
-    rows = table_rows(out)
-    assert float(rows["1600"][1]) > float(rows["1600"][0])  # PID limit above the passive one there
-
-
-def test_lobes_rejects_bad_range(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["lobes", "--out", str(tmp_path), "--rpm-min", "2000", "--rpm-max", "1000"]) == 2
-    assert "rpm-min" in capsys.readouterr().err
-
-
-def test_valve_sweep_runs_and_reports(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    code = main(["valve-sweep", "--out", str(tmp_path), "--freqs", "150,300", "--trials", "2"])
-    assert code == 0
-    assert (tmp_path / "valve_sweep.png").read_bytes()[:8] == PNG_MAGIC
-    rows = table_rows((tmp_path / "valve_sweep.md").read_text())
-    assert {"150", "300"} <= set(rows)
-    assert all(float(rows[f][0]) > 0 for f in ("150", "300"))
-
-
-@pytest.mark.parametrize("freqs", ["abc", "-5", ""])
-def test_valve_sweep_rejects_bad_freqs(freqs: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["valve-sweep", "--out", str(tmp_path), "--freqs", freqs]) == 2
-    assert "--freqs" in capsys.readouterr().err
-
-
 # ------------------------------------------------------------------------------------------------------ demo
 def test_demo_through_train_py(tmp_path: Path) -> None:
     """``python train.py demo --out OUT`` (the Makefile's command): the two figures and the summary."""
@@ -305,65 +191,6 @@ def test_help_imports_no_heavy_dependency() -> None:
     )
     proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
     assert proc.stdout.strip() == "[]"
-
-
-# ---------------------------------------------------------------------------------------------------- tables
-def fake_result(name: str, rms_um: list[float], chatter: list[bool]) -> EvalResult:
-    """An EvalResult with the given RMS and chatter flags; the other metrics 0.5 (mean) ± 0 (std)."""
-    runs = [
-        {"policy": name, "rpm": 1500.0, **{m: 0.5 for m in METRICS}, "rms_um": r, "chatter": c}
-        for r, c in zip(rms_um, chatter, strict=True)
-    ]
-    return EvalResult(name, runs)
-
-
-def test_summary_table_header_and_numbers() -> None:
-    passive = fake_result("passive", [2.0, 4.0], [True, True])
-    pid = fake_result("pid", [0.3, 0.9], [False, True])
-    md = summary_table([passive, pid], reference=passive)
-    header = md.splitlines()[0]
-    assert header == "| " + " | ".join(["policy", "runs", *(h for _, h, _ in TABLE_METRICS)]) + (
-        " | no chatter | RMS vs passive |"
-    )
-    rows = table_rows(md)
-    assert rows["passive"][0] == "2" and rows["passive"][-1] == "reference"
-    assert rows["passive"][1] == "3.00 ± 1.00"  # mean ± std of 2 and 4, 2 decimals
-    assert rows["pid"][1] == f"{0.6:.3f} ± {0.3:.3f}"  # below 1: three significant digits
-    assert rows["pid"][-2] == "50.0 %"  # one of two runs without chatter
-    assert rows["pid"][-1] == f"{100 * (0.6 / 3.0 - 1):+.1f} %"  # -80.0 %
-    # the reference column is named after the reference
-    assert summary_table([passive, pid], reference=pid).splitlines()[0].endswith("| RMS vs pid |")
-    assert "RMS vs" not in summary_table([pid])
-
-
-def test_seed_table_groups_the_training_seeds() -> None:
-    pid = fake_result("pid", [0.5, 0.5], [False, False])
-    seeds = [fake_result(f"sac_X_seed{k}", [r, r], [False, False]) for k, r in enumerate((0.1, 0.3))]
-    assert list(seed_groups([pid, *seeds])) == ["sac_X"]
-    md = seed_table([pid, *seeds], pid)
-    assert md.splitlines()[0].startswith("| policy | seeds | RMS [um] |") and "RMS vs pid" in md
-    row = table_rows(md)["sac_X"]
-    assert row[0] == "2"
-    assert row[1] == f"{0.2:.3f} ± {0.1:.3f}"  # mean and std over the seeds of the seeds' mean RMS
-    assert row[4] == f"{100 * (0.2 / 0.5 - 1):+.1f} %"
-    # nanometre-level models keep 3 significant digits (a residual on the LQG: 0.003 ± 0.000 says nothing)
-    small = [fake_result(f"td3_Y_seed{k}", [r, r], [False, False]) for k, r in enumerate((0.0027, 0.0029))]
-    row = table_rows(seed_table([pid, *small], pid))["td3_Y"]
-    assert row[1] == "0.00280 ± 0.00010"
-
-
-def test_runs_csv_keeps_every_key_in_order() -> None:
-    res = fake_result("passive", [1.0, 2.0], [True, False])
-    lines = runs_csv(res.runs).splitlines()
-    assert lines[0].split(",") == list(res.runs[0])
-    assert len(lines) == 3
-    assert list(csv.DictReader(lines))[1]["rms_um"] == "2.0"  # full precision (repr of the float)
-
-
-def test_protocol_text_describes_the_grid() -> None:
-    text = protocol_text(REDUCED_PROTOCOL, reduced=True)
-    assert "the same 4 runs" in text and "1300, 1900 rpm" in text and "0.3 s" in text
-    assert "reduced protocol" in text
 
 
 def test_an_unwritable_output_is_one_line_naming_the_path(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -458,50 +285,6 @@ def test_a_bare_model_scores_with_its_env_options_given(tmp_path: Path, capsys: 
     assert "--env-kwargs: not JSON" in capsys.readouterr().err
 
 
-def test_tune_pid_never_replaces_a_gains_file_without_force(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    shipped = tmp_path / "pid_gains.json"
-    shipped.write_text('{"kept": true}')
-    assert main(["tune-pid", "--method", "de", "--trials", "1", "--out", str(shipped)]) == 2
-    assert "pass --force" in capsys.readouterr().err and shipped.read_text() == '{"kept": true}'
-
-
-# ---------------------------------------------------------------------------------------- the realistic rig
-def test_benchmark_on_v1_scores_the_v1_pid_and_skips_v0_models(tmp_path: Path) -> None:
-    pytest.importorskip("agents.pid")
-    models = tmp_path / "models"
-    models.mkdir()
-    out = tmp_path / "out"
-    assert main(["benchmark", "--version", "1", "--reduced", "--out", str(out), "--models", str(models)]) == 0
-    md = (out / "benchmark.md").read_text(encoding="utf-8")
-    assert md.startswith("# Benchmark: active chatter suppression on lathe_env/Turning-v1")
-    assert "`lathe_env/Turning-v1` physics" in md and "one control period of latency" in md
-    assert "agents/pid_gains_v1.json" in md and "CascadePID(default_params(1))" in md
-    rows = table_rows(md.split("**Along the bar**")[0])  # the summary table (the table by position follows)
-    assert "| policy | 100 mm: RMS [um], no chatter | 500 mm: RMS [um], no chatter |" in md
-    assert set(rows) >= {"passive", "pid"}
-    # the v1 PID works: less vibration than the passive holder on the same runs
-    assert float(rows["pid"][1].split()[0]) < float(rows["passive"][1].split()[0])
-
-
-def test_benchmark_refuses_an_unknown_version(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["benchmark", "--version", "3", "--reduced", "--out", str(tmp_path)]) == 2
-    err = capsys.readouterr().err
-    assert "--version must be 0 or 1, got 3" in err and len(err.strip().splitlines()) == 1
-    assert not any(tmp_path.iterdir())
-
-
-def test_rig_report_writes_the_hardware_levels(tmp_path: Path) -> None:
-    pytest.importorskip("agents.pid")
-    args = ["rig-report", "--out", str(tmp_path), "--seconds", "0.2", "--bias-seconds", "0.2"]
-    assert main(args) == 0
-    md = (tmp_path / "rig_report.md").read_text(encoding="utf-8")
-    for heading in ("Hardware levels", "null bias", "Analytic stability gain", "What each nonideality costs"):
-        assert heading in md
-    rows = table_rows(md)
-    assert "v1" in rows and "all (Turning-v1 default)" in rows
-    assert main(["rig-report", "--out", str(tmp_path), "--seconds", "0"]) == 2
-
-
 def test_evaluate_on_v1(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     pytest.importorskip("agents.pid")
     assert main(["evaluate", "--policy", "pid", "--version", "1", "--reduced", "--out", str(tmp_path)]) == 0
@@ -514,114 +297,3 @@ def test_evaluate_on_v1(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     assert main(["evaluate", *spec, "--reduced", "--out", str(tmp_path)]) == 2
     assert "was made for rig version 1" in capsys.readouterr().err
     assert main(["evaluate", "--policy", "pid", "--version", "4", "--reduced", "--out", str(tmp_path)]) == 2
-
-
-def test_robustness_runs_every_policy_on_every_variation_and_the_held_out_grid(tmp_path: Path) -> None:
-    """``robustness --reduced``: one row per policy (passive, pid, lqg: no models in an empty folder), one column per
-    plant error, the held-out grid's table, and every run in the CSV tagged by grid and variation."""
-    from lathe_env.evaluation import ROBUSTNESS_V0
-
-    models = tmp_path / "models"
-    models.mkdir()
-    out = tmp_path / "out"
-    assert main(["robustness", "--reduced", "--out", str(out), "--models", str(models)]) == 0
-    assert {p.name for p in out.iterdir()} == {"robustness.md", "robustness_runs.csv"}
-    md = (out / "robustness.md").read_text(encoding="utf-8")
-    for v in ROBUSTNESS_V0:
-        assert (
-            f"| {v.name} "
-            in md.splitlines()[
-                md.splitlines().index(next(x for x in md.splitlines() if x.startswith("| policy | nominal")))
-            ]
-        )
-    # the stability gain per start and its worst, one row per policy
-    gain_rows = [x for x in md.splitlines() if x.startswith("| passive |") or x.startswith("| lqg |")][:2]
-    assert "| policy | 1 um kick | 10 um kick | 50 um kick | from entry | worst |" in md
-    worst = [float(c.strip().lstrip(">= ")) for c in (r.split("|")[-2] for r in gain_rows)]
-    assert worst[0] < worst[1]  # the passive holder's gain is below the LQG's
-    runs = read_csv(out / "robustness_runs.csv")
-    assert {r["policy"] for r in runs} == {"passive", "pid", "lqg"}
-    rob = [r for r in runs if r["grid"] == "robustness"]
-    assert len(rob) == 3 * 4 * len(ROBUSTNESS_V0)
-    held = [r for r in runs if r["grid"] == "held-out"]
-    assert held and all(not 1200.0 <= float(r["rpm"]) <= 2000.0 for r in held)
-
-
-def test_tune_lqg_never_replaces_a_weights_file_without_force(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    shipped = tmp_path / "lqg_weights.json"
-    shipped.write_text('{"kept": true}')
-    assert main(["tune-lqg", "--out", str(shipped)]) == 2
-    assert "pass --force" in capsys.readouterr().err and shipped.read_text() == '{"kept": true}'
-
-
-def test_changes_read_as_percentages_and_large_ones_as_factors() -> None:
-    from lathe_env.evaluation.tables import _change
-
-    assert _change(0.2) == "-80.0 %" and _change(3.5) == "+250.0 %"
-    assert _change(15.04) == "x15" and _change(2243.4) == "x2243"
-    assert _change(float("nan")) == "n/a"
-
-
-def test_response_draws_every_controller_and_reports_what_it_cannot_linearise(tmp_path: Path) -> None:
-    """``response``: the PID and the LQG as their own laws, a model as its tangent law (the shipped v0 SAC), a
-    model without an equilibrium (the shipped PPO holds a limit cycle) listed, not drawn; the LQG's analytic gain
-    above the PID's (as the simulated gains of robustness.md)."""
-    pytest.importorskip("agents.pid")
-    root = Path(__file__).resolve().parents[2]
-    models = tmp_path / "models"
-    models.mkdir()
-    for stem in ("sac_TurningRandom-v0_seed0", "ppo_TurningRandom-v0_seed0"):
-        for ext in (".zip", ".json"):
-            (models / f"{stem}{ext}").write_bytes((root / "models" / f"{stem}{ext}").read_bytes())
-    out = tmp_path / "out"
-    assert main(["response", "--version", "0", "--out", str(out), "--models", str(models)]) == 0
-    md = (out / "response.md").read_text(encoding="utf-8")
-    rows = table_rows(md)
-    assert {"passive", "pid", "lqg", "sac_TurningRandom-v0_seed0"} <= set(rows)
-    gain = {name: float(rows[name][-1]) for name in ("passive", "pid", "lqg", "sac_TurningRandom-v0_seed0")}
-    assert gain["passive"] == 1.0 and 1.5 < gain["pid"] < gain["lqg"]
-    assert gain["sac_TurningRandom-v0_seed0"] > 1.5
-    # the LQG's current gain is ~1e-9 V/mA, rounding noise whose digits vary by host: no phase printed for it
-    assert rows["lqg"][2] == "< 1e-06" and rows["pid"][2].endswith(" deg")
-    assert "ppo_TurningRandom-v0_seed0: still vibrating" in md
-    assert (out / "response.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-
-
-def test_response_reports_a_tangent_law_that_cannot_hold_the_eliminator(tmp_path: Path) -> None:
-    """The shipped TD3 v1 seed 0 damps in simulation, but its tangent law at the noise-free cut has a real pole
-    at 1 + 9.4e-6 per step without cutting (a ~53 s divergence that 30 s runs with sensor noise do not show,
-    docs/benchmark.md): no analytic limit exists, and the row says so (a traceback before). A residual model on
-    the LQG is drawn as the LQG's law plus its network's tangent: seed 0 reads the coil current, which the LQG
-    does not, and its analytic gain is the LQG's within 10 % (3.23 against 3.10 at the stop that shipped it)."""
-    pytest.importorskip("agents.pid")
-    root = Path(__file__).resolve().parents[2]
-    models = tmp_path / "models"
-    (models / "residual_lqg").mkdir(parents=True)
-    for ext in (".zip", ".json"):
-        for name in (f"td3_TurningRandom-v1_seed0{ext}", f"residual_lqg/td3_TurningRandom-v1_seed0{ext}"):
-            (models / name).write_bytes((root / "models" / name).read_bytes())
-    out = tmp_path / "out"
-    assert main(["response", "--version", "1", "--out", str(out), "--models", str(models)]) == 0
-    rows = table_rows((out / "response.md").read_text(encoding="utf-8"))
-    row = rows["td3_TurningRandom-v1_seed0"]
-    assert row[-2].startswith("the closed loop is unstable without cutting") and row[-1] == "-"
-    res, lqg = rows["residual_lqg/td3_TurningRandom-v1_seed0"], rows["lqg"]
-    assert res[0].startswith("LQG + the network's tangent law")
-    assert lqg[2] == "< 1e-06" and float(res[2].split()[0]) > 1e-3  # V/mA from the coil current at the peak
-    assert abs(float(res[-1]) / float(lqg[-1]) - 1) < 0.1
-
-
-def test_models_in_a_subfolder_are_named_by_their_path(tmp_path: Path) -> None:
-    """Two set-ups of one algorithm and seed (a model at the top and one under a subfolder, same stem) get
-    distinct names in the benchmark: the subfolder's by its relative path, whichever sorts first."""
-    from lathe_env.cli.benchmark import policies_to_score
-
-    src = Path(__file__).resolve().parents[2] / "models" / "sac_TurningRandom-v0_seed0"
-    for folder in (tmp_path, tmp_path / "condition"):
-        folder.mkdir(exist_ok=True)
-        for suffix in (".zip", ".json"):
-            (folder / src.name).with_suffix(suffix).write_bytes(src.with_suffix(suffix).read_bytes())
-    names = [lp.name for lp in policies_to_score(tmp_path, version=0)]
-    assert names[-2:] == ["condition/sac_TurningRandom-v0_seed0", "sac_TurningRandom-v0_seed0"], names
