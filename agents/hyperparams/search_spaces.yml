@@ -13,7 +13,7 @@
 # (default) the study's first trial is the current setting (the file's values, the shipped PID gains): every range
 # here contains it, so the sweep always reports the best trial against it.
 #
-# PID: the tuner's coordinates of agents/pid.py (_SPACE, _KP_I): signed-log z in [-1, 1] for the outer loop,
+# PID: the tuner's coordinates of agents/tuning/pid.py (_SPACE, _KP_I): signed-log z in [-1, 1] for the outer loop,
 # gain = sign(z) 10^(lo + (hi - lo) |z|) with (lo, hi) = (-8, -4) for kp_a, (-5, 0) for ki_a, (-11, -7) for kd_a,
 # and log10 of the inner gain kp_i (tuner bounds 1 to 2.8, below the discrete limit of the current loop).
 # The ranges here are the shipped gains of agents/pid_gains.json (z = -0.117, -0.667, 0.192; log10 kp_i = 1.99)
