@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 
 from lathe_env.evaluation import EvalProtocol
+from lathe_env.plant.rigs import rig_for
 
 __all__ = ["HELD_OUT", "HELD_OUT_POSITIONS_V1", "held_out"]
 
@@ -26,4 +27,6 @@ HELD_OUT_POSITIONS_V1 = (0.2, 0.45, 0.7)
 
 def held_out(version: int) -> EvalProtocol:
     """The model-selection grid of rig ``version`` (:data:`HELD_OUT`; on v1 at :data:`HELD_OUT_POSITIONS_V1`)."""
-    return dataclasses.replace(HELD_OUT, version=version, positions=HELD_OUT_POSITIONS_V1 if version == 1 else ())
+    return dataclasses.replace(
+        HELD_OUT, version=version, positions=HELD_OUT_POSITIONS_V1 if rig_for(version).along_bar else ()
+    )

@@ -10,8 +10,8 @@ and, on the realistic rig (v1), of the actions already sent ``a[k - 1 - j]``. Ar
     b_mj = u_a  d pi / d o_mj  /  s_m,      f_j = d pi / d o_(action, j)
 
 ``u_a`` [V] the voltage of action 1 (the env's ``action_volts``, else ``u_max``), ``s_m`` the observation scale of
-channel ``m`` (``ACC_SCALE`` m/s^2, ``u_max / R`` A, ``STROKE_SCALE`` m), the derivatives through the observation
-normaliser (``VecNormalize``: ``1 / sqrt(var + eps)`` per entry) and the network (exact, by automatic
+channel ``m`` (the rig's: ``ACC_SCALE`` m/s^2, ``u_max / R`` A, ``STROKE_SCALE`` m), the derivatives through the
+observation normaliser (``VecNormalize``: ``1 / sqrt(var + eps)`` per entry) and the network (exact, by automatic
 differentiation of the deterministic action). Per input ``m`` that is the sampled transfer function::
 
     C_m(z) = B_m(z) / (1 - F(z)),    B_m(z) = sum_j b_mj z^-j,    F(z) = sum_j f_j z^-(j+1)
@@ -47,11 +47,11 @@ from numpy.typing import NDArray
 
 from agents.baselines.lqg import LQG
 from lathe_env import default_params
-from lathe_env.envs.batch import ACC_SCALE, STROKE_SCALE
 from lathe_env.envs.config import EnvConfig
 from lathe_env.envs.vector_env import TurningVectorEnv
 from lathe_env.evaluation.scoring import without_sensor_noise
 from lathe_env.params import TurningParams
+from lathe_env.plant.rigs import rig_for
 from lathe_env.statespace import StateSpace, zero_order_hold
 
 __all__ = ["LinearisedPolicy", "LinearisedResidual", "base_law", "linearise", "operating_point", "steady_state"]
@@ -275,7 +275,8 @@ def linearise(
             raise ValueError(f"{name}: a residual policy is linearised on its base's nominal machine only")
         policy.schedule([p.cut.rpm], [p.cut.b0])  # the base as the benchmark runs it at this condition
     o_star = operating_point(policy, p, cfg) if operating is None else np.asarray(operating, dtype=np.float64)
-    n_ch = 2 if cfg.version == 0 else 4
+    rig = rig_for(cfg.version)
+    n_ch = len(rig.sensors)
     H = cfg.history
     if o_star.shape != (cfg.n_obs,):
         raise ValueError(f"{name}: operating point of shape {o_star.shape}, the observation has {cfg.n_obs} entries")
@@ -303,9 +304,11 @@ def linearise(
         u_a, u_o = residual.residual_volts, p.valve.u_max
     # the programmed condition (observe_condition), after the history, is constant in a cut: no small signal
     per_step = dpi_do[: cfg.n_signals].reshape(H, n_ch)  # rows: lag j (newest first); columns: channels
-    scales = [ACC_SCALE, p.valve.u_max / p.valve.R] + ([STROKE_SCALE] if n_ch == 4 else [])
-    b = np.stack([u_a * per_step[:, m] / scales[m] for m in range(len(scales))])
-    f = u_a / u_o * per_step[:, 3] if n_ch == 4 else np.zeros(H)  # [V per V of the voltage sent]
-    inputs = ("a_w", "i") if cfg.version == 0 else ("a_meas", "i", "stroke")
+    scales = rig.channel_scales(p)  # [SI per observed unit] of each channel
+    signal = [j for j, c in enumerate(rig.sensors) if c.source != "action"]
+    echo = [j for j, c in enumerate(rig.sensors) if c.source == "action"]
+    b = np.stack([u_a * per_step[:, m] / scales[m] for m in signal])
+    f = u_a / u_o * per_step[:, echo[0]] if echo else np.zeros(H)  # [V per V of the voltage sent]
+    inputs = rig.sensor_names
     tangent = LinearisedPolicy(name=name, inputs=inputs, b=b, f=f, Ts=p.sim.dt_control, operating_point=o_star)
     return tangent if residual is None else LinearisedResidual(name, base_law(residual, p), tangent, residual.base)

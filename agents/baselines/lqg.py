@@ -78,10 +78,9 @@ import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
 from lathe_env.analysis.frequency import measured_outputs
-from lathe_env.envs.batch import ACC_SCALE, STROKE_SCALE
 from lathe_env.params import TurningParams, default_params
 from lathe_env.plant.maps import step_maps
-from lathe_env.plant.rigs import plant_for
+from lathe_env.plant.rigs import RIGS, rig_for
 from lathe_env.statespace import StateSpace, zero_order_hold
 from lathe_env.workpiece import bar_at
 
@@ -112,8 +111,8 @@ ComplexArray = NDArray[np.complex128]
 DESIGN_CACHE = 512
 _DESIGNS: OrderedDict[tuple[TurningParams, LQGWeights, tuple[float, float, float | None]], LQGDesign] = OrderedDict()
 
-#: The sensors of each rig version (the PID's signals; v1 with the stroke).
-SENSORS = {0: ("a_w", "i"), 1: ("a_meas", "i", "stroke")}
+#: The sensors of each rig version, as its rig declares them (the PID's signals; v1 with the stroke).
+SENSORS = {version: rig.sensor_names for version, rig in RIGS.items()}
 
 
 @dataclass(frozen=True)
@@ -197,10 +196,10 @@ def _structural_keep(A: FloatArray, B: FloatArray, C: FloatArray) -> NDArray[np.
 
 def delayed_model(params: TurningParams) -> DelayedModel:
     """The design model of ``params`` at its own speed and width of cut (module docstring)."""
-    version = params.version
-    plant = plant_for(params)
+    rig = rig_for(params)
+    plant = rig.plant(params.bar.n_modes)
     lm = plant.linear_part(params)
-    sensors = SENSORS[version]
+    sensors = rig.sensor_names
     Cy_all = measured_outputs(lm, sensors)
     b_u, b_f, c_all = lm.b("u"), lm.b("F_mp"), lm.c("d")
     i_coil = lm.state("i")
@@ -223,7 +222,8 @@ def delayed_model(params: TurningParams) -> DelayedModel:
     q0 = tau / Ts  # ... and the delayed sample at the sampling instant (the force the accelerometer feels)
     q0i, q0f = math.floor(q0), q0 - math.floor(q0)
     R = qi + 2
-    has_beta = version == 1
+    # a valve with an input stage has a null shift, which the filter estimates as a constant state
+    has_beta = plant.valve(params) is not None
     nz = n + R + L + (1 if has_beta else 0)
     ih, iq, ib = n, n + R, n + R + L
     P, Gm = step_maps(A - kc * np.outer(b_f, c), np.column_stack([kc * b_f, b_u, b_f, b_beta]), Ts, scale)
@@ -263,11 +263,10 @@ def delayed_model(params: TurningParams) -> DelayedModel:
         if d_m:
             H[m] += kc * d_m * (d_del - d_row(0))
     c_s = np.zeros(nz)
-    if "stroke" in lm.outputs and version == 1:
+    if "stroke" in sensors:
         c_s[:n] = lm.c("stroke")[keep]
     noise = params.sensor
-    per = {"a_w": noise.acc_noise, "a_meas": noise.acc_noise, "i": noise.current_noise, "stroke": noise.stroke_noise}
-    y_noise = np.array([per[s] for s in sensors])
+    y_noise = np.array([getattr(noise, str(rig.channel(s).noise)) for s in sensors])
     # the coil's DC gain: L di/dt = u - R i (its row depends on itself and the voltage only)
     i_dc = float(-lm.b("u")[i_coil] / lm.A[i_coil, i_coil])
     return DelayedModel(
@@ -395,6 +394,7 @@ class LQG:
     def __init__(self, params: TurningParams | None = None, weights: LQGWeights | None = None) -> None:
         self.params = default_params() if params is None else params
         self.version = self.params.version
+        self.rig = rig_for(self.params)
         self.weights = default_weights(self.version) if weights is None else weights
         self.u_max = self.params.valve.u_max
         self.i_scale = self.params.valve.u_max / self.params.valve.R
@@ -405,13 +405,13 @@ class LQG:
     def machine(self, rpm: float, b0: float, position: float | None = None) -> TurningParams:
         """The nominal machine at a condition: speed ``rpm`` [1/min], width of cut ``b0`` [m] and, on v1, the
         bar's modes at ``position`` [m from the tailstock end]."""
-        p = self.params if position is None or self.version == 0 else bar_at(self.params, position)
+        p = self.params if position is None or not self.rig.along_bar else bar_at(self.params, position)
         return p.replace(cut=p.cut.replace(rpm=float(rpm), b0=float(b0)))
 
     def design_for(self, rpm: float, b0: float, position: float | None = None) -> LQGDesign:
         """The design at a condition (:meth:`machine`), cached for the process (:data:`DESIGN_CACHE`)."""
         cond = (round(float(rpm), 6), round(float(b0) * 1e9) / 1e9, None if position is None else round(position, 6))
-        if self.version == 0:
+        if not self.rig.along_bar:  # the bar's modes do not depend on the tool's position
             cond = (cond[0], cond[1], None)
         key = (self.params, self.weights, cond)
         if key in _DESIGNS:
@@ -484,21 +484,14 @@ class LQG:
         """SB3's interface: actions ``(n, 1)`` in [-1, 1] (voltage / u_max) and the filter's memory (each env's
         prior estimate ``z_pri``, ``(n, N)``; ``None`` or ``episode_start`` start it at 0: the cutting
         equilibrium)."""
-        obs = np.asarray(observation, dtype=np.float64)
-        if obs.ndim == 1:
-            obs = obs[None, :]
-        need = 4 if self.version == 1 else 2
-        if obs.ndim != 2 or obs.shape[1] < need:
-            raise ValueError(f"observation must be (n_envs, obs_dim >= {need}) of the 'measured' kind, got {obs.shape}")
-        n = obs.shape[0]
+        sig = self.rig.decode(observation, self.params)  # the signals now, in SI units
+        y = np.column_stack([sig[s][:, 0] for s in self.rig.sensor_names])  # in the design's sensor order
+        n = y.shape[0]
         st = self._stack(n)
         N = st["FA1"].shape[1]
         zp = np.zeros((n, N)) if state is None or np.shape(state) != (n, N) else np.array(state, dtype=np.float64)
         if episode_start is not None:
             zp[np.asarray(episode_start, dtype=bool).reshape(n)] = 0.0
-        y = np.column_stack([obs[:, 0] * ACC_SCALE, obs[:, 1] * self.i_scale])
-        if self.version == 1:
-            y = np.column_stack([y, obs[:, 2] * STROKE_SCALE])
         u = np.clip(
             -(np.einsum("ni,ni->n", st["KA1"], zp) + np.einsum("ni,ni->n", st["KM"], y)), -self.u_max, self.u_max
         )

@@ -38,8 +38,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from lathe_env.atomic import atomic_write
-from lathe_env.envs.batch import ACC_SCALE, STROKE_SCALE
 from lathe_env.params import TurningParams, default_params
+from lathe_env.plant.rigs import rig_for
 from lathe_env.statespace import StateSpace, zero_order_hold
 
 __all__ = [
@@ -136,6 +136,9 @@ class CascadePID:
     def __init__(self, params: TurningParams | None = None, gains: PIDGains | None = None) -> None:
         self.params = default_params() if params is None else params
         self.version = self.params.version
+        self.rig = rig_for(self.params)
+        #: the eliminator's stroke is centred where the rig measures it (an LVDT on the cylinder)
+        self._centres = "stroke" in self.rig.sensor_names
         self.gains = default_gains(self.version) if gains is None else gains
         self.Ts = self.params.sim.dt_control
         self.u_max = self.params.valve.u_max
@@ -194,12 +197,12 @@ class CascadePID:
         Bd[3] = [g.ki_i * Ts * ka, -g.ki_i * Ts]
         Cd = g.kp_i * r + np.array([0.0, 0.0, 0.0, 1.0])
         Dd = np.array([g.kp_i * ka, -g.kp_i])
-        inputs: tuple[str, ...] = ("a_w", "i")
-        if self.version == 1:
+        inputs: tuple[str, ...] = (self.rig.acceleration, "i")
+        if self._centres:
             # the stroke enters the current reference as -kp_s s, without memory
             Bd = np.column_stack([Bd, np.array([0.0, 0.0, 0.0, -g.ki_i * Ts * g.kp_s])])
             Dd = np.append(Dd, -g.kp_i * g.kp_s)
-            inputs = ("a_meas", "i", "stroke")
+            inputs = (*inputs, "stroke")
         return StateSpace(
             Ad, Bd, Cd[None, :], Dd[None, :], Ts, inputs=inputs, outputs=("u",),
             states=("I_a", "D_a", "a_prev", "I_i"),
@@ -227,23 +230,16 @@ class CascadePID:
         deterministic: bool = True,
     ) -> tuple[NDArray[np.float32], NDArray[np.float64]]:
         """SB3's interface: actions ``(n, 1)`` in [-1, 1] (voltage / u_max) and the new controller memory."""
-        obs = np.asarray(observation, dtype=np.float64)
-        if obs.ndim == 1:
-            obs = obs[None, :]
-        if obs.ndim != 2 or obs.shape[1] < 2:
-            raise ValueError(f"observation must be (n_envs, obs_dim >= 2) of the 'measured' kind, got {obs.shape}")
-        n = obs.shape[0]
+        sig = self.rig.decode(observation, self.params)  # the signals now, in SI units
+        a, i = sig[self.rig.acceleration][:, 0], sig["i"][:, 0]
+        n = a.shape[0]
         mem = self.initial_state(n) if state is None else np.array(state, dtype=np.float64, copy=True)
         if mem.shape != (n, self.N_MEM):
             raise ValueError(f"state must have shape ({n}, {self.N_MEM}), got {mem.shape}")
         if episode_start is not None:
             mem[np.asarray(episode_start, dtype=bool).reshape(n)] = 0.0
-        stroke = None
-        if self.version == 1:
-            if obs.shape[1] < 4:
-                raise ValueError(f"observation of the realistic rig must be v1's 'measured' kind, got {obs.shape}")
-            stroke = obs[:, 2] * STROKE_SCALE
-        u = self.control(obs[:, 0] * ACC_SCALE, obs[:, 1] * self.i_scale, mem, stroke)
+        stroke = sig["stroke"][:, 0] if self._centres else None
+        u = self.control(a, i, mem, stroke)
         return (u / self.u_max).astype(np.float32)[:, None], mem
 
 

@@ -26,6 +26,7 @@ from typing import Any, Literal
 
 from lathe_env.evaluation.rollout import PassivePolicy, Policy
 from lathe_env.params import TurningParams, default_params
+from lathe_env.plant.rigs import rig_for
 
 __all__ = [
     "BASELINES",
@@ -102,17 +103,18 @@ def _describe_pid(policy: Any) -> str:
     gains = getattr(policy, "gains", None)
     if gains is not None and dataclasses.is_dataclass(gains) and not isinstance(gains, type):
         source += ": " + ", ".join(f"{k} = {v:.4g}" for k, v in dataclasses.asdict(gains).items())
-    call = "CascadePID()" if version == 0 else f"CascadePID(default_params({version}))"
+    call = "CascadePID()" if policy.params == default_params() else f"CascadePID(default_params({version}))"
     return f"`agents.pid.{call}`, the paper's cascade PID with the {source}"
 
 
 def _describe_lqg(policy: Any) -> str:
     version = int(policy.params.version)
+    rig = rig_for(version)
     w = ", ".join(f"{k} = {v:.3g}" for k, v in dataclasses.asdict(policy.weights).items())
-    sensors = "acceleration, current and stroke" if version == 1 else "acceleration and current"
+    sensors = "acceleration, current and stroke" if "stroke" in rig.sensor_names else "acceleration and current"
     return (
         f"`agents.lqg.LQG(default_params({version}))`, a Kalman filter and LQR on the sampled delayed loop from the "
-        f"PID's sensors ({sensors}), scheduled on speed, width of cut{' and tool position' if version else ''}; "
+        f"PID's sensors ({sensors}), scheduled on speed, width of cut{' and tool position' if rig.along_bar else ''}; "
         f"weights {w}"
     )
 

@@ -27,6 +27,7 @@ from agents.baselines.registry import baseline, baseline_names
 from agents.policy_files import load_policy as load_sb3_policy
 from lathe_env.envs import EnvConfig
 from lathe_env.evaluation import EvalProtocol, EvalResult, Policy, default_protocol, evaluate
+from lathe_env.plant.rigs import rig_for
 
 __all__ = [
     "REDUCED_PROTOCOL",
@@ -66,7 +67,9 @@ class CLIError(Exception):
 def protocol(reduced: bool, version: int = 0) -> EvalProtocol:
     """The protocol of ``--reduced`` or the default one, on the machine of rig ``version``."""
     if reduced:  # on v1 at two positions: the soft middle and the stiff end near the tailstock
-        return dataclasses.replace(REDUCED_PROTOCOL, version=version, positions=(0.1, 0.5) if version == 1 else ())
+        return dataclasses.replace(
+            REDUCED_PROTOCOL, version=version, positions=(0.1, 0.5) if rig_for(version).along_bar else ()
+        )
     return default_protocol(version)
 
 

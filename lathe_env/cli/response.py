@@ -19,6 +19,7 @@ from lathe_env.atomic import atomic_write
 from lathe_env.cli.benchmark import policies_to_score
 from lathe_env.cli.common import CLIError, command_line, require_plotting
 from lathe_env.params import default_params
+from lathe_env.plant.rigs import rig_for
 
 
 @dataclass
@@ -106,12 +107,12 @@ def run(cfg: ResponseArgs, argv: Sequence[str]) -> int:
         )
     title = (
         f"Controllers of Turning-v{cfg.version} as linear laws (default condition: {p.cut.rpm:g} rpm"
-        f"{', bar mid-span' if cfg.version else ''}); dotted: the passive compliance peak"
+        f"{', bar mid-span' if rig_for(cfg.version).along_bar else ''}); dotted: the passive compliance peak"
     )
     plot_controller_response(
         f, responses, compliance, out / "response.png", title=title, chatter_hz=f_chat, palette=palette()
     )
-    acc_name = "a_w" if cfg.version == 0 else "a_meas"
+    acc_name = rig_for(cfg.version).acceleration
     lines = [
         f"# What each controller does: linear laws on Turning-v{cfg.version}",
         "",

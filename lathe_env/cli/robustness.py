@@ -29,6 +29,7 @@ from lathe_env.evaluation import (
 )
 from lathe_env.evaluation.tables import best_baseline, runs_csv, summary_table
 from lathe_env.params import TurningParams, default_params
+from lathe_env.plant.rigs import rig_for
 from lathe_env.stability import b_lim
 from lathe_env.workpiece import DEFAULT_POSITION, bar_at
 
@@ -58,7 +59,7 @@ def gain_machine(version: int) -> TurningParams:
     """The machine of the stability-gain maps: rig ``version``'s default; on v1 the bar at mid-span, where its
     first mode is softest (the positions near the supports are stable far beyond the protocol's depths)."""
     p = default_params(version)
-    return bar_at(p, DEFAULT_POSITION) if version == 1 else p
+    return bar_at(p, DEFAULT_POSITION) if rig_for(version).along_bar else p
 
 
 def gain_table(policies: Sequence[LoadedPolicy], proto: EvalProtocol, reduced: bool) -> tuple[str, list[StabilityGain]]:
@@ -143,7 +144,7 @@ def run(cfg: RobustnessArgs, argv: Sequence[str]) -> int:
         "**Stability gain from every start** (the simulated boundary over the protocol's speeds "
         f"{', '.join(f'{r:g}' for r in proto.rpm_grid)} rpm: the smallest stable width of cut over the smallest "
         "passive limit, from steady cutting kicked by 1, 10 and 50 um and from tool entry, no sensor noise, 2 s runs"
-        + (", the bar at mid-span" if cfg.version == 1 else "")
+        + (", the bar at mid-span" if rig_for(cfg.version).along_bar else "")
         + "; depths 15 % apart, so a gain is good to about 15 %; `>=`: stable at the deepest depth mapped). A linear "
         "controller's gain does not depend on the start; a nonlinear one's does, and only the worst holds for every "
         "disturbance:",

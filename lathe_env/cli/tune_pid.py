@@ -12,6 +12,8 @@ from typing import Any
 
 import agents.sweep
 from lathe_env.cli.common import CLIError, command_line, require_pid, show_progress
+from lathe_env.params import default_params
+from lathe_env.plant.rigs import plant_for
 
 
 @dataclass
@@ -56,7 +58,10 @@ def run(cfg: TunePidArgs, argv: Sequence[str]) -> int:
     kwargs: dict[str, Any] = {"seed": cfg.seed, "out": cfg.out, "progress": show_progress(None)}
     if cfg.trials is not None:
         kwargs["n_trials"] = cfg.trials
-    if cfg.version == 1:
+    p = default_params(cfg.version)
+    plant = plant_for(p)
+    if plant.valve(p) is not None or plant.stop(p) is not None:
+        # a rig with nonlinear stages (the valve's input stage, end stops): tuned on simulations of them
         if cfg.storage is not None:
             raise CLIError("--storage is for --method optuna on version 0")
         gains = mod.tune_v1(**kwargs)

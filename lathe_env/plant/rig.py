@@ -117,10 +117,12 @@ class Rig:
     ``plants`` maps the bar's number of modes (``params.bar.n_modes``) to the plant the integrator runs;
     ``sensors`` are the channels of the ``"measured"`` observation, one block of them per step of its history
     (newest first); ``full`` are the columns of the ``"full"`` observation, followed by the actions of the last
-    ``history`` steps when ``full_action_history``. ``along_bar``: the rig models the bar along its length (the
-    tool's position sets the workpiece's modes, and protocols run positions). ``observation_summary`` says in a
-    few words what the measured observation holds (the benchmark's protocol text). ``min_history_is_latency``: the
-    measured history must hold every command not yet applied (``history >= sim.latency_steps``).
+    ``history`` steps when ``full_action_history``. ``acceleration`` names the channel of the workpiece's
+    acceleration (the paper's controller's feedback: unfiltered on the ideal rig). ``along_bar``: the rig models
+    the bar along its length (the tool's position sets the workpiece's modes, and protocols run positions).
+    ``observation_summary`` says in a few words what the measured observation holds (the benchmark's protocol
+    text). ``min_history_is_latency``: the measured history must hold every command not yet applied
+    (``history >= sim.latency_steps``).
     """
 
     version: int
@@ -132,6 +134,8 @@ class Rig:
     sensors: tuple[Channel, ...]
     full: tuple[StateColumn, ...]
     full_action_history: bool = False
+    #: the channel that measures the workpiece's acceleration at the cut (what the paper's controller feeds back)
+    acceleration: str = "a_w"
     along_bar: bool = False
     min_history_is_latency: bool = False
 
@@ -139,6 +143,8 @@ class Rig:
         names = [c.name for c in self.sensors]
         if len(set(names)) != len(names):
             raise ValueError(f"rig {self.name}: sensor names must be unique, got {names}")
+        if self.acceleration not in names:
+            raise ValueError(f"rig {self.name}: its acceleration channel {self.acceleration!r} is not among {names}")
 
     # ------------------------------------------------------------------------------------------ what it has
     def plant(self, n_modes: int) -> Plant:
@@ -187,24 +193,25 @@ class Rig:
         return np.array([c.scale(p) for c in self.full])
 
     # ------------------------------------------------------------------------------------------ decoding
-    def decode(self, observation: NDArray[np.floating], params: TurningParams) -> dict[str, FloatArray]:
+    def decode(
+        self, observation: NDArray[np.floating], params: TurningParams, history: int = 1
+    ) -> dict[str, FloatArray]:
         """The named SI signals of ``"measured"`` observations ``(n, obs_dim)`` (or one, ``(obs_dim,)``) of this
-        rig with parameters ``params``: ``{channel name: (n, history) array}``, newest first (column 0 is now),
-        each ``observed * scale`` (the action echo as sent, in action units). Entries after the history (the
-        programmed condition, ``observe_condition``) are ignored.
+        rig with parameters ``params``: ``{channel name: (n, history) array}`` of the ``history`` newest steps,
+        newest first (column 0 is now), each ``observed * scale`` (the action echo as sent, in action units).
+        Entries after them (older steps, the programmed condition of ``observe_condition``) are not read.
 
-        Raises ``ValueError`` when the observation is too short for one step of this rig's channels (a
+        Raises ``ValueError`` when the observation is too short for ``history`` steps of this rig's channels (a
         ``"full"`` observation or another rig's)."""
         obs = np.asarray(observation, dtype=np.float64)
         if obs.ndim == 1:
             obs = obs[None, :]
         n_ch = len(self.sensors)
-        if obs.ndim != 2 or obs.shape[1] < n_ch:
+        if obs.ndim != 2 or obs.shape[1] < n_ch * history:
             raise ValueError(
-                f"observation must be (n_envs, obs_dim >= {n_ch}) of the {self.name} rig's 'measured' kind "
-                f"({', '.join(self.sensor_names)} per step), got shape {obs.shape}"
+                f"observation must be (n_envs, obs_dim >= {n_ch * history}) of the {self.name} rig's 'measured' "
+                f"kind ({', '.join(c.name for c in self.sensors)} per step, {history} step(s)), got shape {obs.shape}"
             )
-        history = obs.shape[1] // n_ch
         steps = obs[:, : history * n_ch].reshape(obs.shape[0], history, n_ch)
         scales = self.channel_scales(params)
         return {c.name: steps[:, :, j] * scales[j] for j, c in enumerate(self.sensors)}

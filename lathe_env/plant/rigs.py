@@ -102,6 +102,7 @@ RIG_V1 = Rig(
         StateColumn("v_w2", "raw", _const(VEL_SCALE), "v_w2", unit="m/s"),
     ),
     full_action_history=True,
+    acceleration="a_meas",
     along_bar=True,
     min_history_is_latency=True,
 )

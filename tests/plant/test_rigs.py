@@ -87,7 +87,7 @@ def test_decode_gives_back_the_signals_the_env_reports(version: int) -> None:
     for k in range(40):
         a = np.array([0.4 * np.sin(0.3 * k)], dtype=np.float32)
         obs, _, _, _, info = env.step(a)
-        sig = rig.decode(obs, p)
+        sig = rig.decode(obs, p, history=H)
         now = {"i": info["i"], "stroke": info["stroke"], "action": float(a[0])}
         now["a_w"] = float(core.out[0, cols.index("a_w")])
         now["a_meas"] = float(core.out[0, cols.index("a_meas")])
@@ -104,6 +104,8 @@ def test_decode_gives_back_the_signals_the_env_reports(version: int) -> None:
 def test_decode_refuses_an_observation_too_short() -> None:
     with pytest.raises(ValueError, match="v1 rig's 'measured' kind"):
         rig_for(1).decode(np.zeros(3), lathe_env.default_params(1))
+    with pytest.raises(ValueError, match=r"obs_dim >= 8\) of the v0 rig's"):
+        rig_for(0).decode(np.zeros((2, 7)), lathe_env.default_params(0), history=4)
 
 
 def test_full_observation_reads_every_state() -> None:
