@@ -26,6 +26,7 @@ from lathe_env.plant.turning import PLANT, plant_for
 __all__ = ["OUT", "PARALLEL_MIN_ENVS", "StartMode", "TurningCore", "out_columns", "simulate"]
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 StartMode = Literal["entry", "steady"]
 
 #: Batches at least this large may be stepped on all of numba's threads (``numba.set_num_threads``); smaller ones
@@ -83,14 +84,41 @@ class TurningCore:
     given). With ``sim.latency_steps = L`` the voltage given to :meth:`step` acts ``L`` control steps later (the
     DAC is written at the next sample); until then the amplifier holds the earlier commands (0 after a reset).
 
-    Attributes (all arrays have ``n_envs`` rows): ``x`` (n, n_states) state, ``F`` (n,) cutting force at the
-    current time [N], ``w_in`` (n,) the in-cut input ``k_c (a0 + s(t - tau))`` now [N], ``buf`` (n, L) ring
-    buffer of the surface ``s`` [m] at past sub-steps, ``k`` (n,) sub-step index of the current time, ``t``
-    (n,) time since reset [s], ``pars`` (n,) the kernel's scalars (:data:`lathe_env.plant.maps.KERNEL_SCALARS`,
-    by name), ``out`` (n, n_columns) the last step's output (:class:`OUT`, :func:`out_columns`).
+    Attributes: ``arrays``, the kernel's argument (:class:`lathe_env.plant.kernel.KernelArrays`), and each of its
+    fields under its own name (the same arrays; their docs are the fields'), among them ``x`` (n, n_states)
+    state, ``F`` (n,) cutting force now [N], ``buf`` (n, L) ring buffer of the surface [m], ``t`` (n,) time since
+    reset [s], ``pars`` (n,) the kernel's scalars (:data:`lathe_env.plant.maps.KERNEL_SCALARS`, by name), ``u``
+    (n,) the voltage applied [V], ``out`` (n, n_columns) the last step's output (:class:`OUT`,
+    :func:`out_columns`); and ``x_eq`` (n, n_states), each env's static equilibrium of steady cutting.
     """
 
     _CACHE_SIZE = 256
+
+    # The fields of ``arrays`` as attributes (set by _bind), declared for the type checker.
+    arrays: kernel.KernelArrays
+    dims: tuple[int, ...]
+    core_dims: tuple[int, ...]
+    ext: tuple[int, ...]
+    x: FloatArray
+    F: FloatArray
+    w_in: FloatArray
+    buf: FloatArray
+    k: IntArray
+    t: FloatArray
+    PhiT: FloatArray
+    G: FloatArray
+    probe_C: FloatArray
+    probe_D: FloatArray
+    lim_state: IntArray
+    lim_rate: IntArray
+    lim_lo: FloatArray
+    lim_hi: FloatArray
+    d_states: IntArray
+    ext_idx: IntArray
+    pars: NDArray[np.void]
+    play: FloatArray
+    u: FloatArray
+    out: FloatArray
 
     def __init__(
         self,
@@ -134,48 +162,51 @@ class TurningCore:
         self._cache: OrderedDict[TurningParams, Discretisation] = OrderedDict()
         N = n_envs  # rows of every per-env array
         ns = plant.n_states
-        self._dims = (0,) * ns  # its length is the kernel's compile-time state count
-        # ... and these: the states the trailing (sensor) states do not drive, and whether the plant has nonlinear
-        # stages (a valve input stage, end stops)
-        self._core_dims = (0,) * (ns if plant.n_core is None else plant.n_core)
         valve, stop = plant.valve(plist[0]), plant.stop(plist[0])
-        self._ext: tuple[int, ...] = (0,) if (valve is not None or stop is not None) else ()
-        self.ext_idx = np.array(
-            [valve.source if valve else 0, stop.a if stop else 0, stop.b if stop else 0], dtype=np.int64
-        )
-        #: the valve's play state (the spool command before the dead band, fraction of rated current) per env
-        self.play = np.zeros(N)
+        ext = valve is not None or stop is not None  # the plant has nonlinear stages (a valve stage, end stops)
         n_probe = len(plant.probes)
         clamps = plant.limits(plist[0])
-        self.x = np.zeros((N, ns))
-        self.F = np.zeros(N)
-        self.w_in = np.zeros(N)
-        self.k = np.zeros(N, dtype=np.int64)
-        self.t = np.zeros(N)
-        self.buf = np.zeros((N, 4))
-        n_maps, n_rows = (4, 2 * kernel.N_EXT_ROWS) if self._ext else (2, kernel.N_MAP_ROWS)
+        n_maps, n_rows = (4, 2 * kernel.N_EXT_ROWS) if ext else (2, kernel.N_MAP_ROWS)
         # the row dimension padded to a multiple of 4 (the kernel's blocks of four rows then load aligned vectors:
         # 14 rows unpadded ran 8 % slower, measured); the padding stays zero
         npad = -(-ns // 4) * 4
-        self.PhiT = np.zeros((N, n_maps, ns, npad))
-        self.G = np.zeros((N, n_rows, npad))
-        self.probe_C = np.zeros((N, n_probe, ns))
-        self.probe_D = np.zeros((N, n_probe))
-        self.lim_state = np.array([q.state for q in clamps], dtype=np.int64)
-        self.lim_rate = np.array([q.rate for q in clamps], dtype=np.int64)
-        self.lim_lo = np.zeros((N, len(clamps)))
-        self.lim_hi = np.zeros((N, len(clamps)))
-        self.d_states = np.array(plant.d_states, dtype=np.int64)
-        self.pars = np.zeros(N, dtype=KERNEL_SCALARS)
+        # the kernel's arrays, each also this core's attribute of the same name (_bind); set_params fills the
+        # per-env maps, probes, limits and scalars, reset the state
+        self._bind(
+            kernel.KernelArrays(
+                dims=(0,) * ns,
+                core_dims=(0,) * (ns if plant.n_core is None else plant.n_core),
+                ext=(0,) if ext else (),
+                x=np.zeros((N, ns)),
+                F=np.zeros(N),
+                w_in=np.zeros(N),
+                buf=np.zeros((N, 4)),  # grown by set_params to the longest delay
+                k=np.zeros(N, dtype=np.int64),
+                t=np.zeros(N),
+                PhiT=np.zeros((N, n_maps, ns, npad)),
+                G=np.zeros((N, n_rows, npad)),
+                probe_C=np.zeros((N, n_probe, ns)),
+                probe_D=np.zeros((N, n_probe)),
+                lim_state=np.array([q.state for q in clamps], dtype=np.int64),
+                lim_rate=np.array([q.rate for q in clamps], dtype=np.int64),
+                lim_lo=np.zeros((N, len(clamps))),
+                lim_hi=np.zeros((N, len(clamps))),
+                d_states=np.array(plant.d_states, dtype=np.int64),
+                ext_idx=np.array(
+                    [valve.source if valve else 0, stop.a if stop else 0, stop.b if stop else 0], dtype=np.int64
+                ),
+                pars=np.zeros(N, dtype=KERNEL_SCALARS),
+                play=np.zeros(N),
+                u=np.zeros(N),
+                out=np.zeros((N, len(out_columns(plant, plist[0])))),
+            )
+        )
         self.x_eq = np.zeros((N, ns))
-        self.u = np.zeros(N)
         #: commands waiting for the DAC, oldest first (n, latency_steps) [V]
         self.pending = np.zeros((N, max(q.sim.latency_steps for q in plist)))
         self._latency = np.array([q.sim.latency_steps for q in plist], dtype=np.int64)
         self._u_now = np.zeros(N)
-        self.out = np.zeros((N, len(out_columns(plant, plist[0]))))
         self.params: list[TurningParams] = list(plist)
-        self._set_head()
         for e, pe in enumerate(plist):
             self.set_params(e, pe)
 
@@ -218,7 +249,7 @@ class TurningCore:
         disc = self.discretisation(p)
         self.params[e] = p
         ns = self.plant.n_states
-        if self._ext:
+        if self.ext:
             rows = kernel.EXT_ROWS
             for b, maps in enumerate(disc.blocks):
                 self.PhiT[e, 2 * b, :, :ns] = maps.Phi.T
@@ -243,9 +274,8 @@ class TurningCore:
             new = np.zeros((self.n_envs, need))
             for i in range(self.n_envs):
                 new[i] = self._unrolled_history(i, need)
-            self.buf = new
+            self._bind(self.arrays._replace(buf=new))
             self.k[:] = need - 1
-            self._set_head()
 
     def _set_input_rows(self, e: int, r: int, m: Any) -> None:
         """Env ``e``'s six input rows from row ``r`` on (:data:`lathe_env.plant.kernel.MAP_ROWS`), from the maps
@@ -353,7 +383,7 @@ class TurningCore:
             raise ValueError(f"u must have shape ({n},), got {u_in.shape}")
         if self.pending.shape[1]:
             u_in = self._delay(u_in)
-        args = (*self._head, u_in, self.u, self.out)  # the arrays are fixed; only the voltages change per call
+        args = (self.arrays, u_in)  # the arrays are fixed; only the voltages change per call
         if self.parallel is False or (self.parallel is None and n < PARALLEL_MIN_ENVS):
             self._kernel(0, args)(*args)
         elif self.parallel:
@@ -367,13 +397,13 @@ class TurningCore:
         kernel.delay_commands(u, self.pending, self._latency, self._u_now)
         return self._u_now
 
-    def _set_head(self) -> None:
-        """The kernel's arguments before the voltages (rebuilt when an array is replaced: the ring buffer grows)."""
-        self._head = (
-            self._dims, self._core_dims, self._ext, self.x, self.F, self.w_in, self.buf, self.k, self.t, self.PhiT,
-            self.G, self.probe_C, self.probe_D, self.lim_state, self.lim_rate, self.lim_lo, self.lim_hi,
-            self.d_states, self.ext_idx, self.pars, self.play,
-        )  # fmt: skip
+    def _bind(self, arrays: kernel.KernelArrays) -> None:
+        """Make ``arrays`` the kernel's argument, each of its fields this core's attribute of the same name (plain
+        attributes, not properties: ``core.x`` is read in every env step, and a property costs several times an
+        attribute lookup). Called again whenever a field is replaced (the ring buffer grows): an array must not
+        be rebound any other way."""
+        self.arrays = arrays
+        vars(self).update(arrays._asdict())
 
     def _kernel(self, which: int, args: tuple[Any, ...]) -> Any:
         """The serial (0) or threaded (1) kernel, compiled for these arguments' types before its first use (the

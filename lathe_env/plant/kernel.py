@@ -32,7 +32,7 @@ from __future__ import annotations
 import contextlib
 from collections import namedtuple
 from collections.abc import Iterator
-from typing import Any
+from typing import Any, NamedTuple
 
 import numba
 import numba.core.config
@@ -43,6 +43,7 @@ __all__ = [
     "BASE_COLUMNS",
     "EXT_ROWS",
     "MAP_ROWS",
+    "KernelArrays",
     "compile_kernel",
     "delay_commands",
     "delayed_all",
@@ -76,6 +77,50 @@ EXT_SOURCE, EXT_STOP_A, EXT_STOP_B = 0, 1, 2
 _BaseColumns = namedtuple("_BaseColumns", "d F_mp msv in_cut cut_fraction max_abs_v s")
 BASE_COLUMNS = _BaseColumns(0, 1, 2, 3, 4, 5, 6)
 N_BASE_COLUMNS = len(BASE_COLUMNS)
+
+
+class KernelArrays(NamedTuple):
+    """Everything the kernel reads or writes but the voltages: one argument (numba takes a namedtuple of arrays
+    and tuples as one value, typed field by field), built by :class:`~lathe_env.plant.core.TurningCore`, which
+    also exposes every field as its attribute of the same name. A new state or input of the kernel is one new
+    field here, read in :func:`_step_env`.
+
+    Per-env arrays have ``n_envs`` rows (``n`` below) and are C-contiguous (:func:`compile_kernel` compiles for
+    exactly these types); the kernel updates the state fields in place.
+    """
+
+    #: ``(0,) * n_states``: its length is the state count, a compile-time constant (module docstring)
+    dims: tuple[int, ...]
+    #: ``(0,) * n_core``: the states that the trailing (sensor filter) states do not drive
+    core_dims: tuple[int, ...]
+    #: ``(0,)`` for a plant with nonlinear stages (a valve input stage, end stops), ``()`` without
+    ext: tuple[int, ...]
+    x: FloatArray  #: (n, n_states) state [SI units of each state]
+    F: FloatArray  #: (n,) cutting force at the current time [N]
+    w_in: FloatArray  #: (n,) the in-cut input ``k_c (a0 + s(t - tau))`` now [N]
+    buf: FloatArray  #: (n, L) ring buffer of the surface ``s`` at past sub-steps [m]
+    k: IntArray  #: (n,) the ring-buffer index (sub-step) of the current time, in [0, L)
+    t: FloatArray  #: (n,) time since reset [s]
+    #: (n, n_maps, n_states, n_pad) the sub-step maps, transposed, rows padded to a multiple of 4 with zeros:
+    #: out of cut and in cut (``2 b``, ``2 b + 1`` for contact block ``b`` of a plant with nonlinear stages)
+    PhiT: FloatArray
+    G: FloatArray  #: (n, n_rows, n_pad) input maps (:data:`MAP_ROWS`, or blocks of :data:`EXT_ROWS`) [state/input]
+    probe_C: FloatArray  #: (n, n_probes, n_states) output rows of the plant's probes [probe/state]
+    probe_D: FloatArray  #: (n, n_probes) their feedthrough from the cutting force [probe/N]
+    lim_state: IntArray  #: (n_limits,) the state each clamp bounds, in order
+    lim_rate: IntArray  #: (n_limits,) the bounded state's rate, zeroed into the stop (-1: none)
+    lim_lo: FloatArray  #: (n, n_limits) lower bounds [unit of the state]
+    lim_hi: FloatArray  #: (n, n_limits) upper bounds [unit of the state]
+    d_states: IntArray  #: (2,) the states whose difference is the relative displacement d [m]
+    ext_idx: IntArray  #: (3,) the valve's source state, the end stop's two states (:data:`EXT_SOURCE`, ...)
+    pars: NDArray[np.void]  #: (n,) records of :data:`lathe_env.plant.maps.KERNEL_SCALARS`
+    play: FloatArray  #: (n,) the valve's play state: the spool command before the dead band [fraction of rated]
+    u: FloatArray  #: (n,) the voltage applied in the last step: the command clipped to ``+-u_max`` [V]
+    out: FloatArray  #: (n, n_columns) the last step's output (module docstring)
+
+
+#: The leading fields of :class:`KernelArrays` that are tuples of sizes rather than arrays (:func:`step_parallel`)
+N_SIZE_FIELDS = 3
 
 
 @numba.njit(cache=True, inline="always")
@@ -227,45 +272,24 @@ def _apply_map_pairs(
 
 
 @numba.njit(cache=True, inline="always")
-def _step_env(
-    e: int,
-    dims: tuple[int, ...],
-    core_dims: tuple[int, ...],
-    ext: tuple[int, ...],
-    x: FloatArray,
-    F: FloatArray,
-    w_in: FloatArray,
-    buf: FloatArray,
-    k: IntArray,
-    t: FloatArray,
-    PhiT: FloatArray,
-    G: FloatArray,
-    probe_C: FloatArray,
-    probe_D: FloatArray,
-    lim_state: IntArray,
-    lim_rate: IntArray,
-    lim_lo: FloatArray,
-    lim_hi: FloatArray,
-    d_states: IntArray,
-    ext_idx: IntArray,
-    pars: NDArray[np.void],
-    play: FloatArray,
-    u: FloatArray,
-    u_out: FloatArray,
-    out: FloatArray,
-    y: FloatArray,
-) -> None:
-    """Advance env ``e`` by one control step (``pars[e].nsub`` sub-steps) with the voltage ``u[e]`` [V] held,
-    clipped to the amplifier's ``+-u_max`` (the voltage applied goes to ``u_out[e]``); ``y`` is scratch space of
-    length ``len(dims)``.
+def _step_env(e: int, a: KernelArrays, u_in: FloatArray, y: FloatArray) -> None:
+    """Advance env ``e`` of ``a`` by one control step (``pars[e].nsub`` sub-steps) with the command ``u_in[e]``
+    [V] held, clipped to the amplifier's ``+-u_max`` (the voltage applied goes to ``a.u[e]``); ``y`` is scratch
+    space of at least ``len(dims)``.
 
     ``ext`` is ``(0,)`` for a plant with nonlinear stages (its length, like that of ``dims``, is a compile-time
     constant: a linear plant compiles without them and runs the code it ran before they existed): then each
     sub-step first computes the spool command from the valve's input stage (play state ``play[e]``) and picks the
     contact block from the stroke ``x[a] - x[b]`` at the start of the sub-step (:mod:`lathe_env.plant.maps`)."""
-    n = len(dims)  # a compile-time constant (module docstring)
-    nc = len(core_dims)
-    has_ext = len(ext) > 0
+    # the fields in locals, as the body used them when they were arguments (extracting a member of the tuple is
+    # free: numba passes the tuple's members as separate values)
+    x, F, w_in, buf, k, t = a.x, a.F, a.w_in, a.buf, a.k, a.t
+    PhiT, G, probe_C, probe_D = a.PhiT, a.G, a.probe_C, a.probe_D
+    lim_state, lim_rate, lim_lo, lim_hi = a.lim_state, a.lim_rate, a.lim_lo, a.lim_hi
+    d_states, ext_idx, pars, play, u_out, out = a.d_states, a.ext_idx, a.pars, a.play, a.u, a.out
+    n = len(a.dims)  # a compile-time constant (module docstring)
+    nc = len(a.core_dims)
+    has_ext = len(a.ext) > 0
     L = buf.shape[1]
     pe = pars[e]
     kc = pe.kc
@@ -283,7 +307,7 @@ def _step_env(
     base = N_BASE_COLUMNS
     for q in range(n_lim + 1):  # the limits' flags and the end stops' contact flag
         out[e, base + n_probe + q] = 0.0
-    ue = min(max(u[e], -pe.u_max), pe.u_max)  # the amplifier saturates
+    ue = min(max(u_in[e], -pe.u_max), pe.u_max)  # the amplifier saturates
     u_out[e] = ue
     v_beta_u = pe.v_beta * ue  # the voltage's share of the coil current's sub-step mean (held: the same each one)
     gu_src = pe.v_gu * ue  # ... and of the coil current's step
@@ -422,76 +446,28 @@ def _step_env(
 
 
 @numba.njit(cache=True)
-def step_serial(
-    dims: tuple[int, ...],
-    core_dims: tuple[int, ...],
-    ext: tuple[int, ...],
-    x: FloatArray,
-    F: FloatArray,
-    w_in: FloatArray,
-    buf: FloatArray,
-    k: IntArray,
-    t: FloatArray,
-    PhiT: FloatArray,
-    G: FloatArray,
-    probe_C: FloatArray,
-    probe_D: FloatArray,
-    lim_state: IntArray,
-    lim_rate: IntArray,
-    lim_lo: FloatArray,
-    lim_hi: FloatArray,
-    d_states: IntArray,
-    ext_idx: IntArray,
-    pars: NDArray[np.void],
-    play: FloatArray,
-    u: FloatArray,
-    u_out: FloatArray,
-    out: FloatArray,
-) -> None:
-    """Advance every env by one control step, one after the other (the fastest for a few envs)."""
-    y = np.zeros(PhiT.shape[3])  # the padded row count (maps of plants with nonlinear stages are applied padded)
-    for e in range(x.shape[0]):
-        _step_env(
-            e, dims, core_dims, ext, x, F, w_in, buf, k, t, PhiT, G, probe_C, probe_D, lim_state, lim_rate, lim_lo,
-            lim_hi, d_states, ext_idx, pars, play, u, u_out, out, y,
-        )  # fmt: skip
+def step_serial(a: KernelArrays, u_in: FloatArray) -> None:
+    """Advance every env of ``a`` by one control step with the commanded voltages ``u_in`` (n,) [V], one env
+    after the other (the fastest for a few envs)."""
+    y = np.zeros(a.PhiT.shape[3])  # the padded row count (maps of plants with nonlinear stages are applied padded)
+    for e in range(a.x.shape[0]):
+        _step_env(e, a, u_in, y)
 
 
 @numba.njit(cache=True, parallel=True)
-def step_parallel(
-    dims: tuple[int, ...],
-    core_dims: tuple[int, ...],
-    ext: tuple[int, ...],
-    x: FloatArray,
-    F: FloatArray,
-    w_in: FloatArray,
-    buf: FloatArray,
-    k: IntArray,
-    t: FloatArray,
-    PhiT: FloatArray,
-    G: FloatArray,
-    probe_C: FloatArray,
-    probe_D: FloatArray,
-    lim_state: IntArray,
-    lim_rate: IntArray,
-    lim_lo: FloatArray,
-    lim_hi: FloatArray,
-    d_states: IntArray,
-    ext_idx: IntArray,
-    pars: NDArray[np.void],
-    play: FloatArray,
-    u: FloatArray,
-    u_out: FloatArray,
-    out: FloatArray,
-) -> None:
+def step_parallel(a: KernelArrays, u_in: FloatArray) -> None:
     """:func:`step_serial` with the envs spread over numba's threads (for large batches; the envs are
     independent, so the result is the same bit for bit)."""
-    for e in numba.prange(x.shape[0]):
-        y = np.zeros(PhiT.shape[3])
-        _step_env(
-            e, dims, core_dims, ext, x, F, w_in, buf, k, t, PhiT, G, probe_C, probe_D, lim_state, lim_rate, lim_lo,
-            lim_hi, d_states, ext_idx, pars, play, u, u_out, out, y,
-        )  # fmt: skip
+    # numba's parallel loop takes a tuple in as its members, one level deep: the tuples of sizes inside ``a``
+    # would be a second level, which it rejects. So the sizes go in as tuples of their own and the rest of ``a``
+    # as one tuple of arrays, nothing of ``a`` itself is read in the loop, and ``a`` is put together again
+    # inside it (free: the same values)
+    dims, core_dims, ext, arrays = a.dims, a.core_dims, a.ext, a[N_SIZE_FIELDS:]
+    n_envs, n_pad = a.x.shape[0], a.PhiT.shape[3]
+    for e in numba.prange(n_envs):
+        y = np.zeros(n_pad)
+        # (mypy cannot type a slice of a namedtuple field by field; the fields are in order, by construction)
+        _step_env(e, KernelArrays(dims, core_dims, ext, *arrays), u_in, y)  # type: ignore[arg-type]
 
 
 @contextlib.contextmanager
@@ -514,10 +490,11 @@ def compile_kernel(kernel: Any, args: tuple[Any, ...]) -> Any:
     (measured, bit for bit the same result). :class:`~lathe_env.plant.core.TurningCore` calls it before a
     kernel's first step.
 
-    Returns the compiled function for exactly these types: numba's entry point of that signature, which skips the
-    dispatcher's type resolution of every argument on every call (0.65 us a call of the 21 arguments, measured:
-    a quarter of a single env's physics step). A caller must pass arguments of these types only (C-contiguous
-    arrays of the same dtypes and dimensions, tuples of the same lengths)."""
+    ``args`` is ``(arrays, u_in)``: a :class:`KernelArrays` and the commanded voltages. Returns the compiled
+    function for exactly these types: numba's entry point of that signature, which skips the dispatcher's type
+    resolution of every array on every call (0.65 us a call for the 21 arrays, measured: a quarter of a single
+    env's physics step). A caller must pass arguments of these types only (C-contiguous arrays of the same dtypes
+    and dimensions, tuples of the same lengths)."""
     sig = tuple(numba.typeof(a) for a in args)
     with _slp_vectorizer():
         kernel.compile(sig)
