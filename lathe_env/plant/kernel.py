@@ -1,10 +1,10 @@
 r"""The numba kernel: one control step of every env, for any :class:`~lathe_env.plant.rules.Plant`.
 
 It knows the process (the regenerative cut) and the rule kinds of :mod:`lathe_env.plant.rules`, not the plant:
-the maps, probes and limits come as arrays from :class:`lathe_env.plant.core.TurningCore`, and the number of
-states as the length of the tuple ``dims`` (``(0,) * n_states``), which numba takes as a compile-time constant,
-so the loops over the states unroll and vectorise for each plant's size (a run-time ``n`` costs 35 % on the
-12 x 12 map, measured).
+the maps, probes and limits come as arrays from :class:`lathe_env.plant.core.TurningCore`, all in one
+:class:`KernelArrays` with the state and the output, and the number of states as the length of its tuple
+``dims`` (``(0,) * n_states``), which numba takes as a compile-time constant, so the loops over the states
+unroll and vectorise for each plant's size (a run-time ``n`` costs 35 % on the 12 x 12 map, measured).
 
 Per sub-step ``h`` of each env (:mod:`lathe_env.plant.maps` derives the maps):
 
