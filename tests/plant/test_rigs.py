@@ -45,7 +45,7 @@ def test_each_rig_is_consistent_with_its_plants(version: int) -> None:
         assert out_columns(plant, p)[: len(COMMON_COLUMNS)] == COMMON_COLUMNS
         q = p.replace(bar=p.bar.replace(n_modes=n_modes))
         assert plant_for(q) is plant
-    with pytest.raises(ValueError, match="has no plant with bar.n_modes = 3"):
+    with pytest.raises(ValueError, match=r"has no plant with bar\.n_modes = 3"):
         rig.plant(3)
 
 
