@@ -149,9 +149,9 @@ class EnvBatch:
         # written alone touches a cache line per step of the episode: 95 us per env)
         self.noise = np.zeros((int(self.max_steps.max()) + 1, n, self.observer.n_noise))
         self._pending_noise: dict[int, NDArray[np.float64]] = {}
-        # the per-env values the infos read (lathe_env.envs.info.ENV_VALUES), some of them rows of one block
-        self._env_values = np.zeros((3, n))
-        self.d_eq, self.rpm, self.b0 = self._env_values
+        # per env: the static displacement of steady cutting [m], the programmed speed [rpm] and width of cut [m]
+        # (with the core's u and t and the position, the values the infos read: lathe_env.envs.info.ENV_VALUES)
+        self.d_eq, self.rpm, self.b0 = np.zeros(n), np.zeros(n), np.zeros(n)
         self.scenario = Scenario(plist, cfg, self.core, self.d_eq)
         #: the tool's position along the bar [m from the tailstock end] (the scenario's)
         self.position = self.scenario.position
@@ -174,7 +174,6 @@ class EnvBatch:
             log_floor=cfg.log_floor,
             reward=REWARDS[cfg.reward],
         )
-        self.r_cap = self.task.r_cap
         self._task_scalars = self.task.as_array()
         self._info = InfoPlan(self.core.plant, plist[0])
         self._post: Any = None  # _post_step compiled for this batch's argument types (on the first step)
@@ -197,6 +196,8 @@ class EnvBatch:
         return self.scenario.conditions
 
     def _set_scales(self, e: int) -> None:
+        """Env ``e``'s per-episode values from its parameters: the action's voltage, the episode length, the
+        equilibrium, the programmed condition and the observation scales."""
         p = self.params[e]
         av = self.config.action_volts
         self.u_per_action[e] = p.valve.u_max if av is None else av
