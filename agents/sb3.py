@@ -22,6 +22,7 @@ Trained models and their records are :mod:`agents.policy_files`.
 from __future__ import annotations
 
 import importlib
+import inspect
 import json
 import math
 from collections.abc import Callable
@@ -33,16 +34,21 @@ import numpy as np
 import yaml
 from numpy.typing import NDArray
 
+from agents.hyperparam_checks import check_algo_kwargs, number, whole_number
+
 __all__ = [
     "ALGOS",
     "HYPERPARAMS_DIR",
     "OFF_POLICY",
     "Setup",
     "algo_class",
+    "hyperparams_path",
     "make_training_env",
+    "normalize_kwargs",
     "read_hyperparams",
     "residual_wrapper",
     "setup_from_hyperparams",
+    "yaml_error",
 ]
 
 #: Algorithm name (as in rl-zoo3's ``--algo``) -> ``module:class``.
@@ -87,16 +93,53 @@ def algo_class(algo: str) -> Any:
         raise ValueError(f"algorithm {algo!r} needs the package {module!r} (pip install lathe_env[sb3])") from exc
 
 
+class _StrictLoader(yaml.SafeLoader):
+    """PyYAML's safe loader that refuses a key given twice in one mapping (the safe loader keeps the last one
+    silently); keys brought in by a merge (``<<: *anchor``) may be overridden, as rl-zoo3's files do."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: dict[Any, yaml.Node] = {}
+        for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                continue
+            key = self.construct_object(key_node, deep=True)
+            if isinstance(key, str | int | float | bool) and key in seen:
+                raise yaml.constructor.ConstructorError(
+                    "while reading a mapping", node.start_mark, f"found the key {key!r} twice", key_node.start_mark
+                )
+            seen[key] = key_node
+        return super().construct_mapping(node, deep=deep)
+
+
+def yaml_error(path: Path, exc: yaml.YAMLError) -> str:
+    """One line for a YAML error of ``path``: where it is (PyYAML's mark: line and column, counted from 1 here)
+    and what PyYAML says is wrong, instead of its multi-line report."""
+    mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
+    at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+    problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+    return f"{path}: YAML syntax error{at}: {' '.join(str(problem).split())}"
+
+
+def hyperparams_path(algo: str, conf_file: str | Path | None = None) -> Path:
+    """The hyperparameter file of ``algo``: ``conf_file``, or ``agents/hyperparams/<algo>.yml``."""
+    return Path(conf_file) if conf_file is not None else HYPERPARAMS_DIR / f"{algo.lower()}.yml"
+
+
 def read_hyperparams(algo: str, env_id: str, conf_file: str | Path | None = None) -> dict[str, Any]:
-    """The YAML entry of ``env_id`` in ``conf_file`` (default ``agents/hyperparams/<algo>.yml``)."""
+    """The YAML entry of ``env_id`` in ``conf_file`` (default ``agents/hyperparams/<algo>.yml``); a file that
+    does not read or parse is a one-line ``ValueError`` naming it (and the line and column of a syntax error)."""
     algo_class(algo)  # unknown algorithms are rejected before any file is read
-    path = Path(conf_file) if conf_file is not None else HYPERPARAMS_DIR / f"{algo.lower()}.yml"
+    path = hyperparams_path(algo, conf_file)
     if not path.is_file():
         raise ValueError(f"hyperparameter file {str(path)!r} does not exist")
-    with path.open() as fh:
-        data = yaml.safe_load(fh) or {}
+    try:
+        data = yaml.load(path.read_text(encoding="utf-8"), Loader=_StrictLoader) or {}
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not a text file (UTF-8): {exc.reason} at byte {exc.start}") from None
+    except yaml.YAMLError as exc:
+        raise ValueError(yaml_error(path, exc)) from None
     if not isinstance(data, dict) or env_id not in data:
-        known = ", ".join(sorted(data)) if isinstance(data, dict) else "none"
+        known = ", ".join(sorted(map(str, data))) if isinstance(data, dict) else "none"
         raise ValueError(f"{path}: no entry for env {env_id!r} (entries: {known})")
     entry = data[env_id]
     if not isinstance(entry, dict):
@@ -162,29 +205,11 @@ class Setup:
     """the base controller of a residual policy: ``"pid"`` or ``"lqg"`` (:mod:`agents.residual`)"""
 
 
-def setup_from_hyperparams(algo: str, env_id: str, hp: dict[str, Any]) -> Setup:
-    """Convert an rl-zoo3 entry into a :class:`Setup`; bad values raise ``ValueError`` naming the key."""
-    where = f"hyperparameters of {algo} on {env_id}"
-    algo_kwargs: dict[str, Any] = {}
-    for key, value in hp.items():
-        if key in _SETUP_KEYS:
-            continue
-        if key in _SCHEDULED and isinstance(value, str):
-            kind, _, start = value.partition("_")
-            if kind != "lin":
-                raise ValueError(f"{where}: {key} = {value!r}: only 'lin_<value>' schedules are known")
-            algo_kwargs[key] = linear_schedule(float(start))
-        elif key in ("policy_kwargs", "replay_buffer_kwargs") and isinstance(value, str):
-            algo_kwargs[key] = _eval_kwargs(value, f"{where}: {key}")
-        elif key == "train_freq" and isinstance(value, list):
-            algo_kwargs[key] = tuple(value)
-        elif key in ("env_wrapper", "vec_env_wrapper", "frame_stack", "callback"):
-            raise ValueError(f"{where}: {key!r} is not supported by train.py (use env_kwargs)")
-        else:
-            algo_kwargs[key] = value
-    if "noise_type" in hp:
-        algo_kwargs["action_noise"] = _action_noise(str(hp["noise_type"]), float(hp.get("noise_std", 0.1)), where)
-    norm = hp.get("normalize", False)
+def normalize_kwargs(norm: Any, where: str) -> dict[str, Any] | None:
+    """The ``normalize`` value of an entry as ``VecNormalize`` keyword arguments (None: no normaliser): a bool, a
+    mapping or a dict string; keys the wrapper does not take are refused (its signature says which it takes)."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
     normalize: dict[str, Any] | None
     if isinstance(norm, str):
         normalize = _eval_kwargs(norm, f"{where}: normalize")
@@ -196,23 +221,68 @@ def setup_from_hyperparams(algo: str, env_id: str, hp: dict[str, Any]) -> Setup:
         normalize = None
     else:
         raise ValueError(f"{where}: normalize must be a bool, a dict or a dict string, got {norm!r}")
+    known = set(inspect.signature(VecNormalize).parameters) - {"venv"}
+    unknown = sorted(set(normalize or {}) - known)
+    if unknown:
+        raise ValueError(f"{where}: normalize: unknown VecNormalize options {unknown}; known: {sorted(known)}")
+    return normalize
+
+
+def setup_from_hyperparams(algo: str, env_id: str, hp: dict[str, Any], source: str | None = None) -> Setup:
+    """Convert an rl-zoo3 entry into a :class:`Setup`; every key is checked against the algorithm's constructor
+    (:mod:`agents.hyperparam_checks`) and a bad value raises a one-line ``ValueError`` naming ``source`` (the
+    file of the entry, if there is one) and the key."""
+    where = f"{source}: entry {env_id!r}" if source is not None else f"hyperparameters of {algo} on {env_id}"
+    algo_kwargs: dict[str, Any] = {}
+    for key, value in hp.items():
+        if key in _SETUP_KEYS:
+            continue
+        if key in _SCHEDULED and isinstance(value, str):
+            kind, _, start = value.partition("_")
+            if kind != "lin":
+                raise ValueError(f"{where}: {key} = {value!r}: only 'lin_<value>' schedules are known")
+            try:
+                initial = float(start)
+            except ValueError:
+                raise ValueError(f"{where}: {key} = {value!r}: 'lin_<value>' needs a number") from None
+            number(initial, key, where, lambda v: v > 0, "> 0")
+            algo_kwargs[key] = linear_schedule(initial)
+        elif key in ("policy_kwargs", "replay_buffer_kwargs") and isinstance(value, str):
+            algo_kwargs[key] = _eval_kwargs(value, f"{where}: {key}")
+        elif key == "train_freq" and isinstance(value, list):
+            algo_kwargs[key] = tuple(value)
+        elif key in ("env_wrapper", "vec_env_wrapper", "frame_stack", "callback"):
+            raise ValueError(f"{where}: {key!r} is not supported by train.py (use env_kwargs)")
+        else:
+            algo_kwargs[key] = value
+    cls = algo_class(algo)
+    algo_kwargs = check_algo_kwargs(cls, algo_kwargs, where)
+    if "noise_type" in hp:
+        if not isinstance(hp["noise_type"], str):
+            raise ValueError(f"{where}: noise_type must be 'normal' or 'ornstein-uhlenbeck', got {hp['noise_type']!r}")
+        std = number(hp.get("noise_std", 0.1), "noise_std", where, lambda v: v >= 0, ">= 0")
+        algo_kwargs["action_noise"] = _action_noise(hp["noise_type"], std, where)
+    normalize = normalize_kwargs(hp.get("normalize", False), where)
     if normalize is not None and "gamma" in hp:
         normalize.setdefault("gamma", hp["gamma"])  # as rl-zoo3: the return normaliser discounts like the agent
-    n_envs = int(hp.get("n_envs", 1))
-    n_timesteps = int(float(hp.get("n_timesteps", 0)))
-    if n_envs < 1:
-        raise ValueError(f"{where}: n_envs must be >= 1, got {n_envs}")
-    env_kwargs = dict(hp.get("env_kwargs") or {})
+    n_envs = whole_number(hp.get("n_envs", 1), "n_envs", where, low=1)
+    n_timesteps = whole_number(hp.get("n_timesteps", 0), "n_timesteps", where, low=0)
+    policy = hp.get("policy", "MlpPolicy")
+    aliases = sorted(getattr(cls, "policy_aliases", {}))
+    if not isinstance(policy, str) or (aliases and policy not in aliases):
+        raise ValueError(f"{where}: policy must be one of {', '.join(aliases)}, got {policy!r}")
+    env_kwargs = hp.get("env_kwargs") or {}
+    if not isinstance(env_kwargs, dict):
+        raise ValueError(f"{where}: env_kwargs must be a mapping of env options, got {env_kwargs!r}")
+    env_kwargs = dict(env_kwargs)
     residual = hp.get("residual_volts")
     if residual is not None:
-        residual = float(residual)
-        if not (math.isfinite(residual) and residual > 0):
-            raise ValueError(f"{where}: residual_volts must be > 0, got {hp['residual_volts']!r}")
+        residual = number(residual, "residual_volts", where, lambda v: v > 0, "> 0")
         if "action_volts" in env_kwargs:
             raise ValueError(f"{where}: a residual policy acts in units of u_max; drop env_kwargs.action_volts")
     from agents.residual import BASES
 
-    residual_on = str(hp.get("residual_on", "pid"))
+    residual_on = hp.get("residual_on", "pid")
     if residual_on not in BASES:
         raise ValueError(f"{where}: residual_on must be one of {', '.join(BASES)}, got {hp['residual_on']!r}")
     if "residual_on" in hp and residual is None:
@@ -222,13 +292,13 @@ def setup_from_hyperparams(algo: str, env_id: str, hp: dict[str, Any]) -> Setup:
         env_id=env_id,
         n_envs=n_envs,
         n_timesteps=n_timesteps,
-        policy=str(hp.get("policy", "MlpPolicy")),
+        policy=policy,
         normalize=normalize,
         env_kwargs=env_kwargs,
         algo_kwargs=algo_kwargs,
         hyperparams=json.loads(json.dumps(hp, default=str)),  # the record; action_noise is rebuilt from it
         residual_volts=residual,
-        residual_on=residual_on,
+        residual_on=str(residual_on),
     )
 
 
