@@ -13,7 +13,8 @@ its size and SHA-256. Writing (:func:`write_checkpoint`):
 
 A kill at any moment therefore leaves the previous complete checkpoint in place. Resuming
 (:func:`load_newest`) verifies the newest checkpoint against its ``state.json`` (every part present, sizes and
-hashes, the step of its name) and loads it; a damaged one is reported in one line and the one before is tried.
+hashes, the step of its name) and loads it; a damaged one is reported in one line and the one before is tried (a
+``step_<N>`` folder without ``state.json``, which no write leaves, is reported and skipped).
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ __all__ = [
     "CheckpointError",
     "checkpoint_dirs",
     "clean_orphans",
+    "incomplete_dirs",
     "latest_checkpoint",
     "load_newest",
     "verify",
@@ -97,6 +99,17 @@ def checkpoint_dirs(run_dir: Path) -> list[tuple[int, Path]]:
     return sorted(found)
 
 
+def incomplete_dirs(run_dir: Path) -> list[Path]:
+    """Folders named like a checkpoint (``step_<N>``) without a ``state.json``: never a whole checkpoint (the rename
+    comes after it is written), so damaged or made by hand; :func:`load_newest` names them, oldest first."""
+    root = run_dir / "checkpoints"
+    if not root.is_dir():
+        return []
+    found = [(s, d) for d in root.iterdir() if (s := _step_of(d)) is not None and d.is_dir()
+             and not (d / "state.json").is_file()]  # fmt: skip
+    return [d for _, d in sorted(found)]
+
+
 def latest_checkpoint(run_dir: Path) -> Path | None:
     """The newest checkpoint folder of ``run_dir``, or None (not verified: :func:`verify` does that)."""
     dirs = checkpoint_dirs(run_dir)
@@ -128,9 +141,10 @@ def write_checkpoint(
 ) -> Path:
     """Write ``checkpoints/step_<N>/`` whole or not at all (module docstring), then prune; the folder.
 
-    A complete checkpoint of the same step is kept as it is: it holds the same state (nothing trains between a
-    periodic checkpoint and the end-of-run one at the same step), and keeping it means the end-of-run write
-    never has to remove a complete checkpoint first.
+    A complete checkpoint of the same step is kept as it is: it holds the same state, because a checkpoint is only
+    ever written after the gradient update of the rollout that ended at its step (the periodic ones when the next
+    rollout starts, the end-of-run one after ``learn``), and keeping it means the end-of-run write never has to
+    remove a complete checkpoint first.
     """
     from stable_baselines3.common.vec_env import VecNormalize, unwrap_vec_wrapper  # the sb3 extra: when used
 
@@ -207,6 +221,9 @@ def load_newest(run_dir: Path, load: Callable[[Path], T], warn: Callable[[str], 
     reported through ``warn`` in one line. :class:`CheckpointError` (naming every checkpoint tried and why)
     when none does."""
     tried = []
+    for folder in incomplete_dirs(run_dir):
+        tried.append(f"{folder.name}: no state.json")
+        warn(f"checkpoint {folder} has no state.json (damaged, or not written by a run): skipped")
     for _, folder in reversed(checkpoint_dirs(run_dir)):
         why = verify(folder)
         if why is None:

@@ -21,6 +21,17 @@ a one-line warning, and refusing (naming each checkpoint and what is wrong) when
 not started anew without ``--force``. The resumed run draws fresh episodes (its env seeds are offset by the step
 count), so it is not bit-identical to an uninterrupted one.
 
+A checkpoint of step ``N`` holds the weights after the gradient update of the rollout that ended at ``N`` (PPO and
+SAC alike update after their rollout): the periodic ones are written when the next rollout starts, the last one
+after ``learn`` and before the final model. So the final model and the final checkpoint are the same weights, a run
+killed while writing its model resumes to them, and ``--resume`` of a finished run does nothing and says so.
+
+One process writes a run folder: :func:`agents.run_folder.hold_run` locks it (a second writer is refused naming
+the holder's pid), and under the lock the temporaries of a killed run's atomic writes are removed. Everything that
+needs no training is checked before the folder is touched: the hyperparameters against the algorithm's constructor
+(:mod:`agents.hyperparam_checks`), the env options, the budget's sanity limit (:data:`MAX_TIMESTEPS`, ``--force``
+past it), the ``--save-to`` folder, and the algorithm is built.
+
 Evaluation during training runs the policy deterministically on held-out conditions (:data:`HELD_OUT`: speeds
 and widths of cut between those of the benchmark grid, other seeds) and logs ``eval/rms_um`` (mean RMS
 vibration over the second half of each run), ``eval/no_chatter`` and ``eval/score`` (the RMS, plus 100 um for
@@ -29,6 +40,7 @@ every run with chatter: lower is better) to TensorBoard and to ``evaluations.csv
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import io
@@ -39,28 +51,24 @@ import shutil
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from agents.checkpoints import CheckpointError, checkpoint_dirs, latest_checkpoint, load_newest, write_checkpoint
-from agents.policy_files import (
-    SB3Policy,
-    atomic_json,
-    env_config_for,
-    normalization_stats,
-    save_policy,
-)
+from agents.policy_files import SB3Policy, atomic_json, env_config_for, normalization_stats, read_record, save_policy
+from agents.run_checks import MAX_TIMESTEPS, check_budget, check_env_options, check_writable_folder
+from agents.run_folder import clean_temporaries, hold_run
 from agents.sb3 import (
-    ALGOS,
     OFF_POLICY,
     Setup,
     algo_class,
+    hyperparams_path,
     make_training_env,
     read_hyperparams,
     setup_from_hyperparams,
 )
 from agents.selection import HELD_OUT, HELD_OUT_POSITIONS_V1, held_out
+from agents.train_config import TrainConfig, TrainResult, run_name, validate
 from lathe_env.atomic import atomic_output, atomic_write
 from lathe_env.evaluation import evaluate
 from lathe_env.figures import plot_learning_curve
@@ -68,9 +76,11 @@ from lathe_env.figures import plot_learning_curve
 __all__ = [
     "HELD_OUT",
     "HELD_OUT_POSITIONS_V1",
+    "MAX_TIMESTEPS",
     "CheckpointError",
     "TrainConfig",
     "TrainResult",
+    "check_budget",
     "checkpoint_dirs",
     "latest_checkpoint",
     "run_name",
@@ -81,85 +91,6 @@ __all__ = [
 #: Score penalty per run with chatter [um], so that a policy that chatters never scores better than one that does
 #: not.
 CHATTER_PENALTY_UM = 100.0
-
-
-@dataclass
-class TrainConfig:
-    """Train an SB3 agent (PPO, SAC, TD3, RecurrentPPO) on a lathe_env environment, with TensorBoard logs,
-    held-out evaluations, atomic checkpoints and --resume."""
-
-    algo: str = dataclasses.field(default="sac", metadata={"choices": tuple(ALGOS)})
-    """algorithm: ppo, sac, td3, a2c or recurrentppo (sb3-contrib)"""
-    env: str = "lathe_env/TurningRandom-v0"
-    """environment id (its entry in the hyperparameter file is used)"""
-    timesteps: int | None = None
-    """training budget in env steps (default: n_timesteps of the hyperparameter file)"""
-    seed: int = 0
-    """seed of everything: torch, numpy, the algorithm and the envs (sub-env i gets seed + i)"""
-    out: str = "runs"
-    """folder of the runs; this run goes to OUT/<algo>_<env>_seed<S>/"""
-    conf_file: str | None = None
-    """hyperparameter file in rl-zoo3's format (default: agents/hyperparams/<algo>.yml)"""
-    n_envs: int | None = None
-    """number of parallel envs (default: n_envs of the hyperparameter file)"""
-    eval_freq: int = 20_000
-    """evaluate on the held-out conditions every this many steps (0: only at the end)"""
-    checkpoint_freq: int = 20_000
-    """write a checkpoint every this many steps (0: none)"""
-    resume: bool = False
-    """continue the run in OUT from its newest complete checkpoint (step counter, normaliser, replay buffer)"""
-    force: bool = False
-    """start the run in OUT anew although it holds one (its checkpoints and model are replaced)"""
-    progress: bool | None = None
-    """show a progress bar (default: when stderr is a terminal, not into a log file)"""
-    tensorboard: bool = True
-    """write TensorBoard logs to the run's tb/ folder"""
-    save_to: str | None = None
-    """also copy the model (.zip, .json) and the learning curve (_curve.png) into this folder, e.g. models"""
-    ship: str = dataclasses.field(default="final", metadata={"choices": ("final", "best")})
-    """the model --save-to copies: the final one, or the best by the model-selection score (best/ in the run)"""
-    torch_threads: int = 1
-    """torch CPU threads (1: the small networks gain nothing from more, and the envs keep the other core)"""
-    verbose: int = 0
-    """SB3 verbosity (0 none, 1 training info)"""
-
-
-@dataclass
-class TrainResult:
-    """What :func:`train` produced."""
-
-    run_dir: Path
-    model_path: Path
-    num_timesteps: int
-    wall_s: float
-    evaluations: list[dict[str, float]]
-    resumed_from: int | None
-
-
-def run_name(algo: str, env_id: str, seed: int) -> str:
-    """``<algo>_<env>_seed<S>`` with the env's namespace dropped (``sac_TurningRandom-v0_seed0``)."""
-    return f"{algo.lower()}_{env_id.split('/')[-1]}_seed{seed}"
-
-
-def _validate(cfg: TrainConfig) -> None:
-    algo_class(cfg.algo)  # unknown algorithms fail here, before anything runs
-    import gymnasium as gym
-
-    import lathe_env  # noqa: F401  (registers the ids)
-
-    try:
-        gym.spec(cfg.env)
-    except gym.error.Error as exc:
-        raise ValueError(f"unknown env {cfg.env!r}: {exc}") from exc
-    for name in ("timesteps", "n_envs"):
-        val = getattr(cfg, name)
-        if val is not None and val < 1:
-            raise ValueError(f"{name} must be >= 1, got {val}")
-    for name in ("eval_freq", "checkpoint_freq"):
-        if getattr(cfg, name) < 0:
-            raise ValueError(f"{name} must be >= 0, got {getattr(cfg, name)}")
-    if cfg.torch_threads < 1:
-        raise ValueError(f"torch_threads must be >= 1, got {cfg.torch_threads}")
 
 
 # -------------------------------------------------------------------------------------------------- callbacks
@@ -245,8 +176,11 @@ def _callbacks() -> tuple[Any, Any]:
                 self._due = True
             return True
 
-        def _on_rollout_end(self) -> None:
-            # written here, not in _on_step: SB3 stores an off-policy step's transition after calling _on_step
+        def _on_rollout_start(self) -> None:
+            # written when the next rollout starts, not in _on_step or at the end of the rollout: by then SB3 has
+            # stored the last step's transition (off-policy: after calling _on_step) and made the gradient update
+            # of the rollout that ended (PPO and SAC alike), so the checkpoint of step N holds the weights trained
+            # on N steps. The last rollout's update is saved by train() itself, after learn().
             if self._due:
                 self._due = False
                 write_checkpoint(self.model, self.run_dir, self.algo)
@@ -294,8 +228,11 @@ def read_evaluations(path: Path) -> list[dict[str, float]]:
 
 # ------------------------------------------------------------------------------------------------------ train
 def resolve_setup(cfg: TrainConfig) -> Setup:
-    """The hyperparameter entry of ``cfg.algo`` on ``cfg.env`` with the config's overrides applied."""
-    setup = setup_from_hyperparams(cfg.algo, cfg.env, read_hyperparams(cfg.algo, cfg.env, cfg.conf_file))
+    """The hyperparameter entry of ``cfg.algo`` on ``cfg.env`` with the config's overrides applied, every key
+    checked against the algorithm (:mod:`agents.hyperparam_checks`)."""
+    path = hyperparams_path(cfg.algo, cfg.conf_file)
+    hp = read_hyperparams(cfg.algo, cfg.env, path)
+    setup = setup_from_hyperparams(cfg.algo, cfg.env, hp, source=str(path))
     if cfg.n_envs is not None:
         setup.n_envs = cfg.n_envs
     if cfg.timesteps is not None:
@@ -303,6 +240,55 @@ def resolve_setup(cfg: TrainConfig) -> Setup:
     if setup.n_timesteps < 1:
         raise ValueError("no training budget: give --timesteps or n_timesteps in the hyperparameter file")
     return setup
+
+
+def _checked_setup(cfg: TrainConfig, setup: Setup | None) -> Setup:
+    """The run's set-up with every check that needs no training done (nothing is written before they pass)."""
+    validate(cfg)
+    path = hyperparams_path(cfg.algo, cfg.conf_file)
+    setup = resolve_setup(cfg) if setup is None else setup
+    check_budget(setup.n_timesteps, cfg.force, "--timesteps" if cfg.timesteps is not None else f"{path}: n_timesteps")
+    check_env_options(cfg.env, setup.env_kwargs, f"{path}: entry {cfg.env!r}")
+    if cfg.save_to:
+        check_writable_folder(Path(cfg.save_to), "--save-to")
+    return setup
+
+
+def _refuse_overwrite(cfg: TrainConfig, run_dir: Path) -> None:
+    """A fresh run into a folder that holds one needs ``--force``."""
+    if (latest_checkpoint(run_dir) is not None or (run_dir / f"{run_dir.name}.zip").exists()) and not cfg.force:
+        raise ValueError(
+            f"{run_dir} already holds a run; pass --resume to continue it, --force to start it anew (its "
+            "checkpoints and model are replaced), or choose another --out"
+        )
+
+
+def _new_model(cfg: TrainConfig, setup: Setup, run_dir: Path) -> tuple[Any, Any]:
+    """``(venv, model)`` of a fresh run; the algorithm's own checks of its arguments (SB3 asserts some) become a
+    one-line ``ValueError``, before anything is written."""
+    venv = make_training_env(
+        cfg.env, setup.n_envs, cfg.seed, setup.env_kwargs, setup.normalize, setup.residual_volts, setup.residual_on
+    )
+    try:
+        model = algo_class(cfg.algo)(
+            setup.policy,
+            venv,
+            seed=cfg.seed,
+            device="cpu",
+            verbose=cfg.verbose,
+            tensorboard_log=str(run_dir / "tb") if cfg.tensorboard else None,
+            **setup.algo_kwargs,
+        )
+    except (TypeError, ValueError, AssertionError) as exc:  # e.g. PPO's "batch_size must be greater than 1"
+        venv.close()
+        where = f"{hyperparams_path(cfg.algo, cfg.conf_file)}: entry {cfg.env!r}"
+        raise ValueError(f"{where}: {cfg.algo.upper()} refuses its hyperparameters: {_one_line(exc)}") from None
+    return venv, model
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
 def train(
@@ -315,38 +301,58 @@ def train(
 
     ``on_eval(step, score)`` is called after every held-out evaluation (Optuna's pruning hooks in here; it may
     raise to stop the run). ``setup`` replaces the hyperparameter file (sweeps pass sampled ones).
+
+    Everything that can be checked without training is checked before the run folder is touched; the folder is
+    then held by one process (:func:`agents.run_folder.hold_run`) until the run ends.
     """
     import torch
     from stable_baselines3.common.utils import set_random_seed
-    from stable_baselines3.common.vec_env import VecNormalize
 
-    _validate(cfg)
-    setup = resolve_setup(cfg) if setup is None else setup
-    cls = algo_class(cfg.algo)
-    algo = cfg.algo.lower()
-    run_dir = Path(cfg.out) / run_name(algo, cfg.env, cfg.seed)
-    name = run_name(algo, cfg.env, cfg.seed)
-    model_path = run_dir / f"{name}.zip"
-    if cfg.resume and cfg.force:
-        raise ValueError("--resume and --force exclude each other (continue the run, or start it anew)")
-    if not cfg.resume and (latest_checkpoint(run_dir) is not None or model_path.exists()):
-        if not cfg.force:
-            raise ValueError(
-                f"{run_dir} already holds a run; pass --resume to continue it, --force to start it anew (its "
-                "checkpoints and model are replaced), or choose another --out"
-            )
-        shutil.rmtree(run_dir / "checkpoints", ignore_errors=True)
-        shutil.rmtree(best_model_path(run_dir).parent, ignore_errors=True)
-    if not cfg.resume:  # a resume needs the run's folder: a wrong --out must not create one
-        run_dir.mkdir(parents=True, exist_ok=True)
-
+    setup = _checked_setup(cfg, setup)
+    run_dir = Path(cfg.out) / run_name(cfg.algo.lower(), cfg.env, cfg.seed)
     torch.set_num_threads(cfg.torch_threads)
     set_random_seed(cfg.seed)  # python, numpy, torch: the one place where the run is seeded
+    with contextlib.ExitStack() as stack:
+        fresh = None
+        if not cfg.resume:
+            _refuse_overwrite(cfg, run_dir)  # early, and again under the lock
+            fresh = _new_model(cfg, setup, run_dir)
+            stack.callback(fresh[0].close)
+            run_dir.mkdir(parents=True, exist_ok=True)
+        if run_dir.is_dir():  # a resume needs the run's folder: a wrong --out must not create one
+            stack.enter_context(hold_run(run_dir))
+            clean_temporaries(run_dir)
+        return _run(cfg, setup, run_dir, command, on_eval, fresh, stack)
+    raise AssertionError("unreachable")  # for mypy: the with block returns
+
+
+def _run(
+    cfg: TrainConfig,
+    setup: Setup,
+    run_dir: Path,
+    command: str,
+    on_eval: Callable[[int, float], None] | None,
+    fresh: tuple[Any, Any] | None,
+    stack: contextlib.ExitStack,
+) -> TrainResult:
+    """The run in ``run_dir``, which this process holds: ``fresh`` (venv, model) for a new run, or the newest
+    checkpoint's for a resume (its env closed by ``stack``)."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    cls = algo_class(cfg.algo)
+    algo = cfg.algo.lower()
+    name = run_dir.name
+    model_path = run_dir / f"{name}.zip"
+    if fresh is not None:
+        _refuse_overwrite(cfg, run_dir)
+        if cfg.force:
+            shutil.rmtree(run_dir / "checkpoints", ignore_errors=True)
+            shutil.rmtree(best_model_path(run_dir).parent, ignore_errors=True)
     history: list[dict[str, float]] = read_evaluations(run_dir / "evaluations.csv") if cfg.resume else []
     resumed_from: int | None = None
     tb = str(run_dir / "tb") if cfg.tensorboard else None
     ckpt: Path | None = None
-    if cfg.resume:
+    if fresh is None:
 
         def load(folder: Path) -> Any:
             """The run's model and env from checkpoint ``folder``; every part its state.json lists is required
@@ -380,30 +386,14 @@ def train(
             return step, env, m
 
         ckpt, (resumed_from, venv, model) = load_newest(run_dir, load, lambda msg: print(msg, file=sys.stderr))
+        stack.callback(venv.close)
         history = [h for h in history if h["step"] <= resumed_from]
+        if _finished(model_path, resumed_from, setup.n_timesteps):
+            # the model of this step was saved after the checkpoint was written: nothing to train or to rewrite
+            _ship(cfg, run_dir)
+            return TrainResult(run_dir, model_path, resumed_from, 0.0, history, resumed_from, already_finished=True)
     else:
-        venv = make_training_env(
-            cfg.env,
-            setup.n_envs,
-            cfg.seed,
-            setup.env_kwargs,
-            setup.normalize,
-            setup.residual_volts,
-            setup.residual_on,
-        )
-        try:
-            model = cls(
-                setup.policy,
-                venv,
-                seed=cfg.seed,
-                device="cpu",
-                verbose=cfg.verbose,
-                tensorboard_log=tb,
-                **setup.algo_kwargs,
-            )
-        except TypeError as exc:  # a key of the hyperparameter file the algorithm does not take
-            venv.close()
-            raise ValueError(f"hyperparameters of {algo} on {cfg.env}: {exc}") from exc
+        venv, model = fresh
     config = {
         "algo": algo,
         "env_id": cfg.env,
@@ -443,6 +433,10 @@ def train(
         evaluator.model = model
         evaluator.evaluate_now()
     wall = time.perf_counter() - t0
+    if cfg.checkpoint_freq:
+        # after the last update and before the final model: a run killed while writing its model resumes to
+        # these same weights (and a resume of the finished run finds the model of this step: nothing to do)
+        write_checkpoint(model, run_dir, algo)
     final = {
         **config,
         "num_timesteps": int(model.num_timesteps),
@@ -459,16 +453,31 @@ def train(
         f"{name}: model-selection grid ({held_out(int(full_kwargs['version'])).n_runs} runs)",
         selected=best_step if cfg.ship == "best" else None,
     )
-    if cfg.checkpoint_freq:
-        write_checkpoint(model, run_dir, algo)
-    if cfg.save_to:
-        dest = Path(cfg.save_to)
-        dest.mkdir(parents=True, exist_ok=True)
-        chosen = best_model_path(run_dir) if cfg.ship == "best" else model_path
-        for src in (chosen, chosen.with_suffix(".json"), run_dir / f"{name}_curve.png"):
-            _copy_atomic(src, dest / src.name)
-    venv.close()
+    _ship(cfg, run_dir)
     return TrainResult(run_dir, model_path, int(model.num_timesteps), wall, history, resumed_from)
+
+
+def _finished(model_path: Path, step: int, budget: int) -> bool:
+    """Whether the run's final model is the one of checkpoint ``step`` at the end of the budget (its record says
+    that step): a resume has nothing to train or to write. A record that does not read is not finished."""
+    if step < budget or not model_path.is_file():
+        return False
+    try:
+        record = read_record(model_path.with_suffix(".json"))
+    except ValueError:
+        return False
+    return record.get("num_timesteps") == step
+
+
+def _ship(cfg: TrainConfig, run_dir: Path) -> None:
+    """``--save-to``: copy the chosen model (final or best), its record and the learning curve, each atomically."""
+    if not cfg.save_to:
+        return
+    dest = Path(cfg.save_to)
+    dest.mkdir(parents=True, exist_ok=True)
+    chosen = best_model_path(run_dir) if cfg.ship == "best" else run_dir / f"{run_dir.name}.zip"
+    for src in (chosen, chosen.with_suffix(".json"), run_dir / f"{run_dir.name}_curve.png"):
+        _copy_atomic(src, dest / src.name)
 
 
 def best_model_path(run_dir: Path) -> Path:

@@ -13,17 +13,25 @@ Args = TrainConfig
 
 
 def run(cfg: TrainConfig, argv: Sequence[str]) -> int:
-    """One training run; print where the model is and its last held-out evaluation."""
+    """One training run; print where the model is and its last held-out evaluation (a resume of a finished run
+    says that it had nothing to do)."""
     try:
         res = train(cfg, command=command_line(argv))
     except ValueError as exc:
         raise CLIError(str(exc)) from exc
-    last = res.evaluations[-1]
     print()
-    resumed = f", resumed from step {res.resumed_from}" if res.resumed_from is not None else ""
-    print(f"{res.model_path} ({res.num_timesteps} steps, {res.wall_s:.0f} s{resumed})")
-    print(
-        f"held-out evaluation: RMS {last['rms_um']:.3f} um, no chatter {100 * last['no_chatter']:.0f} %, "
-        f"u_rms {last['u_rms_V']:.4f} V (all evaluations: {res.run_dir / 'evaluations.csv'})"
-    )
+    if res.already_finished:
+        print(
+            f"{res.model_path}: the run already finished at step {res.num_timesteps}; nothing was trained or "
+            "rewritten (a larger --timesteps continues it)"
+        )
+    else:
+        resumed = f", resumed from step {res.resumed_from}" if res.resumed_from is not None else ""
+        print(f"{res.model_path} ({res.num_timesteps} steps, {res.wall_s:.0f} s{resumed})")
+    if res.evaluations:
+        last = res.evaluations[-1]
+        print(
+            f"held-out evaluation: RMS {last['rms_um']:.3f} um, no chatter {100 * last['no_chatter']:.0f} %, "
+            f"u_rms {last['u_rms_V']:.4f} V (all evaluations: {res.run_dir / 'evaluations.csv'})"
+        )
     return 0

@@ -283,7 +283,7 @@ def test_resumed_checkpointer_waits_for_the_next_multiple(tmp_path: Path, monkey
     for step in range(402, 1202, 2):
         model.num_timesteps = step
         cb.on_step()
-        cb.on_rollout_end()  # off-policy rollouts of one step: the checkpoint is written after the transition
+        cb.on_rollout_start()  # the next rollout (off-policy: of one step): after the transition and the update
     assert written == [800, 1200]
 
 
