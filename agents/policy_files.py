@@ -13,6 +13,7 @@ Loading unpickles the model's objects (SB3's format): load model files from trus
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -22,7 +23,7 @@ import numpy as np
 import yaml
 from numpy.typing import NDArray
 
-from agents.sb3 import ALGOS, algo_class
+from agents.sb3 import ALGOS, algo_class, normalize_kwargs
 from lathe_env.atomic import atomic_output, atomic_write
 from lathe_env.envs.config import EnvConfig
 
@@ -30,6 +31,7 @@ __all__ = [
     "SB3Policy",
     "atomic_json",
     "check_normalization",
+    "check_record_normalises",
     "check_spaces",
     "env_config_for",
     "load_policy",
@@ -252,6 +254,24 @@ def check_normalization(norm: Any, n_obs: int, where: str) -> dict[str, Any] | N
     return norm
 
 
+def check_record_normalises(meta: dict[str, Any], where: str) -> None:
+    """A record whose own hyperparameters normalise observations (``normalize`` with ``norm_obs`` on, read as
+    training reads it: :func:`agents.sb3.normalize_kwargs`) must carry the statistics: without them the policy
+    would be fed raw observations and scored silently wrong. Records without hyperparameters (rl-zoo3's, a bare
+    model's) are not ours to judge here."""
+    hp = meta.get("hyperparams")
+    if not isinstance(hp, dict) or meta.get("normalization") is not None or "normalize" not in hp:
+        return
+    kwargs = normalize_kwargs(hp["normalize"], f"{where}: hyperparams")
+    if kwargs is not None and kwargs.get("norm_obs", True):
+        state = "null" if "normalization" in meta else "missing"
+        raise ValueError(
+            f"{where}: the record's hyperparameters normalise observations (normalize: {hp['normalize']!r}, "
+            f"norm_obs on) but its normalization statistics are {state}: restore the record (or pass the run's "
+            "vecnormalize.pkl) rather than score the policy on raw observations"
+        )
+
+
 def check_spaces(model: Any, cfg: EnvConfig, where: str) -> None:
     """The model's spaces must be a lathe_env policy's under ``cfg``: observations ``Box((cfg.n_obs,))``, actions
     ``Box(-1, 1, (1,))``; a model of another env (or of other options) is refused, not scored."""
@@ -261,7 +281,7 @@ def check_spaces(model: Any, cfg: EnvConfig, where: str) -> None:
     if not isinstance(obs_space, spaces.Box) or tuple(obs_space.shape) != (cfg.n_obs,):
         raise ValueError(
             f"{where}: the model observes {obs_space}, but its env options give observations of shape ({cfg.n_obs},)"
-            f" (obs={cfg.obs!r}, history={cfg.history})"
+            f" (rig version {cfg.version}, obs={cfg.obs!r}, history={cfg.history}){_rig_hint(cfg, obs_space)}"
         )
     if (
         not isinstance(act_space, spaces.Box)
@@ -269,6 +289,27 @@ def check_spaces(model: Any, cfg: EnvConfig, where: str) -> None:
         or not (np.all(act_space.low == -1.0) and np.all(act_space.high == 1.0))
     ):
         raise ValueError(f"{where}: the model acts in {act_space}, a lathe_env policy in Box(-1.0, 1.0, (1,))")
+
+
+def _rig_hint(cfg: EnvConfig, obs_space: Any) -> str:
+    """For a shape mismatch: the rig versions whose observations (with the record's other options) have the
+    model's shape, i.e. the record names another rig than the model was trained on (edited, or another model's)."""
+    from lathe_env.params import VERSIONS
+
+    shape = tuple(getattr(obs_space, "shape", None) or ())
+    fits = []
+    for v in VERSIONS:
+        if v == cfg.version:
+            continue
+        try:
+            other = dataclasses.replace(cfg, version=v)
+        except ValueError:  # options of one rig only (v1's null bias on v0): not that rig
+            continue
+        if shape == (other.n_obs,):
+            fits.append(f"rig version {v}")
+    if not fits:
+        return ""
+    return f"; the model's shape is that of {' or '.join(fits)}: the record names another rig than the model's"
 
 
 class _ZooLoader(yaml.SafeLoader):
@@ -365,6 +406,7 @@ def load_policy(
     meta = read_record(meta_path) or zoo_record(p)
     if vecnormalize is not None:  # the normaliser a bare model was trained with, saved by SB3's VecNormalize.save
         meta = {**meta, "normalization": normalization_from_vecnormalize(Path(vecnormalize))}
+    check_record_normalises(meta, str(meta_path))
     cfg = env_config if env_config is not None else record_env_config(meta, str(meta_path))
     if cfg is None:
         what = "no model record" if not meta else "a model record without env options"
