@@ -107,10 +107,8 @@ def test_a_damaged_checkpoint_falls_back_to_the_one_before(model: Any, tmp_path:
         path.write_bytes(bytes(raw))
     warnings: list[str] = []
     folder, _ = load_newest(tmp_path, lambda d: None, warn=warnings.append)
-    if part == "state.json" and damage == "removed":
-        assert warnings == []  # no state.json: never renamed into place, so not a checkpoint at all
-    else:
-        assert len(warnings) == 1 and "step_000000000200" in warnings[0] and "\n" not in warnings[0]
+    # without state.json it is no checkpoint at all (never renamed into place), but it is named, not skipped silently
+    assert len(warnings) == 1 and "step_000000000200" in warnings[0] and "\n" not in warnings[0]
     assert folder.name == "step_000000000100"
 
 
