@@ -9,8 +9,6 @@ import shutil
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
-import numpy as np
 import pytest
 from conftest import load_script
 
@@ -80,20 +78,3 @@ def test_a_record_edited_from_rig_1_to_rig_0_is_refused_naming_the_version(tmp_p
     msg = str(info.value)
     assert len(msg.splitlines()) == 1 and str(model) in msg, msg
     assert "rig version 0" in msg and "rig version 1" in msg, msg
-
-
-# -------------------------------------------------------------------------------------------- complex actions
-@pytest.mark.xfail(strict=True, reason="complex actions: refused in the env refactor")
-def test_a_complex_action_is_refused_by_the_env() -> None:
-    env = gym.make("lathe_env/TurningRandom-v1")
-    venv = gym.make_vec("lathe_env/TurningRandom-v1", num_envs=1, vectorization_mode="vector_entry_point")
-    try:
-        for e in (env, venv):
-            e.reset(seed=0)
-            e.step(np.array([0.5]))  # a real action of the same shape is taken
-            with pytest.raises(ValueError) as info:
-                e.step(np.array([0.5 + 3j]))  # not a voltage: used to drop the imaginary part with a warning
-            assert len(str(info.value).splitlines()) == 1, info.value
-    finally:
-        env.close()
-        venv.close()

@@ -266,3 +266,21 @@ def test_observe_condition_follows_the_tool_along_a_traverse() -> None:
 def test_observe_condition_must_be_a_bool() -> None:
     with pytest.raises(ValueError, match="observe_condition must be True or False"):
         gym.make("lathe_env/Turning-v1", observe_condition="yes")
+
+
+# -------------------------------------------------------------------------------------------- complex actions
+def test_a_complex_action_is_refused_by_the_env() -> None:
+    """A complex action is a one-line ValueError, in the single and the vector env (a cast to float would drop
+    its imaginary part with only NumPy's warning)."""
+    env = gym.make("lathe_env/TurningRandom-v1")
+    venv = gym.make_vec("lathe_env/TurningRandom-v1", num_envs=1, vectorization_mode="vector_entry_point")
+    try:
+        for e in (env, venv):
+            e.reset(seed=0)
+            e.step(np.array([0.5]))  # a real action of the same shape is taken
+            with pytest.raises(ValueError) as info:
+                e.step(np.array([0.5 + 3j]))  # not a voltage: used to drop the imaginary part with a warning
+            assert len(str(info.value).splitlines()) == 1, info.value
+    finally:
+        env.close()
+        venv.close()
