@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from lathe_env.envs.config import CONDITION_SCALES, EnvConfig, parse_reset_options
-from lathe_env.envs.info import STEP_INFO_KEYS, InfoPlan
+from lathe_env.envs.info import ENV_FLAGS, ENV_VALUES, STEP_INFO_KEYS, InfoPlan
 from lathe_env.envs.observe import Observer, observe_full, observe_measured
 from lathe_env.envs.scenario import Scenario
 from lathe_env.envs.task import REWARDS, TaskScalars, non_finite, reward_env, set_actions
@@ -84,12 +84,9 @@ def _post_step(
                 e, False, out[e, _MSV], out[e, _MAX_ABS_V], steps, max_steps, a, scalars, reward, terminated, truncated
             )
     else:
+        observe_full(obs, obs32, x, x_eq, s_del, d_eq, play, act, kind, col_a, col_b, full_scale, action_history)
         for e in range(x.shape[0]):
             steps[e] += 1
-            observe_full(
-                e, obs, obs32, x, x_eq, s_del[e], d_eq[e], play[e], act[e], kind, col_a, col_b, full_scale,
-                action_history,
-            )  # fmt: skip
             reward_env(
                 e, False, out[e, _MSV], out[e, _MAX_ABS_V], steps, max_steps, a, scalars, reward, terminated, truncated
             )
@@ -149,21 +146,23 @@ class EnvBatch:
         # written alone touches a cache line per step of the episode: 95 us per env)
         self.noise = np.zeros((int(self.max_steps.max()) + 1, n, self.observer.n_noise))
         self._pending_noise: dict[int, NDArray[np.float64]] = {}
-        # per env: the static displacement of steady cutting [m], the programmed speed [rpm] and width of cut [m]
-        # (with the core's u and t and the position, the values the infos read: lathe_env.envs.info.ENV_VALUES)
-        self.d_eq, self.rpm, self.b0 = np.zeros(n), np.zeros(n), np.zeros(n)
-        self.scenario = Scenario(plist, cfg, self.core, self.d_eq)
-        #: the tool's position along the bar [m from the tailstock end] (the scenario's)
-        self.position = self.scenario.position
+        # the per-env values the infos read (lathe_env.envs.info.ENV_VALUES), rows of one block that the batched
+        # info reads in one call: the static displacement of steady cutting [m], the programmed speed [rpm] and
+        # width of cut [m], the tool's position [m from the tailstock end]
+        self._values = np.zeros((len(ENV_VALUES), n))
+        self.d_eq, self.rpm, self.b0, self.position = self._values
+        self.scenario = Scenario(plist, cfg, self.core, self.d_eq, self.position)
         self.bar_len = self.scenario.bar_len  # [m]
         self.a = np.zeros(n)
         self.u_per_action = np.zeros(n)  # [V] the voltage of action 1.0
         self.u = np.zeros(n)
         self.act = np.zeros(n)  # the action clipped to [-1, 1]
-        self.clipped = np.zeros(n, dtype=bool)
+        # the flags the infos read (lathe_env.envs.info.ENV_FLAGS), rows of one block: the action was clipped,
+        # the last step left the numerical range (which ends the episode)
+        self._flags = np.zeros((len(ENV_FLAGS), n), dtype=bool)
+        self.clipped, self.non_finite = self._flags
         self.reward = np.zeros(n)
         self.terminated = np.zeros(n, dtype=bool)
-        self.non_finite = np.zeros(n, dtype=bool)  # the last step left the numerical range (ends the episode)
         self.truncated = np.zeros(n, dtype=bool)
         self._s_del = np.zeros(n)
         self.task = TaskScalars(
@@ -251,10 +250,23 @@ class EnvBatch:
             probes = [core.probe(name, e) if name else 0.0 for name in ob.probe_names]
             ob.reset_measured(e, self.obs, self.obs32, core.x, probes, self.config.history, draws[0])
         else:
+            # the observer on env e's rows (the play state and the action history start at 0)
+            row = slice(e, e + 1)
             observe_full(
-                e, self.obs, self.obs32, core.x, core.x_eq, float(core.delayed_surface(e)), float(self.d_eq[e]),
-                0.0, 0.0, ob.kind, ob.col_a, ob.col_b, ob.full_scale, ob.action_history,
-            )  # fmt: skip
+                self.obs[row],
+                self.obs32[row],
+                core.x[row],
+                core.x_eq[row],
+                np.array([core.delayed_surface(e)]),
+                self.d_eq[row],
+                np.zeros(1),
+                np.zeros(1),
+                ob.kind,
+                ob.col_a,
+                ob.col_b,
+                ob.full_scale[row],
+                ob.action_history,
+            )
         dp, dm = core.plant.d_states
         d = float(core.x[e, dp] - core.x[e, dm])
         d_eq = float(self.d_eq[e])
@@ -334,14 +346,12 @@ class EnvBatch:
     def info(self, e: int, out: NDArray[np.float64]) -> dict[str, Any]:
         """The step info of env ``e`` (Python scalars, SI units; keys :data:`STEP_INFO_KEYS`)."""
         core = self.core
-        values = [float(self.d_eq[e]), float(core.u[e]), float(core.t[e]), float(self.rpm[e]), float(self.b0[e])]
-        values.append(float(self.position[e]))  # (in the order of lathe_env.envs.info.ENV_VALUES)
+        values = self._values[:, e].tolist()  # (lathe_env.envs.info.ENV_VALUES)
         flags = [bool(self.clipped[e]), bool(self.non_finite[e])]
-        return self._info.one(core.x[e].tolist(), out[e].tolist(), values, flags)
+        return self._info.one(core.x[e].tolist(), out[e].tolist(), values, [float(core.u[e]), float(core.t[e])], flags)
 
     def batched_info(self, out: NDArray[np.float64]) -> dict[str, NDArray[Any]]:
         """The step infos of all envs as arrays ``(n,)`` keyed as :meth:`info` (Gymnasium's batched info, without
         the masks)."""
         core = self.core
-        values = (self.d_eq, core.u, core.t, self.rpm, self.b0, self.position)
-        return self._info.batch(core.x, out, values, (self.clipped, self.non_finite))
+        return self._info.batch(core.x, out, self._values, self._flags, core.u, core.t)

@@ -19,12 +19,14 @@ from lathe_env.plant.columns import out_columns
 from lathe_env.plant.kernel import compile_kernel
 from lathe_env.plant.rules import Plant
 
-__all__ = ["ENV_FLAGS", "ENV_VALUES", "STEP_INFO", "STEP_INFO_KEYS", "InfoPlan"]
+__all__ = ["CORE_VALUES", "ENV_FLAGS", "ENV_VALUES", "STEP_INFO", "STEP_INFO_KEYS", "InfoPlan"]
 
-Source = Literal["state", "output", "env", "vibration"]
+Source = Literal["state", "output", "env", "core", "vibration"]
 
 #: The per-env values and flags of the batch that the info reads (in these orders: :class:`InfoPlan`).
-ENV_VALUES = ("d_eq", "u", "t", "rpm", "b0", "position")
+ENV_VALUES = ("d_eq", "rpm", "b0", "position")
+#: ... and those of the physics core: the voltage applied [V] (with latency, an earlier command) and the time [s].
+CORE_VALUES = ("u", "t")
 ENV_FLAGS = ("action_clipped", "non_finite")
 
 #: Every key of the per-step ``info``: (key, source, signal name, is a flag). Every env has all of them at every
@@ -37,13 +39,13 @@ STEP_INFO: tuple[tuple[str, Source, str, bool], ...] = (
     ("d_eq", "env", "d_eq", False),
     ("F_mp", "output", "F_mp", False),
     ("F_ext", "output", "F_ext", False),
-    ("u", "env", "u", False),  # the voltage applied (with latency, an earlier command)
+    ("u", "core", "u", False),  # the voltage applied (with latency, an earlier command)
     ("i", "state", "i", False),
     ("x_v", "state", "x_v", False),
     ("P_L", "state", "P_L", False),
     ("in_cut", "output", "in_cut", True),
     ("cut_fraction", "output", "cut_fraction", False),
-    ("t", "env", "t", False),
+    ("t", "core", "t", False),
     ("action_clipped", "env", "action_clipped", True),
     ("spool_saturated", "output", "spool_saturated", True),
     ("pressure_saturated", "output", "pressure_saturated", True),
@@ -57,7 +59,7 @@ STEP_INFO: tuple[tuple[str, Source, str, bool], ...] = (
 #: Keys of the per-step ``info``, in order.
 STEP_INFO_KEYS = tuple(k for k, *_ in STEP_INFO)
 
-_SRC = {"state": 0, "output": 1, "env": 2, "vibration": 3}
+_SRC = {"state": 0, "output": 1, "env": 2, "vibration": 3, "core": 4}
 
 
 class InfoPlan:
@@ -74,6 +76,8 @@ class InfoPlan:
                 j = states.index(name)
             elif src in ("output", "vibration"):
                 j = cols.index(name)
+            elif src == "core":
+                j = CORE_VALUES.index(name)
             else:
                 j = (ENV_FLAGS if is_flag else ENV_VALUES).index(name)
             (flags if is_flag else num).append((key, _SRC[src], j))
@@ -100,29 +104,37 @@ class InfoPlan:
         for key in STEP_INFO_KEYS:
             if key in src:
                 s, j = src[key]
-                items.append(f"{key!r}: " + (f"{'xov'[s]}[{j}]" if s < 3 else f"o[{j}] - v[{self._d_eq}]"))
+                read = f"o[{j}] - v[{self._d_eq}]" if s == 3 else f"{'xovvc'[s]}[{j}]"
+                items.append(f"{key!r}: {read}")
             else:
                 s, j = fsrc[key]
                 items.append(f"{key!r}: " + (f"o[{j}] > 0.0" if s == 1 else f"f[{j}]"))
-        return eval("lambda x, o, v, f: {" + ", ".join(items) + "}")  # built from the plan's own names and ints
+        return eval("lambda x, o, v, c, f: {" + ", ".join(items) + "}")  # built from the plan's own names and ints
 
-    def one(self, x: list[float], out: list[float], values: list[float], flags: list[bool]) -> dict[str, Any]:
-        """The info of one env from its state, output row, :data:`ENV_VALUES` and :data:`ENV_FLAGS` (lists of
-        Python scalars), in :data:`STEP_INFO_KEYS` order."""
-        info: dict[str, Any] = self._one(x, out, values, flags)
+    def one(
+        self, x: list[float], out: list[float], values: list[float], core: list[float], flags: list[bool]
+    ) -> dict[str, Any]:
+        """The info of one env from its state, output row, :data:`ENV_VALUES`, :data:`CORE_VALUES` and
+        :data:`ENV_FLAGS` (lists of Python scalars), in :data:`STEP_INFO_KEYS` order."""
+        info: dict[str, Any] = self._one(x, out, values, core, flags)
         return info
 
     def batch(
-        self, x: NDArray[np.float64], out: NDArray[np.float64], values: tuple[NDArray[np.float64], ...],
-        flags: tuple[NDArray[np.bool_], ...],
+        self, x: NDArray[np.float64], out: NDArray[np.float64], values: NDArray[np.float64], flags: NDArray[np.bool_],
+        u: NDArray[np.float64], t: NDArray[np.float64],
     ) -> dict[str, NDArray[Any]]:  # fmt: skip
-        """The infos of all envs as arrays ``(n,)`` (Gymnasium's batched info, without the masks). One numba
-        call fills them all (building 23 arrays one by one costs more than the physics step of a few hundred
-        envs); each key gets a row of one fresh block."""
+        """The infos of all envs as arrays ``(n,)`` (Gymnasium's batched info, without the masks), from the
+        states, the output, the rows of :data:`ENV_VALUES` ``(4, n)`` and :data:`ENV_FLAGS` ``(2, n)``, and the
+        core's voltages ``u`` and times ``t`` (:data:`CORE_VALUES`). One
+        numba call fills them all (building 23 arrays one by one costs more than the physics step of a few
+        hundred envs); each key gets a row of one fresh block."""
         n = x.shape[0]
         num = np.empty((len(self.num_keys), n))
         flag = np.empty((len(self.flag_keys), n), dtype=np.bool_)
-        args = (x, out, values, flags, self.num_src, self.num_idx, self.flag_src, self.flag_idx, self._d_eq, num, flag)
+        args = (
+            x, out, values, flags, u, t, self.num_src, self.num_idx, self.flag_src, self.flag_idx, self._d_eq, num,
+            flag,
+        )  # fmt: skip
         if self._fill is None:
             # the entry point for these exact types skips numba's typing of the tuples on every call
             self._fill = compile_kernel(_fill, args)
@@ -136,8 +148,10 @@ class InfoPlan:
 def _fill(
     x: NDArray[np.float64],
     out: NDArray[np.float64],
-    values: tuple[NDArray[np.float64], ...],
-    flags: tuple[NDArray[np.bool_], ...],
+    values: NDArray[np.float64],
+    flags: NDArray[np.bool_],
+    u: NDArray[np.float64],
+    t: NDArray[np.float64],
     num_src: NDArray[np.int64],
     num_idx: NDArray[np.int64],
     flag_src: NDArray[np.int64],
@@ -159,19 +173,20 @@ def _fill(
             for e in range(n):
                 num[r, e] = out[e, j]
         elif s == 2:
-            v = values[j]
             for e in range(n):
-                num[r, e] = v[e]
+                num[r, e] = values[j, e]
+        elif s == 4:
+            c = u if j == 0 else t
+            for e in range(n):
+                num[r, e] = c[e]
         else:
-            d_eq = values[d_eq_row]
             for e in range(n):
-                num[r, e] = out[e, j] - d_eq[e]
+                num[r, e] = out[e, j] - values[d_eq_row, e]
     for r in range(flag_src.shape[0]):
         j = flag_idx[r]
         if flag_src[r] == 1:
             for e in range(n):
                 flag[r, e] = out[e, j] > 0.0
         else:
-            f = flags[j]
             for e in range(n):
-                flag[r, e] = f[e]
+                flag[r, e] = flags[j, e]

@@ -3,8 +3,8 @@ r"""Observations and sensor noise of ``n`` envs, built from the rig's channels (
 :class:`Observer` resolves a rig's observation layout once for a batch: for ``"measured"``, each channel's
 source (a column of the core's output, a state, or the action just sent), its scale per env and its noise column;
 for ``"full"``, each column's kind, states and scale per env. Its numba functions (:func:`observe_measured`,
-:func:`observe_full`) write one env's observation; :func:`lathe_env.envs.batch.EnvBatch` calls them for every env
-after each core step. Nothing here knows which rig it observes.
+:func:`observe_full`) write the observations; :func:`lathe_env.envs.batch.EnvBatch` calls them after each core step
+(and, on rows of one env, at its reset). Nothing here knows which rig it observes.
 
 Measured (newest first, ``C`` channels a step)::
 
@@ -83,47 +83,60 @@ def observe_measured(
         obs32[e, c] = min(max(v, -OBS_BOUND), OBS_BOUND)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def observe_full(
-    e: int,
     obs: FloatArray,
     obs32: NDArray[np.float32],
     x: FloatArray,
     x_eq: FloatArray,
-    s_del: float,
-    d_eq: float,
-    play: float,
-    act: float,
+    s_del: FloatArray,
+    d_eq: FloatArray,
+    play: FloatArray,
+    act: FloatArray,
     kind: IntArray,
     col_a: IntArray,
     col_b: IntArray,
     scale: FloatArray,
     action_history: bool,
 ) -> None:
-    """Env ``e``'s full observation: column ``c`` by ``kind[c]`` (:data:`lathe_env.plant.rig.COLUMN_CODES`;
+    """Every env's full observation: column ``c`` by ``kind[c]`` (:data:`lathe_env.plant.rig.COLUMN_CODES`;
     ``col_a[c] < 0``: the plant has no such state, 0) divided by ``scale[e, c]``; with ``action_history`` the
-    actions after them shifted by one and ``act`` put first; all written clipped to ``obs32``."""
+    actions after them shifted by one and ``act[e]`` put first; all written clipped to ``obs32``.
+
+    Column by column over the envs, so that each column's kind is read once (env by env with a branch per
+    column, the 13 columns of the ideal rig took 40 instead of 33 us for 256 envs, measured)."""
+    n = x.shape[0]
     n_fixed = kind.shape[0]
     if action_history:
-        for j in range(obs.shape[1] - 1, n_fixed, -1):
-            obs[e, j] = obs[e, j - 1]
-        obs[e, n_fixed] = act
+        for e in range(n):
+            for j in range(obs.shape[1] - 1, n_fixed, -1):
+                obs[e, j] = obs[e, j - 1]
+            obs[e, n_fixed] = act[e]
     for c in range(n_fixed):
         k = kind[c]
         a = col_a[c]
-        if k == _COL_DEVIATION:
-            v = 0.0 if a < 0 else (x[e, a] - x_eq[e, a]) / scale[e, c]
+        b = col_b[c]
+        if (k == _COL_DEVIATION or k == _COL_RAW) and a < 0:
+            for e in range(n):
+                obs[e, c] = 0.0
+        elif k == _COL_DEVIATION:
+            for e in range(n):
+                obs[e, c] = (x[e, a] - x_eq[e, a]) / scale[e, c]
         elif k == _COL_RELATIVE:
-            v = (x[e, a] - x[e, col_b[c]]) / scale[e, c]
+            for e in range(n):
+                obs[e, c] = (x[e, a] - x[e, b]) / scale[e, c]
         elif k == _COL_RAW:
-            v = 0.0 if a < 0 else x[e, a] / scale[e, c]
+            for e in range(n):
+                obs[e, c] = x[e, a] / scale[e, c]
         elif k == _COL_SURFACE:
-            v = (s_del - d_eq) / scale[e, c]
+            for e in range(n):
+                obs[e, c] = (s_del[e] - d_eq[e]) / scale[e, c]
         else:
-            v = play / scale[e, c]
-        obs[e, c] = v
-    for j in range(obs.shape[1]):
-        obs32[e, j] = min(max(obs[e, j], -OBS_BOUND), OBS_BOUND)
+            for e in range(n):
+                obs[e, c] = play[e] / scale[e, c]
+    for e in range(n):
+        for j in range(obs.shape[1]):
+            obs32[e, j] = min(max(obs[e, j], -OBS_BOUND), OBS_BOUND)
 
 
 class Observer:

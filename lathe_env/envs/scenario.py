@@ -24,9 +24,17 @@ __all__ = ["Scenario"]
 
 class Scenario:
     """Conditions, positions and traverses of ``n`` envs on ``core`` (whose parameters it sets); ``d_eq`` is
-    the batch's per-env static displacement [m], kept up to date when a traverse changes the plant."""
+    the batch's per-env static displacement [m], kept up to date when a traverse changes the plant, and
+    ``position`` the batch's per-env tool position [m], which it sets."""
 
-    def __init__(self, params: list[TurningParams], config: EnvConfig, core: TurningCore, d_eq: NDArray[np.float64]):
+    def __init__(
+        self,
+        params: list[TurningParams],
+        config: EnvConfig,
+        core: TurningCore,
+        d_eq: NDArray[np.float64],
+        position: NDArray[np.float64],
+    ) -> None:
         n = len(params)
         self.config = config
         self.core = core
@@ -35,8 +43,10 @@ class Scenario:
         self.params = list(params)
         self.conditions: list[dict[str, float]] = [{} for _ in range(n)]
         #: the tool's position along the bar [m from the tailstock end] (:data:`DEFAULT_POSITION` when the
-        #: episode runs the parameters' own workpiece values, which by default are the bar's there)
-        self.position = np.full(n, DEFAULT_POSITION)
+        #: episode runs the parameters' own workpiece values, which by default are the bar's there); the batch's
+        #: array, written in place
+        self.position = position
+        self.position[:] = DEFAULT_POSITION
         self.bar_len = np.array([q.bar.L for q in params])  # [m]
         # a traverse (config.traverse): the feed [m per control step], the end of the pass [m], the bin the plant
         # is of, and what each bin's plant is made from
