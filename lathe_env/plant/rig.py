@@ -216,6 +216,27 @@ class Rig:
         scales = self.channel_scales(params)
         return {c.name: steps[:, :, j] * scales[j] for j, c in enumerate(self.sensors)}
 
+    def decode_full(self, observation: NDArray[np.floating], params: TurningParams) -> dict[str, FloatArray]:
+        """The named SI values of ``"full"`` observations ``(n, obs_dim)`` (or one): ``{column name: (n,)}``,
+        each ``observed * scale`` (the state about the static equilibrium, the stroke and piston speed relative
+        to the holder, ``s(t - tau) - d_eq``: :class:`StateColumn`), and with ``full_action_history`` the actions
+        sent as ``"actions"`` ``(n, obs_dim - len(full))``, newest first. Values clipped at ``OBS_BOUND`` read as
+        the bound."""
+        obs = np.asarray(observation, dtype=np.float64)
+        if obs.ndim == 1:
+            obs = obs[None, :]
+        n_col = len(self.full)
+        if obs.ndim != 2 or obs.shape[1] < n_col:
+            raise ValueError(
+                f"observation must be (n_envs, obs_dim >= {n_col}) of the {self.name} rig's 'full' kind, got shape "
+                f"{obs.shape}"
+            )
+        scales = self.full_scales(params)
+        out = {c.name: obs[:, j] * scales[j] for j, c in enumerate(self.full)}
+        if self.full_action_history:
+            out["actions"] = obs[:, n_col:]
+        return out
+
 
 def aa_rate_scale(p: TurningParams) -> float:
     """The scale of the sensor filter's rate: ``ACC_SCALE`` at the filter's corner (1 Hz at least)."""

@@ -135,3 +135,37 @@ def test_only_the_registry_compares_rig_versions() -> None:
         if pattern.search(line) and str(path.relative_to(ROOT)) not in allowed
     ]
     assert hits == []
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_decode_full_gives_back_the_state_about_equilibrium(version: int) -> None:
+    """Each decoded column of the full observation is its state's deviation from the static equilibrium (the
+    stroke and piston speed relative to the holder, the delayed surface about d_eq), to float32 rounding."""
+    rig = rig_for(version)
+    p = quiet(version)
+    if rig.along_bar:
+        p = bar_at(p, 0.3)
+    H = 2
+    env = gym.make(f"lathe_env/Turning-v{version}", params=p, obs="full", history=H).unwrapped
+    env.reset(seed=2)
+    core = env.core  # type: ignore[attr-defined]
+    names = core.plant.state_names
+    for k in range(30):
+        obs, _, _, _, _ = env.step(np.array([0.3 * np.cos(0.2 * k)], dtype=np.float32))
+    x, x_eq = core.x[0], core.x_eq[0]
+    got = rig.decode_full(obs, p)
+
+    def dev(s: str) -> float:
+        return float(x[names.index(s)] - x_eq[names.index(s)])
+
+    expect = {"x_w": dev("x_w"), "v_ct": dev("v_ct"), "P_L": dev("P_L"), "i": dev("i")}
+    expect["stroke"] = float(x[names.index("x_e")] - x[names.index("x_b")])
+    expect["surface"] = float(core.delayed_surface(0)) - float(core.d_eq(0))
+    for name, value in expect.items():
+        assert got[name][0] == pytest.approx(value, rel=2e-7, abs=1e-18), name
+    assert ("actions" in got) == rig.full_action_history
+    if rig.full_action_history:
+        assert got["actions"].shape == (1, H)
+    with pytest.raises(ValueError, match="'full' kind"):
+        rig.decode_full(np.zeros(3), p)
+    env.close()
