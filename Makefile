@@ -28,6 +28,10 @@ test: setup
 test-slow: setup
 	$(BIN)/pytest -q -m slow
 
+# one BLAS/OpenMP thread: the shipped results were made so (the valve's dead band and play turn last-digit
+# differences of a multi-threaded BLAS into different nanometre-level runs), and torch beside the simulation on
+# 2 cores is about 7 x faster on one thread
+demo robustness: export OMP_NUM_THREADS = 1
 demo: setup
 	$(BIN)/python train.py benchmark --version 1 --out results/v1
 	$(BIN)/python train.py rig-report --out results/v1
