@@ -13,7 +13,6 @@ Observation scales: a channel's observed value is ``(signal + noise) / scale`` (
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Literal
@@ -34,6 +33,7 @@ __all__ = [
     "Channel",
     "Rig",
     "StateColumn",
+    "constant",
     "current_scale",
 ]
 
@@ -55,7 +55,7 @@ def current_scale(p: TurningParams) -> float:
     return p.valve.u_max / p.valve.R
 
 
-def _const(value: float) -> Callable[[TurningParams], float]:
+def constant(value: float) -> Callable[[TurningParams], float]:
     """A scale that does not depend on the parameters."""
     return lambda p: value
 
@@ -236,8 +236,3 @@ class Rig:
         if self.full_action_history:
             out["actions"] = obs[:, n_col:]
         return out
-
-
-def aa_rate_scale(p: TurningParams) -> float:
-    """The scale of the sensor filter's rate: ``ACC_SCALE`` at the filter's corner (1 Hz at least)."""
-    return ACC_SCALE * 2.0 * math.pi * max(p.sensor.aa_cutoff_hz, 1.0)

@@ -11,6 +11,8 @@ returns.
 
 from __future__ import annotations
 
+import math
+
 from lathe_env.params import VERSIONS, TurningParams
 from lathe_env.plant.columns import COMMON_COLUMNS, out_columns
 from lathe_env.plant.rig import (
@@ -22,8 +24,7 @@ from lathe_env.plant.rig import (
     Channel,
     Rig,
     StateColumn,
-    _const,
-    aa_rate_scale,
+    constant,
     current_scale,
 )
 from lathe_env.plant.rules import Plant
@@ -31,24 +32,30 @@ from lathe_env.plant.turning import PLANT, PLANT_BAR2, PLANT_V1, PLANT_V1_BAR2
 
 __all__ = ["RIGS", "RIG_V0", "RIG_V1", "check_rig", "plant_for", "rig_for"]
 
+
+def aa_rate_scale(p: TurningParams) -> float:
+    """The scale of the accelerometer filter's rate: ``ACC_SCALE`` at the filter's corner (1 Hz at least)."""
+    return ACC_SCALE * 2.0 * math.pi * max(p.sensor.aa_cutoff_hz, 1.0)
+
+
 _CURRENT = Channel("i", "state", "i", current_scale, "current_noise", "A", "coil current i")
 
 #: The 13 columns of the paper's model in the ``"full"`` observation: the 12 states about the equilibrium (the
 #: eliminator's position and speed relative to the holder: the stroke and the piston speed) and the delayed surface.
 _FULL_V0 = (
-    StateColumn("x_ct", "deviation", _const(POS_SCALE), "x_ct", unit="m"),
-    StateColumn("x_w", "deviation", _const(POS_SCALE), "x_w", unit="m"),
-    StateColumn("x_b", "deviation", _const(POS_SCALE), "x_b", unit="m"),
-    StateColumn("stroke", "relative", _const(STROKE_SCALE), "x_e", "x_b", unit="m"),
-    StateColumn("v_ct", "deviation", _const(VEL_SCALE), "v_ct", unit="m/s"),
-    StateColumn("v_w", "deviation", _const(VEL_SCALE), "v_w", unit="m/s"),
-    StateColumn("v_b", "deviation", _const(VEL_SCALE), "v_b", unit="m/s"),
+    StateColumn("x_ct", "deviation", constant(POS_SCALE), "x_ct", unit="m"),
+    StateColumn("x_w", "deviation", constant(POS_SCALE), "x_w", unit="m"),
+    StateColumn("x_b", "deviation", constant(POS_SCALE), "x_b", unit="m"),
+    StateColumn("stroke", "relative", constant(STROKE_SCALE), "x_e", "x_b", unit="m"),
+    StateColumn("v_ct", "deviation", constant(VEL_SCALE), "v_ct", unit="m/s"),
+    StateColumn("v_w", "deviation", constant(VEL_SCALE), "v_w", unit="m/s"),
+    StateColumn("v_b", "deviation", constant(VEL_SCALE), "v_b", unit="m/s"),
     StateColumn("piston_speed", "relative", lambda p: p.hydraulic.K_q / p.hydraulic.A_p, "v_e", "v_b", unit="m/s"),
     StateColumn("P_L", "deviation", lambda p: p.hydraulic.P_s, "P_L", unit="Pa"),
     StateColumn("i", "deviation", current_scale, "i", unit="A"),
-    StateColumn("x_v", "deviation", _const(1.0), "x_v", unit="1"),
+    StateColumn("x_v", "deviation", constant(1.0), "x_v", unit="1"),
     StateColumn("xdot_v", "deviation", lambda p: p.valve.omega_n, "xdot_v", unit="1/s"),
-    StateColumn("surface", "surface", _const(POS_SCALE), unit="m"),
+    StateColumn("surface", "surface", constant(POS_SCALE), unit="m"),
 )
 
 #: The paper's idealised rig (version 0): an ideal valve, no stops, no filter, no latency.
@@ -59,7 +66,7 @@ RIG_V0 = Rig(
     observation_summary="acceleration and coil current",
     plants={1: PLANT, 2: PLANT_BAR2},
     sensors=(
-        Channel("a_w", "output", "a_w", _const(ACC_SCALE), "acc_noise", "m/s^2", "workpiece acceleration x_w''"),
+        Channel("a_w", "output", "a_w", constant(ACC_SCALE), "acc_noise", "m/s^2", "workpiece acceleration x_w''"),
         _CURRENT,
     ),
     full=_FULL_V0,
@@ -84,22 +91,22 @@ RIG_V1 = Rig(
             "a_meas",
             "output",
             "a_meas",
-            _const(ACC_SCALE),
+            constant(ACC_SCALE),
             "acc_noise",
             "m/s^2",
             "workpiece acceleration after the anti-aliasing filter",
         ),
         _CURRENT,
-        Channel("stroke", "output", "stroke", _const(STROKE_SCALE), "stroke_noise", "m", "stroke x_e - x_b (LVDT)"),
-        Channel("action", "action", "", _const(1.0), None, "1", "the action sent (not yet applied: latency)"),
+        Channel("stroke", "output", "stroke", constant(STROKE_SCALE), "stroke_noise", "m", "stroke x_e - x_b (LVDT)"),
+        Channel("action", "action", "", constant(1.0), None, "1", "the action sent (not yet applied: latency)"),
     ),
     full=(
         *_FULL_V0,
-        StateColumn("a_f", "raw", _const(ACC_SCALE), "a_f", unit="m/s^2"),
+        StateColumn("a_f", "raw", constant(ACC_SCALE), "a_f", unit="m/s^2"),
         StateColumn("adot_f", "raw", aa_rate_scale, "adot_f", unit="m/s^3"),
-        StateColumn("play", "play", _const(PLAY_SCALE), unit="1"),
-        StateColumn("x_w2", "deviation", _const(POS_SCALE), "x_w2", unit="m"),
-        StateColumn("v_w2", "raw", _const(VEL_SCALE), "v_w2", unit="m/s"),
+        StateColumn("play", "play", constant(PLAY_SCALE), unit="1"),
+        StateColumn("x_w2", "deviation", constant(POS_SCALE), "x_w2", unit="m"),
+        StateColumn("v_w2", "raw", constant(VEL_SCALE), "v_w2", unit="m/s"),
     ),
     full_action_history=True,
     acceleration="a_meas",
