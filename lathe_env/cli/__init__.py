@@ -95,11 +95,13 @@ def build_parser() -> argparse.ArgumentParser:
         prog="python train.py",
         description=(__doc__ or "").split("\n\n")[0],
         formatter_class=argparse.RawDescriptionHelpFormatter,
+        allow_abbrev=False,
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, (cls, _) in COMMANDS.items():
         doc = inspect.getdoc(cls) or ""
-        sp = sub.add_parser(name, help=doc, description=doc)
+        # no abbreviations: `--env` must not be taken for `--env-kwargs` (rl-zoo3's commands have an --env)
+        sp = sub.add_parser(name, help=doc, description=doc, allow_abbrev=False)
         add_dataclass_arguments(sp, cls)
     return parser
 

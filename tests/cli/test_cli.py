@@ -101,6 +101,18 @@ def test_missing_required_option_exits_2(capsys: pytest.CaptureFixture[str]) -> 
     assert "--policy" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize(
+    "argv", [["evaluate", "--policy", "passive", "--env", "lathe_env/Turning-v1"], ["evaluate", "--pol", "pid"]]
+)
+def test_abbreviated_options_are_refused(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    """An option is spelled out: `--env` is not an abbreviation of `--env-kwargs`, nor `--pol` of `--policy`."""
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "unrecognized arguments" in err or "required" in err, err
+
+
 def test_help_shows_the_field_docstrings(capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit) as exc:
         main(["benchmark", "--help"])
