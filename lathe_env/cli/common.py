@@ -13,6 +13,7 @@ import inspect
 import itertools
 import json
 import math
+import os
 import shlex
 import sys
 import textwrap
@@ -244,11 +245,35 @@ def load_attr(spec: str, env_config: EnvConfig | None) -> LoadedPolicy:
     return LoadedPolicy(attr, obj, f"`{spec}` (your own policy)", cfg.to_kwargs())
 
 
+#: The environment variable that sets torch's threads while a command scores a model (:func:`set_torch_threads`).
+TORCH_THREADS_ENV = "LATHE_ENV_TORCH_THREADS"
+
+
+def set_torch_threads() -> int:
+    """Give torch the threads a command scores models with: ``$LATHE_ENV_TORCH_THREADS``, else
+    ``$OMP_NUM_THREADS``, else 1; returns the number. The network of a policy is small and the simulation needs
+    the cores: torch's default threads can fight numba's for them on a shared machine (`evaluate` of a v1 SAC
+    model was seen at 223 s against 32 s on one thread; on a quiet 2-core machine 42.7 s against 39.5 s), and
+    the numbers are the same either way. A bad value is a :class:`CLIError`."""
+    raw = os.environ.get(TORCH_THREADS_ENV) or os.environ.get("OMP_NUM_THREADS") or "1"
+    try:
+        n = int(raw)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise CLIError(f"{TORCH_THREADS_ENV} (or OMP_NUM_THREADS) = {raw!r}: expected a whole number >= 1")
+    import torch  # only a model needs it (the sb3 extra)
+
+    torch.set_num_threads(n)
+    return n
+
+
 def load_sb3(path: Path, env_config: EnvConfig | None = None, vecnormalize: str | None = None) -> LoadedPolicy:
     """An SB3 model from ``path`` through :func:`agents.policy_files.load_policy` (its record; ``env_config`` for a
-    bare model)."""
+    bare model), with torch on :func:`set_torch_threads` threads."""
     if not path.exists():
         raise CLIError(f"--policy {str(path)!r}: no such model file or run folder")
+    set_torch_threads()
     try:
         pol = load_sb3_policy(path, env_config=env_config, vecnormalize=vecnormalize)
     except ValueError as exc:

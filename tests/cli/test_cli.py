@@ -309,3 +309,26 @@ def test_evaluate_on_v1(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     assert main(["evaluate", *spec, "--reduced", "--out", str(tmp_path)]) == 2
     assert "was made for rig version 1" in capsys.readouterr().err
     assert main(["evaluate", "--policy", "pid", "--version", "4", "--reduced", "--out", str(tmp_path)]) == 2
+
+
+def test_scoring_a_model_runs_torch_on_one_thread_unless_told(monkeypatch: pytest.MonkeyPatch) -> None:
+    """torch's default threads fight the simulation's for the cores: a command that loads a model sets one thread,
+    or what LATHE_ENV_TORCH_THREADS (else OMP_NUM_THREADS) says; a bad value is one line naming the variable."""
+    import torch
+
+    from lathe_env.cli.common import CLIError, load_policy, set_torch_threads
+
+    before = torch.get_num_threads()
+    try:
+        monkeypatch.delenv("LATHE_ENV_TORCH_THREADS", raising=False)
+        monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+        torch.set_num_threads(2)
+        load_policy(str(ROOT / "models" / "sac_TurningRandom-v0_seed0.zip"))
+        assert torch.get_num_threads() == 1
+        monkeypatch.setenv("LATHE_ENV_TORCH_THREADS", "2")
+        assert set_torch_threads() == 2 and torch.get_num_threads() == 2
+        monkeypatch.setenv("LATHE_ENV_TORCH_THREADS", "two")
+        with pytest.raises(CLIError, match="LATHE_ENV_TORCH_THREADS"):
+            set_torch_threads()
+    finally:
+        torch.set_num_threads(before)
