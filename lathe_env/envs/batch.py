@@ -176,6 +176,9 @@ class EnvBatch:
         self._task_scalars = self.task.as_array()
         self._info = InfoPlan(self.core.plant, plist[0])
         self._post: Any = None  # _post_step compiled for this batch's argument types (on the first step)
+        # its arguments: this batch's and its core's arrays, fixed but for the noise block, which a reset may
+        # replace (then rebuilt); built once, not per step (0.3 us of an 8 us single-env step)
+        self._post_arguments: tuple[Any, ...] | None = None
         for e in range(n):
             self._set_scales(e)
 
@@ -240,6 +243,7 @@ class EnvBatch:
         if m > self.noise.shape[0]:
             grow = np.zeros((m - self.noise.shape[0], self.n, self.observer.n_noise))
             self.noise = np.concatenate([self.noise, grow], axis=0)
+            self._post_arguments = None
         draws = self.observer.draw_noise(self.params[e], rng, m)
         self._pending_noise[e] = draws
         self.obs[e] = 0.0
@@ -302,7 +306,7 @@ class EnvBatch:
             raise ValueError(f"actions must be finite, got {float(actions[bad])!r} for env {bad}")
 
     def _post_args(self) -> tuple[Any, ...]:
-        """The arguments of :func:`_post_step` (this batch's arrays; the noise block is replaced when it grows)."""
+        """The arguments of :func:`_post_step` (this batch's arrays, and the noise block of now)."""
         core, ob = self.core, self.observer
         return (
             ob.measured,
@@ -332,7 +336,9 @@ class EnvBatch:
         out = core.step(self.u)
         if not self.observer.measured:
             self._s_del[:] = core.delayed_surface()
-        args = self._post_args()
+        args = self._post_arguments
+        if args is None:
+            args = self._post_arguments = self._post_args()
         if self._post is None:
             # compiled for these exact argument types: the entry point skips numba's typing of the nested
             # tuples on every call (lathe_env.plant.kernel.compile_kernel)

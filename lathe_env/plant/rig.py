@@ -163,11 +163,6 @@ class Rig:
         """The ``params.sensor`` fields of the noisy channels, in channel order (the noise draws' columns)."""
         return tuple(c.noise for c in self.sensors if c.noise is not None)
 
-    @property
-    def echoes_action(self) -> bool:
-        """True when the measured observation carries the action just sent (with latency it has not acted)."""
-        return any(c.source == "action" for c in self.sensors)
-
     def channel(self, name: str) -> Channel:
         """The measured channel ``name``."""
         for c in self.sensors:
