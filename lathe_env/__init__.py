@@ -65,9 +65,15 @@ RL_OPTIONS_V0 = {"history": 16, "action_volts": 0.01, "start": "steady", "reward
 
 
 def register_envs() -> None:
-    """Register ``lathe_env/Turning-v1``, ``lathe_env/TurningRandom-v1`` (the realistic rig, recommended),
+    """Register ``lathe_env/Turning-v2``, ``lathe_env/TurningRandom-v2`` (the realistic rig with the cutting
+    process as it is), ``lathe_env/Turning-v1``, ``lathe_env/TurningRandom-v1`` (the realistic rig),
     ``lathe_env/Turning-v0``, ``lathe_env/TurningRandom-v0`` and ``lathe_env/TurningRL-v0`` (the paper's idealised
     rig) (idempotent).
+
+    ``Turning-v2``: ``Turning-v1``'s machine (:func:`lathe_env.default_params` with ``version=2``) cutting with
+    the Kienzle force law, a random force variation of 5 % of the mean and the material's strength varying along
+    the bar, drawn per episode (:mod:`lathe_env.plant.process`). ``TurningRandom-v2``: ``TurningRandom-v1``'s
+    draw (:data:`RANDOM_V1`) on that rig.
 
     ``Turning-v1``: the realistic rig (:func:`lathe_env.default_params` with ``version=1``: a micro servovalve
     with threshold and hysteresis, cylinder end stops, the accelerometer's anti-aliasing filter, one control
@@ -90,6 +96,8 @@ def register_envs() -> None:
     ``vector_entry_point``: ``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``.
     """
     ids: dict[str, dict[str, Any]] = {
+        "lathe_env/Turning-v2": {"version": 2},
+        "lathe_env/TurningRandom-v2": {"version": 2, "randomize": RANDOM_V1},
         "lathe_env/Turning-v1": {"version": 1},
         "lathe_env/TurningRandom-v1": {"version": 1, "randomize": RANDOM_V1},
         "lathe_env/Turning-v0": {},

@@ -23,9 +23,11 @@ import dataclasses
 import math
 import numbers
 from dataclasses import dataclass, field
-from typing import Any, Self
+from typing import Any
 
 import numpy as np
+
+from lathe_env.param_fields import Group, choice, param
 
 __all__ = [
     "SUPPORTS",
@@ -47,78 +49,9 @@ MAX_DELAY_SUBSTEPS = 20_000_000
 #: steps (1000 s at 2 kHz) are 32 MB per env.
 MAX_EPISODE_STEPS = 2_000_000
 
-#: The ranges in which the lumped model of a lathe means something, by unit: a mass of 0.1 g to 100 t, a
-#: stiffness of 1 N/m to 1e15 N/m (a rigid tool is 1e12), a damping up to 1e9 N s/m. Values decades outside
-#: (a workpiece of 1e-100 kg) give matrices whose exponential is not finite, so they are refused by name.
-_RANGES = {"kg": (1e-4, 1e5), "N/m": (1.0, 1e15), "N s/m": (0.0, 1e9)}
-
-
-def _p(default: float, unit: str, source: str, check: str = ">0") -> Any:
-    """A dataclass field with unit, source and range check (``>0``, ``>=0`` or ``finite``; masses, stiffnesses
-    and dampings also within their range of :data:`_RANGES`)."""
-    return field(default=default, metadata={"unit": unit, "source": source, "check": check})
-
-
-def _choice(default: str, choices: tuple[str, ...], source: str) -> Any:
-    """A dataclass field holding one of the names ``choices`` (check ``choice``; unit ``-``: a name, no quantity)."""
-    return field(default=default, metadata={"unit": "-", "source": source, "check": "choice", "choices": choices})
-
-
-class _Group:
-    """Mixin: validation at construction and ``replace``."""
-
-    _group: str = ""
-
-    def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):  # type: ignore[arg-type]
-            value = getattr(self, f.name)
-            name = f"{self._group}.{f.name}"
-            check = f.metadata.get("check", "finite")
-            if check == "choice":
-                choices = f.metadata["choices"]
-                if not isinstance(value, str) or value not in choices:
-                    raise ValueError(f"{name} must be one of {', '.join(map(repr, choices))}, got {value!r}")
-                object.__setattr__(self, f.name, str(value))  # a str subclass is stored as a plain str
-                continue
-            if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
-                raise ValueError(f"{name} must be a real number, got {value!r}")
-            fv = float(value)
-            if not math.isfinite(fv):
-                raise ValueError(f"{name} must be finite, got {value!r}")
-            if check == ">0" and not fv > 0:
-                raise ValueError(f"{name} must be > 0, got {value!r}")
-            if check == ">=0" and not fv >= 0:
-                raise ValueError(f"{name} must be >= 0, got {value!r}")
-            if check == "int>=1" and (not fv.is_integer() or fv < 1):
-                raise ValueError(f"{name} must be a whole number >= 1, got {value!r}")
-            if check == "int>=0" and (not fv.is_integer() or fv < 0):
-                raise ValueError(f"{name} must be a whole number >= 0, got {value!r}")
-            if check == "fraction" and not 0 <= fv < 1:
-                raise ValueError(f"{name} must be a fraction of rated current in [0, 1), got {value!r}")
-            if check == "signed fraction" and not -1 < fv < 1:
-                raise ValueError(f"{name} must be a fraction of rated current in (-1, 1), got {value!r}")
-            unit = f.metadata.get("unit", "")
-            if unit in _RANGES and fv != 0.0:  # 0 is an allowed "absent" (no spring, no damper) where check allows
-                lo, hi = _RANGES[unit]
-                if not (lo <= fv <= hi):
-                    raise ValueError(
-                        f"{name} = {value!r} {unit} is outside the range in which the lathe model means something "
-                        f"({lo:g} to {hi:g} {unit})"
-                    )
-            # numpy scalars are welcome; store plain Python numbers so that hashing and equality are exact
-            object.__setattr__(self, f.name, int(fv) if check in ("int>=1", "int>=0") else fv)
-        self._check()
-
-    def _check(self) -> None:
-        """Cross-field checks of one group (overridden where needed)."""
-
-    def replace(self, **changes: Any) -> Self:
-        """A copy with ``changes`` applied (validated again), like :func:`dataclasses.replace`."""
-        return dataclasses.replace(self, **changes)  # type: ignore[type-var]
-
 
 @dataclass(frozen=True)
-class MechParams(_Group):
+class MechParams(Group):
     """Masses, dampings and stiffnesses of the four-mass system (paper eq. 2, Fig. 2).
 
     Coordinates: cutting tool ``x_ct``, workpiece at the cutting point ``x_w``, holder body ``x_b``, eliminator
@@ -126,24 +59,24 @@ class MechParams(_Group):
     """
 
     _group = "mech"
-    m_ct: float = _p(0.8, "kg", "estimate: tool in turret, about 1.1 kHz")
-    h_ct: float = _p(339.0, "N s/m", "estimate: zeta = 3 % of the tool mode", ">=0")
-    k_ct: float = _p(4.0e7, "N/m", "estimate: tool in turret")
-    m_w: float = _p(4.73, "kg", "computed: modal mass at the cut, clamped-pinned bar 40 x 1000 mm, 126.9 Hz")
-    h_w: float = _p(150.0, "N s/m", "estimate: holder jaws to workpiece", ">=0")
-    h_ws: float = _p(113.0, "N s/m", "computed: zeta = 1.5 % of the bar mode (bars: 0.5-3 %)", ">=0")
-    k_ws: float = _p(3.0e6, "N/m", "computed: bar to spindle/ground, Euler-Bernoulli (static 2.90e6)")
-    k_w: float = _p(1.5e6, "N/m", "estimate: holder jaws to workpiece, effective at the cut", ">=0")
-    m_b: float = _p(12.0, "kg", "estimate: holder body, about 178 Hz")
-    h_b: float = _p(805.0, "N s/m", "estimate: zeta = 3 % of the holder mode", ">=0")
-    k_b: float = _p(1.5e7, "N/m", "estimate: holder body to machine bed")
-    m_e: float = _p(3.0, "kg", "estimate: eliminator mass")
-    h_e: float = _p(60.0, "N s/m", "estimate: cylinder friction, viscous", ">=0")
+    m_ct: float = param(0.8, "kg", "estimate: tool in turret, about 1.1 kHz")
+    h_ct: float = param(339.0, "N s/m", "estimate: zeta = 3 % of the tool mode", ">=0")
+    k_ct: float = param(4.0e7, "N/m", "estimate: tool in turret")
+    m_w: float = param(4.73, "kg", "computed: modal mass at the cut, clamped-pinned bar 40 x 1000 mm, 126.9 Hz")
+    h_w: float = param(150.0, "N s/m", "estimate: holder jaws to workpiece", ">=0")
+    h_ws: float = param(113.0, "N s/m", "computed: zeta = 1.5 % of the bar mode (bars: 0.5-3 %)", ">=0")
+    k_ws: float = param(3.0e6, "N/m", "computed: bar to spindle/ground, Euler-Bernoulli (static 2.90e6)")
+    k_w: float = param(1.5e6, "N/m", "estimate: holder jaws to workpiece, effective at the cut", ">=0")
+    m_b: float = param(12.0, "kg", "estimate: holder body, about 178 Hz")
+    h_b: float = param(805.0, "N s/m", "estimate: zeta = 3 % of the holder mode", ">=0")
+    k_b: float = param(1.5e7, "N/m", "estimate: holder body to machine bed")
+    m_e: float = param(3.0, "kg", "estimate: eliminator mass")
+    h_e: float = param(60.0, "N s/m", "estimate: cylinder friction, viscous", ">=0")
     #: the bar's second bending mode seen at the cut (``bar.n_modes = 2``; 0: absent), set by
     #: ``lathe_env.workpiece.bar_at``: effective mass, stiffness and damping of that mode at the tool's position
-    m_w2: float = _p(0.0, "kg", "computed: second bar mode at the cut (lathe_env.workpiece); 0 = absent", ">=0")
-    k_ws2: float = _p(0.0, "N/m", "computed: second bar mode at the cut; 0 = absent", ">=0")
-    h_ws2: float = _p(0.0, "N s/m", "computed: second bar mode at the cut; 0 = absent", ">=0")
+    m_w2: float = param(0.0, "kg", "computed: second bar mode at the cut (lathe_env.workpiece); 0 = absent", ">=0")
+    k_ws2: float = param(0.0, "N/m", "computed: second bar mode at the cut; 0 = absent", ">=0")
+    h_ws2: float = param(0.0, "N s/m", "computed: second bar mode at the cut; 0 = absent", ">=0")
 
     def _check(self) -> None:
         second = (self.m_w2, self.k_ws2)
@@ -154,7 +87,7 @@ class MechParams(_Group):
 
 
 @dataclass(frozen=True)
-class ValveParams(_Group):
+class ValveParams(Group):
     """Servovalve coil, spool and amplifier (paper eqs. 3-4).
 
     ``L di/dt + R i = u``; ``x_v'' + 2 zeta omega_n x_v' + omega_n^2 x_v = omega_n^2 i / i_max`` with the spool
@@ -162,38 +95,38 @@ class ValveParams(_Group):
     """
 
     _group = "valve"
-    L: float = _p(0.22, "H", "estimate: 760-class coil")
-    R: float = _p(200.0, "ohm", "estimate: 760-class coil, rated 15 mA / 200 ohm")
-    i_max: float = _p(0.015, "A", "estimate: rated current of a 760-class valve")
-    omega_n: float = _p(2 * math.pi * 150.0, "rad/s", "estimate: -90 deg phase at 100-200 Hz for this class")
-    zeta: float = _p(0.6, "1", "estimate: spool damping ratio")
-    u_max: float = _p(10.0, "V", "servo amplifier range")
+    L: float = param(0.22, "H", "estimate: 760-class coil")
+    R: float = param(200.0, "ohm", "estimate: 760-class coil, rated 15 mA / 200 ohm")
+    i_max: float = param(0.015, "A", "estimate: rated current of a 760-class valve")
+    omega_n: float = param(2 * math.pi * 150.0, "rad/s", "estimate: -90 deg phase at 100-200 Hz for this class")
+    zeta: float = param(0.6, "1", "estimate: spool damping ratio")
+    u_max: float = param(10.0, "V", "servo amplifier range")
     # The servovalve's nonidealities (Turning-v1), fractions of the rated current i_max, between the coil current
     # and the spool command (lathe_env.plant.turning): 0 is the paper's ideal valve (Turning-v0).
-    threshold: float = _p(0.0, "1", "dead band half-width, fraction of i_max (v1: V1_THRESHOLD)", "fraction")
-    hysteresis: float = _p(0.0, "1", "width of the play loop, fraction of i_max (v1: V1_HYSTERESIS)", "fraction")
-    null_bias: float = _p(
+    threshold: float = param(0.0, "1", "dead band half-width, fraction of i_max (v1: V1_THRESHOLD)", "fraction")
+    hysteresis: float = param(0.0, "1", "width of the play loop, fraction of i_max (v1: V1_HYSTERESIS)", "fraction")
+    null_bias: float = param(
         0.0, "1", "null shift, fraction of i_max; zero flow at i = -null_bias i_max", "signed fraction"
     )
 
 
 @dataclass(frozen=True)
-class HydraulicParams(_Group):
+class HydraulicParams(Group):
     """Flow gain, cylinder and oil (paper eqs. 5-13).
 
     ``P_L' = (4 beta / V0) (K_q x_v - A_p (x_e' - x_b'))`` and ``F_ext = A_p P_L``.
     """
 
     _group = "hydraulic"
-    K_q: float = _p(5.5e-4, "m^3/s", "rated 19 L/min at 70 bar drop scaled by sqrt(210/70), full spool")
-    A_p: float = _p(5.5e-4, "m^2", "computed: 32 mm bore, 18 mm rod")
-    V0: float = _p(2.0e-5, "m^3", "estimate: both chambers together, V_A = V_B = V0/2")
-    beta: float = _p(1.4e9, "Pa", "mineral oil, effective bulk modulus (1.2-2 GPa)")
-    P_s: float = _p(21.0e6, "Pa", "supply pressure, 210 bar")
+    K_q: float = param(5.5e-4, "m^3/s", "rated 19 L/min at 70 bar drop scaled by sqrt(210/70), full spool")
+    A_p: float = param(5.5e-4, "m^2", "computed: 32 mm bore, 18 mm rod")
+    V0: float = param(2.0e-5, "m^3", "estimate: both chambers together, V_A = V_B = V0/2")
+    beta: float = param(1.4e9, "Pa", "mineral oil, effective bulk modulus (1.2-2 GPa)")
+    P_s: float = param(21.0e6, "Pa", "supply pressure, 210 bar")
     # Cylinder end stops (Turning-v1): 0 is no stop (the paper's model, Turning-v0).
-    stroke_max: float = _p(0.0, "m", "half stroke of the cylinder, |x_e - x_b| at the stops; 0: none (v0)", ">=0")
-    k_stop: float = _p(1.0e8, "N/m", "estimate: end cushion contact stiffness (contact mode about 920 Hz)")
-    h_stop: float = _p(1.73e4, "N s/m", "estimate: end cushion damping, zeta = 0.5 of the contact mode", ">=0")
+    stroke_max: float = param(0.0, "m", "half stroke of the cylinder, |x_e - x_b| at the stops; 0: none (v0)", ">=0")
+    k_stop: float = param(1.0e8, "N/m", "estimate: end cushion contact stiffness (contact mode about 920 Hz)")
+    h_stop: float = param(1.73e4, "N s/m", "estimate: end cushion damping, zeta = 0.5 of the contact mode", ">=0")
 
     @property
     def k_h(self) -> float:
@@ -207,46 +140,114 @@ DEFAULT_RPM = 1500.0
 DEFAULT_B0 = 2.447e-4
 
 
+#: Force laws of :class:`CutParams`: ``"linear"`` (the paper's ``F = b0 k_s h``) or ``"kienzle"``.
+FORCE_LAWS = ("linear", "kienzle")
+#: The Kienzle law's reference chip thickness [m]: ``kc1.1`` is the specific force at h = 1 mm (b = 1 mm).
+KIENZLE_H_REF = 1.0e-3
+
+
 @dataclass(frozen=True)
-class CutParams(_Group):
-    """Regenerative cutting force (paper eq. 14): ``F_mp = b0 k_s h``, ``h = a0 - d(t) + s(t - tau)``."""
+class CutParams(Group):
+    r"""The cutting process (paper eq. 14 and its realistic rig's extensions).
+
+    Chip thickness ``h = a0 - d(t) + s(t - tau)``; force ``F_mp = b0 k(h) h (1 + eps(t))`` while ``h > 0``:
+
+    * ``force_law = "linear"`` (the paper's, v0 and v1): ``k(h) = k_s``;
+    * ``force_law = "kienzle"`` (v2): ``k(h) = kc11 (h / 1 mm)^-mc`` (Kienzle); the analysis (lobes, LQG) uses
+      its tangent at the nominal chip, :attr:`k_t` ``= (1 - mc) kc11 (a0 / 1 mm)^-mc``, so the analytic lobes
+      hold for small vibration; the static force :attr:`F0` is its secant ``b0 kc11 a0 (a0 / 1 mm)^-mc``;
+    * ``eps(t)``: the force's random variation, a stationary Gauss-Markov (Ornstein-Uhlenbeck) process of standard
+      deviation ``force_sigma`` and corner ``force_corner_hz`` (a first-order shaping filter driven by white
+      noise; two-sided spectrum ``S_eps(w) = 2 sigma^2 w_c / (w^2 + w_c^2)``, ``w_c = 2 pi force_corner_hz``);
+      0 on v0 and v1;
+    * a slow variation of the material along the bar, ``kc11 (1 + eta(x))`` with ``eta`` a smooth random field
+      of standard deviation ``hardness_sigma`` and correlation length ``hardness_length``, drawn per episode by
+      the environment (:mod:`lathe_env.envs.scenario`); 0 on v0 and v1.
+
+    ``r_eps`` is the tool's nose radius, which with the feed ``a0`` makes the feed marks of the surface
+    (:mod:`lathe_env.evaluation.surface`).
+    """
 
     _group = "cut"
-    k_s: float = _p(2.0e9, "N/m^2", "2000 N/mm^2: C45 steel, kc1 = 1500 N/mm^2, mc = 0.22 at h = 0.1-0.2 mm")
-    b0: float = _p(DEFAULT_B0, "m", "1.3 x passive b_lim at the default rpm (chatters without control)", ">=0")
-    a0: float = _p(1.0e-4, "m", "finishing feed 0.1 mm/rev (chip thickness)")
-    rpm: float = _p(DEFAULT_RPM, "1/min", "150-250 m/min at D = 40 mm, carbide on steel")
+    k_s: float = param(2.0e9, "N/m^2", "2000 N/mm^2: C45 steel, kc1 = 1500 N/mm^2, mc = 0.22 at h = 0.1-0.2 mm")
+    b0: float = param(DEFAULT_B0, "m", "1.3 x passive b_lim at the default rpm (chatters without control)", ">=0")
+    a0: float = param(1.0e-4, "m", "finishing feed 0.1 mm/rev (chip thickness)")
+    rpm: float = param(DEFAULT_RPM, "1/min", "150-250 m/min at D = 40 mm, carbide on steel")
+    force_law: str = choice("linear", FORCE_LAWS, "linear: the paper's eq. 14 (v0, v1); kienzle: v2")
+    kc11: float = param(1.5e9, "N/m^2", "Kienzle kc1.1 = 1500 N/mm^2 at h = 1 mm, b = 1 mm: C45 (the k_s source)")
+    mc: float = param(0.22, "1", "Kienzle exponent: C45 (the k_s source)", ">=0")
+    r_eps: float = param(8.0e-4, "m", "tool nose radius: a finishing insert's 0.8 mm (ISO corner code 08)")
+    force_sigma: float = param(
+        0.0, "1", "std of the force's random variation, fraction of the mean (v2: V2_FORCE_SIGMA); 0: none", ">=0"
+    )
+    force_corner_hz: float = param(2000.0, "Hz", "corner of the force noise's shaping filter (v2: V2_FORCE_CORNER_HZ)")
+    hardness_sigma: float = param(
+        0.0, "1", "std of kc1.1 along the bar, fraction (v2: V2_HARDNESS_SIGMA); 0: uniform bar stock", ">=0"
+    )
+    hardness_length: float = param(0.3, "m", "correlation length of that variation along the bar (estimate)")
+
+    def _check(self) -> None:
+        if self.force_law == "kienzle" and self.k_s != CutParams.k_s:
+            raise ValueError(
+                f"cut.k_s = {self.k_s!r} is the linear law's coefficient; the Kienzle law (cut.force_law = "
+                "'kienzle') reads cut.kc11 and cut.mc"
+            )
+        if not self.mc < 1:
+            raise ValueError(f"cut.mc must be < 1 (the force grows with the chip), got {self.mc!r}")
+        if not self.force_sigma < 0.5:
+            raise ValueError(f"cut.force_sigma must be < 0.5 (a fraction of the mean force), got {self.force_sigma!r}")
+        if not self.hardness_sigma < 0.5:
+            raise ValueError(f"cut.hardness_sigma must be < 0.5 (a fraction of kc1.1), got {self.hardness_sigma!r}")
 
     @property
     def tau(self) -> float:
         """Spindle period ``60 / rpm`` [s], the regenerative delay."""
         return 60.0 / self.rpm
 
+    def specific_force(self, h: float) -> float:
+        """The specific cutting force ``k(h)`` [N/m^2] at chip thickness ``h`` [m] > 0 (``F = b0 k(h) h``)."""
+        if self.force_law == "linear":
+            return self.k_s
+        return self.kc11 * (h / KIENZLE_H_REF) ** -self.mc
+
+    @property
+    def k_t(self) -> float:
+        """The small-signal specific force [N/m^2]: ``dF/dh / b0`` at the nominal chip ``a0`` (``k_s`` for the
+        linear law; ``(1 - mc) k(a0)`` for Kienzle's), the stiffness of the linearised cut."""
+        if self.force_law == "linear":
+            return self.k_s
+        return (1.0 - self.mc) * self.specific_force(self.a0)
+
+    @property
+    def F0(self) -> float:
+        """The static cutting force of steady cutting ``b0 k(a0) a0`` [N] (at the nominal chip)."""
+        return self.b0 * self.specific_force(self.a0) * self.a0
+
 
 @dataclass(frozen=True)
-class SensorParams(_Group):
+class SensorParams(Group):
     """Measurement noise (1 sigma, white at the control rate) added to observations, never to ``info``."""
 
     _group = "sensor"
-    acc_noise: float = _p(0.05, "m/s^2", "estimate: accelerometer plus cutting noise", ">=0")
-    current_noise: float = _p(1e-5, "A", "estimate: coil current sense", ">=0")
-    stroke_noise: float = _p(1e-6, "m", "estimate: LVDT on the eliminator stroke, 0.01 % of a 10 mm range", ">=0")
-    aa_cutoff_hz: float = _p(
+    acc_noise: float = param(0.05, "m/s^2", "estimate: accelerometer plus cutting noise", ">=0")
+    current_noise: float = param(1e-5, "A", "estimate: coil current sense", ">=0")
+    stroke_noise: float = param(1e-6, "m", "estimate: LVDT on the eliminator stroke, 0.01 % of a 10 mm range", ">=0")
+    aa_cutoff_hz: float = param(
         0.0, "Hz", "anti-aliasing filter of the accelerometer, 2nd-order Butterworth corner; 0: none (v0)", ">=0"
     )
 
 
 @dataclass(frozen=True)
-class SimParams(_Group):
+class SimParams(Group):
     """Rates and episode length. The physics sub-step is ``1 / (control_hz * substeps)``."""
 
     _group = "sim"
-    control_hz: float = _p(2000.0, "Hz", "control rate of the paper's digital controller (estimate)")
-    substeps: int = _p(10, "1", "physics sub-steps per control step; halving changes d(t) < 1e-3", "int>=1")
-    episode_s: float = _p(
+    control_hz: float = param(2000.0, "Hz", "control rate of the paper's digital controller (estimate)")
+    substeps: int = param(10, "1", "physics sub-steps per control step; halving changes d(t) < 1e-3", "int>=1")
+    episode_s: float = param(
         1.0, "s", "episode length: 2000 control steps, about 1.75 e-foldings of the default passive chatter"
     )
-    latency_steps: int = _p(
+    latency_steps: int = param(
         0,
         "1",
         "control periods between measurement and actuation (v1: 1, the DAC written at the next sample)",
@@ -283,7 +284,7 @@ SUPPORTS = ("clamped-pinned", "pinned-pinned", "clamped-free", "clamped-clamped"
 
 
 @dataclass(frozen=True)
-class BarParams(_Group):
+class BarParams(Group):
     """The workpiece as an Euler-Bernoulli round bar between its supports (``lathe_env.workpiece``).
 
     Positions along the bar are in metres from the tailstock end (``x = 0``; the chuck is at ``x = L``).
@@ -294,14 +295,14 @@ class BarParams(_Group):
     """
 
     _group = "bar"
-    L: float = _p(1.0, "m", "estimate: bar length between chuck and tailstock centre")
-    d: float = _p(0.040, "m", "estimate: bar diameter")
-    E: float = _p(210e9, "Pa", "steel, Young's modulus")
-    rho: float = _p(7850.0, "kg/m^3", "steel, density")
-    zeta: float = _p(0.015, "1", "estimate: modal damping ratio of every bending mode (bars: 0.5-3 %)", ">=0")
-    margin: float = _p(0.05, "m", "estimate: tool clearance from the chuck jaws and the tailstock centre", ">=0")
-    supports: str = _choice("clamped-pinned", SUPPORTS, "chuck clamped at x = L, tailstock centre pinned at x = 0")
-    n_modes: int = _p(1, "1", "bending modes of the bar in the plant: 1 (one state pair) or 2", "int>=1")
+    L: float = param(1.0, "m", "estimate: bar length between chuck and tailstock centre")
+    d: float = param(0.040, "m", "estimate: bar diameter")
+    E: float = param(210e9, "Pa", "steel, Young's modulus")
+    rho: float = param(7850.0, "kg/m^3", "steel, density")
+    zeta: float = param(0.015, "1", "estimate: modal damping ratio of every bending mode (bars: 0.5-3 %)", ">=0")
+    margin: float = param(0.05, "m", "estimate: tool clearance from the chuck jaws and the tailstock centre", ">=0")
+    supports: str = choice("clamped-pinned", SUPPORTS, "chuck clamped at x = L, tailstock centre pinned at x = 0")
+    n_modes: int = param(1, "1", "bending modes of the bar in the plant: 1 (one state pair) or 2", "int>=1")
 
     def _check(self) -> None:
         if self.n_modes not in (1, 2):
@@ -344,8 +345,8 @@ class BarParams(_Group):
         return x
 
 
-#: Rig versions: 0 the paper's idealised rig, 1 the realistic rig.
-VERSIONS = (0, 1)
+#: Rig versions: 0 the paper's idealised rig, 1 the realistic rig, 2 the realistic rig with the real cutting process.
+VERSIONS = (0, 1, 2)
 
 #: The fields only the realistic rig models, with the value that means "absent" (the paper's ideal rig, v0).
 _V1_ONLY = {
@@ -354,6 +355,12 @@ _V1_ONLY = {
     ("valve", "null_bias"): 0.0,
     ("hydraulic", "stroke_max"): 0.0,
     ("sensor", "aa_cutoff_hz"): 0.0,
+}
+#: The fields only the cutting process of version 2 models, with the value that means "absent" (v0 and v1).
+_V2_ONLY = {
+    ("cut", "force_law"): "linear",
+    ("cut", "force_sigma"): 0.0,
+    ("cut", "hardness_sigma"): 0.0,
 }
 
 
@@ -412,6 +419,13 @@ class TurningParams:
             raise ValueError(
                 f"mech.m_w2 = {self.mech.m_w2!r} kg is a second bar mode, but bar.n_modes = 1 (set bar.n_modes = 2)"
             )
+        if self.version < 2:
+            for (group, name), absent in _V2_ONLY.items():
+                if getattr(getattr(self, group), name) != absent:
+                    raise ValueError(
+                        f"{group}.{name} is modelled by the rig with the real cutting process only (version 2); "
+                        f"version {self.version} has {absent!r}: use lathe_env.default_params(version=2)"
+                    )
         if self.version == 0:
             for (group, name), absent in _V1_ONLY.items():
                 if getattr(getattr(self, group), name) != absent:
@@ -421,9 +435,13 @@ class TurningParams:
                     )
         else:
             if self.hydraulic.stroke_max <= 0:
-                raise ValueError(f"hydraulic.stroke_max must be > 0 on version 1, got {self.hydraulic.stroke_max!r}")
+                raise ValueError(
+                    f"hydraulic.stroke_max must be > 0 on version {self.version}, got {self.hydraulic.stroke_max!r}"
+                )
             if not self.sensor.aa_cutoff_hz > 0:
-                raise ValueError(f"sensor.aa_cutoff_hz must be > 0 on version 1, got {self.sensor.aa_cutoff_hz!r}")
+                raise ValueError(
+                    f"sensor.aa_cutoff_hz must be > 0 on version {self.version}, got {self.sensor.aa_cutoff_hz!r}"
+                )
             geometric = self.hydraulic.V0 / (2.0 * self.hydraulic.A_p)
             if self.hydraulic.stroke_max >= geometric:
                 raise ValueError(
@@ -473,6 +491,21 @@ V1_LATENCY_STEPS = 1
 V1_BAR_MODES = 2
 
 
+# ------------------------------------------------------------------------- the real cutting process (v2)
+#: Standard deviation of the cutting force's random variation, fraction of its mean: measured force signals in
+#: turning are Gaussian with a standard deviation of 4-9 % of the mean (Fodor, Sykora, Bachrathy, Int J Adv Manuf
+#: Technol 2020, doi 10.1007/s00170-020-05877-8), from chip formation, material inhomogeneity and friction.
+V2_FORCE_SIGMA = 0.05
+#: Corner of the force noise's first-order shaping filter [Hz] (estimate): flat through every mode of the machine
+#: (the tool's 1.1 kHz is the highest) and a decade below the physics' 20 kHz sub-step rate, where the sampled
+#: process keeps the continuous one's spectrum to 1 % in the structure's band (lathe_env.plant.process).
+V2_FORCE_CORNER_HZ = 2000.0
+#: Standard deviation of kc1.1 along a bar, fraction (estimate): the specific force scales with the material's
+#: strength, and the hardness of one bar of normalised C45 varies by a few HB about its ~200 HB (EN 10083-2 allows
+#: 170-210 HB between deliveries); 2 % is that spread within one bar.
+V2_HARDNESS_SIGMA = 0.02
+
+
 def default_params(version: int = 0) -> TurningParams:
     """The default parameter set of rig ``version`` at the default cutting condition.
 
@@ -486,16 +519,29 @@ def default_params(version: int = 0) -> TurningParams:
     Default condition (both): 1500 rpm (cutting speed 188 m/min at D = 40 mm) and a width of cut of 0.2447 mm,
     1.3 x the analytic passive stability limit b_lim(1500 rpm) = 0.1882 mm, so the passive system chatters and a
     good controller has room to stabilise it (``lathe_env.stability.b_lim``).
+
+    ``version=2``: the realistic rig with the cutting process as it is (``Turning-v2``): the Kienzle force law, a
+    random force variation of 5 % (:data:`V2_FORCE_SIGMA`) and a hardness variation along the bar
+    (:data:`V2_HARDNESS_SIGMA`); the same width of cut, 1.26 x the passive limit of the Kienzle law's tangent.
     """
     if isinstance(version, bool) or version not in VERSIONS:
         raise ValueError(f"version must be one of {VERSIONS}, got {version!r}")
     if version == 0:
         return TurningParams()
+    cut = CutParams()
+    if version == 2:
+        cut = CutParams(
+            force_law="kienzle",
+            force_sigma=V2_FORCE_SIGMA,
+            force_corner_hz=V2_FORCE_CORNER_HZ,
+            hardness_sigma=V2_HARDNESS_SIGMA,
+        )
     return TurningParams(
         valve=ValveParams(u_max=V1_U_MAX, threshold=V1_THRESHOLD, hysteresis=V1_HYSTERESIS),
         hydraulic=HydraulicParams(K_q=V1_K_Q, stroke_max=V1_STROKE_MAX),
+        cut=cut,
         sensor=SensorParams(aa_cutoff_hz=V1_AA_CUTOFF_HZ),
         sim=SimParams(latency_steps=V1_LATENCY_STEPS),
         bar=BarParams(n_modes=V1_BAR_MODES),
-        version=1,
+        version=version,
     )

@@ -53,6 +53,9 @@ ZERO_ALLOWED = {
     ("mech", "h_ws2"),
     ("bar", "zeta"),  # 0: an undamped bar (a limit case)
     ("bar", "margin"),  # 0: the tool may reach the supports
+    ("cut", "mc"),  # 0: a specific force independent of the chip (the linear law's shape)
+    ("cut", "force_sigma"),  # 0: a deterministic force (v0, v1)
+    ("cut", "hardness_sigma"),  # 0: a uniform bar
 }
 #: Fields with a check of their own (fractions of rated current, a whole number that may be 0), tested below.
 OWN_CHECK = {
@@ -65,7 +68,7 @@ OWN_CHECK = {
 
 ALL_FIELDS = [(g, f.name) for g, cls in GROUPS.items() for f in dataclasses.fields(cls)]
 #: Fields that hold names, not quantities (their checks are tested in tests/test_workpiece.py)
-NAME_FIELDS = {("bar", "supports")}
+NAME_FIELDS = {("bar", "supports"), ("cut", "force_law")}
 NUMERIC_FIELDS = [gf for gf in ALL_FIELDS if gf not in NAME_FIELDS]
 STRICTLY_POSITIVE = [
     gf for gf in NUMERIC_FIELDS if gf not in ZERO_ALLOWED and gf not in OWN_CHECK and gf != ("sim", "substeps")
@@ -85,7 +88,7 @@ def field_error(group: str, name: str, text: str) -> str:
 # ------------------------------------------------------------------------------------------- metadata
 def test_group_list_is_complete() -> None:
     assert [f.name for f in dataclasses.fields(TurningParams)] == [*GROUPS, "version"]
-    assert len(ALL_FIELDS) == 16 + 9 + 8 + 4 + 4 + 4 + 8
+    assert len(ALL_FIELDS) == 16 + 9 + 8 + 12 + 4 + 4 + 8
 
 
 @pytest.mark.parametrize(("group", "name"), ALL_FIELDS)
@@ -515,7 +518,7 @@ def test_v1_defaults_and_their_passive_machine() -> None:
     assert p1.sim.latency_steps == 1
 
 
-@pytest.mark.parametrize("version", [2, -1, True, "1"])
+@pytest.mark.parametrize("version", [3, -1, True, "1"])
 def test_unknown_version_is_refused(version: Any) -> None:
     with pytest.raises(ValueError, match="version must be one of"):
         TurningParams(version=version)

@@ -215,7 +215,7 @@ def delayed_model(params: TurningParams) -> DelayedModel:
     n = keep.size
     Ts = params.sim.dt_control
     tau = params.cut.tau
-    kc = params.cut.b0 * params.cut.k_s
+    kc = params.cut.b0 * params.cut.k_t
     L = params.sim.latency_steps
     q = tau / Ts - 0.5  # the delayed midpoint of the period sits q samples back
     qi, qf = math.floor(q), q - math.floor(q)

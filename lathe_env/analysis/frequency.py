@@ -300,7 +300,7 @@ def lobes(
     w0, w1 = w[:-1][seg], w[1:][seg]
     e0, e1 = eps[:-1][seg], eps[1:][seg]
 
-    k_s = params.cut.k_s
+    k_s = params.cut.k_t  # the small-signal slope (k_s of the linear law, the Kienzle tangent)
     out_b = np.full(rpm_arr.shape, np.inf)
     out_f = np.full(rpm_arr.shape, np.nan)
     out_k = np.full(rpm_arr.shape, -1, dtype=np.int64)

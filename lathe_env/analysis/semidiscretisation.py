@@ -120,7 +120,7 @@ def _sd_turning_map(
     n = keep.size
     A, b_f, b_u, c = lm.A[np.ix_(keep, keep)], lm.b("F_mp")[keep], lm.b("u")[keep], lm.c("d")[keep]
     tau = params.cut.tau
-    kc = b0 * params.cut.k_s
+    kc = b0 * params.cut.k_t
     Ac = A - kc * np.outer(b_f, c)
     if controller is None:
         m, Ts = 1, tau / steps_per_delay

@@ -236,6 +236,8 @@ class EnvBatch:
         self._set_scales(e)
         self._observe_condition(e)
         core = self.core
+        if self.rig.cutting_process:
+            core.seed_force_noise(e, int(rng.integers(2**63)))  # the episode's cutting-force noise
         core.reset(e, start, perturbation)
         self.steps[e] = 0
         self.non_finite[e] = False

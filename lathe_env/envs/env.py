@@ -100,7 +100,8 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     ## Rewards
     Per control step, with ``e = d - d_eq`` the relative vibration about the static equilibrium
-    ``d_eq = G(0) b0 k_s a0`` and the mean over the sub-steps ``<.>``::
+    ``d_eq = G(0) F0`` (``F0 = b0 k_s a0``; :attr:`~lathe_env.params.CutParams.F0`) and the mean over the
+    sub-steps ``<.>``::
 
         r = -<e^2> / d_ref^2 - effort_weight * (u / u_max)^2
 
@@ -155,15 +156,17 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     (``d - d_eq``), ``d_eq``, ``cut_fraction`` (of the sub-steps), ``action_clipped``, ``spool_saturated``,
     ``pressure_saturated``, ``stroke`` (``x_e - x_b``, m), ``at_end_stop`` (the eliminator touched a cylinder end
     stop in the step; always False on v0), ``non_finite``, ``rpm``, ``b0``, ``position`` (m from the tailstock
-    end; ``DEFAULT_POSITION`` when the episode runs the parameters' own workpiece values). ``u`` is the voltage
-    applied to the
-    valve in the step (with latency, an earlier command). ``reset`` on ``TurningRandom-v1`` also returns the
-    drawn ``null_bias``. ``reset`` also returns ``b_lim`` (the passive limit at
+    end; ``DEFAULT_POSITION`` when the episode runs the parameters' own workpiece values), ``surface`` (the
+    height the tool leaves on the part, m: ``min(d, s(t - tau) + a0)``, read by
+    :mod:`lathe_env.evaluation.surface` for roundness and roughness). ``u`` is the voltage applied to the valve in
+    the step (with latency, an earlier command). ``reset`` on ``TurningRandom-v1`` also returns the drawn
+    ``null_bias``; on version 2 with a material varying along the bar, ``kc_factor`` (the bar's ``kc1.1`` where
+    the episode starts, over the nominal). ``reset`` also returns ``b_lim`` (the passive limit at
     this speed, when randomised) and ``b_ratio``.
 
     ## Arguments
     ``params`` (:class:`TurningParams`, default ``lathe_env.default_params(version)``; its version must be the
-    env's ``version``, 0 or 1, which the registered ids set); the env options as one
+    env's ``version``, 0, 1 or 2, which the registered ids set); the env options as one
     ``config`` (:class:`lathe_env.envs.config.EnvConfig`) and/or as keywords on top of it: ``obs``, ``history``
     (4), ``d_ref`` (1e-5 m), ``effort_weight`` (0.01), ``damage_limit`` (2.5e-4 m), ``action_volts`` (V of
     action 1, default ``None``: ``params.valve.u_max``), ``start`` (``"entry"``: the start of resets without

@@ -55,6 +55,7 @@ STEP_INFO: tuple[tuple[str, Source, str, bool], ...] = (
     ("rpm", "env", "rpm", False),
     ("b0", "env", "b0", False),
     ("position", "env", "position", False),
+    ("surface", "output", "s", False),  # the height the tool leaves on the part [m] (lathe_env.evaluation.surface)
 )
 #: Keys of the per-step ``info``, in order.
 STEP_INFO_KEYS = tuple(k for k, *_ in STEP_INFO)

@@ -17,6 +17,8 @@ from numpy.typing import NDArray
 from lathe_env.envs.config import EnvConfig
 from lathe_env.params import TurningParams
 from lathe_env.plant.core import TurningCore
+from lathe_env.plant.process import HardnessProfile
+from lathe_env.plant.rigs import rig_for
 from lathe_env.workpiece import DEFAULT_POSITION, bar_at
 
 __all__ = ["Scenario"]
@@ -55,6 +57,9 @@ class Scenario:
         self._bin = np.full(n, -1, dtype=np.int64)
         self._traverse_base: list[TurningParams] = list(params)
         self._traverse_factor: list[tuple[float, float, float]] = [(1.0, 1.0, 1.0)] * n
+        #: the bar's material of each env's episode (rig version 2: drawn at each reset; None: uniform)
+        self.material: list[HardnessProfile | None] = [None] * n
+        self._process = rig_for(params[0]).cutting_process
 
     def start(
         self, e: int, rng: np.random.Generator, position: float | None, at_position: float | None
@@ -81,18 +86,25 @@ class Scenario:
         if position is not None:
             base.bar.check_position(position, "options['position']")
         if cfg.randomize is not None:
-            self.params[e], self.conditions[e] = cfg.randomize.draw(base, rng, position)
-            self.core.set_params(e, self.params[e])
+            p, self.conditions[e] = cfg.randomize.draw(base, rng, position)
         else:
             p = base if position is None else bar_at(base, position)
-            if p is not self.params[e]:
-                self.params[e] = p
-                self.core.set_params(e, p)
             self.conditions[e] = {"rpm": p.cut.rpm, "b0": p.cut.b0}
             if position is not None:
                 self.conditions[e]["position"] = position
             elif at_position is not None:
                 self.conditions[e]["position"] = at_position
+        self.material[e] = None
+        if self._process and p.cut.hardness_sigma > 0:
+            # the bar's material, one bar per episode: its strength where the tool cuts
+            self.material[e] = material = HardnessProfile.draw(p, rng)
+            self._traverse_base[e] = p  # a traverse's bins take the material of their own positions
+            x = self.conditions[e].get("position", DEFAULT_POSITION)
+            self.conditions[e]["kc_factor"] = material.factor(x)
+            p = material.apply(p, x)
+        if cfg.randomize is not None or p is not self.params[e]:
+            self.params[e] = p
+            self.core.set_params(e, p)
         # without a position, the parameters' own workpiece values: the defaults are the bar's at DEFAULT_POSITION
         self.position[e] = self.conditions[e].get("position", DEFAULT_POSITION)
         if cfg.traverse:
@@ -106,7 +118,7 @@ class Scenario:
         The bins' plants are ``bar_at(p, bin centre)`` of the episode's parameters ``p`` with the episode's own
         factors on ``m_w``, ``k_ws``, ``h_ws`` kept (a randomised episode's modal spread: 1 otherwise).
         """
-        p = self.params[e]
+        p = self.params[e] if self.material[e] is None else self._traverse_base[e]
         x0 = float(self.position[e])
         ref = bar_at(p, x0).mech
         m = p.mech
@@ -126,6 +138,9 @@ class Scenario:
         f = self._traverse_factor[e]
         mech = at.mech.replace(m_w=at.mech.m_w * f[0], k_ws=at.mech.k_ws * f[1], h_ws=at.mech.h_ws * f[2])
         q = at.replace(mech=mech)
+        material = self.material[e]
+        if material is not None:
+            q = material.apply(q, centre)
         self.params[e] = q
         self.core.set_params(e, q)  # the state is physical: it carries over; the equilibrium is the new plant's
         self.d_eq[e] = float(self.core.d_eq(e))

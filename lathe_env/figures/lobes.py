@@ -18,6 +18,11 @@ from lathe_env.params import TurningParams
 __all__ = ["plot_controller_lobes", "plot_passive_lobes", "plot_valve_sweep"]
 
 
+def _slope_label(p: TurningParams) -> str:
+    """The name of the cut's small-signal slope in a title: ``k_s`` of the linear law, the Kienzle tangent."""
+    return "$k_s$" if p.cut.force_law == "linear" else "Kienzle tangent $k_t$"
+
+
 def plot_passive_lobes(
     lb: Lobes,
     p: TurningParams,
@@ -86,7 +91,7 @@ def plot_passive_lobes(
     ax.set_xlabel("spindle speed [rpm]")
     ax.set_ylabel("width (depth) of cut $b_0$ [mm]")
     ax.set_title(
-        f"Passive stability lobes (valve closed), $k_s$ = {p.cut.k_s / 1e6:.0f} N/mm$^2$; "
+        f"Passive stability lobes (valve closed), {_slope_label(p)} = {p.cut.k_t / 1e6:.0f} N/mm$^2$; "
         "K = chatter waves per revolution",
         fontsize=10,
     )

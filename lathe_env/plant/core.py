@@ -21,7 +21,8 @@ from lathe_env.params import TurningParams
 from lathe_env.plant import kernel
 from lathe_env.plant.columns import COMMON_COLUMNS, OUT, out_columns
 from lathe_env.plant.maps import KERNEL_SCALARS, Discretisation, discretise
-from lathe_env.plant.rigs import plant_for
+from lathe_env.plant.process import ForceNoise
+from lathe_env.plant.rigs import plant_for, rig_for
 from lathe_env.plant.rules import Plant
 
 __all__ = ["COMMON_COLUMNS", "OUT", "PARALLEL_MIN_ENVS", "StartMode", "TurningCore", "out_columns", "simulate"]
@@ -73,6 +74,7 @@ class TurningCore:
     dims: tuple[int, ...]
     core_dims: tuple[int, ...]
     ext: tuple[int, ...]
+    proc: tuple[int, ...]
     x: FloatArray
     F: FloatArray
     w_in: FloatArray
@@ -93,6 +95,11 @@ class TurningCore:
     play: FloatArray
     u: FloatArray
     out: FloatArray
+    eps: FloatArray
+    h: FloatArray
+    fk: FloatArray
+    xi: FloatArray
+    xi_at: IntArray
 
     def __init__(
         self,
@@ -144,6 +151,11 @@ class TurningCore:
         # the row dimension padded to a multiple of 4 (the kernel's blocks of four rows then load aligned vectors:
         # 14 rows unpadded ran 8 % slower, measured); the padding stays zero
         npad = -(-ns // 4) * 4
+        #: the cutting process of rig version 2 (its force noise's white numbers: one generator per env, seeded
+        #: by :meth:`seed_force_noise`; by default env ``e``'s seed is ``e``); ``None`` for the linear cut
+        self.force_noise = (
+            ForceNoise(N, 2 * max(q.sim.substeps for q in plist)) if rig_for(plist[0]).cutting_process else None
+        )
         # the kernel's arrays, each also this core's attribute of the same name (_bind); set_params fills the
         # per-env maps, probes, limits and scalars, reset the state
         self._bind(
@@ -151,6 +163,7 @@ class TurningCore:
                 dims=(0,) * ns,
                 core_dims=(0,) * (ns if plant.n_core is None else plant.n_core),
                 ext=(0,) if ext else (),
+                proc=(0,) if self.force_noise is not None else (),
                 x=np.zeros((N, ns)),
                 F=np.zeros(N),
                 w_in=np.zeros(N),
@@ -173,6 +186,11 @@ class TurningCore:
                 play=np.zeros(N),
                 u=np.zeros(N),
                 out=np.zeros((N, len(out_columns(plant, plist[0])))),
+                eps=np.zeros(N),
+                h=np.zeros(N),
+                fk=np.zeros(N),
+                xi=self.force_noise.block if self.force_noise is not None else np.zeros((N, 0)),
+                xi_at=np.zeros(1, dtype=np.int64),
             )
         )
         self.x_eq = np.zeros((N, ns))
@@ -214,6 +232,11 @@ class TurningCore:
             raise ValueError(
                 f"env {e} runs a bar of {self.params[e].bar.n_modes} mode(s); parameters with bar.n_modes = "
                 f"{p.bar.n_modes} need a batch of their own"
+            )
+        if self.force_noise is not None and 2 * p.sim.substeps > self.force_noise.width:
+            raise ValueError(
+                f"sim.substeps = {p.sim.substeps} is more than this batch of the cutting process was built for "
+                f"({self.force_noise.width // 2}): build the core with these parameters"
             )
         if p.sim.latency_steps > self.pending.shape[1]:
             grown = np.zeros((self.n_envs, p.sim.latency_steps))
@@ -316,6 +339,20 @@ class TurningCore:
         self.F[e] = pe["kc"] * max(0.0, pe["a0"] - d + s_del)
         self.w_in[e] = pe["kc"] * (pe["a0"] + s_del)
         self.buf[e, self.k[e] % L] = min(d, s_del + pe["a0"])
+        if self.force_noise is not None:
+            # the process starts in its stationary state: eps ~ N(0, sigma^2), then the episode's white numbers
+            self.eps[e] = self.params[e].cut.force_sigma * self.force_noise.normal(e)
+            self.force_noise.restart(e)
+            chip = pe["a0"] - d + s_del
+            self.h[e] = chip
+            self.fk[e] = pe["kz_b"] * chip ** pe["kz_e"] if chip > 0.0 else 0.0
+            self.F[e] = (1.0 + self.eps[e]) * self.fk[e]
+
+    def seed_force_noise(self, e: int, seed: int | np.random.SeedSequence) -> None:
+        """Seed env ``e``'s force noise (the cutting process of rig version 2; a no-op without it). Call before
+        :meth:`reset`: the episode's numbers are drawn from this generator from the reset on."""
+        if self.force_noise is not None:
+            self.force_noise.seed(e, seed)
 
     def probe(self, name: str, e: int) -> float:
         """The plant's probe ``name`` (a sensor signal or force, e.g. ``"a_w"``) of env ``e`` now."""
@@ -357,6 +394,8 @@ class TurningCore:
             raise ValueError(f"u must have shape ({n},), got {u_in.shape}")
         if self.pending.shape[1]:
             u_in = self._delay(u_in)
+        if self.force_noise is not None:
+            self.xi_at[0] = self.force_noise.take()
         args = (self.arrays, u_in)  # the arrays are fixed; only the voltages change per call
         if self.parallel is False or (self.parallel is None and n < PARALLEL_MIN_ENVS):
             self._kernel(0, args)(*args)

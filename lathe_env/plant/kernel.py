@@ -95,6 +95,9 @@ class KernelArrays(NamedTuple):
     core_dims: tuple[int, ...]
     #: ``(0,)`` for a plant with nonlinear stages (a valve input stage, end stops), ``()`` without
     ext: tuple[int, ...]
+    #: ``(0,)`` for the cutting process of rig version 2 (:mod:`lathe_env.plant.process`), ``()`` for the linear,
+    #: deterministic cut (which then compiles and runs the code it ran before the process existed)
+    proc: tuple[int, ...]
     x: FloatArray  #: (n, n_states) state [SI units of each state]
     F: FloatArray  #: (n,) cutting force at the current time [N]
     w_in: FloatArray  #: (n,) the in-cut input ``k_c (a0 + s(t - tau))`` now [N]
@@ -117,10 +120,16 @@ class KernelArrays(NamedTuple):
     play: FloatArray  #: (n,) the valve's play state: the spool command before the dead band [fraction of rated]
     u: FloatArray  #: (n,) the voltage applied in the last step: the command clipped to ``+-u_max`` [V]
     out: FloatArray  #: (n, n_columns) the last step's output (module docstring)
+    # the cutting process (``proc``; unread, and of size 0 along their last axis where the block is, without it)
+    eps: FloatArray  #: (n,) the force's random variation now [1]
+    h: FloatArray  #: (n,) the chip thickness now [m] (negative out of the cut)
+    fk: FloatArray  #: (n,) the noise-free force of that chip, F_K(max(h, 0)) [N]
+    xi: FloatArray  #: (n, steps x width) standard normal numbers (:class:`lathe_env.plant.process.ForceNoise`)
+    xi_at: IntArray  #: (1,) the column of this control step's numbers in ``xi``
 
 
 #: The leading fields of :class:`KernelArrays` that are tuples of sizes rather than arrays (:func:`step_parallel`)
-N_SIZE_FIELDS = 3
+N_SIZE_FIELDS = 4
 
 
 @numba.njit(cache=True, inline="always")
@@ -290,6 +299,7 @@ def _step_env(e: int, a: KernelArrays, u_in: FloatArray, y: FloatArray) -> None:
     n = len(a.dims)  # a compile-time constant (module docstring)
     nc = len(a.core_dims)
     has_ext = len(a.ext) > 0
+    has_proc = len(a.proc) > 0
     L = buf.shape[1]
     pe = pars[e]
     kc = pe.kc
@@ -335,7 +345,20 @@ def _step_env(e: int, a: KernelArrays, u_in: FloatArray, y: FloatArray) -> None:
     wk = w_in[e]
     d = 0.0
     s = 0.0
-    for _ in range(nsub):
+    # the cutting process: the force's rest beyond the tangent map at the sub-step's nodes (lathe_env.plant.process)
+    kz_b = pe.kz_b
+    kz_e = pe.kz_e
+    ou_phi = pe.ou_phi
+    ou_q = pe.ou_q
+    ep = a.eps[e]
+    hs = a.h[e]
+    fb = a.fk[e]
+    xi = a.xi
+    xo = a.xi_at[0]
+    f0 = 0.0
+    fm = 0.0
+    f1 = 0.0
+    for i in range(nsub):
         # k is kept as a ring-buffer index in [0, L) (wrapped here, not by a modulo)
         j = k[e] + 1
         if j >= L:
@@ -343,6 +366,16 @@ def _step_env(e: int, a: KernelArrays, u_in: FloatArray, y: FloatArray) -> None:
         s_del = _interp(buf, e, j, dn, dw)
         w1 = kc * (a0 + s_del)
         wm = kc * (a0 + _interp(buf, e, j, mn, mw))
+        if has_proc:
+            # eps exact at the middle and the end (half-sub-step recursion); the force beyond the tangent,
+            # (1 + eps) F_K(h0) - k_c h0, with the chip h0 of the sub-step's start (0 out of the cut)
+            em = ou_phi * ep + ou_q * xi[e, xo + 2 * i]
+            e1 = ou_phi * em + ou_q * xi[e, xo + 2 * i + 1]
+            lin = kc * hs if hs > 0.0 else 0.0
+            f0 = (1.0 + ep) * fb - lin
+            fm = (1.0 + em) * fb - lin
+            f1 = (1.0 + e1) * fb - lin
+            ep = e1
         if has_ext:
             # the valve's input stage: m = mean coil current over the sub-step / rated + null bias; play; dead band
             mi = (v_alpha * x[e, src] + v_beta_u) * v_inv + v_bias
@@ -368,19 +401,25 @@ def _step_env(e: int, a: KernelArrays, u_in: FloatArray, y: FloatArray) -> None:
             # for both contact blocks: a branch between two inlined maps ran the sub-step 1.7 x slower, measured.)
             rb = blk * N_EXT_ROWS
             _apply_map_pairs(
-                PhiT, G, e, 2 * blk + 1, x, y, n, nc, rb + EXT_ROWS.gcmd_c, cmd, rb + EXT_ROWS.gw0, wk,
-                rb + EXT_ROWS.gwm, wm, rb + EXT_ROWS.gw1, w1,
+                PhiT, G, e, 2 * blk + 1, x, y, n, nc, rb + EXT_ROWS.gcmd_c, cmd, rb + EXT_ROWS.gw0, wk + f0,
+                rb + EXT_ROWS.gwm, wm + fm, rb + EXT_ROWS.gw1, w1 + f1,
             )  # fmt: skip
             y[src] += gu_src
             y[sa] += shift
         else:
             # in-cut trial: exact map with the cutting stiffness inside, w quadratic across the sub-step
             _apply_map(
-                PhiT, G, e, 1, x, y, n, nc, MAP_ROWS.guc, ue, MAP_ROWS.gw0, wk, MAP_ROWS.gwm, wm, MAP_ROWS.gw1, w1
-            )
+                PhiT, G, e, 1, x, y, n, nc, MAP_ROWS.guc, ue, MAP_ROWS.gw0, wk + f0, MAP_ROWS.gwm, wm + fm,
+                MAP_ROWS.gw1, w1 + f1,
+            )  # fmt: skip
         chip = a0 - (y[dp] - y[dm]) + s_del
-        if chip > 0.0 and kc > 0.0:
-            Fn = kc * chip
+        in_cut = chip > 0.0 and kc > 0.0
+        if in_cut:
+            if has_proc:
+                fb = kz_b * chip if kz_e == 1.0 else kz_b * chip**kz_e
+                Fn = (1.0 + ep) * fb
+            else:
+                Fn = kc * chip
             n_cut += 1
         else:
             # the tool left the cut within the sub-step: the force ramps down to 0 on the passive map
@@ -416,6 +455,10 @@ def _step_env(e: int, a: KernelArrays, u_in: FloatArray, y: FloatArray) -> None:
                     x[e, rt] = 0.0
                 out[e, base + n_probe + q] = 1.0
         d = x[e, dp] - x[e, dm]
+        if has_proc:
+            hs = a0 - d + s_del
+            if not in_cut:
+                fb = 0.0
         # surface left behind: the cut one, or (out of cut) the old one a feed deeper in the next pass
         s = min(d, s_del + a0)
         buf[e, j] = s
@@ -429,6 +472,10 @@ def _step_env(e: int, a: KernelArrays, u_in: FloatArray, y: FloatArray) -> None:
     w_in[e] = wk
     if has_ext:
         play[e] = yp
+    if has_proc:
+        a.eps[e] = ep
+        a.h[e] = hs
+        a.fk[e] = fb
     t[e] += nsub * pe.dt
     out[e, BASE_COLUMNS.d] = d
     out[e, BASE_COLUMNS.F_mp] = Fk
@@ -462,12 +509,12 @@ def step_parallel(a: KernelArrays, u_in: FloatArray) -> None:
     # would be a second level, which it rejects. So the sizes go in as tuples of their own and the rest of ``a``
     # as one tuple of arrays, nothing of ``a`` itself is read in the loop, and ``a`` is put together again
     # inside it (free: the same values)
-    dims, core_dims, ext, arrays = a.dims, a.core_dims, a.ext, a[N_SIZE_FIELDS:]
+    dims, core_dims, ext, proc, arrays = a.dims, a.core_dims, a.ext, a.proc, a[N_SIZE_FIELDS:]
     n_envs, n_pad = a.x.shape[0], a.PhiT.shape[3]
     for e in numba.prange(n_envs):
         y = np.zeros(n_pad)
         # (mypy cannot type a slice of a namedtuple field by field; the fields are in order, by construction)
-        _step_env(e, KernelArrays(dims, core_dims, ext, *arrays), u_in, y)  # type: ignore[arg-type]
+        _step_env(e, KernelArrays(dims, core_dims, ext, proc, *arrays), u_in, y)  # type: ignore[arg-type]
 
 
 @contextlib.contextmanager

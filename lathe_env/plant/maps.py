@@ -28,6 +28,7 @@ import scipy.linalg
 from numpy.typing import NDArray
 
 from lathe_env.params import TurningParams
+from lathe_env.plant.process import process_scalars
 from lathe_env.plant.rules import Plant
 
 __all__ = [
@@ -67,6 +68,12 @@ KERNEL_SCALARS = np.dtype(
         ("v_gu", "f8"),  # the voltage's sub-step map, which touches the source alone [A/V]
         # the end stops (plants with an EndStop): |x[a] - x[b]| <= st_limit [m]
         ("st_limit", "f8"),
+        # the cutting process of rig version 2 (lathe_env.plant.process): F_K(h) = kz_b h^kz_e and the force
+        # noise's recursion over half a sub-step, eps' = ou_phi eps + ou_q xi
+        ("kz_b", "f8"),
+        ("kz_e", "f8"),
+        ("ou_phi", "f8"),
+        ("ou_q", "f8"),
     ]
 )
 
@@ -182,7 +189,7 @@ def discretise(p: TurningParams, plant: Plant) -> Discretisation:
     """Sub-step maps out of cut and in cut (module docstring), and the kernel's scalars, of ``plant`` at ``p``."""
     lm = plant.linear_model(p)
     h = p.sim.dt
-    kc = p.cut.b0 * p.cut.k_s
+    kc = p.cut.b0 * p.cut.k_t  # the linear law's, or the Kienzle law's tangent (its rest: lathe_env.plant.process)
     b_u, b_f, c = lm.b("u"), lm.b("F_mp"), lm.c("d")
     # parameters far outside a lathe's range overflow here: the maps are checked below, by name, instead of
     # letting numpy's overflow warnings (or NaN maps) through
@@ -225,6 +232,8 @@ def discretise(p: TurningParams, plant: Plant) -> Discretisation:
     rec["d_eq"] = d_eq
     rec["nsub"] = p.sim.substeps
     rec["u_max"] = p.valve.u_max
+    for name, value in process_scalars(p).items():
+        rec[name] = value
     if valve is not None:
         # the source's sub-step mean is exact only if its row of A couples it to itself alone (a coil: L i' + R i = u)
         row = lm.A[valve.source].copy()

@@ -138,6 +138,9 @@ class Rig:
     acceleration: str = "a_w"
     along_bar: bool = False
     min_history_is_latency: bool = False
+    #: the cutting process of version 2 (:mod:`lathe_env.plant.process`): the Kienzle law, the random force, the
+    #: material along the bar; ``False``: the paper's linear, deterministic cut
+    cutting_process: bool = False
 
     def __post_init__(self) -> None:
         names = [c.name for c in self.sensors]

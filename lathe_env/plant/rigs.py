@@ -2,7 +2,9 @@
 
 * :data:`RIG_V0`: the paper's idealised rig (``lathe_env/Turning-v0``), frozen;
 * :data:`RIG_V1`: the realistic rig (``lathe_env/Turning-v1``): the valve's input stage, end stops with a stroke
-  sensor (LVDT), the accelerometer's anti-aliasing filter, latency, the bar along its length.
+  sensor (LVDT), the accelerometer's anti-aliasing filter, latency, the bar along its length;
+* :data:`RIG_V2`: v1 with the cutting process as it is (``lathe_env/Turning-v2``): the Kienzle law, a random
+  cutting force, the material along the bar.
 
 A new rig is one plant module, one parameter group and one entry here (:data:`RIGS`); the environments,
 controllers and tools read what differs from the :class:`~lathe_env.plant.rig.Rig` that :func:`rig_for`
@@ -11,6 +13,7 @@ returns.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 from lathe_env.params import VERSIONS, TurningParams
@@ -30,7 +33,7 @@ from lathe_env.plant.rig import (
 from lathe_env.plant.rules import Plant
 from lathe_env.plant.turning import PLANT, PLANT_BAR2, PLANT_V1, PLANT_V1_BAR2
 
-__all__ = ["RIGS", "RIG_V0", "RIG_V1", "check_rig", "plant_for", "rig_for"]
+__all__ = ["RIGS", "RIG_V0", "RIG_V1", "RIG_V2", "check_rig", "plant_for", "rig_for"]
 
 
 def aa_rate_scale(p: TurningParams) -> float:
@@ -114,8 +117,22 @@ RIG_V1 = Rig(
     min_history_is_latency=True,
 )
 
+#: The realistic rig with the cutting process as it is (version 2): v1's machine, sensors and observations; the
+#: force follows the Kienzle law and varies at random, and the material's strength varies along the bar
+#: (:mod:`lathe_env.plant.process`).
+RIG_V2 = dataclasses.replace(
+    RIG_V1,
+    version=2,
+    name="v2",
+    description=(
+        "the realistic rig with the cutting process as it is: v1's machine, the Kienzle force law, a random "
+        "cutting force (5 % of its mean) and the material's hardness varying along the bar"
+    ),
+    cutting_process=True,
+)
+
 #: Every rig by its version.
-RIGS: dict[int, Rig] = {0: RIG_V0, 1: RIG_V1}
+RIGS: dict[int, Rig] = {0: RIG_V0, 1: RIG_V1, 2: RIG_V2}
 assert tuple(RIGS) == VERSIONS, "every rig version of the parameters has a rig"
 
 

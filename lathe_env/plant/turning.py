@@ -281,7 +281,7 @@ def static_equilibrium(p: TurningParams) -> tuple[FloatArray, float]:
     two = p.bar.n_modes == 2
     if two and m.m_w2 > 0:  # the two modes in series: the bar's stiffness at the cut is k_ws k_ws2 / (k_ws + k_ws2)
         K[1, 1] += 1.0 / (1.0 / m.k_ws + 1.0 / m.k_ws2) - m.k_ws
-    F0 = p.cut.b0 * p.cut.k_s * p.cut.a0
+    F0 = p.cut.F0
     q = np.linalg.solve(K[:3, :3], np.array([-F0, F0, 0.0]))
     # the realistic rig's plant has the accelerometer's filter states (its parameters have a filter corner; the
     # ideal rig's are validated to have none), which read 0 in equilibrium: no acceleration

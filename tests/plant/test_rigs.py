@@ -31,7 +31,7 @@ def test_registry_covers_every_version_and_refuses_others() -> None:
     for v in VERSIONS:
         assert rig_for(v) is rig_for(lathe_env.default_params(v)) is RIGS[v]
         assert rig_for(v).version == v
-    for bad in (2, -1, True, "1"):
+    for bad in (3, -1, True, "1"):
         with pytest.raises(ValueError, match="rig version must be one of"):
             rig_for(bad)  # type: ignore[arg-type]
 
@@ -115,7 +115,7 @@ def test_full_observation_reads_every_state() -> None:
         read = {c.a for c in rig.full} | {c.b for c in rig.full}
         for n_modes, plant in rig.plants.items():
             missing = [s for s in plant.state_names if s not in read]
-            assert missing == ([] if rig.version == 1 or n_modes == 1 else ["x_w2", "v_w2"])
+            assert missing == ([] if rig.version >= 1 or n_modes == 1 else ["x_w2", "v_w2"])
     p = lathe_env.default_params(0)
     p = p.replace(bar=p.bar.replace(n_modes=2))
     with pytest.raises(ValueError, match=r"has no place for the states \['x_w2', 'v_w2'\]"):
