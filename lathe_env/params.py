@@ -158,7 +158,7 @@ class CutParams(Group):
       hold for small vibration; the static force :attr:`F0` is its secant ``b0 kc11 a0 (a0 / 1 mm)^-mc``;
     * ``eps(t)``: the force's random variation, a stationary Gauss-Markov (Ornstein-Uhlenbeck) process of standard
       deviation ``force_sigma`` and corner ``force_corner_hz`` (a first-order shaping filter driven by white
-      noise; two-sided spectrum ``S_eps(w) = 2 sigma^2 w_c / (w^2 + w_c^2)``, ``w_c = 2 pi force_corner_hz``);
+      noise; two-sided spectrum ``S_eps(w) = sigma^2 w_c / (pi (w^2 + w_c^2))``, ``w_c = 2 pi force_corner_hz``);
       0 on v0 and v1;
     * a slow variation of the material along the bar, ``kc11 (1 + eta(x))`` with ``eta`` a smooth random field
       of standard deviation ``hardness_sigma`` and correlation length ``hardness_length``, drawn per episode by

@@ -74,7 +74,6 @@ class TurningCore:
     dims: tuple[int, ...]
     core_dims: tuple[int, ...]
     ext: tuple[int, ...]
-    proc: tuple[int, ...]
     x: FloatArray
     F: FloatArray
     w_in: FloatArray
@@ -163,7 +162,6 @@ class TurningCore:
                 dims=(0,) * ns,
                 core_dims=(0,) * (ns if plant.n_core is None else plant.n_core),
                 ext=(0,) if ext else (),
-                proc=(0,) if self.force_noise is not None else (),
                 x=np.zeros((N, ns)),
                 F=np.zeros(N),
                 w_in=np.zeros(N),

@@ -95,15 +95,20 @@ class KernelArrays(NamedTuple):
     core_dims: tuple[int, ...]
     #: ``(0,)`` for a plant with nonlinear stages (a valve input stage, end stops), ``()`` without
     ext: tuple[int, ...]
-    #: ``(0,)`` for the cutting process of rig version 2 (:mod:`lathe_env.plant.process`), ``()`` for the linear,
-    #: deterministic cut (which then compiles and runs the code it ran before the process existed)
-    proc: tuple[int, ...]
     x: FloatArray  #: (n, n_states) state [SI units of each state]
     F: FloatArray  #: (n,) cutting force at the current time [N]
     w_in: FloatArray  #: (n,) the in-cut input ``k_c (a0 + s(t - tau))`` now [N]
     buf: FloatArray  #: (n, L) ring buffer of the surface ``s`` at past sub-steps [m]
     k: IntArray  #: (n,) the ring-buffer index (sub-step) of the current time, in [0, L)
     t: FloatArray  #: (n,) time since reset [s]
+    play: FloatArray  #: (n,) the valve's play state: the spool command before the dead band [fraction of rated]
+    u: FloatArray  #: (n,) the voltage applied in the last step: the command clipped to ``+-u_max`` [V]
+    out: FloatArray  #: (n, n_columns) the last step's output (module docstring)
+    eps: FloatArray  #: (n,) the force's random variation now [1]
+    h: FloatArray  #: (n,) the chip thickness now [m] (negative out of the cut)
+    fk: FloatArray  #: (n,) the noise-free force of that chip, F_K(max(h, 0)) [N]
+    # the cutting process of rig version 2 (above, its state; below, its white numbers): on where ``xi`` has
+    # columns (the linear cut's ``xi`` is (n, 0) and these arrays go unread). The fields below are read only.
     #: (n, n_maps, n_states, n_pad) the sub-step maps, transposed, rows padded to a multiple of 4 with zeros:
     #: out of cut and in cut (``2 b``, ``2 b + 1`` for contact block ``b`` of a plant with nonlinear stages)
     PhiT: FloatArray
@@ -117,19 +122,12 @@ class KernelArrays(NamedTuple):
     d_states: IntArray  #: (2,) the states whose difference is the relative displacement d [m]
     ext_idx: IntArray  #: (3,) the valve's source state, the end stop's two states (:data:`EXT_SOURCE`, ...)
     pars: NDArray[np.void]  #: (n,) records of :data:`lathe_env.plant.maps.KERNEL_SCALARS`
-    play: FloatArray  #: (n,) the valve's play state: the spool command before the dead band [fraction of rated]
-    u: FloatArray  #: (n,) the voltage applied in the last step: the command clipped to ``+-u_max`` [V]
-    out: FloatArray  #: (n, n_columns) the last step's output (module docstring)
-    # the cutting process (``proc``; unread, and of size 0 along their last axis where the block is, without it)
-    eps: FloatArray  #: (n,) the force's random variation now [1]
-    h: FloatArray  #: (n,) the chip thickness now [m] (negative out of the cut)
-    fk: FloatArray  #: (n,) the noise-free force of that chip, F_K(max(h, 0)) [N]
     xi: FloatArray  #: (n, steps x width) standard normal numbers (:class:`lathe_env.plant.process.ForceNoise`)
     xi_at: IntArray  #: (1,) the column of this control step's numbers in ``xi``
 
 
 #: The leading fields of :class:`KernelArrays` that are tuples of sizes rather than arrays (:func:`step_parallel`)
-N_SIZE_FIELDS = 4
+N_SIZE_FIELDS = 3
 
 
 @numba.njit(cache=True, inline="always")
@@ -296,10 +294,11 @@ def _step_env(e: int, a: KernelArrays, u_in: FloatArray, y: FloatArray) -> None:
     PhiT, G, probe_C, probe_D = a.PhiT, a.G, a.probe_C, a.probe_D
     lim_state, lim_rate, lim_lo, lim_hi = a.lim_state, a.lim_rate, a.lim_lo, a.lim_hi
     d_states, ext_idx, pars, play, u_out, out = a.d_states, a.ext_idx, a.pars, a.play, a.u, a.out
+    eps_a, h_a, fk_a, xi, xi_at = a.eps, a.h, a.fk, a.xi, a.xi_at
     n = len(a.dims)  # a compile-time constant (module docstring)
     nc = len(a.core_dims)
     has_ext = len(a.ext) > 0
-    has_proc = len(a.proc) > 0
+    has_proc = xi.shape[1] > 0
     L = buf.shape[1]
     pe = pars[e]
     kc = pe.kc
@@ -350,11 +349,10 @@ def _step_env(e: int, a: KernelArrays, u_in: FloatArray, y: FloatArray) -> None:
     kz_e = pe.kz_e
     ou_phi = pe.ou_phi
     ou_q = pe.ou_q
-    ep = a.eps[e]
-    hs = a.h[e]
-    fb = a.fk[e]
-    xi = a.xi
-    xo = a.xi_at[0]
+    ep = eps_a[e]
+    hs = h_a[e]
+    fb = fk_a[e]
+    xo = xi_at[0]
     f0 = 0.0
     fm = 0.0
     f1 = 0.0
@@ -473,9 +471,9 @@ def _step_env(e: int, a: KernelArrays, u_in: FloatArray, y: FloatArray) -> None:
     if has_ext:
         play[e] = yp
     if has_proc:
-        a.eps[e] = ep
-        a.h[e] = hs
-        a.fk[e] = fb
+        eps_a[e] = ep
+        h_a[e] = hs
+        fk_a[e] = fb
     t[e] += nsub * pe.dt
     out[e, BASE_COLUMNS.d] = d
     out[e, BASE_COLUMNS.F_mp] = Fk
@@ -490,6 +488,11 @@ def _step_env(e: int, a: KernelArrays, u_in: FloatArray, y: FloatArray) -> None:
         for c in range(n):
             val += probe_C[e, q, c] * x[e, c]
         out[e, base + q] = val
+
+
+#: :func:`_step_env` compiled as a function of its own for the threaded kernel: inlined into its parallel loop,
+#: some of its writes after the sub-step loop were lost (the cutting process's state, measured with numba 0.68)
+_step_env_call = numba.njit(cache=True, inline="never")(_step_env.py_func)
 
 
 @numba.njit(cache=True)
@@ -509,12 +512,12 @@ def step_parallel(a: KernelArrays, u_in: FloatArray) -> None:
     # would be a second level, which it rejects. So the sizes go in as tuples of their own and the rest of ``a``
     # as one tuple of arrays, nothing of ``a`` itself is read in the loop, and ``a`` is put together again
     # inside it (free: the same values)
-    dims, core_dims, ext, proc, arrays = a.dims, a.core_dims, a.ext, a.proc, a[N_SIZE_FIELDS:]
+    dims, core_dims, ext, arrays = a.dims, a.core_dims, a.ext, a[N_SIZE_FIELDS:]
     n_envs, n_pad = a.x.shape[0], a.PhiT.shape[3]
     for e in numba.prange(n_envs):
         y = np.zeros(n_pad)
         # (mypy cannot type a slice of a namedtuple field by field; the fields are in order, by construction)
-        _step_env(e, KernelArrays(dims, core_dims, ext, proc, *arrays), u_in, y)  # type: ignore[arg-type]
+        _step_env_call(e, KernelArrays(dims, core_dims, ext, *arrays), u_in, y)  # type: ignore[arg-type]
 
 
 @contextlib.contextmanager

@@ -13,8 +13,9 @@ Force (``h = a0 - d(t) + s(t - tau)`` the chip thickness, :class:`lathe_env.para
   k_c (h - a0) = O((h - a0)^2)``) and 5 % of the force for the noise, so lagging its chip by one 50 us sub-step
   changes nothing the analysis can see (the step-halving test bounds it).
 * ``eps`` is an Ornstein-Uhlenbeck process (a first-order shaping filter driven by white noise), standard deviation
-  ``sigma = cut.force_sigma``, corner ``w_c = 2 pi cut.force_corner_hz``: two-sided spectrum
-  ``S_eps(w) = 2 sigma^2 w_c / (w^2 + w_c^2)`` (:func:`force_noise_psd` is that of ``F0 eps``). It is sampled
+  ``sigma = cut.force_sigma``, corner ``w_c = 2 pi cut.force_corner_hz``: autocovariance ``sigma^2 e^{-w_c |t|}``,
+  two-sided spectrum ``S_eps(w) = sigma^2 w_c / (pi (w^2 + w_c^2))`` [1 / (rad/s)] (:func:`force_noise_psd` is
+  that of ``F0 eps``). It is sampled
   *exactly* at every half sub-step, ``eps[j+1] = phi eps[j] + sigma sqrt(1 - phi^2) xi[j]``, ``phi = e^{-w_c h / 2}``,
   ``xi`` standard normal, and held quadratic between (the kernel's hold of the cutting input): at the default 2 kHz
   corner and 20 kHz sub-steps the low-frequency spectrum of that sampled signal is the continuous one's to 1 %.
@@ -76,10 +77,11 @@ def force_noise_std(params: TurningParams) -> float:
 
 def force_noise_psd(params: TurningParams, omega: ArrayLike) -> FloatArray:
     """Two-sided power spectral density [N^2 s / rad] of the random force ``F0 eps(t)`` at ``omega`` [rad/s]:
-    ``F0^2 2 sigma^2 w_c / (w^2 + w_c^2)``, so that ``integral_{-inf}^{inf} S dw = (F0 sigma)^2``."""
+    ``(F0 sigma)^2 w_c / (pi (w^2 + w_c^2))`` (the transform of its autocovariance ``(F0 sigma)^2 e^{-w_c |t|}``
+    over ``2 pi``), so that ``integral_{-inf}^{inf} S dw = (F0 sigma)^2``."""
     w = np.asarray(omega, dtype=float)
     wc = 2.0 * math.pi * params.cut.force_corner_hz
-    return np.asarray(force_noise_std(params) ** 2 * 2.0 * wc / (w**2 + wc**2))
+    return np.asarray(force_noise_std(params) ** 2 * wc / (math.pi * (w**2 + wc**2)))
 
 
 def process_scalars(params: TurningParams) -> dict[str, float]:
