@@ -19,7 +19,7 @@ import numpy as np
 from agents.baselines.registry import legend_names, palette
 from lathe_env.analysis.along_bar import BarLobes, lobes_along_bar
 from lathe_env.atomic import atomic_write
-from lathe_env.cli.common import CLIError, command_line, require_pid, require_plotting
+from lathe_env.cli.common import CLIError, check_version, command_line, require_pid, require_plotting
 from lathe_env.evaluation import PassivePolicy, PassResult, simulate_pass
 from lathe_env.evaluation.bar_pass import runs_of
 from lathe_env.evaluation.scoring import CHATTER_RMS_UM
@@ -81,8 +81,7 @@ def _speeds(text: str) -> list[float]:
 
 def check(cfg: BarMapArgs) -> list[float]:
     """The options' values, each bad one a one-line :class:`CLIError` naming it; the parsed ``--speeds``."""
-    if cfg.version not in (0, 1):
-        raise CLIError(f"--version must be 0 or 1, got {cfg.version}")
+    check_version(cfg.version)
     if cfg.positions < 2:
         raise CLIError(f"--positions must be a whole number >= 2, got {cfg.positions}")
     if not (math.isfinite(cfg.rpm_min) and math.isfinite(cfg.rpm_max) and 0 < cfg.rpm_min < cfg.rpm_max):

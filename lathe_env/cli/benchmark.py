@@ -14,8 +14,8 @@ from agents.baselines.registry import baseline_names, compared_names, palette
 from lathe_env import __version__
 from lathe_env.atomic import atomic_write
 from lathe_env.cli.common import (
-    CLIError,
     LoadedPolicy,
+    check_version,
     command_line,
     load_baseline,
     load_sb3,
@@ -158,8 +158,7 @@ def run(cfg: BenchmarkArgs, argv: Sequence[str]) -> int:
     require_plotting("benchmark")
     t0 = time.perf_counter()
     out = Path(cfg.out)
-    if cfg.version not in (0, 1):
-        raise CLIError(f"--version must be 0 or 1, got {cfg.version}")
+    check_version(cfg.version)
     policies = policies_to_score(Path(cfg.models), cfg.version)
     proto = protocol(cfg.reduced, cfg.version)
     results = [run_evaluation(lp, proto) for lp in policies]

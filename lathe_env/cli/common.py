@@ -28,6 +28,7 @@ from agents.baselines.registry import baseline, baseline_names
 from agents.policy_files import load_policy as load_sb3_policy
 from lathe_env.envs import EnvConfig
 from lathe_env.evaluation import EvalProtocol, EvalResult, Policy, default_protocol, evaluate
+from lathe_env.params import VERSIONS
 from lathe_env.plant.rigs import rig_for
 
 __all__ = [
@@ -63,6 +64,12 @@ class CLIError(Exception):
     def __init__(self, message: str, code: int = 2) -> None:
         super().__init__(message)
         self.code = code
+
+
+def check_version(version: int | None) -> None:
+    """``CLIError`` unless ``version`` is a rig version (:data:`lathe_env.params.VERSIONS`; ``None``: not given)."""
+    if version is not None and version not in VERSIONS:
+        raise CLIError(f"--version must be one of {', '.join(map(str, VERSIONS))}, got {version}")
 
 
 def protocol(reduced: bool, version: int = 0) -> EvalProtocol:

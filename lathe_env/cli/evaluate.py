@@ -9,7 +9,15 @@ from pathlib import Path
 
 from agents.baselines.registry import baseline_names, compared_names
 from lathe_env.atomic import atomic_write
-from lathe_env.cli.common import CLIError, load_baseline, load_policy, parse_env_kwargs, protocol, run_evaluation
+from lathe_env.cli.common import (
+    CLIError,
+    check_version,
+    load_baseline,
+    load_policy,
+    parse_env_kwargs,
+    protocol,
+    run_evaluation,
+)
 from lathe_env.evaluation.tables import best_baseline, position_table, runs_csv, summary_table
 
 
@@ -43,8 +51,7 @@ class EvaluateArgs:
 def run(cfg: EvaluateArgs, argv: Sequence[str]) -> int:
     """Score one policy beside the passive holder, the PID and the LQG; write ``OUT/eval_<name>.csv``, print the
     table."""
-    if cfg.version is not None and cfg.version not in (0, 1):
-        raise CLIError(f"--version must be 0 or 1, got {cfg.version}")
+    check_version(cfg.version)
     lp = load_policy(cfg.policy, parse_env_kwargs(cfg.env_kwargs), cfg.vecnormalize, cfg.version or 0)
     own = lp.env_kwargs.get("version")
     if own is not None and cfg.version is not None and int(own) != cfg.version:

@@ -18,7 +18,14 @@ from agents.baselines.registry import compared_names
 from lathe_env import __version__
 from lathe_env.atomic import atomic_write
 from lathe_env.cli.benchmark import policies_to_score
-from lathe_env.cli.common import CLIError, LoadedPolicy, command_line, protocol, run_evaluation, show_progress
+from lathe_env.cli.common import (
+    LoadedPolicy,
+    check_version,
+    command_line,
+    protocol,
+    run_evaluation,
+    show_progress,
+)
 from lathe_env.evaluation import (
     EvalProtocol,
     RobustnessResult,
@@ -111,8 +118,7 @@ def robustness_table(results: Sequence[RobustnessResult]) -> str:
 def run(cfg: RobustnessArgs, argv: Sequence[str]) -> int:
     """The benchmark's policies on the robustness set and the held-out grid; tables and runs."""
     t0 = time.perf_counter()
-    if cfg.version not in (0, 1):
-        raise CLIError(f"--version must be 0 or 1, got {cfg.version}")
+    check_version(cfg.version)
     out = Path(cfg.out)
     policies = policies_to_score(Path(cfg.models), cfg.version)
     proto = protocol(cfg.reduced, cfg.version)

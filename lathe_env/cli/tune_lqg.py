@@ -9,7 +9,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from lathe_env.cli.common import CLIError, show_progress
+from lathe_env.cli.common import CLIError, check_version, show_progress
 
 
 @dataclass
@@ -30,8 +30,7 @@ def run(cfg: TuneLqgArgs, argv: Sequence[str]) -> int:
     """:func:`agents.lqg.tune`, then the table of candidates."""
     from agents.lqg import tune  # the search imports SB3's training module: not for --help
 
-    if cfg.version not in (0, 1):
-        raise CLIError(f"--version must be 0 or 1, got {cfg.version}")
+    check_version(cfg.version)
     if Path(cfg.out).exists() and not cfg.force:
         raise CLIError(f"--out {cfg.out}: the file exists (the shipped baseline?); pass --force to replace it")
     t0 = time.perf_counter()

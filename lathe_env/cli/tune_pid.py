@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 import agents.sweep
-from lathe_env.cli.common import CLIError, command_line, require_pid, show_progress
+from lathe_env.cli.common import CLIError, check_version, command_line, require_pid, show_progress
 from lathe_env.params import default_params
 from lathe_env.plant.rigs import plant_for
 
@@ -49,8 +49,7 @@ def run(cfg: TunePidArgs, argv: Sequence[str]) -> int:
         raise CLIError(f"--method must be 'optuna' or 'de', got {cfg.method!r}")
     if cfg.trials is not None and cfg.trials < 1:
         raise CLIError(f"--trials must be >= 1, got {cfg.trials}")
-    if cfg.version not in (0, 1):
-        raise CLIError(f"--version must be 0 or 1, got {cfg.version}")
+    check_version(cfg.version)
     if Path(cfg.out).exists() and not cfg.force:
         raise CLIError(f"--out {cfg.out}: the file exists (the shipped baseline?); pass --force to replace it")
     t0 = time.perf_counter()

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from lathe_env.analysis.frequency import b_lim
-from lathe_env.params import TurningParams, default_params
+from lathe_env.params import VERSIONS, TurningParams, default_params
 from lathe_env.plant.rigs import rig_for
 from lathe_env.workpiece import bar_at
 
@@ -42,8 +42,8 @@ class EvalProtocol:
     positions: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
-        if self.version not in (0, 1):
-            raise ValueError(f"version must be 0 or 1, got {self.version!r}")
+        if isinstance(self.version, bool) or self.version not in VERSIONS:
+            raise ValueError(f"version must be one of {VERSIONS}, got {self.version!r}")
         if not self.rpm_grid or any(not (math.isfinite(r) and r > 0) for r in self.rpm_grid):
             raise ValueError(f"rpm_grid must be non-empty, finite and > 0, got {self.rpm_grid}")
         if not self.b_ratios or any(not (math.isfinite(b) and b >= 0) for b in self.b_ratios):

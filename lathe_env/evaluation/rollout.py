@@ -96,7 +96,7 @@ def run_lockstep(
         schedule(rpm=reset_info["rpm"], b0=reset_info["b0"], position=reset_info.get("position"))
     n_steps = max(q.sim.max_steps for q in plist)
     u_lim = np.array([q.valve.u_max for q in plist]) * (1.0 - 1e-9)
-    keys = ("vibration", "u", "i", "x_v", "P_L", "stroke", "F_mp", "F_ext", "t", "position")
+    keys = ("vibration", "u", "i", "x_v", "P_L", "stroke", "F_mp", "F_ext", "t", "position", "surface")
     rec: dict[str, NDArray[Any]] = {k: np.zeros((n_steps, n)) for k in keys}
     rec["sat"] = np.zeros((n_steps, n), dtype=bool)
     rec["own_sat"] = np.zeros((n_steps, n), dtype=bool)

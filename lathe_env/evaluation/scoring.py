@@ -23,8 +23,9 @@ steady state (over the protocol's steady window, the last third of the episode: 
 baseline, the PID, to settle after tool entry):
 
 * ``rms_um``, ``peak_um``: RMS and peak of ``v`` in the steady window [um];
-* ``rms_quiet_um``: the same run's steady RMS without sensor noise [um] (``noise_floor=True``): the policy's noise
-  floor is ``rms_um`` against it (an RMS far above its quiet twin is the sensors' noise fed back, not chatter);
+* ``rms_quiet_um``: the same run's steady RMS without noise [um] (``noise_floor=True``; the quiet twin has no
+  sensor noise and, on rig version 2, no random cutting force): the policy's noise floor is ``rms_um`` against it
+  (an RMS far above its quiet twin is the noise fed back or the force's forced vibration, not chatter);
 * ``u_rms_V``: RMS servovalve voltage [V] and ``i_rms_pct``: RMS coil current [% of the rated ``i_max``], in the
   steady window;
 * ``growth``, ``growth_se``: exponential growth rate of ``v`` in the steady window and its standard error [1/s]
@@ -39,12 +40,23 @@ and of the transient after entry, apart:
 * ``sat_frac``: fraction of control steps with the hardware at a limit (the amplifier, the spool or the relief
   valve); ``own_sat_frac``: fraction of control steps with the policy's action at the end of its own range
   (action +-1 = the env's ``action_volts``: a policy whose range is smaller than the amplifier's, as the shipped
-  SAC's 10 mV, saturates there long before the hardware does), both over the whole episode.
+  SAC's 10 mV, saturates there long before the hardware does), both over the whole episode;
+
+and of the part, in the steady window (:mod:`lathe_env.evaluation.surface`):
+
+* ``roundness_um``, ``waviness_um``: peak to valley and RMS of each revolution's section about its least-squares
+  circle [um]; ``ra_um``, ``rz_um``: the roughness along the axis, the nose's feed marks shifted by the vibration
+  the surface keeps [um].
 
 ``chatter``: the tool left the cut or the damage limit ended the run, or the vibration is sustained in the
 steady window at an RMS above ``CHATTER_RMS_UM`` = 1 um: it grows, or it stays, and does not die out. Chatter is a
-self-excited vibration, which sensor noise does not cause: with ``noise_floor`` (the default) it is read from the
-run's quiet twin (the same run without sensor noise, where nothing excites the loop but the cut itself). A run
+self-excited vibration, which noise does not cause: with ``noise_floor`` (the default) it is read from the run's
+quiet twin (the same run without sensor noise and without the cutting force's random variation, where nothing
+excites the loop but the cut itself). On rig version 2 the force noise drives every stable cut into a forced
+vibration of 0.1-2 um; however large, that is not chatter, and its twin without the noise decays. A self-excited
+vibration, growing or a sustained limit cycle, lives on in the twin; a finite chatter that the noise kicks a
+subcritical cut into (the Kienzle law's onset is subcritical) ends with the tool leaving the cut, which the noisy
+run's own ``left_cut`` reads. A run
 whose quiet twin is above 1 um in the steady window chatters unless that vibration decays faster than
 ``CHATTER_GROWTH`` = 0.1 /s with 97.5 % confidence (``growth_quiet + 2 growth_quiet_se < -CHATTER_GROWTH``): what
 is left of the entry transient then dies out. A sustained vibration is chatter whether it grows (a linear
@@ -59,7 +71,8 @@ whose RMS stays flat over 10 s. The 1 um floor: the entry transient starts every
 is above it in the steady window; what lives below it is a valve's dead-band limit cycle at nanometres (the
 realistic rig's LQG at 2000 rpm, 2 x the floor, mid-span: 6 nm, growing at 0.15 /s), not chatter; its growth is in
 the ``growth_quiet`` column. Without the quiet twin the same rule reads the noisy run (``rms_um``, ``growth``,
-``growth_se``), and a noise floor above 1 um then counts as chatter: it cannot be told from a limit cycle there.
+``growth_se``), and a noise floor above 1 um then counts as chatter: it cannot be told from a limit cycle there
+(on rig version 2, with its forced vibration, score with the twin).
 
 Per policy: the mean and standard deviation of each metric over the runs, and the fraction of runs without
 chatter.
@@ -69,7 +82,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -79,6 +92,7 @@ from lathe_env.envs.config import EnvConfig
 from lathe_env.evaluation.metrics import growth_fit, peak, rms, settling_time
 from lathe_env.evaluation.protocol import EvalProtocol, default_protocol
 from lathe_env.evaluation.rollout import Policy, progress_bar, run_lockstep
+from lathe_env.evaluation.surface import surface_metrics
 from lathe_env.params import TurningParams
 
 __all__ = [
@@ -103,6 +117,7 @@ METRICS = (
     "rms_um", "rms_quiet_um", "peak_um", "u_rms_V", "i_rms_pct", "growth", "growth_se", "growth_quiet",
     "growth_quiet_se",
     "entry_peak_um", "settling_s", "sat_frac", "own_sat_frac",
+    "roundness_um", "waviness_um", "ra_um", "rz_um",
 )  # fmt: skip
 #: Windows of the steady growth fit [s] (about 7 chatter periods: each window's RMS scatters little).
 GROWTH_WINDOW_S = 0.05
@@ -186,8 +201,12 @@ def is_chatter(m: Mapping[str, Any]) -> bool:
 
 
 def without_sensor_noise(p: TurningParams) -> TurningParams:
-    """``p`` without sensor noise (the noise-floor twin of a run)."""
-    return p.replace(sensor=p.sensor.replace(acc_noise=0.0, current_noise=0.0, stroke_noise=0.0))
+    """``p`` without sensor noise and without the cutting force's random variation (the quiet twin of a run:
+    nothing excites the loop but the cut itself; the material along the bar stays, a property of the part)."""
+    quiet = p.replace(sensor=p.sensor.replace(acc_noise=0.0, current_noise=0.0, stroke_noise=0.0))
+    if p.cut.force_sigma > 0:
+        quiet = quiet.replace(cut=quiet.cut.replace(force_sigma=0.0))
+    return quiet
 
 
 def evaluate(
@@ -238,6 +257,8 @@ def evaluate(
             quiet = rec["vibration"][:, e + len(runs)]
             m["rms_quiet_um"] = float(rms(quiet[-steady:])) * 1e6
             m["growth_quiet"], m["growth_quiet_se"] = _steady_growth(quiet, dt, steady)
+        q = r["params"]
+        m.update(asdict(surface_metrics(rec["surface"][-steady:, e], dt, q.cut.tau, q.cut.a0, q.cut.r_eps)))
         m["left_cut"] = not bool(rec["in_cut"][:, e].all())
         m["terminated"] = bool(rec["terminated"][e])
         result.runs.append(
