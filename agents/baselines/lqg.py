@@ -80,6 +80,7 @@ from numpy.typing import ArrayLike, NDArray
 from lathe_env.analysis.frequency import measured_outputs
 from lathe_env.params import TurningParams, default_params
 from lathe_env.plant.maps import step_maps
+from lathe_env.plant.process import force_noise_psd
 from lathe_env.plant.rigs import RIGS, rig_for
 from lathe_env.statespace import StateSpace, zero_order_hold
 from lathe_env.workpiece import bar_at
@@ -90,16 +91,21 @@ __all__ = [
     "DelayedModel",
     "LQGDesign",
     "LQGWeights",
+    "WEIGHTS_FALLBACK",
     "default_weights",
     "delayed_model",
     "design",
+    "filter_force_noise",
 ]
 
 
 #: The folder of the shipped weights files (``agents/``, beside the modules that have always read them).
 _DATA = Path(__file__).parent.parent
 #: Where :func:`agents.tuning.lqg.tune` writes the chosen weights of each rig version and :class:`LQG` reads them.
-WEIGHTS_FILES = {0: _DATA / "lqg_weights.json", 1: _DATA / "lqg_weights_v1.json"}
+WEIGHTS_FILES = {0: _DATA / "lqg_weights.json", 1: _DATA / "lqg_weights_v1.json", 2: _DATA / "lqg_weights_v2.json"}
+#: The version whose weights a rig version reads while it has no file of its own (v2: v1's, the same machine; its
+#: filter's force noise comes from the force model, :func:`filter_force_noise`).
+WEIGHTS_FALLBACK = {2: 1}
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
@@ -149,7 +155,21 @@ def default_weights(version: int = 0) -> LQGWeights:
     """The weights :func:`agents.tuning.lqg.tune` chose for rig ``version`` (:data:`WEIGHTS_FILES`); the built-in
     :class:`LQGWeights` if the file is missing."""
     path = WEIGHTS_FILES[version]
+    if not path.exists() and version in WEIGHTS_FALLBACK:
+        return default_weights(WEIGHTS_FALLBACK[version])
     return LQGWeights.load(path) if path.exists() else LQGWeights()
+
+
+def filter_force_noise(params: TurningParams, weights: LQGWeights) -> float:
+    r"""The Kalman filter's force noise [N, 1 sigma per control period]: on a rig whose cutting force varies at
+    random (version 2, ``cut.force_sigma > 0``), the held white force of the same low-frequency spectrum as the
+    force model's, ``sqrt(2 pi S_F(0) / Ts) = F0 sigma sqrt(2 / (w_c Ts))``
+    (:func:`lathe_env.plant.process.force_noise_psd`: flat through the structure's band); otherwise the tuned
+    ``weights.force_noise``."""
+    if not (rig_for(params).cutting_process and params.cut.force_sigma > 0):
+        return weights.force_noise
+    Ts = params.sim.dt_control
+    return math.sqrt(2.0 * math.pi * float(force_noise_psd(params, 0.0)) / Ts)
 
 
 @dataclass(frozen=True, eq=False)
@@ -361,7 +381,7 @@ def design(params: TurningParams, weights: LQGWeights | None = None) -> LQGDesig
     if mdl.n_ctrl < mdl.F.shape[0]:
         # cancel the estimated null shift at DC: a current of -beta i_max needs a voltage of -beta i_max / g_i
         K = np.append(K, mdl.i_max / mdl.i_dc)
-    W = np.outer(mdl.Gw, mdl.Gw) * wts.force_noise**2
+    W = np.outer(mdl.Gw, mdl.Gw) * filter_force_noise(params, wts) ** 2
     if mdl.n_ctrl < mdl.F.shape[0]:
         W[-1, -1] += wts.bias_walk**2
     # (the force noise reaches the v0 accelerometer directly too, a_w = ... + w / m_w: that cross-covariance is

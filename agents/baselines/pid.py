@@ -60,8 +60,13 @@ _DATA = Path(__file__).parent.parent
 GAINS_FILE = _DATA / "pid_gains.json"
 #: ... for the realistic rig (version 1; :func:`agents.tuning.pid.tune_v1`).
 GAINS_FILE_V1 = _DATA / "pid_gains_v1.json"
+#: ... for the realistic rig with the cutting process as it is (version 2; until it is tuned, v1's gains: the same
+#: machine and controller hardware).
+GAINS_FILE_V2 = _DATA / "pid_gains_v2.json"
 #: The gains file of each rig version.
-GAINS_FILES = {0: GAINS_FILE, 1: GAINS_FILE_V1}
+GAINS_FILES = {0: GAINS_FILE, 1: GAINS_FILE_V1, 2: GAINS_FILE_V2}
+#: The version whose gains a rig version reads while it has no file of its own.
+GAINS_FALLBACK = {2: 1}
 
 
 def _g(default: float, unit: str, doc: str) -> Any:
@@ -108,9 +113,11 @@ class PIDGains:
 
 
 def default_gains(version: int = 0) -> PIDGains:
-    """The tuned gains of rig ``version`` shipped in :data:`GAINS_FILES` (the built-in defaults if the file is
-    missing)."""
+    """The tuned gains of rig ``version`` shipped in :data:`GAINS_FILES` (while it has none, those of the version
+    :data:`GAINS_FALLBACK` names; the built-in defaults if no file exists)."""
     path = GAINS_FILES[version]
+    if not path.exists() and version in GAINS_FALLBACK:
+        return default_gains(GAINS_FALLBACK[version])
     return PIDGains.load(path) if path.exists() else PIDGains()
 
 

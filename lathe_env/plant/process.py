@@ -112,9 +112,9 @@ class ForceNoise:
         self.cursor = self.steps  # every number used: the first step draws the block
 
     def seed(self, e: int, seed: int | np.random.SeedSequence) -> None:
-        """Give env ``e`` a fresh generator (its numbers not yet read are redrawn from it)."""
+        """Give env ``e`` a fresh generator; its numbers are drawn from it from the next :meth:`restart` (a
+        reset) on."""
         self.gens[e] = np.random.default_rng(seed)
-        self.restart(e)
 
     def restart(self, e: int) -> None:
         """Redraw env ``e``'s numbers not yet read (a reset: its episode reads on from its generator)."""
