@@ -35,13 +35,15 @@ TARGET_LOAD_RATIO = 0.95
 VEC_SIZES = (1, 16, 256, 1024)
 #: The realistic rig (valve input stage, end stops, sensor filter, latency) against the ideal one, same run.
 TARGET_V1_RATIO = 0.8
+#: Turning-v2 (the real cut: the Kienzle law, the force noise) against Turning-v1, same measurement and target.
+TARGET_V2_RATIO = 0.8
 
 
-def version_rows(b: Budget) -> list[Row]:
-    """Turning-v1 against Turning-v0 in the same process: the single env and the vector env at N=256 on one
-    thread (each ratio the median of interleaved repeats, so that both see the same machine load)."""
+def _version_pair(b: Budget, new: int, ref: int, label: str, target: float) -> list[Row]:
+    """Turning-v{new} against Turning-v{ref} in the same process: the single env and the vector env at N=256 on
+    one thread (each ratio the median of interleaved repeats, so that both see the same machine load)."""
     rows = []
-    single = [gym.make(f"lathe_env/Turning-v{v}") for v in (1, 0)]
+    single = [gym.make(f"lathe_env/Turning-v{v}") for v in (new, ref)]
     a1 = np.zeros(1, np.float32)
     for env in single:
         env.reset(seed=0)
@@ -52,7 +54,8 @@ def version_rows(b: Budget) -> list[Row]:
     n = VEC_TARGET_N
     n_steps = min(b.vec_max_steps, max(b.vec_min_steps, b.vec_env_steps // n))
     vecs = [
-        gym.make_vec(f"lathe_env/Turning-v{v}", num_envs=n, vectorization_mode="vector_entry_point") for v in (1, 0)
+        gym.make_vec(f"lathe_env/Turning-v{v}", num_envs=n, vectorization_mode="vector_entry_point")
+        for v in (new, ref)
     ]
     an = np.zeros((n, 1), np.float32)
     for venv in vecs:
@@ -66,15 +69,22 @@ def version_rows(b: Budget) -> list[Row]:
     for what, x1, x0 in (("single env steps/s", r1, r0), (f"vector env-steps/s, N={n}, numba on 1 thread", v1, v0)):
         rows.append(
             Row(
-                f"{what}, Turning-v1 (realistic rig) vs Turning-v0",
+                f"{what}, Turning-v{new} ({label}) vs Turning-v{ref}",
                 fmt_rate(x1),
                 fmt_rate(x0),
                 fmt_ratio(x1 / x0),
-                f">= {TARGET_V1_RATIO}x",
-                pass_miss(x1 / x0 >= TARGET_V1_RATIO),
+                f">= {target}x",
+                pass_miss(x1 / x0 >= target),
             )
         )
     return rows
+
+
+def version_rows(b: Budget) -> list[Row]:
+    """Each rig against the one before it: Turning-v1 against Turning-v0, Turning-v2 against Turning-v1."""
+    return _version_pair(b, 1, 0, "realistic rig", TARGET_V1_RATIO) + _version_pair(
+        b, 2, 1, "the real cut", TARGET_V2_RATIO
+    )
 
 
 def single_env_rows(b: Budget) -> list[Row]:

@@ -25,7 +25,10 @@ Rows:
    reset and a few steps of the N-env vector env, peak / N; numpy registers its buffers with tracemalloc) against
    CartPole's vector env. From ``lathe_env.plant.core.PARALLEL_MIN_ENVS`` envs on, the core times its serial and
    its threaded kernel as it runs and steps with the faster (a thread pool spin-waiting on busy cores can be far
-   slower than one thread); a diagnostic row at N = 256 sets numba to one thread against that default.
+   slower than one thread); a diagnostic row at N = 256 sets numba to one thread against that default. Each rig
+   against the one before it, in the same run (single env, and N = 256 on one thread): Turning-v1 against
+   Turning-v0 and Turning-v2 (the Kienzle law and the random force: one power and two noise samples per
+   sub-step) against Turning-v1, target >= 0.8x each.
 3. **jitcdde**, the same model written independently (``bench/jitcdde_model.py``), on the same second of cutting
    (steady start, workpiece displaced 1 um, passive holder), integration only (compilation timed apart). Its
    tolerance ladder (``rtol = atol``) is walked loosest first: (a) the loosest tolerance whose error is no worse

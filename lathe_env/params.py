@@ -229,7 +229,12 @@ class SensorParams(Group):
     """Measurement noise (1 sigma, white at the control rate) added to observations, never to ``info``."""
 
     _group = "sensor"
-    acc_noise: float = param(0.05, "m/s^2", "estimate: accelerometer plus cutting noise", ">=0")
+    acc_noise: float = param(
+        0.05,
+        "m/s^2",
+        "estimate: a non-contact probe of the workpiece at the cut, 0.06 um at 150 Hz (docs/physics.md)",
+        ">=0",
+    )
     current_noise: float = param(1e-5, "A", "estimate: coil current sense", ">=0")
     stroke_noise: float = param(1e-6, "m", "estimate: LVDT on the eliminator stroke, 0.01 % of a 10 mm range", ">=0")
     aa_cutoff_hz: float = param(

@@ -87,11 +87,11 @@ from lathe_env.workpiece import bar_at
 
 __all__ = [
     "LQG",
+    "WEIGHTS_FALLBACK",
     "WEIGHTS_FILES",
     "DelayedModel",
     "LQGDesign",
     "LQGWeights",
-    "WEIGHTS_FALLBACK",
     "default_weights",
     "delayed_model",
     "design",

@@ -92,10 +92,12 @@ def _describe_passive(policy: Any) -> str:
 
 
 def _describe_pid(policy: Any) -> str:
-    from agents.baselines.pid import GAINS_FILES
+    from agents.baselines.pid import GAINS_FALLBACK, GAINS_FILES
 
     version = int(policy.params.version)
     gains_file = GAINS_FILES.get(version)
+    if gains_file is not None and not Path(gains_file).exists() and version in GAINS_FALLBACK:
+        gains_file = GAINS_FILES[GAINS_FALLBACK[version]]  # the rig reads another's tuning (v2: v1's, one machine)
     if gains_file is not None and not Path(gains_file).exists():
         source = f"built-in default gains ({Path(gains_file).name} not found; run `python train.py tune-pid`)"
     else:
@@ -108,9 +110,21 @@ def _describe_pid(policy: Any) -> str:
 
 
 def _describe_lqg(policy: Any) -> str:
+    from agents.baselines.lqg import filter_force_noise
+
     version = int(policy.params.version)
     rig = rig_for(version)
-    w = ", ".join(f"{k} = {v:.3g}" for k, v in dataclasses.asdict(policy.weights).items())
+    weights = dataclasses.asdict(policy.weights)
+    if filter_force_noise(policy.params, policy.weights) != policy.weights.force_noise:
+        # the rig's force model gives the filter's force noise (v2): the tuned weight is not used
+        del weights["force_noise"]
+        noise = (
+            "; the filter's force noise from the force model, F0 sigma sqrt(2 / (w_c Ts)) per control period "
+            f"({filter_force_noise(policy.params, policy.weights):.3g} N at the default condition)"
+        )
+    else:
+        noise = ""
+    w = ", ".join(f"{k} = {v:.3g}" for k, v in weights.items()) + noise
     sensors = "acceleration, current and stroke" if "stroke" in rig.sensor_names else "acceleration and current"
     return (
         f"`agents.lqg.LQG(default_params({version}))`, a Kalman filter and LQR on the sampled delayed loop from the "

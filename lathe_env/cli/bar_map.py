@@ -41,9 +41,9 @@ class BarMapArgs:
 
     out: str = "results/v1"
     """output folder: bar_map.png, bar_pass.png, bar_map.md"""
-    version: int = dataclasses.field(default=1, metadata={"choices": ("0", "1")})
-    """rig version: 0 the paper's idealised rig (Turning-v0), 1 the realistic rig (Turning-v1); the PID is that
-    version's tuned one"""
+    version: int = dataclasses.field(default=1, metadata={"choices": ("0", "1", "2")})
+    """rig version: 0 the paper's idealised rig (Turning-v0), 1 the realistic rig (Turning-v1), 2 with the real
+    cut (Turning-v2); the PID is that version's tuned one"""
     positions: int = 37
     """number of tool positions, evenly over the bar's working range (50-950 mm from the tailstock; 37: every
     25 mm)"""

@@ -26,6 +26,8 @@ from lathe_env.cli.common import (
 from lathe_env.evaluation import EvalProtocol, EvalResult, record_episode
 from lathe_env.evaluation.tables import (
     best_baseline,
+    harm_table,
+    part_table,
     position_table,
     protocol_text,
     runs_csv,
@@ -52,8 +54,9 @@ class BenchmarkArgs:
     models: str = "models"
     """folder searched (recursively) for SB3 model .zip files; skipped when it does not exist (models trained on
     another rig version are left out)"""
-    version: int = dataclasses.field(default=0, metadata={"choices": ("0", "1")})
-    """rig version: 0 the paper's idealised rig (Turning-v0), 1 the realistic rig (Turning-v1)"""
+    version: int = dataclasses.field(default=0, metadata={"choices": ("0", "1", "2")})
+    """rig version: 0 the paper's idealised rig (Turning-v0), 1 the realistic rig (Turning-v1), 2 with the real cut
+    (Turning-v2)"""
 
 
 def model_files(folder: Path) -> list[Path]:
@@ -87,6 +90,8 @@ def markdown(
     by_seed: str,
     argv: Sequence[str],
     by_position: str = "",
+    part: str = "",
+    harm: str = "",
 ) -> str:
     """The text of ``benchmark.md``: the command, the protocol, the policies, the tables, the figures."""
     md = [
@@ -108,6 +113,22 @@ def markdown(
                 by_position,
             ]
             if by_position
+            else []
+        ),
+        *(
+            [
+                "**The part** (the surface each run leaves in its steady window, `lathe_env.evaluation.surface`: "
+                "roundness of a section about its least-squares circle, Ra and Rz along the axis, the nose's feed "
+                "marks at the heights the surface kept; the kinematic Ra of these feed marks alone is 0.40 um; "
+                "median and 90th percentile over the runs, with the coil current):",
+                "",
+                part,
+                "**Do no harm**: every run in which a policy chatters and the passive holder, same condition and "
+                "seed, does not:",
+                "",
+                harm or "none.\n",
+            ]
+            if part
             else []
         ),
         *(
@@ -169,7 +190,10 @@ def run(cfg: BenchmarkArgs, argv: Sequence[str]) -> int:
     table = summary_table(results, reference=[passive] + ([best] if best is not None else []))
     by_seed = seed_table(results, best) if best is not None and seed_groups(results) else ""
     by_position = position_table(results)
-    atomic_write(out / "benchmark.md", markdown(policies, proto, cfg.reduced, table, by_seed, argv, by_position))
+    part, harm = part_table(results), harm_table(results, passive)
+    atomic_write(
+        out / "benchmark.md", markdown(policies, proto, cfg.reduced, table, by_seed, argv, by_position, part, harm)
+    )
 
     draw_fig8(policies, results, out / "fig8.png", cfg.version)
     n_runs = len(passive.runs)
@@ -186,6 +210,7 @@ def run(cfg: BenchmarkArgs, argv: Sequence[str]) -> int:
     print(table)
     if by_position:
         print(by_position)
+    print(part)
     if by_seed:
         print(by_seed)
     print(f"results in {out.resolve()}/: {', '.join(FILES)}")

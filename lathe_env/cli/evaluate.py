@@ -44,8 +44,8 @@ class EvaluateArgs:
     """use the reduced protocol (1300, 1900 rpm x b0 = 0.7, 1.6 x the passive floor x seed 0, 0.3 s: 4 runs)
     instead of the default one (60 runs), for tests"""
     version: int | None = None
-    """rig version of the protocol (0: Turning-v0, 1: Turning-v1); default: the policy's own (a model's record,
-    the "version" of --env-kwargs), else 0"""
+    """rig version of the protocol (0: Turning-v0, 1: Turning-v1, 2: Turning-v2); default: the policy's own (a
+    model's record, the "version" of --env-kwargs), else 0"""
 
 
 def run(cfg: EvaluateArgs, argv: Sequence[str]) -> int:

@@ -31,8 +31,8 @@ class ResponseArgs:
     """output folder: response.md, response.png"""
     models: str = "models"
     """folder searched for SB3 models of the rig (recurrent models are listed, not linearised)"""
-    version: int = dataclasses.field(default=1, metadata={"choices": ("0", "1")})
-    """rig version: 0 the paper's idealised rig, 1 the realistic rig"""
+    version: int = dataclasses.field(default=1, metadata={"choices": ("0", "1", "2")})
+    """rig version: 0 the paper's idealised rig, 1 the realistic rig, 2 the realistic rig with the real cut"""
 
 
 #: a gain below this (V per m/s^2, V per mA) is nothing a valve resolves; its phase is rounding noise (the LQG's

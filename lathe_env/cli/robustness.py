@@ -53,8 +53,8 @@ class RobustnessArgs:
     """the reduced protocol of the benchmark (4 runs per variation), for tests"""
     models: str = "models"
     """folder searched (recursively) for SB3 model .zip files of the rig version"""
-    version: int = dataclasses.field(default=0, metadata={"choices": ("0", "1")})
-    """rig version: 0 the paper's idealised rig, 1 the realistic rig"""
+    version: int = dataclasses.field(default=0, metadata={"choices": ("0", "1", "2")})
+    """rig version: 0 the paper's idealised rig, 1 the realistic rig, 2 the realistic rig with the real cut"""
 
 
 #: Depths of the stability-gain maps, multiples of the smallest passive limit over the speeds (21,

@@ -22,8 +22,8 @@ class TuneLqgArgs:
     replaced only with --out <that file> --force"""
     force: bool = False
     """replace an existing weights file (the shipped baseline, say)"""
-    version: int = dataclasses.field(default=0, metadata={"choices": ("0", "1")})
-    """rig version: 0 the paper's idealised rig, 1 the realistic rig"""
+    version: int = dataclasses.field(default=0, metadata={"choices": ("0", "1", "2")})
+    """rig version: 0 the paper's idealised rig, 1 the realistic rig, 2 the realistic rig with the real cut"""
 
 
 def run(cfg: TuneLqgArgs, argv: Sequence[str]) -> int:

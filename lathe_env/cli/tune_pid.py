@@ -36,7 +36,7 @@ class TunePidArgs:
     shipped agents/pid_gains.json was made; the sweep starts from its gains)"""
     storage: str | None = None
     """--method optuna: the study's storage URL (default: SQLite under runs/sweeps/)"""
-    version: int = dataclasses.field(default=0, metadata={"choices": ("0", "1")})
+    version: int = dataclasses.field(default=0, metadata={"choices": ("0", "1", "2")})
     """rig version: 0 the paper's (its analytic objective), 1 the realistic rig (agents.pid.tune_v1: by
     simulation, with latency, filter, threshold, hysteresis and null bias in the loop; always differential
     evolution; the shipped file is agents/pid_gains_v1.json)"""

@@ -245,23 +245,24 @@ ROBUSTNESS_V1: tuple[PlantVariation, ...] = (
         description="servovalve threshold 0.5 % and hysteresis 3 % of rated current (valve.threshold, "
         "valve.hysteresis: the Moog 760-class catalogue's maxima; nominal v1 0.2 %, 2 %)",
         assign=(("valve.threshold", 0.005), ("valve.hysteresis", 0.03)),
-        versions=(1,),
+        versions=(1, 2),
     ),
     PlantVariation(
         name="null bias +-2 %",
         description="servovalve null shift valve.null_bias drawn uniform in +-2 % of rated current per run (the "
         "Moog 760-class catalogue's null shift), from the run's seed and condition",
         draw_uniform=(("valve.null_bias", -0.02, 0.02),),
-        versions=(1,),
+        versions=(1, 2),
     ),
 )
 
 
 def robustness_variations(version: int = 0) -> tuple[PlantVariation, ...]:
-    """The robustness set of rig ``version``: :data:`ROBUSTNESS_V0` (0) or :data:`ROBUSTNESS_V1` (1)."""
+    """The robustness set of rig ``version``: :data:`ROBUSTNESS_V0` (0) or :data:`ROBUSTNESS_V1` (1, and 2: the
+    same machine)."""
     if isinstance(version, bool) or version not in VERSIONS:
         raise ValueError(f"version must be one of {VERSIONS}, got {version!r}")
-    return {0: ROBUSTNESS_V0, 1: ROBUSTNESS_V1}[version]  # the robustness set registered for each rig
+    return {0: ROBUSTNESS_V0, 1: ROBUSTNESS_V1, 2: ROBUSTNESS_V1}[version]  # the set registered for each rig
 
 
 # ------------------------------------------------------------------------------------------------------ results

@@ -19,8 +19,11 @@ from lathe_env.params import default_params
 from lathe_env.plant.rigs import rig_for
 
 __all__ = [
+    "PART_METRICS",
     "TABLE_METRICS",
     "best_baseline",
+    "harm_table",
+    "part_table",
     "position_table",
     "protocol_text",
     "runs_csv",
@@ -97,6 +100,51 @@ def summary_table(results: Sequence[EvalResult], reference: EvalResult | Sequenc
                 cells.append("n/a")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+#: The part's columns of :func:`part_table`: (metric, heading, decimals).
+PART_METRICS = (
+    ("roundness_um", "roundness [um]", 2),
+    ("ra_um", "Ra [um]", 3),
+    ("rz_um", "Rz [um]", 2),
+    ("i_rms_pct", "i_rms [% i_max]", 1),
+)
+
+
+def part_table(results: Sequence[EvalResult]) -> str:
+    """Markdown table of what a machinist sees, one row per policy: the median and the 90th percentile over the
+    runs of each of :data:`PART_METRICS` (robust to the few chattering runs whose hundreds of micrometres would
+    decide a mean), and the chatter-free runs [%]. NaN values (too short a window) are left out."""
+    heads = ["policy", *(f"{h}: median, p90" for _, h, _ in PART_METRICS), "no chatter"]
+    lines = ["| " + " | ".join(heads) + " |", "|---|" + "---:|" * (len(heads) - 1)]
+    for res in results:
+        cells = [res.name]
+        for key, _, d in PART_METRICS:
+            vals = np.array([r.get(key, math.nan) for r in res.runs], dtype=float)
+            vals = vals[np.isfinite(vals)]
+            cells.append(f"{np.median(vals):.{d}f}, {np.percentile(vals, 90):.{d}f}" if vals.size else "n/a")
+        cells.append(f"{100.0 * res.summary()['no_chatter_frac']:.1f} %")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def harm_table(results: Sequence[EvalResult], passive: EvalResult) -> str:
+    """Markdown list of every run in which a policy chatters and the passive holder, in the same condition and
+    seed, does not ("do no harm"); empty when there is none."""
+    key = ("position", "rpm", "b_ratio", "seed")
+    calm = {tuple(r.get(k) for k in key) for r in passive.runs if not r["chatter"]}
+    lines = []
+    for res in results:
+        if res is passive:
+            continue
+        for r in res.runs:
+            if r["chatter"] and tuple(r.get(k) for k in key) in calm:
+                where = f"{1e3 * float(r['position']):g} mm, " if "position" in r else ""
+                lines.append(
+                    f"- {res.name}: {where}{r['rpm']:g} rpm, {r['b_ratio']:g} x the floor, seed {r['seed']} "
+                    f"(steady RMS {r['rms_um']:.3g} um, quiet twin {r['rms_quiet_um']:.3g} um)"
+                )
+    return "\n".join(lines) + ("\n" if lines else "")
 
 
 def best_baseline(results: Sequence[EvalResult], names: Collection[str]) -> EvalResult | None:

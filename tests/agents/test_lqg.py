@@ -222,9 +222,13 @@ def test_the_shipped_weights_are_the_tuned_ones() -> None:
     candidates and is fully chatter-free in the worst variation, or the best there is."""
     import json
 
+    from agents.baselines.lqg import WEIGHTS_FALLBACK
     from agents.lqg import WEIGHTS_FILES, default_weights
 
     for version, path in WEIGHTS_FILES.items():
+        if not path.exists():  # a rig without a tuning of its own reads another's (v2: v1's)
+            assert default_weights(version) == default_weights(WEIGHTS_FALLBACK[version])
+            path = WEIGHTS_FILES[WEIGHTS_FALLBACK[version]]
         data = json.loads(path.read_text())
         assert LQG(default_params(version)).weights == default_weights(version) == LQGWeights(**data["weights"])
         best_ok = max(c["worst_no_chatter"] for c in data["candidates"])

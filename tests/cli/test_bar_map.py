@@ -59,7 +59,7 @@ def test_bar_map_with_a_pass(tmp_path: Path) -> None:
         ("--speeds", "1500,fast", "--speeds must be comma-separated spindle speeds [1/min], got '1500,fast'"),
         ("--pass-rpm", "0", "--pass-rpm must be a spindle speed in (0, 10000] 1/min, got 0.0"),
         ("--segments", "0", "--segments must be a whole number in [1, 450]"),
-        ("--version", "3", "--version must be 0 or 1, got 3"),
+        ("--version", "3", "--version must be one of 0, 1, 2, got 3"),
     ],
 )
 def test_bad_options_are_one_line(

@@ -146,7 +146,7 @@ def test_benchmark_on_v1_scores_the_v1_pid_and_skips_v0_models(tmp_path: Path) -
 def test_benchmark_refuses_an_unknown_version(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["benchmark", "--version", "3", "--reduced", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
-    assert "--version must be 0 or 1, got 3" in err and len(err.strip().splitlines()) == 1
+    assert "--version must be one of 0, 1, 2, got 3" in err and len(err.strip().splitlines()) == 1
     assert not any(tmp_path.iterdir())
 
 

@@ -5,6 +5,8 @@ into temporary folders: ``evaluate``, the policy names it takes, the documented 
 
 from __future__ import annotations
 
+import math
+
 import importlib
 import json
 import subprocess
@@ -36,7 +38,8 @@ def test_evaluate_passive_writes_csv(tmp_path: Path, capsys: pytest.CaptureFixtu
     for row, run in zip(rows, expected, strict=True):
         assert row["policy"] == "passive"
         for key in ("rpm", "b0", *METRICS):
-            assert float(row[key]) == run[key]  # written at full precision
+            # written at full precision (NaN where a 0.3 s run has too few revolutions for the roughness)
+            assert float(row[key]) == run[key] or (math.isnan(float(row[key])) and math.isnan(run[key]))
         assert row["chatter"] == str(run["chatter"])
     out = capsys.readouterr().out
     assert "| passive | 4 |" in out

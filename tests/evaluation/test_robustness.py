@@ -82,8 +82,9 @@ def test_the_sets_are_the_issues() -> None:
     assert [v.name for v in ROBUSTNESS_V0] == list(EXPECTED)[:9]
     assert [v.name for v in ROBUSTNESS_V1] == [*EXPECTED, "null bias +-2 %"]
     assert robustness_variations(0) is ROBUSTNESS_V0 and robustness_variations(1) is ROBUSTNESS_V1
-    assert all(v.versions == (0, 1) for v in ROBUSTNESS_V0)
-    assert all(v.versions == (1,) for v in ROBUSTNESS_V1 if v.name in V1_ONLY)
+    assert all(v.versions == (0, 1, 2) for v in ROBUSTNESS_V0)
+    assert all(v.versions == (1, 2) for v in ROBUSTNESS_V1 if v.name in V1_ONLY)
+    assert robustness_variations(2) is ROBUSTNESS_V1  # the same machine
     assert [v.name for v in ROBUSTNESS_V1 if v.drawn] == ["null bias +-2 %"]
 
 
@@ -122,14 +123,14 @@ def test_latency_and_datasheet_figures_per_rig() -> None:
 
 def test_unknown_or_wrong_version_is_a_clear_error() -> None:
     valve_max = {v.name: v for v in ROBUSTNESS_V1}["valve at datasheet max"]
-    with pytest.raises(ValueError, match=r"rig version\(s\) \(1,\) only, got parameters of version 0"):
+    with pytest.raises(ValueError, match=r"rig version\(s\) \(1, 2\) only, got parameters of version 0"):
         valve_max.apply(P0)
     with pytest.raises(ValueError, match="versions must be a non-empty subset"):
-        PlantVariation("x", "y", scale=(("mech.k_b", 2.0),), versions=(2,))
+        PlantVariation("x", "y", scale=(("mech.k_b", 2.0),), versions=(3,))
     with pytest.raises(ValueError, match="version must be one of"):
-        robustness_variations(2)
+        robustness_variations(3)
     with pytest.raises(ValueError, match="version must be one of"):
-        held_out_protocol(2)
+        held_out_protocol(3)
     with pytest.raises(ValueError, match=r"do not exist on rig version 0"):
         evaluate_robustness(PassivePolicy(), TINY, variations=ROBUSTNESS_V1)  # refused before any run
     with pytest.raises(ValueError, match="not a numeric field"):
@@ -227,7 +228,7 @@ def test_evaluate_robustness_runs_every_variation_with_the_same_policy() -> None
     assert CountingPassive.built == 1 and policy.gain == 0.0  # one object, never rebuilt nor re-tuned
     assert policy.calls == (1 + len(ROBUSTNESS_V0)) * 400  # one batch of 400 steps per variation and the nominal
     assert res.nominal is not None
-    assert strip(res.nominal.runs) == evaluate(PassivePolicy(), TINY, name="passive").runs
+    assert nan_equal(strip(res.nominal.runs)) == nan_equal(evaluate(PassivePolicy(), TINY, name="passive").runs)
     rms = {name: [r["rms_um"] for r in e.runs] for name, e in res.results.items()}
     nominal = [r["rms_um"] for r in res.nominal.runs]
     for name, e in res.results.items():
@@ -245,7 +246,7 @@ def test_evaluate_robustness_runs_every_variation_with_the_same_policy() -> None
         name="passive",
         variation=lambda p: p.replace(mech=p.mech.replace(k_ws=1.2 * p.mech.k_ws)),
     )
-    assert strip(res.results["k_ws +20 %"].runs) == stiffer.runs
+    assert nan_equal(strip(res.results["k_ws +20 %"].runs)) == nan_equal(stiffer.runs)
     # the summary: per-variation rows, the worst, the mean over the variations
     s = res.summary()
     assert [r["variation"] for r in s["rows"]] == list(res.results)
@@ -290,7 +291,13 @@ def test_drawn_bias_reaches_each_run_in_the_protocols_order() -> None:
     for seed in proto.seeds:  # the same runs as the machine with that bias set by hand
         fixed = {c["b_ratio"]: w for c, w in zip(conds, want, strict=True) if c["seed"] == seed}
         direct = evaluate(PassivePolicy(), dataclasses.replace(proto, seeds=(seed,)), variation=set_bias(fixed, floor))
-        assert [r for r in mine if r["seed"] == seed] == direct.runs
+        assert nan_equal([r for r in mine if r["seed"] == seed]) == nan_equal(direct.runs)
+
+
+def nan_equal(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """``runs`` with NaN values as ``None``, so that two lists of runs compare equal when their NaNs sit in the
+    same places (a short test run's roughness is NaN: too few revolutions)."""
+    return [{k: None if isinstance(v, float) and math.isnan(v) else v for k, v in r.items()} for r in runs]
 
 
 def set_bias(by_ratio: dict[float, float], floor: float) -> Any:
