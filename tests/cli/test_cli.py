@@ -5,10 +5,9 @@ into temporary folders: ``evaluate``, the policy names it takes, the documented 
 
 from __future__ import annotations
 
-import math
-
 import importlib
 import json
+import math
 import subprocess
 import sys
 import tomllib
