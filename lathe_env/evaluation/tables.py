@@ -233,10 +233,18 @@ def protocol_text(proto: EvalProtocol, reduced: bool) -> str:
             else ", nominal machine: the same depths at every speed)"
         )
     )
+    if rig_for(proto.version).cutting_process:
+        seeds_what = "the cutting force's noise, the bar's material and the sensor noise"
+        quiet_what = "sensor noise and force noise"
+        no_cause = "the sensor and the force noise (a forced vibration, however large) do not"
+    else:
+        seeds_what = "sensor noise only: the passive runs do not depend on the seed"
+        quiet_what = "sensor noise"
+        no_cause = "sensor noise does not"
     return (
         f"**Protocol** ({which}; `lathe_env.evaluation`): every policy runs the same {n_runs} runs: spindle "
         f"speeds {_fmt_list(proto.rpm_grid)} rpm x widths of cut b0 = {_fmt_list(proto.b_ratios)} x {depth} x "
-        f"seeds {_fmt_list(proto.seeds)} (sensor noise only: the passive runs do not depend on the seed). "
+        f"seeds {_fmt_list(proto.seeds)} ({seeds_what}). "
         "Each run is one episode of "
         f"`lathe_env/Turning-v{proto.version}` physics at that condition, {proto.episode_s:g} s ({n_steps} control "
         f"steps at {p.sim.control_hz:g} Hz), started with `{proto.start!r}`"
@@ -247,7 +255,7 @@ def protocol_text(proto: EvalProtocol, reduced: bool) -> str:
         "**Metrics** per run, with v = d - d_eq the vibration of the workpiece relative to the tool about the "
         "static equilibrium of steady cutting; the table gives mean ± std over the runs:\n\n"
         f"- in steady state, over the last {proto.steady_window:g} s of each run: steady RMS, steady peak: RMS and "
-        "peak |v| [um] (`rms_um`, `peak_um`); quiet RMS: the same run's steady RMS without sensor noise, the "
+        f"peak |v| [um] (`rms_um`, `peak_um`); quiet RMS: the same run's steady RMS without {quiet_what}, the "
         "policy's noise floor is the steady RMS against it [um] (`rms_quiet_um`); u_rms, i_rms: RMS servovalve "
         "voltage [V] and coil current [% of the rated current] (`u_rms_V`, `i_rms_pct`);\n"
         "- of the transient after entry, over the whole run: entry peak: the largest |v| [um] (`entry_peak_um`); "
@@ -259,7 +267,7 @@ def protocol_text(proto: EvalProtocol, reduced: bool) -> str:
         f"- no chatter: runs without chatter [%]; chatter = the tool left the cut, or the damage limit ended the "
         f"run, or the quiet twin's vibration is sustained in the steady window at an RMS above {CHATTER_RMS_UM:g} "
         f"um: growing or steady, not decaying faster than {CHATTER_GROWTH:g} 1/s with 97.5 % confidence (a "
-        "saturated limit cycle is chatter too; sensor noise does not cause chatter, and below 1 um lives a "
+        f"saturated limit cycle is chatter too; {no_cause} cause chatter, and below 1 um lives a "
         "dead-band limit cycle);\n"
         "- RMS vs passive, RMS vs the best baseline: change of the mean steady RMS against the passive holder and "
         "against the model-based or PID baseline with the lower mean steady RMS [%].\n"
