@@ -54,8 +54,7 @@ def _version_pair(b: Budget, new: int, ref: int, label: str, target: float) -> l
     n = VEC_TARGET_N
     n_steps = min(b.vec_max_steps, max(b.vec_min_steps, b.vec_env_steps // n))
     vecs = [
-        gym.make_vec(f"lathe_env/Turning-v{v}", num_envs=n, vectorization_mode="vector_entry_point")
-        for v in (new, ref)
+        gym.make_vec(f"lathe_env/Turning-v{v}", num_envs=n, vectorization_mode="vector_entry_point") for v in (new, ref)
     ]
     an = np.zeros((n, 1), np.float32)
     for venv in vecs:

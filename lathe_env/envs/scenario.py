@@ -94,17 +94,19 @@ class Scenario:
                 self.conditions[e]["position"] = position
             elif at_position is not None:
                 self.conditions[e]["position"] = at_position
-        self.material[e] = None
-        if self._process and p.cut.hardness_sigma > 0:
-            # the bar's material, one bar per episode: its strength where the tool cuts
-            self.material[e] = material = HardnessProfile.draw(p, rng)
-            self._traverse_base[e] = p  # a traverse's bins take the material of their own positions
-            x = self.conditions[e].get("position", DEFAULT_POSITION)
-            self.conditions[e]["kc_factor"] = material.factor(x)
-            p = material.apply(p, x)
         if cfg.randomize is not None or p is not self.params[e]:
             self.params[e] = p
             self.core.set_params(e, p)
+        self.material[e] = None
+        if self._process and p.cut.hardness_sigma > 0:
+            # the bar's material, one bar per episode: its strength where the tool cuts (a factor on the force in
+            # the core, the parameters nominal, as the machine's programme knows them)
+            self.material[e] = material = HardnessProfile.draw(p, rng)
+            x = self.conditions[e].get("position", DEFAULT_POSITION)
+            self.conditions[e]["kc_factor"] = material.factor(x)
+            self.core.set_kc_factor(e, material.factor(x))
+        elif self._process:
+            self.core.set_kc_factor(e, 1.0)
         # without a position, the parameters' own workpiece values: the defaults are the bar's at DEFAULT_POSITION
         self.position[e] = self.conditions[e].get("position", DEFAULT_POSITION)
         if cfg.traverse:
@@ -118,7 +120,7 @@ class Scenario:
         The bins' plants are ``bar_at(p, bin centre)`` of the episode's parameters ``p`` with the episode's own
         factors on ``m_w``, ``k_ws``, ``h_ws`` kept (a randomised episode's modal spread: 1 otherwise).
         """
-        p = self.params[e] if self.material[e] is None else self._traverse_base[e]
+        p = self.params[e]
         x0 = float(self.position[e])
         ref = bar_at(p, x0).mech
         m = p.mech
@@ -138,10 +140,10 @@ class Scenario:
         f = self._traverse_factor[e]
         mech = at.mech.replace(m_w=at.mech.m_w * f[0], k_ws=at.mech.k_ws * f[1], h_ws=at.mech.h_ws * f[2])
         q = at.replace(mech=mech)
+        self.params[e] = q
         material = self.material[e]
         if material is not None:
-            q = material.apply(q, centre)
-        self.params[e] = q
+            self.core.set_kc_factor(e, material.factor(centre))  # (applied by set_params below)
         self.core.set_params(e, q)  # the state is physical: it carries over; the equilibrium is the new plant's
         self.d_eq[e] = float(self.core.d_eq(e))
 

@@ -21,7 +21,8 @@ from lathe_env.params import TurningParams
 from lathe_env.plant import kernel
 from lathe_env.plant.columns import COMMON_COLUMNS, OUT, out_columns
 from lathe_env.plant.maps import KERNEL_SCALARS, Discretisation, discretise
-from lathe_env.plant.process import ForceNoise
+from lathe_env.plant.normals import seed_state, standard_normal
+from lathe_env.plant.process import sampled_sigma
 from lathe_env.plant.rigs import plant_for, rig_for
 from lathe_env.plant.rules import Plant
 
@@ -74,6 +75,7 @@ class TurningCore:
     dims: tuple[int, ...]
     core_dims: tuple[int, ...]
     ext: tuple[int, ...]
+    proc: tuple[int, ...]
     x: FloatArray
     F: FloatArray
     w_in: FloatArray
@@ -94,11 +96,8 @@ class TurningCore:
     play: FloatArray
     u: FloatArray
     out: FloatArray
-    eps: FloatArray
-    h: FloatArray
-    fk: FloatArray
-    xi: FloatArray
-    xi_at: IntArray
+    proc_state: FloatArray
+    rng: NDArray[np.uint64]
 
     def __init__(
         self,
@@ -150,11 +149,9 @@ class TurningCore:
         # the row dimension padded to a multiple of 4 (the kernel's blocks of four rows then load aligned vectors:
         # 14 rows unpadded ran 8 % slower, measured); the padding stays zero
         npad = -(-ns // 4) * 4
-        #: the cutting process of rig version 2 (its force noise's white numbers: one generator per env, seeded
-        #: by :meth:`seed_force_noise`; by default env ``e``'s seed is ``e``); ``None`` for the linear cut
-        self.force_noise = (
-            ForceNoise(N, 2 * max(q.sim.substeps for q in plist)) if rig_for(plist[0]).cutting_process else None
-        )
+        #: the cutting process of rig version 2: the force noise's normal numbers, one stream per env (seeded by
+        #: :meth:`seed_force_noise`; by default env ``e``'s seed is ``e``); ``False``: the linear cut
+        self.has_process = rig_for(plist[0]).cutting_process
         # the kernel's arrays, each also this core's attribute of the same name (_bind); set_params fills the
         # per-env maps, probes, limits and scalars, reset the state
         self._bind(
@@ -162,6 +159,7 @@ class TurningCore:
                 dims=(0,) * ns,
                 core_dims=(0,) * (ns if plant.n_core is None else plant.n_core),
                 ext=(0,) if ext else (),
+                proc=(0,) if self.has_process else (),
                 x=np.zeros((N, ns)),
                 F=np.zeros(N),
                 w_in=np.zeros(N),
@@ -184,14 +182,13 @@ class TurningCore:
                 play=np.zeros(N),
                 u=np.zeros(N),
                 out=np.zeros((N, len(out_columns(plant, plist[0])))),
-                eps=np.zeros(N),
-                h=np.zeros(N),
-                fk=np.zeros(N),
-                xi=self.force_noise.block if self.force_noise is not None else np.zeros((N, 0)),
-                xi_at=np.zeros(1, dtype=np.int64),
+                proc_state=np.zeros((N, len(kernel.PROC_STATE))),
+                rng=np.array([seed_state(e) for e in range(N)], dtype=np.uint64),
             )
         )
         self.x_eq = np.zeros((N, ns))
+        #: each env's material factor on the cutting force (rig version 2, :meth:`set_kc_factor`; 1: nominal)
+        self.kc_factor = np.ones(N)
         #: commands waiting for the DAC, oldest first (n, latency_steps) [V]
         self.pending = np.zeros((N, max(q.sim.latency_steps for q in plist)))
         self._latency = np.array([q.sim.latency_steps for q in plist], dtype=np.int64)
@@ -199,6 +196,11 @@ class TurningCore:
         self.params: list[TurningParams] = list(plist)
         for e, pe in enumerate(plist):
             self.set_params(e, pe)
+
+    @property
+    def eps(self) -> FloatArray:
+        """The cutting force's random variation now [1], (n,) (rig version 2; zeros without the process): a view."""
+        return self.proc_state[:, kernel.PROC_STATE.eps]
 
     @property
     def u_max(self) -> FloatArray:
@@ -231,11 +233,6 @@ class TurningCore:
                 f"env {e} runs a bar of {self.params[e].bar.n_modes} mode(s); parameters with bar.n_modes = "
                 f"{p.bar.n_modes} need a batch of their own"
             )
-        if self.force_noise is not None and 2 * p.sim.substeps > self.force_noise.width:
-            raise ValueError(
-                f"sim.substeps = {p.sim.substeps} is more than this batch of the cutting process was built for "
-                f"({self.force_noise.width // 2}): build the core with these parameters"
-            )
         if p.sim.latency_steps > self.pending.shape[1]:
             grown = np.zeros((self.n_envs, p.sim.latency_steps))
             grown[:, : self.pending.shape[1]] = self.pending
@@ -263,6 +260,8 @@ class TurningCore:
         self.lim_hi[e] = disc.limit_hi
         self.pars[e] = disc.scalars
         self.x_eq[e] = disc.x_eq
+        if self.kc_factor[e] != 1.0:
+            self._apply_kc_factor(e)
         need = int(disc.scalars["delay_n"]) + 4
         if need > self.buf.shape[1]:
             # Grow the ring buffer for everybody (rare: a slower spindle than seen so far); keep each env's history.
@@ -271,6 +270,30 @@ class TurningCore:
                 new[i] = self._unrolled_history(i, need)
             self._bind(self.arrays._replace(buf=new))
             self.k[:] = need - 1
+
+    def set_kc_factor(self, e: int, factor: float) -> None:
+        """The material of env ``e``'s bar where the tool cuts: the cutting force (the Kienzle law, or the linear
+        law's ``k_s``) times ``factor`` (rig version 2, :class:`lathe_env.plant.process.HardnessProfile`), and the
+        static equilibrium with it; kept through :meth:`set_params` until set again. The tangent map stays the
+        nominal parameters' (a bar's factor is within a few per cent): the difference is part of the force's rest
+        beyond the tangent, as the random variation is, so a new factor costs no new discretisation."""
+        if not self.has_process:
+            raise ValueError("a material factor needs the cutting process of rig version 2")
+        if not (math.isfinite(factor) and factor > 0):
+            raise ValueError(f"the material factor must be finite and > 0, got {factor!r}")
+        self.kc_factor[e] = factor
+        disc = self.discretisation(self.params[e])
+        self.pars[e] = disc.scalars
+        self.x_eq[e] = disc.x_eq
+        self._apply_kc_factor(e)
+
+    def _apply_kc_factor(self, e: int) -> None:
+        """Scale env ``e``'s noise-free force law and static equilibrium (fresh from its discretisation) by its
+        material factor: the equilibrium is linear in the static force (valve closed)."""
+        f = float(self.kc_factor[e])
+        for name in ("kz_b", "kz_f0", "d_eq"):
+            self.pars[e][name] *= f
+        self.x_eq[e] *= f
 
     def _set_input_rows(self, e: int, r: int, m: Any) -> None:
         """Env ``e``'s six input rows from row ``r`` on (:data:`lathe_env.plant.kernel.MAP_ROWS`), from the maps
@@ -337,20 +360,21 @@ class TurningCore:
         self.F[e] = pe["kc"] * max(0.0, pe["a0"] - d + s_del)
         self.w_in[e] = pe["kc"] * (pe["a0"] + s_del)
         self.buf[e, self.k[e] % L] = min(d, s_del + pe["a0"])
-        if self.force_noise is not None:
-            # the process starts in its stationary state: eps ~ N(0, sigma^2), then the episode's white numbers
-            self.eps[e] = self.params[e].cut.force_sigma * self.force_noise.normal(e)
-            self.force_noise.restart(e)
+        if self.has_process:
+            # the process starts in its stationary state: eps ~ N(0, s^2), the first number of the env's stream
+            one = np.empty(1)
+            standard_normal(self.rng, e, one)
+            eps = sampled_sigma(self.params[e]) * float(one[0])
             chip = pe["a0"] - d + s_del
-            self.h[e] = chip
-            self.fk[e] = pe["kz_b"] * chip ** pe["kz_e"] if chip > 0.0 else 0.0
-            self.F[e] = (1.0 + self.eps[e]) * self.fk[e]
+            fk = pe["kz_b"] * chip ** pe["kz_e"] if chip > 0.0 else 0.0
+            self.proc_state[e] = (eps, chip, fk)
+            self.F[e] = (1.0 + eps) * fk
 
     def seed_force_noise(self, e: int, seed: int | np.random.SeedSequence) -> None:
-        """Seed env ``e``'s force noise (the cutting process of rig version 2; a no-op without it). Call before
-        :meth:`reset`: the episode's numbers are drawn from this generator from the reset on."""
-        if self.force_noise is not None:
-            self.force_noise.seed(e, seed)
+        """Seed env ``e``'s force noise (the cutting process of rig version 2; a no-op without it): its stream of
+        normal numbers starts afresh (:func:`lathe_env.plant.normals.seed_state`). Call before :meth:`reset`."""
+        if self.has_process:
+            self.rng[e] = seed_state(seed)
 
     def probe(self, name: str, e: int) -> float:
         """The plant's probe ``name`` (a sensor signal or force, e.g. ``"a_w"``) of env ``e`` now."""
@@ -392,8 +416,6 @@ class TurningCore:
             raise ValueError(f"u must have shape ({n},), got {u_in.shape}")
         if self.pending.shape[1]:
             u_in = self._delay(u_in)
-        if self.force_noise is not None:
-            self.xi_at[0] = self.force_noise.take()
         args = (self.arrays, u_in)  # the arrays are fixed; only the voltages change per call
         if self.parallel is False or (self.parallel is None and n < PARALLEL_MIN_ENVS):
             self._kernel(0, args)(*args)

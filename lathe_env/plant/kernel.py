@@ -14,6 +14,10 @@ Per sub-step ``h`` of each env (:mod:`lathe_env.plant.maps` derives the maps):
    :class:`~lathe_env.plant.rules.EndStop`), then the spool command from the coil current's sub-step mean
    (null bias, play, dead band; held over the sub-step) and the contact block from the stroke (free or on a stop);
 2. the in-cut trial ``y = Phi_c x + g_uc u + g_w0 w_0 + g_wm w_m + g_w1 w_1`` with ``w = k_c (a0 + s(t - tau))``;
+   with the cutting process of rig version 2 (``proc``, :mod:`lathe_env.plant.process`) each ``w`` also carries
+   the force beyond the tangent map, ``(1 + eps) F_K(h_0) - k_c h_0``, the force noise ``eps`` advanced by one
+   normal number of the env's stream (:mod:`lathe_env.plant.normals`) and the chip ``h_0`` of the sub-step's
+   start, and the cut's force at the end is the Kienzle law's ``(1 + eps) F_K(h)``;
 3. the contact: the chip ``a0 - d + s(t - tau)`` at the end of the trial; where it is not positive, the step is
    redone on the passive map with the force ramping to zero, ``y = Phi x + g_u u + (g_0 - g_1) F``;
 4. the plant's limits (:class:`~lathe_env.plant.rules.Clamp`, in order);
@@ -39,10 +43,13 @@ import numba.core.config
 import numpy as np
 from numpy.typing import NDArray
 
+from lathe_env.plant.normals import normal
+
 __all__ = [
     "BASE_COLUMNS",
     "EXT_ROWS",
     "MAP_ROWS",
+    "PROC_STATE",
     "KernelArrays",
     "compile_kernel",
     "delay_commands",
@@ -95,6 +102,10 @@ class KernelArrays(NamedTuple):
     core_dims: tuple[int, ...]
     #: ``(0,)`` for a plant with nonlinear stages (a valve input stage, end stops), ``()`` without
     ext: tuple[int, ...]
+    #: ``(0,)`` for the cutting process of rig version 2 (:mod:`lathe_env.plant.process`), ``()`` for the linear,
+    #: deterministic cut, which then compiles to the code it ran before the process existed (a run-time flag cost
+    #: v1 4-10 %, measured)
+    proc: tuple[int, ...]
     x: FloatArray  #: (n, n_states) state [SI units of each state]
     F: FloatArray  #: (n,) cutting force at the current time [N]
     w_in: FloatArray  #: (n,) the in-cut input ``k_c (a0 + s(t - tau))`` now [N]
@@ -104,11 +115,12 @@ class KernelArrays(NamedTuple):
     play: FloatArray  #: (n,) the valve's play state: the spool command before the dead band [fraction of rated]
     u: FloatArray  #: (n,) the voltage applied in the last step: the command clipped to ``+-u_max`` [V]
     out: FloatArray  #: (n, n_columns) the last step's output (module docstring)
-    eps: FloatArray  #: (n,) the force's random variation now [1]
-    h: FloatArray  #: (n,) the chip thickness now [m] (negative out of the cut)
-    fk: FloatArray  #: (n,) the noise-free force of that chip, F_K(max(h, 0)) [N]
-    # the cutting process of rig version 2 (above, its state; below, its white numbers): on where ``xi`` has
-    # columns (the linear cut's ``xi`` is (n, 0) and these arrays go unread). The fields below are read only.
+    #: (n, 3) the process's state now (:data:`PROC_STATE`): the force's random variation [1], the chip thickness
+    #: [m] (negative out of the cut), the noise-free force of that chip ``F_K(max(h, 0))`` [N]
+    proc_state: FloatArray
+    #: (n,) the state of each env's stream of normal numbers, the force noise's (:mod:`lathe_env.plant.normals`)
+    rng: NDArray[np.uint64]
+    # the fields above the kernel writes (the process's two unread on the linear cut), those below it only reads
     #: (n, n_maps, n_states, n_pad) the sub-step maps, transposed, rows padded to a multiple of 4 with zeros:
     #: out of cut and in cut (``2 b``, ``2 b + 1`` for contact block ``b`` of a plant with nonlinear stages)
     PhiT: FloatArray
@@ -122,12 +134,15 @@ class KernelArrays(NamedTuple):
     d_states: IntArray  #: (2,) the states whose difference is the relative displacement d [m]
     ext_idx: IntArray  #: (3,) the valve's source state, the end stop's two states (:data:`EXT_SOURCE`, ...)
     pars: NDArray[np.void]  #: (n,) records of :data:`lathe_env.plant.maps.KERNEL_SCALARS`
-    xi: FloatArray  #: (n, steps x width) standard normal numbers (:class:`lathe_env.plant.process.ForceNoise`)
-    xi_at: IntArray  #: (1,) the column of this control step's numbers in ``xi``
 
+
+#: The columns of :attr:`KernelArrays.proc_state` (one array, not three: the compiled entry point unboxes every
+#: array of every call, 60 ns each, a tenth of a single env's step for these, measured)
+_ProcState = namedtuple("_ProcState", "eps h fk")
+PROC_STATE = _ProcState(0, 1, 2)
 
 #: The leading fields of :class:`KernelArrays` that are tuples of sizes rather than arrays (:func:`step_parallel`)
-N_SIZE_FIELDS = 3
+N_SIZE_FIELDS = 4
 
 
 @numba.njit(cache=True, inline="always")
@@ -294,11 +309,11 @@ def _step_env(e: int, a: KernelArrays, u_in: FloatArray, y: FloatArray) -> None:
     PhiT, G, probe_C, probe_D = a.PhiT, a.G, a.probe_C, a.probe_D
     lim_state, lim_rate, lim_lo, lim_hi = a.lim_state, a.lim_rate, a.lim_lo, a.lim_hi
     d_states, ext_idx, pars, play, u_out, out = a.d_states, a.ext_idx, a.pars, a.play, a.u, a.out
-    eps_a, h_a, fk_a, xi, xi_at = a.eps, a.h, a.fk, a.xi, a.xi_at
+    ps, rng = a.proc_state, a.rng
     n = len(a.dims)  # a compile-time constant (module docstring)
     nc = len(a.core_dims)
     has_ext = len(a.ext) > 0
-    has_proc = xi.shape[1] > 0
+    has_proc = len(a.proc) > 0
     L = buf.shape[1]
     pe = pars[e]
     kc = pe.kc
@@ -349,14 +364,17 @@ def _step_env(e: int, a: KernelArrays, u_in: FloatArray, y: FloatArray) -> None:
     kz_e = pe.kz_e
     ou_phi = pe.ou_phi
     ou_q = pe.ou_q
-    ep = eps_a[e]
-    hs = h_a[e]
-    fb = fk_a[e]
-    xo = xi_at[0]
-    f0 = 0.0
-    fm = 0.0
-    f1 = 0.0
-    for i in range(nsub):
+    kz_f0 = pe.kz_f0
+    inv_a0 = 1.0 / a0 if a0 > 0.0 else 0.0
+    bc1 = kz_e  # the binomial coefficients C(e, k) of the series of (1 + y)^e
+    bc2 = bc1 * (kz_e - 1.0) / 2.0
+    bc3 = bc2 * (kz_e - 2.0) / 3.0
+    bc4 = bc3 * (kz_e - 3.0) / 4.0
+    bc5 = bc4 * (kz_e - 4.0) / 5.0
+    ep = ps[e, PROC_STATE.eps]
+    hs = ps[e, PROC_STATE.h]
+    fb = ps[e, PROC_STATE.fk]
+    for _ in range(nsub):
         # k is kept as a ring-buffer index in [0, L) (wrapped here, not by a modulo)
         j = k[e] + 1
         if j >= L:
@@ -365,15 +383,17 @@ def _step_env(e: int, a: KernelArrays, u_in: FloatArray, y: FloatArray) -> None:
         w1 = kc * (a0 + s_del)
         wm = kc * (a0 + _interp(buf, e, j, mn, mw))
         if has_proc:
-            # eps exact at the middle and the end (half-sub-step recursion); the force beyond the tangent,
+            # eps at the end of the sub-step (the exact recursion), linear between; the force beyond the tangent,
             # (1 + eps) F_K(h0) - k_c h0, with the chip h0 of the sub-step's start (0 out of the cut)
-            em = ou_phi * ep + ou_q * xi[e, xo + 2 * i]
-            e1 = ou_phi * em + ou_q * xi[e, xo + 2 * i + 1]
-            lin = kc * hs if hs > 0.0 else 0.0
-            f0 = (1.0 + ep) * fb - lin
-            fm = (1.0 + em) * fb - lin
-            f1 = (1.0 + e1) * fb - lin
+            e1 = ou_phi * ep + ou_q * normal(rng, e)
+            em = 0.5 * (ep + e1)
+            rest = fb - (kc * hs if hs > 0.0 else 0.0)
+            w0x = wk + (rest + ep * fb)
+            wmx = wm + (rest + em * fb)
+            w1x = w1 + (rest + e1 * fb)
             ep = e1
+        else:
+            w0x, wmx, w1x = wk, wm, w1
         if has_ext:
             # the valve's input stage: m = mean coil current over the sub-step / rated + null bias; play; dead band
             mi = (v_alpha * x[e, src] + v_beta_u) * v_inv + v_bias
@@ -399,22 +419,31 @@ def _step_env(e: int, a: KernelArrays, u_in: FloatArray, y: FloatArray) -> None:
             # for both contact blocks: a branch between two inlined maps ran the sub-step 1.7 x slower, measured.)
             rb = blk * N_EXT_ROWS
             _apply_map_pairs(
-                PhiT, G, e, 2 * blk + 1, x, y, n, nc, rb + EXT_ROWS.gcmd_c, cmd, rb + EXT_ROWS.gw0, wk + f0,
-                rb + EXT_ROWS.gwm, wm + fm, rb + EXT_ROWS.gw1, w1 + f1,
+                PhiT, G, e, 2 * blk + 1, x, y, n, nc, rb + EXT_ROWS.gcmd_c, cmd, rb + EXT_ROWS.gw0, w0x,
+                rb + EXT_ROWS.gwm, wmx, rb + EXT_ROWS.gw1, w1x,
             )  # fmt: skip
             y[src] += gu_src
             y[sa] += shift
         else:
             # in-cut trial: exact map with the cutting stiffness inside, w quadratic across the sub-step
             _apply_map(
-                PhiT, G, e, 1, x, y, n, nc, MAP_ROWS.guc, ue, MAP_ROWS.gw0, wk + f0, MAP_ROWS.gwm, wm + fm,
-                MAP_ROWS.gw1, w1 + f1,
-            )  # fmt: skip
+                PhiT, G, e, 1, x, y, n, nc, MAP_ROWS.guc, ue, MAP_ROWS.gw0, w0x, MAP_ROWS.gwm, wmx, MAP_ROWS.gw1, w1x
+            )
         chip = a0 - (y[dp] - y[dm]) + s_del
         in_cut = chip > 0.0 and kc > 0.0
         if in_cut:
             if has_proc:
-                fb = kz_b * chip if kz_e == 1.0 else kz_b * chip**kz_e
+                if kz_e == 1.0:
+                    fb = kz_b * chip
+                else:
+                    # F_K(h) = F_K(a0) (1 + y)^e, y = h / a0 - 1: within 2 % of the nominal chip (every stable
+                    # cut) its binomial series to y^5 (relative error below 1e-12), a power only beyond (chatter):
+                    # the power was a fifth of the sub-step's time (measured)
+                    yk = chip * inv_a0 - 1.0
+                    if -0.02 < yk < 0.02:
+                        fb = kz_f0 * (1.0 + yk * (bc1 + yk * (bc2 + yk * (bc3 + yk * (bc4 + yk * bc5)))))
+                    else:
+                        fb = kz_b * chip**kz_e
                 Fn = (1.0 + ep) * fb
             else:
                 Fn = kc * chip
@@ -471,9 +500,9 @@ def _step_env(e: int, a: KernelArrays, u_in: FloatArray, y: FloatArray) -> None:
     if has_ext:
         play[e] = yp
     if has_proc:
-        eps_a[e] = ep
-        h_a[e] = hs
-        fk_a[e] = fb
+        ps[e, PROC_STATE.eps] = ep
+        ps[e, PROC_STATE.h] = hs
+        ps[e, PROC_STATE.fk] = fb
     t[e] += nsub * pe.dt
     out[e, BASE_COLUMNS.d] = d
     out[e, BASE_COLUMNS.F_mp] = Fk
@@ -512,12 +541,12 @@ def step_parallel(a: KernelArrays, u_in: FloatArray) -> None:
     # would be a second level, which it rejects. So the sizes go in as tuples of their own and the rest of ``a``
     # as one tuple of arrays, nothing of ``a`` itself is read in the loop, and ``a`` is put together again
     # inside it (free: the same values)
-    dims, core_dims, ext, arrays = a.dims, a.core_dims, a.ext, a[N_SIZE_FIELDS:]
+    dims, core_dims, ext, proc, arrays = a.dims, a.core_dims, a.ext, a.proc, a[N_SIZE_FIELDS:]
     n_envs, n_pad = a.x.shape[0], a.PhiT.shape[3]
     for e in numba.prange(n_envs):
         y = np.zeros(n_pad)
         # (mypy cannot type a slice of a namedtuple field by field; the fields are in order, by construction)
-        _step_env_call(e, KernelArrays(dims, core_dims, ext, *arrays), u_in, y)  # type: ignore[arg-type]
+        _step_env_call(e, KernelArrays(dims, core_dims, ext, proc, *arrays), u_in, y)  # type: ignore[arg-type]
 
 
 @contextlib.contextmanager

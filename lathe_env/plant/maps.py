@@ -68,10 +68,11 @@ KERNEL_SCALARS = np.dtype(
         ("v_gu", "f8"),  # the voltage's sub-step map, which touches the source alone [A/V]
         # the end stops (plants with an EndStop): |x[a] - x[b]| <= st_limit [m]
         ("st_limit", "f8"),
-        # the cutting process of rig version 2 (lathe_env.plant.process): F_K(h) = kz_b h^kz_e and the force
-        # noise's recursion over half a sub-step, eps' = ou_phi eps + ou_q xi
+        # the cutting process of rig version 2 (lathe_env.plant.process): F_K(h) = kz_b h^kz_e (kz_f0 = F_K(a0))
+        # and the force noise's recursion over a sub-step, eps' = ou_phi eps + ou_q xi
         ("kz_b", "f8"),
         ("kz_e", "f8"),
+        ("kz_f0", "f8"),
         ("ou_phi", "f8"),
         ("ou_q", "f8"),
     ]

@@ -15,15 +15,19 @@ Force (``h = a0 - d(t) + s(t - tau)`` the chip thickness, :class:`lathe_env.para
 * ``eps`` is an Ornstein-Uhlenbeck process (a first-order shaping filter driven by white noise), standard deviation
   ``sigma = cut.force_sigma``, corner ``w_c = 2 pi cut.force_corner_hz``: autocovariance ``sigma^2 e^{-w_c |t|}``,
   two-sided spectrum ``S_eps(w) = sigma^2 w_c / (pi (w^2 + w_c^2))`` [1 / (rad/s)] (:func:`force_noise_psd` is
-  that of ``F0 eps``). It is sampled
-  *exactly* at every half sub-step, ``eps[j+1] = phi eps[j] + sigma sqrt(1 - phi^2) xi[j]``, ``phi = e^{-w_c h / 2}``,
-  ``xi`` standard normal, and held quadratic between (the kernel's hold of the cutting input): at the default 2 kHz
-  corner and 20 kHz sub-steps the low-frequency spectrum of that sampled signal is the continuous one's to 1 %.
-  The white numbers come from one generator per env (:class:`ForceNoise`), seeded by the environment's RNG, so
-  a run reproduces whatever else shares its batch.
+  that of ``F0 eps``). It is sampled exactly at the sub-steps, ``eps[j+1] = phi eps[j] + s sqrt(1 - phi^2)
+  xi[j]``, ``phi = e^{-w_c h}``, ``xi`` standard normal, and held linear between (the kernel's hold of the
+  cutting input). The integral of that signal over many sub-steps, what the structure responds to, has the
+  low-frequency spectrum ``s^2 x coth(x) / (pi w_c)``, ``x = w_c h / 2``, so the samples' standard deviation is
+  ``s = sigma / sqrt(x coth x)`` (:func:`sampled_sigma`: 0.984 sigma at the 2 kHz corner and 20 kHz sub-steps)
+  and the spectrum is the continuous one's in the structure's band (to (w h)^2 / 12, 1 % at the tool's 1.1 kHz).
+  The white numbers come from one stream per env inside the kernel (:mod:`lathe_env.plant.normals`), seeded
+  by the environment's RNG, so a run reproduces whatever else shares its batch.
 * The material: ``kc11 (1 + eta(x))``, ``eta`` a smooth random field along the bar (:class:`HardnessProfile`),
-  drawn per episode by the environment. It changes the parameters themselves (the static force, the tangent, the
-  lobes), so it is applied where they are made: at the episode's position and at each bin of a traverse.
+  drawn per episode by the environment and set on the core at the episode's position and at each bin of a
+  traverse (:meth:`lathe_env.plant.core.TurningCore.set_kc_factor`): the force law and the static equilibrium
+  scale with it; the tangent map stays the nominal one, so the few per cent are part of the force's rest, as the
+  noise is, and a bar costs no new discretisation.
 
 Sources of the defaults: :data:`lathe_env.params.V2_FORCE_SIGMA` and its neighbours.
 """
@@ -39,21 +43,16 @@ from numpy.typing import ArrayLike, NDArray
 from lathe_env.params import KIENZLE_H_REF, TurningParams
 
 __all__ = [
-    "ForceNoise",
     "HardnessProfile",
     "cutting_force",
     "force_noise_psd",
     "force_noise_std",
     "process_scalars",
+    "sampled_sigma",
 ]
 
 FloatArray = NDArray[np.float64]
 
-#: Control steps of white numbers a :class:`ForceNoise` draws at once per env (16 bytes per sub-step: 40 kB an env).
-NOISE_BLOCK_STEPS = 128
-#: Steps of the material factor ``1 + eta`` [1]: discretisations are cached per parameter set, so the factor is
-#: rounded to these steps (0.25 %: a twentieth of the 5 % force noise) and a few dozen sets cover every episode.
-HARDNESS_STEP = 0.0025
 #: Cosine components of a :class:`HardnessProfile` (spectral sampling of a Gaussian covariance).
 HARDNESS_MODES = 16
 
@@ -84,57 +83,31 @@ def force_noise_psd(params: TurningParams, omega: ArrayLike) -> FloatArray:
     return np.asarray(force_noise_std(params) ** 2 * wc / (math.pi * (w**2 + wc**2)))
 
 
+def sampled_sigma(params: TurningParams) -> float:
+    r"""Standard deviation of the force noise's samples at the sub-steps [1] (module docstring): ``sigma /
+    sqrt(x coth x)``, ``x = w_c h / 2``, so that the spectrum the structure sees, that of the samples held linear
+    between, is the continuous process's at low frequency (at the default ``x = 0.314``: 0.984 sigma)."""
+    c = params.cut
+    x = math.pi * c.force_corner_hz * params.sim.dt
+    return c.force_sigma / math.sqrt(x / math.tanh(x)) if x > 0 else c.force_sigma
+
+
 def process_scalars(params: TurningParams) -> dict[str, float]:
-    """The kernel's scalars of the process (:data:`lathe_env.plant.maps.KERNEL_SCALARS`): ``F_K(h) = kz_b h^kz_e``
-    and the half-sub-step recursion of ``eps`` (module docstring)."""
+    """The kernel's scalars of the process (:data:`lathe_env.plant.maps.KERNEL_SCALARS`): ``F_K(h) = kz_b h^kz_e``,
+    ``kz_f0 = F_K(a0)``, and the sub-step recursion of ``eps`` (module docstring)."""
     c = params.cut
     if c.force_law == "linear":
         kz_b, kz_e = c.b0 * c.k_s, 1.0
     else:
         kz_b, kz_e = c.b0 * c.kc11 * KIENZLE_H_REF**c.mc, 1.0 - c.mc
-    phi = math.exp(-2.0 * math.pi * c.force_corner_hz * params.sim.dt / 2.0)
-    return {"kz_b": kz_b, "kz_e": kz_e, "ou_phi": phi, "ou_q": c.force_sigma * math.sqrt(1.0 - phi * phi)}
-
-
-class ForceNoise:
-    """The white numbers of the force noise of ``n`` envs: one generator per env, drawn a block of
-    :data:`NOISE_BLOCK_STEPS` control steps at a time (``width`` numbers a step: two per sub-step) into
-    ``block`` (n, steps x width), which the kernel reads from column ``offset`` on.
-
-    Each env reads its own generator's numbers in order, whenever its resets and the block's refills happen, so
-    its force noise depends on its seed alone (a batch of one and a batch of 256 give it the same run)."""
-
-    def __init__(self, n: int, width: int) -> None:
-        self.width = width
-        self.steps = NOISE_BLOCK_STEPS
-        self.block = np.zeros((n, self.steps * width))
-        self.gens = [np.random.default_rng(e) for e in range(n)]
-        self.cursor = self.steps  # every number used: the first step draws the block
-
-    def seed(self, e: int, seed: int | np.random.SeedSequence) -> None:
-        """Give env ``e`` a fresh generator; its numbers are drawn from it from the next :meth:`restart` (a
-        reset) on."""
-        self.gens[e] = np.random.default_rng(seed)
-
-    def restart(self, e: int) -> None:
-        """Redraw env ``e``'s numbers not yet read (a reset: its episode reads on from its generator)."""
-        if self.cursor < self.steps:
-            self.gens[e].standard_normal(out=self.block[e, self.cursor * self.width :])
-
-    def normal(self, e: int) -> float:
-        """One standard normal number from env ``e``'s generator (its numbers in the block stay as they are: a
-        reset draws this first, then :meth:`restart`)."""
-        return float(self.gens[e].standard_normal())
-
-    def take(self) -> int:
-        """The column of this control step's numbers (drawing a new block when the old one is used up)."""
-        if self.cursor >= self.steps:
-            for e, g in enumerate(self.gens):
-                g.standard_normal(out=self.block[e])
-            self.cursor = 0
-        off = self.cursor * self.width
-        self.cursor += 1
-        return off
+    phi = math.exp(-2.0 * math.pi * c.force_corner_hz * params.sim.dt)
+    return {
+        "kz_b": kz_b,
+        "kz_e": kz_e,
+        "kz_f0": kz_b * c.a0**kz_e,
+        "ou_phi": phi,
+        "ou_q": sampled_sigma(params) * math.sqrt(1.0 - phi * phi),
+    }
 
 
 @dataclass(frozen=True)
@@ -163,16 +136,5 @@ class HardnessProfile:
         return np.asarray(self.sigma * math.sqrt(2.0 / len(self.kappa)) * terms.sum(axis=-1))
 
     def factor(self, x: float) -> float:
-        """``1 + eta(x)`` rounded to :data:`HARDNESS_STEP` [1]."""
-        return 1.0 + round(float(self.eta(x)) / HARDNESS_STEP) * HARDNESS_STEP
-
-    def apply(self, params: TurningParams, x: float) -> TurningParams:
-        """``params`` with the bar's material at ``x``: ``kc11`` (``k_s`` of the linear law) times
-        :meth:`factor` (unchanged where the field is 0)."""
-        if self.sigma == 0.0:
-            return params
-        factor = self.factor(x)
-        c = params.cut
-        if c.force_law == "linear":
-            return params.replace(cut=c.replace(k_s=c.k_s * factor))
-        return params.replace(cut=c.replace(kc11=c.kc11 * factor))
+        """The material factor ``1 + eta(x)`` on the cutting force at ``x`` [m from the tailstock end] [1]."""
+        return 1.0 + float(self.eta(x))

@@ -9,6 +9,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import lathe_env
+from lathe_env.plant.core import TurningCore
 from lathe_env.plant.turning import static_equilibrium
 from lathe_env.workpiece import DEFAULT_POSITION
 
@@ -60,20 +61,34 @@ def test_the_batch_gives_each_env_its_own_episode() -> None:
 
 
 def test_the_material_and_the_surface() -> None:
-    """The reset reports the bar's kc1.1 factor where the tool starts; the params carry it; the surface the tool
-    leaves is the relative displacement where it cuts."""
+    """The reset reports the bar's kc1.1 factor where the tool starts; the core's force law and static deflection
+    carry it (the parameters stay nominal, as the programme knows them); the surface the tool leaves is the
+    relative displacement where it cuts."""
     env = gym.make("lathe_env/Turning-v2").unwrapped
     _, info = env.reset(seed=0)
-    p = env.params  # the episode's parameters
-    assert p.cut.kc11 == pytest.approx(lathe_env.default_params(2).cut.kc11 * info["kc_factor"], rel=1e-12)
-    assert info["position"] == DEFAULT_POSITION and 0.9 < info["kc_factor"] < 1.1
+    nominal = lathe_env.default_params(2)
+    f = info["kc_factor"]
+    assert env.params.cut == nominal.cut and info["position"] == DEFAULT_POSITION and 0.9 < f < 1.1 and f != 1.0
+    core = env.core
+    assert core.kc_factor[0] == f
+    assert core.pars[0]["kz_f0"] == pytest.approx(nominal.cut.F0 * f, rel=1e-12)
+    assert info["d_eq"] == pytest.approx(static_equilibrium(nominal)[1] * f, rel=1e-12)
     for _ in range(100):
         _, _, _, _, step = env.step(np.zeros(1, np.float32))
     assert step["in_cut"] and step["surface"] == pytest.approx(step["d"], abs=1e-15)
-    # the static force and deflection of a harder bar are larger by the same factor
-    nominal = lathe_env.default_params(2)
-    assert p.cut.F0 == pytest.approx(nominal.cut.F0 * info["kc_factor"], rel=1e-12)
-    assert info["d_eq"] == pytest.approx(static_equilibrium(nominal)[1] * info["kc_factor"], rel=1e-12)
+    # the steady cut (no noise) of a bar with that factor is the nominal cut of kc1.1 x factor, to the tangent's
+    # explicit share
+    quiet = nominal.replace(cut=nominal.cut.replace(force_sigma=0.0, hardness_sigma=0.0, b0=1e-4))  # stable
+    harder = quiet.replace(cut=quiet.cut.replace(kc11=quiet.cut.kc11 * f))
+    a = TurningCore(1, quiet)
+    a.set_kc_factor(0, f)
+    b = TurningCore(1, harder)
+    outs = []
+    for core in (a, b):
+        core.reset(0, "entry")
+        outs.append(np.array([core.step(np.zeros(1))[0, 0] for _ in range(2000)]))
+    assert a.d_eq(0) == pytest.approx(b.d_eq(0), rel=1e-12)
+    np.testing.assert_allclose(outs[0], outs[1], rtol=2e-4)  # the tangent's 2 % lagged a sub-step, in a transient
 
 
 def test_version_2_fields_are_refused_on_v1() -> None:
@@ -85,21 +100,18 @@ def test_version_2_fields_are_refused_on_v1() -> None:
 
 
 def test_a_traverse_meets_the_material_of_each_position() -> None:
-    """Along a traverse each position bin has the bar's material there: kc1.1 follows the episode's profile at the
-    bin's centre, never compounded on the start's."""
+    """Along a traverse each position bin has the bar's material at the bin's centre."""
     w = 0.001
     env = gym.make("lathe_env/Turning-v2", traverse=True, traverse_bin=w, position=0.2195).unwrapped
     env.reset(seed=5)
     scenario = env._batch.scenario
     material = scenario.material[0]
     assert material is not None
-    nominal = lathe_env.default_params(2).cut.kc11
     seen = {}
     for _ in range(1900):  # 0.95 s at 2.5 mm/s: 2.4 mm, three bins
         env.step(np.zeros(1, np.float32))
         j = int(scenario._bin[0])
-        seen[j] = (env.params.cut.kc11, material.factor((j + 0.5) * w))
-    assert len(seen) >= 3
-    assert all(factor != 1.0 for _, factor in seen.values())  # a compounded factor would show
-    for kc11, factor in seen.values():
-        assert kc11 == pytest.approx(nominal * factor, rel=1e-12)
+        seen[j] = (float(env.core.kc_factor[0]), material.factor((j + 0.5) * w))
+    assert len(seen) >= 3 and len({got for got, _ in seen.values()}) == len(seen)  # it changes bin to bin
+    for got, want in seen.values():
+        assert got == want

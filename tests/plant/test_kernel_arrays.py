@@ -44,7 +44,7 @@ def test_step_env_reads_exactly_the_fields_of_the_structure() -> None:
 def test_the_size_fields_come_first_and_the_rest_are_arrays() -> None:
     """:func:`lathe_env.plant.kernel.step_parallel` passes the first ``N_SIZE_FIELDS`` fields into its parallel
     loop as tuples and the others as one tuple of arrays, and rebuilds the structure in field order."""
-    assert KernelArrays._fields[:N_SIZE_FIELDS] == ("dims", "core_dims", "ext")
+    assert KernelArrays._fields[:N_SIZE_FIELDS] == ("dims", "core_dims", "ext", "proc")
     for version in (0, 1, 2):
         a = TurningCore(2, lathe_env.default_params(version)).arrays
         assert all(isinstance(v, tuple) for v in a[:N_SIZE_FIELDS])

@@ -14,7 +14,7 @@ from lathe_env.evaluation.rollout import run_lockstep
 from lathe_env.params import TurningParams
 from lathe_env.plant import kernel
 from lathe_env.plant.core import TurningCore, simulate
-from lathe_env.plant.process import HardnessProfile, cutting_force, force_noise_psd
+from lathe_env.plant.process import HardnessProfile, cutting_force, force_noise_psd, sampled_sigma
 
 V2 = lathe_env.default_params(2)
 
@@ -66,14 +66,17 @@ def test_v2_with_the_linear_law_and_no_noise_is_v1() -> None:
 
 
 def test_the_force_noise_is_the_documented_process() -> None:
-    """eps at the control instants: standard deviation sigma, correlation e^{-w_c dt} at a lag of dt."""
+    """eps at the control instants: standard deviation s = sigma / sqrt(x coth x) (the samples' own), correlation
+    e^{-w_c dt} at a lag of dt."""
     p = V2.replace(cut=V2.cut.replace(force_corner_hz=500.0, hardness_sigma=0.0, b0=1e-4))
     core = TurningCore(8, p, parallel=False)
     for e in range(8):
         core.seed_force_noise(e, e)
         core.reset(e, "steady", 0.0)
     eps = np.array([(core.step(np.zeros(8)), core.eps.copy())[1] for _ in range(20000)])
-    assert eps.std() == pytest.approx(0.05, rel=0.02)
+    assert eps.std() == pytest.approx(sampled_sigma(p), rel=0.02)
+    x = math.pi * 500.0 * p.sim.dt
+    assert sampled_sigma(p) == pytest.approx(0.05 / math.sqrt(x / math.tanh(x)), rel=1e-12)
     for lag in (1, 2):
         r = np.mean(eps[lag:] * eps[:-lag]) / np.mean(eps * eps)
         assert r == pytest.approx(math.exp(-2 * math.pi * 500.0 * lag * p.sim.dt_control), abs=0.02)
@@ -110,10 +113,8 @@ def test_the_threaded_kernel_keeps_the_process_state() -> None:
             core.reset(e, "steady", 1e-6)
     for _ in range(20):
         for core, fn in ((a, kernel.step_serial), (b, kernel.step_parallel)):
-            assert core.force_noise is not None
-            core.xi_at[0] = core.force_noise.take()
             fn(core.arrays, np.full(4, 0.2))
-    for name in ("x", "out", "eps", "h", "fk", "F"):
+    for name in ("x", "out", "proc_state", "F", "rng"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
 
 
@@ -155,8 +156,8 @@ def _stationary_variance(p: TurningParams, controller: object | None) -> float:
 @pytest.mark.parametrize("name", ["passive", "pid", "lqg"])
 def test_the_simulated_variance_is_the_linear_loops(name: str) -> None:
     """128 runs of 6 s (after 2 s of settling) from steady cutting against the stationary variance of the linear
-    loop under the force spectrum, within 5 % at each condition (measured: passive 1.00 / 1.01 / 0.97, PID
-    1.02 / 0.99 / 0.95, LQG 1.02 / 1.01 / 1.01; the PID's sampled loop is emulated, without aliasing)."""
+    loop under the force spectrum, within 5 % at each condition (measured: passive 0.995 / 1.001 / 0.990, PID
+    0.994 / 0.995 / 0.958, LQG 0.998 / 0.998 / 0.999; the PID's sampled loop is emulated, without aliasing)."""
     from agents.baselines.lqg import LQG
     from agents.baselines.pid import CascadePID
     from lathe_env.evaluation.rollout import PassivePolicy

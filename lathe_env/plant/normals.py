@@ -1,0 +1,85 @@
+"""Standard normal numbers inside the kernel, one stream per env: the white noise of the cutting force.
+
+Each env keeps one 64-bit state (SplitMix64, Steele, Lea and Flood 2014: a counter through a 64-bit mixing
+function, which passes BigCrush), seeded from a :class:`numpy.random.SeedSequence` of the env's seed; its
+normals come from the ziggurat of NumPy's ``Generator.standard_normal`` (Marsaglia and Tsang's method with 256
+layers, the algorithm and the tables of ``numba.np.random``, the port of NumPy's). An env's numbers depend on its
+seed alone, whatever shares its batch and whichever kernel (serial or threaded) steps it.
+
+Why not NumPy's generators: the force noise needs one number per env and physics sub-step; drawing them in NumPy,
+one generator per env, cost 10-16 ns a number plus a call per env and block, about a third of the process's time
+at 256 envs; here a number costs a few nanoseconds inside the kernel (measured: ``bench/throughput.py``).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+from numba.np.random._constants import fi_double, ki_double, wi_double, ziggurat_nor_inv_r, ziggurat_nor_r
+from numpy.typing import NDArray
+
+__all__ = ["normal", "seed_state", "standard_normal"]
+
+UIntArray = NDArray[np.uint64]
+
+_GAMMA = np.uint64(0x9E3779B97F4A7C15)
+_M1 = np.uint64(0xBF58476D1CE4E5B9)
+_M2 = np.uint64(0x94D049BB133111EB)
+_S30, _S27, _S31, _S11, _S8, _S1 = (np.uint64(k) for k in (30, 27, 31, 11, 8, 1))
+_LOW8 = np.uint64(0xFF)
+_ONE = np.uint64(1)
+_MANT52 = np.uint64(0x000FFFFFFFFFFFFF)
+#: 2^-53: a 53-bit integer to a double in [0, 1)
+_TO_DOUBLE = 1.0 / 9007199254740992.0
+_WI = np.asarray(wi_double, dtype=np.float64)
+_KI = np.asarray(ki_double, dtype=np.uint64)
+_FI = np.asarray(fi_double, dtype=np.float64)
+
+
+def seed_state(seed: int | np.random.SeedSequence) -> np.uint64:
+    """The 64-bit state of a stream seeded by ``seed`` (through a :class:`numpy.random.SeedSequence`, so that
+    nearby seeds give unrelated streams)."""
+    ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+    return np.uint64(ss.generate_state(1, np.uint64)[0])
+
+
+@numba.njit(cache=True, inline="always")
+def _next(state: UIntArray, e: int) -> np.uint64:
+    """SplitMix64: the next 64-bit output of stream ``e``."""
+    z = state[e] + _GAMMA
+    state[e] = z
+    z = (z ^ (z >> _S30)) * _M1
+    z = (z ^ (z >> _S27)) * _M2
+    return z ^ (z >> _S31)
+
+
+@numba.njit(cache=True, inline="always")
+def normal(state: UIntArray, e: int) -> float:
+    """A standard normal number from stream ``e`` (NumPy's ziggurat; 99 % of the calls take its first branch)."""
+    while True:
+        r = _next(state, e)
+        idx = r & _LOW8
+        r >>= _S8
+        sign = r & _ONE
+        rabs = (r >> _S1) & _MANT52
+        # (52 bits: converted as a signed integer, one instruction; an unsigned one is several on x86-64)
+        x = np.int64(rabs) * _WI[idx]
+        if sign & _ONE:
+            x = -x
+        if rabs < _KI[idx]:
+            return x
+        if idx == 0:
+            while True:  # the tail beyond the base layer
+                xx = -ziggurat_nor_inv_r * np.log1p(-((_next(state, e) >> _S11) * _TO_DOUBLE))
+                yy = -np.log1p(-((_next(state, e) >> _S11) * _TO_DOUBLE))
+                if yy + yy > xx * xx:
+                    return -(ziggurat_nor_r + xx) if (rabs >> _S8) & _ONE else ziggurat_nor_r + xx
+        elif (_FI[idx - 1] - _FI[idx]) * ((_next(state, e) >> _S11) * _TO_DOUBLE) + _FI[idx] < np.exp(-0.5 * x * x):
+            return x
+
+
+@numba.njit(cache=True)
+def standard_normal(state: UIntArray, e: int, out: NDArray[np.float64]) -> None:
+    """Fill ``out`` with the next standard normal numbers of stream ``e`` (the kernel's numbers, from Python)."""
+    for i in range(out.shape[0]):
+        out[i] = normal(state, e)
