@@ -57,10 +57,11 @@ def read_csv(path: Path) -> list[dict[str, str]]:
 
 
 def table_rows(md: str) -> dict[str, list[str]]:
-    """The rows of the Markdown tables in ``md`` by their first cell."""
-    rows = {}
+    """The rows of the Markdown tables in ``md`` by their first cell (the first table's, where later tables have
+    rows of the same name: a benchmark's main table comes first, its position and part tables after it)."""
+    rows: dict[str, list[str]] = {}
     for line in md.splitlines():
         if line.startswith("| ") and not line.startswith("|---"):
             cells = [c.strip() for c in line.strip().strip("|").split("|")]
-            rows[cells[0]] = cells[1:]
+            rows.setdefault(cells[0], cells[1:])
     return rows

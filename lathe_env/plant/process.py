@@ -84,7 +84,7 @@ def force_noise_psd(params: TurningParams, omega: ArrayLike) -> FloatArray:
 
 
 def sampled_sigma(params: TurningParams) -> float:
-    r"""Standard deviation of the force noise's samples at the sub-steps [1] (module docstring): ``sigma /
+    r"""Standard deviation of the force noise's samples at the sub-steps (a fraction, module docstring): ``sigma /
     sqrt(x coth x)``, ``x = w_c h / 2``, so that the spectrum the structure sees, that of the samples held linear
     between, is the continuous process's at low frequency (at the default ``x = 0.314``: 0.984 sigma)."""
     c = params.cut
@@ -136,5 +136,6 @@ class HardnessProfile:
         return np.asarray(self.sigma * math.sqrt(2.0 / len(self.kappa)) * terms.sum(axis=-1))
 
     def factor(self, x: float) -> float:
-        """The material factor ``1 + eta(x)`` on the cutting force at ``x`` [m from the tailstock end] [1]."""
+        """The material factor ``1 + eta(x)`` on the cutting force at ``x`` [m from the tailstock end]
+        (dimensionless)."""
         return 1.0 + float(self.eta(x))

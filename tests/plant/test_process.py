@@ -138,7 +138,7 @@ def _linear_rig(rpm: float, ratio: float) -> TurningParams:
     variation (the stops are never reached)."""
     p = quiet_bar(V2)
     p = p.replace(valve=p.valve.replace(threshold=0.0, hysteresis=0.0), cut=p.cut.replace(rpm=rpm))
-    return p.replace(cut=p.cut.replace(b0=ratio * float(b_lim(p, rpm))), sim=p.sim.replace(episode_s=8.0))
+    return p.replace(cut=p.cut.replace(b0=ratio * float(b_lim(p, rpm))), sim=p.sim.replace(episode_s=5.0))
 
 
 def _stationary_variance(p: TurningParams, controller: object | None) -> float:
@@ -155,7 +155,7 @@ def _stationary_variance(p: TurningParams, controller: object | None) -> float:
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["passive", "pid", "lqg"])
 def test_the_simulated_variance_is_the_linear_loops(name: str) -> None:
-    """128 runs of 6 s (after 2 s of settling) from steady cutting against the stationary variance of the linear
+    """192 runs of 4 s (after 1 s of settling, 2.7 of the slowest loop's time constants) from steady cutting against the stationary variance of the linear
     loop under the force spectrum, within 5 % at each condition (measured: passive 0.995 / 1.001 / 0.990, PID
     0.994 / 0.995 / 0.958, LQG 0.998 / 0.998 / 0.999; the PID's sampled loop is emulated, without aliasing)."""
     from agents.baselines.lqg import LQG
@@ -173,9 +173,9 @@ def test_the_simulated_variance_is_the_linear_loops(name: str) -> None:
             lqg = LQG(V2)
             lqg.schedule(np.array([rpm]), np.array([p.cut.b0]), None)
             policy, ctrl = lqg, lqg.design_for(rpm, p.cut.b0, None)
-        n = 128
+        n = 192
         rec = run_lockstep(policy, [p] * n, list(range(n)), {"start": "steady", "perturbation": 0.0}, None, None)
-        var = np.mean(rec["vibration"][4000:] ** 2)
+        var = np.mean(rec["vibration"][2000:] ** 2)
         ratio_measured = var / _stationary_variance(p, ctrl)
         print(name, rpm, ratio, f"{ratio_measured:.4f}")
         assert ratio_measured == pytest.approx(1.0, abs=0.05), (rpm, ratio)
