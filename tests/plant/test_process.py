@@ -155,9 +155,10 @@ def _stationary_variance(p: TurningParams, controller: object | None) -> float:
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["passive", "pid", "lqg"])
 def test_the_simulated_variance_is_the_linear_loops(name: str) -> None:
-    """192 runs of 4 s (after 1 s of settling, 2.7 of the slowest loop's time constants) from steady cutting against the stationary variance of the linear
-    loop under the force spectrum, within 5 % at each condition (measured: passive 0.995 / 1.001 / 0.990, PID
-    0.994 / 0.995 / 0.958, LQG 0.998 / 0.998 / 0.999; the PID's sampled loop is emulated, without aliasing)."""
+    """192 runs of 4 s (after 1 s of settling, 2.7 of the slowest loop's time constants) from steady cutting
+    against the stationary variance of the linear loop under the force spectrum, within 5 % at each condition
+    (measured: passive 0.975 / 1.011 / 0.985, PID 0.991 / 0.993 / 0.955, LQG 0.996 / 0.996 / 0.997; the PID's
+    sampled loop is emulated, without aliasing)."""
     from agents.baselines.lqg import LQG
     from agents.baselines.pid import CascadePID
     from lathe_env.evaluation.rollout import PassivePolicy
