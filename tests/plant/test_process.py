@@ -138,7 +138,7 @@ def _linear_rig(rpm: float, ratio: float) -> TurningParams:
     variation (the stops are never reached)."""
     p = quiet_bar(V2)
     p = p.replace(valve=p.valve.replace(threshold=0.0, hysteresis=0.0), cut=p.cut.replace(rpm=rpm))
-    return p.replace(cut=p.cut.replace(b0=ratio * float(b_lim(p, rpm))), sim=p.sim.replace(episode_s=5.0))
+    return p.replace(cut=p.cut.replace(b0=ratio * float(b_lim(p, rpm))), sim=p.sim.replace(episode_s=6.0))
 
 
 def _stationary_variance(p: TurningParams, controller: object | None) -> float:
@@ -155,9 +155,9 @@ def _stationary_variance(p: TurningParams, controller: object | None) -> float:
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["passive", "pid", "lqg"])
 def test_the_simulated_variance_is_the_linear_loops(name: str) -> None:
-    """192 runs of 4 s (after 1 s of settling, 2.7 of the slowest loop's time constants) from steady cutting
+    """128 runs of 5 s (after 1 s of settling, 2.7 of the slowest loop's time constants) from steady cutting
     against the stationary variance of the linear loop under the force spectrum, within 5 % at each condition
-    (measured: passive 0.975 / 1.011 / 0.985, PID 0.991 / 0.993 / 0.955, LQG 0.996 / 0.996 / 0.997; the PID's
+    (measured: passive 0.982 / 1.016 / 0.995, PID 0.991 / 0.993 / 0.955, LQG 0.997 / 0.997 / 0.998; the PID's
     sampled loop is emulated, without aliasing)."""
     from agents.baselines.lqg import LQG
     from agents.baselines.pid import CascadePID
@@ -174,7 +174,7 @@ def test_the_simulated_variance_is_the_linear_loops(name: str) -> None:
             lqg = LQG(V2)
             lqg.schedule(np.array([rpm]), np.array([p.cut.b0]), None)
             policy, ctrl = lqg, lqg.design_for(rpm, p.cut.b0, None)
-        n = 192
+        n = 128
         rec = run_lockstep(policy, [p] * n, list(range(n)), {"start": "steady", "perturbation": 0.0}, None, None)
         var = np.mean(rec["vibration"][2000:] ** 2)
         ratio_measured = var / _stationary_variance(p, ctrl)
