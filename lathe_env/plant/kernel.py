@@ -34,6 +34,7 @@ map with numba 0.68 on this project's AVX-512 machine, so they are not used.
 from __future__ import annotations
 
 import contextlib
+import math
 from collections import namedtuple
 from collections.abc import Iterator
 from typing import Any, NamedTuple
@@ -371,6 +372,8 @@ def _step_env(e: int, a: KernelArrays, u_in: FloatArray, y: FloatArray) -> None:
     bc3 = bc2 * (kz_e - 2.0) / 3.0
     bc4 = bc3 * (kz_e - 3.0) / 4.0
     bc5 = bc4 * (kz_e - 4.0) / 5.0
+    bc6 = bc5 * (kz_e - 5.0) / 6.0
+    bc7 = bc6 * (kz_e - 6.0) / 7.0
     ep = ps[e, PROC_STATE.eps]
     hs = ps[e, PROC_STATE.h]
     fb = ps[e, PROC_STATE.fk]
@@ -436,14 +439,17 @@ def _step_env(e: int, a: KernelArrays, u_in: FloatArray, y: FloatArray) -> None:
                 if kz_e == 1.0:
                     fb = kz_b * chip
                 else:
-                    # F_K(h) = F_K(a0) (1 + y)^e, y = h / a0 - 1: within 2 % of the nominal chip (every stable
-                    # cut) its binomial series to y^5 (relative error below 1e-12), a power only beyond (chatter):
-                    # the power was a fifth of the sub-step's time (measured)
+                    # F_K(h) = F_K(a0) (1 + y)^e, y = h / a0 - 1: within 5 % of the nominal chip (every stable
+                    # cut) its binomial series to y^7 (relative error below 1e-12), beyond it (chatter)
+                    # exp(e log h), 20 % cheaper than the power function (measured); the power was a fifth of the
+                    # sub-step's time
                     yk = chip * inv_a0 - 1.0
-                    if -0.02 < yk < 0.02:
-                        fb = kz_f0 * (1.0 + yk * (bc1 + yk * (bc2 + yk * (bc3 + yk * (bc4 + yk * bc5)))))
+                    if -0.05 < yk < 0.05:
+                        fb = kz_f0 * (
+                            1.0 + yk * (bc1 + yk * (bc2 + yk * (bc3 + yk * (bc4 + yk * (bc5 + yk * (bc6 + yk * bc7))))))
+                        )
                     else:
-                        fb = kz_b * chip**kz_e
+                        fb = kz_b * math.exp(kz_e * math.log(chip))
                 Fn = (1.0 + ep) * fb
             else:
                 Fn = kc * chip

@@ -40,6 +40,24 @@ def test_kienzle_numbers_of_the_default_cut() -> None:
     assert cutting_force(V2, -1e-5) == 0.0
 
 
+def test_the_kernels_force_law_is_the_kienzle_law_everywhere() -> None:
+    """The kernel's noise-free force of its chip, by the binomial series near the nominal chip and exp(e log h)
+    beyond, is the Kienzle law to 1e-12 over a chattering run (both branches, and out of the cut: 0)."""
+    p = V2.replace(cut=V2.cut.replace(force_sigma=0.0, hardness_sigma=0.0, b0=2.0 * V2.cut.b0))
+    core = TurningCore(4, p, parallel=False)
+    for e in range(4):
+        core.reset(e, "entry")
+    h, fk = [], []
+    for _ in range(3000):  # 2.5 x the limit chatters from entry until the tool leaves the cut
+        core.step(np.zeros(4))
+        h.append(core.proc_state[:, 1].copy())
+        fk.append(core.proc_state[:, 2].copy())
+    ha, fa = np.concatenate(h), np.concatenate(fk)
+    near = np.abs(ha / p.cut.a0 - 1.0) < 0.05
+    assert near.any() and (~near & (ha > 0)).any() and (ha <= 0).any()  # every branch is met
+    np.testing.assert_allclose(fa, cutting_force(p, ha), rtol=1e-12, atol=0.0)
+
+
 def test_the_static_deflection_is_the_kienzle_force_on_the_static_compliance() -> None:
     """Steady cutting from tool entry, no noise: d settles at F_K(a0) (1/k_ct + 1/(k_ws + k_w k_b / (k_w + k_b)))
     (the eliminator free, the oil column unloaded), the chip at a0 every revolution."""
