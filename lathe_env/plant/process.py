@@ -8,10 +8,11 @@ Force (``h = a0 - d(t) + s(t - tau)`` the chip thickness, :class:`lathe_env.para
 * The kernel (:mod:`lathe_env.plant.kernel`) keeps the exact in-cut map of the *tangent* stiffness
   ``k_c = b0 k_t`` (:attr:`~lathe_env.params.CutParams.k_t`), the linearised cut the analysis and the lobes use,
   and adds the rest of the force, ``F - k_c h``, as a known input over each sub-step: at the sub-step's three
-  nodes (start, middle, end) ``(1 + eps(t_node)) F_K(h_0) - k_c h_0``, with ``eps`` exact at the nodes and the
-  chip ``h_0`` of the sub-step's start. The rest is second order in the vibration for the law (``F_K(h) - F0 -
-  k_c (h - a0) = O((h - a0)^2)``) and 5 % of the force for the noise, so lagging its chip by one 50 us sub-step
-  changes nothing the analysis can see (the step-halving test bounds it).
+  nodes (start, middle, end) ``(1 + eps(t_node)) F_K(h_0) - k_c h_0``, with ``eps`` exact at the start and the
+  end (linear at the middle) and the chip ``h_0`` of the sub-step's start. The rest is second order in the
+  vibration for the law (``F_K(h) - F0 - k_c (h - a0) = O((h - a0)^2)``) and 5 % of the force for the noise, so
+  lagging its chip by one 50 us sub-step changes nothing the analysis can see (the tests: the simulated variance
+  is the linear loop's to 5 %, the static deflection the closed form's to 1e-6).
 * ``eps`` is an Ornstein-Uhlenbeck process (a first-order shaping filter driven by white noise), standard deviation
   ``sigma = cut.force_sigma``, corner ``w_c = 2 pi cut.force_corner_hz``: autocovariance ``sigma^2 e^{-w_c |t|}``,
   two-sided spectrum ``S_eps(w) = sigma^2 w_c / (pi (w^2 + w_c^2))`` [1 / (rad/s)] (:func:`force_noise_psd` is
