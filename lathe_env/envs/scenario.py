@@ -94,19 +94,21 @@ class Scenario:
                 self.conditions[e]["position"] = position
             elif at_position is not None:
                 self.conditions[e]["position"] = at_position
+        # the bar's material, one bar per episode (rig version 2): its strength where the tool cuts, a factor on the
+        # force in the core, the parameters nominal, as the machine's programme knows them
+        self.material[e] = None
+        factor = None
+        if self._process:
+            factor = 1.0
+            if p.cut.hardness_sigma > 0:
+                self.material[e] = material = HardnessProfile.draw(p, rng)
+                factor = material.factor(self.conditions[e].get("position", DEFAULT_POSITION))
+                self.conditions[e]["kc_factor"] = factor
         if cfg.randomize is not None or p is not self.params[e]:
             self.params[e] = p
-            self.core.set_params(e, p)
-        self.material[e] = None
-        if self._process and p.cut.hardness_sigma > 0:
-            # the bar's material, one bar per episode: its strength where the tool cuts (a factor on the force in
-            # the core, the parameters nominal, as the machine's programme knows them)
-            self.material[e] = material = HardnessProfile.draw(p, rng)
-            x = self.conditions[e].get("position", DEFAULT_POSITION)
-            self.conditions[e]["kc_factor"] = material.factor(x)
-            self.core.set_kc_factor(e, material.factor(x))
-        elif self._process:
-            self.core.set_kc_factor(e, 1.0)
+            self.core.set_params(e, p, kc_factor=factor)
+        elif factor is not None:
+            self.core.set_kc_factor(e, factor)
         # without a position, the parameters' own workpiece values: the defaults are the bar's at DEFAULT_POSITION
         self.position[e] = self.conditions[e].get("position", DEFAULT_POSITION)
         if cfg.traverse:
@@ -142,9 +144,9 @@ class Scenario:
         q = at.replace(mech=mech)
         self.params[e] = q
         material = self.material[e]
-        if material is not None:
-            self.core.set_kc_factor(e, material.factor(centre))  # (applied by set_params below)
-        self.core.set_params(e, q)  # the state is physical: it carries over; the equilibrium is the new plant's
+        factor = None if material is None else material.factor(centre)
+        # the state is physical: it carries over; the equilibrium is the new plant's
+        self.core.set_params(e, q, kc_factor=factor)
         self.d_eq[e] = float(self.core.d_eq(e))
 
     def advance(self, steps: NDArray[np.int64]) -> None:

@@ -219,8 +219,9 @@ class TurningCore:
             self._cache.move_to_end(p)
         return disc
 
-    def set_params(self, e: int, p: TurningParams) -> None:
-        """Give env ``e`` the parameters ``p`` (takes effect now; call :meth:`reset` after)."""
+    def set_params(self, e: int, p: TurningParams, kc_factor: float | None = None) -> None:
+        """Give env ``e`` the parameters ``p`` (takes effect now; call :meth:`reset` after); ``kc_factor``: its
+        bar's material factor with them (:meth:`set_kc_factor`; ``None``: the one it has)."""
         if not isinstance(p, TurningParams):
             raise ValueError(f"params must be a TurningParams, got {type(p).__name__}")
         if p.version != self.params[e].version:
@@ -258,10 +259,10 @@ class TurningCore:
         self.probe_D[e] = disc.probe_D
         self.lim_lo[e] = disc.limit_lo
         self.lim_hi[e] = disc.limit_hi
-        self.pars[e] = disc.scalars
-        self.x_eq[e] = disc.x_eq
-        if self.kc_factor[e] != 1.0:
-            self._apply_kc_factor(e)
+        if kc_factor is not None:
+            self._check_kc_factor(kc_factor)
+            self.kc_factor[e] = kc_factor
+        self._set_scalars(e, disc)
         need = int(disc.scalars["delay_n"]) + 4
         if need > self.buf.shape[1]:
             # Grow the ring buffer for everybody (rare: a slower spindle than seen so far); keep each env's history.
@@ -277,23 +278,27 @@ class TurningCore:
         static equilibrium with it; kept through :meth:`set_params` until set again. The tangent map stays the
         nominal parameters' (a bar's factor is within a few per cent): the difference is part of the force's rest
         beyond the tangent, as the random variation is, so a new factor costs no new discretisation."""
+        self._check_kc_factor(factor)
+        self.kc_factor[e] = factor
+        self._set_scalars(e, self.discretisation(self.params[e]))
+
+    def _check_kc_factor(self, factor: float) -> None:
         if not self.has_process:
             raise ValueError("a material factor needs the cutting process of rig version 2")
         if not (math.isfinite(factor) and factor > 0):
             raise ValueError(f"the material factor must be finite and > 0, got {factor!r}")
-        self.kc_factor[e] = factor
-        disc = self.discretisation(self.params[e])
+
+    def _set_scalars(self, e: int, disc: Discretisation) -> None:
+        """Env ``e``'s kernel scalars and static equilibrium from its discretisation, the noise-free force law and
+        the equilibrium scaled by its material factor (the equilibrium is linear in the static force: valve
+        closed)."""
         self.pars[e] = disc.scalars
         self.x_eq[e] = disc.x_eq
-        self._apply_kc_factor(e)
-
-    def _apply_kc_factor(self, e: int) -> None:
-        """Scale env ``e``'s noise-free force law and static equilibrium (fresh from its discretisation) by its
-        material factor: the equilibrium is linear in the static force (valve closed)."""
         f = float(self.kc_factor[e])
-        for name in ("kz_b", "kz_f0", "d_eq"):
-            self.pars[e][name] *= f
-        self.x_eq[e] *= f
+        if f != 1.0:
+            for name in ("kz_b", "kz_f0", "d_eq"):
+                self.pars[e][name] *= f
+            self.x_eq[e] *= f
 
     def _set_input_rows(self, e: int, r: int, m: Any) -> None:
         """Env ``e``'s six input rows from row ``r`` on (:data:`lathe_env.plant.kernel.MAP_ROWS`), from the maps

@@ -366,14 +366,9 @@ def _step_env(e: int, a: KernelArrays, u_in: FloatArray, y: FloatArray) -> None:
     ou_phi = pe.ou_phi
     ou_q = pe.ou_q
     kz_f0 = pe.kz_f0
-    inv_a0 = 1.0 / a0 if a0 > 0.0 else 0.0
-    bc1 = kz_e  # the binomial coefficients C(e, k) of the series of (1 + y)^e
-    bc2 = bc1 * (kz_e - 1.0) / 2.0
-    bc3 = bc2 * (kz_e - 2.0) / 3.0
-    bc4 = bc3 * (kz_e - 3.0) / 4.0
-    bc5 = bc4 * (kz_e - 4.0) / 5.0
-    bc6 = bc5 * (kz_e - 5.0) / 6.0
-    bc7 = bc6 * (kz_e - 6.0) / 7.0
+    inv_a0 = pe.inv_a0
+    bc = pe.kz_bc  # the binomial coefficients C(e, 1..7) of the series of (1 + y)^e
+    bc1, bc2, bc3, bc4, bc5, bc6, bc7 = bc[0], bc[1], bc[2], bc[3], bc[4], bc[5], bc[6]
     ep = ps[e, PROC_STATE.eps]
     hs = ps[e, PROC_STATE.h]
     fb = ps[e, PROC_STATE.fk]

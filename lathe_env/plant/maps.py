@@ -73,6 +73,8 @@ KERNEL_SCALARS = np.dtype(
         ("kz_b", "f8"),
         ("kz_e", "f8"),
         ("kz_f0", "f8"),
+        ("kz_bc", "f8", (7,)),  # the binomial coefficients C(kz_e, 1..7) of the series of (1 + y)^kz_e
+        ("inv_a0", "f8"),  # 1 / a0 [1/m]
         ("ou_phi", "f8"),
         ("ou_q", "f8"),
     ]

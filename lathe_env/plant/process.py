@@ -93,19 +93,25 @@ def sampled_sigma(params: TurningParams) -> float:
     return c.force_sigma / math.sqrt(x / math.tanh(x)) if x > 0 else c.force_sigma
 
 
-def process_scalars(params: TurningParams) -> dict[str, float]:
+def process_scalars(params: TurningParams) -> dict[str, float | list[float]]:
     """The kernel's scalars of the process (:data:`lathe_env.plant.maps.KERNEL_SCALARS`): ``F_K(h) = kz_b h^kz_e``,
-    ``kz_f0 = F_K(a0)``, and the sub-step recursion of ``eps`` (module docstring)."""
+    ``kz_f0 = F_K(a0)``, the binomial coefficients of its series about ``a0``, ``1 / a0``, and the sub-step
+    recursion of ``eps`` (module docstring)."""
     c = params.cut
     if c.force_law == "linear":
         kz_b, kz_e = c.b0 * c.k_s, 1.0
     else:
         kz_b, kz_e = c.b0 * c.kc11 * KIENZLE_H_REF**c.mc, 1.0 - c.mc
     phi = math.exp(-2.0 * math.pi * c.force_corner_hz * params.sim.dt)
+    bc = [kz_e]  # C(e, k) = C(e, k - 1) (e - k + 1) / k
+    for k in range(2, 8):
+        bc.append(bc[-1] * (kz_e - (k - 1.0)) / k)
     return {
         "kz_b": kz_b,
         "kz_e": kz_e,
         "kz_f0": kz_b * c.a0**kz_e,
+        "kz_bc": bc,
+        "inv_a0": 1.0 / c.a0,
         "ou_phi": phi,
         "ou_q": sampled_sigma(params) * math.sqrt(1.0 - phi * phi),
     }
