@@ -51,6 +51,7 @@ __all__ = [
     "PIDGains",
     "centring_gain",
     "default_gains",
+    "gains_file",
 ]
 
 #: The folder of the shipped gains files (``agents/``, beside the modules that have always read them).
@@ -112,12 +113,18 @@ class PIDGains:
         atomic_write(path, json.dumps(data, indent=2) + "\n")
 
 
-def default_gains(version: int = 0) -> PIDGains:
-    """The tuned gains of rig ``version`` shipped in :data:`GAINS_FILES` (while it has none, those of the version
-    :data:`GAINS_FALLBACK` names; the built-in defaults if no file exists)."""
+def gains_file(version: int = 0) -> Path:
+    """The gains file rig ``version`` reads: its own of :data:`GAINS_FILES`, or while it has none, that of the
+    version :data:`GAINS_FALLBACK` names (v2: v1's, the same machine); it may not exist (built-in defaults)."""
     path = GAINS_FILES[version]
     if not path.exists() and version in GAINS_FALLBACK:
-        return default_gains(GAINS_FALLBACK[version])
+        return gains_file(GAINS_FALLBACK[version])
+    return path
+
+
+def default_gains(version: int = 0) -> PIDGains:
+    """The tuned gains of rig ``version`` (:func:`gains_file`; the built-in defaults if no file exists)."""
+    path = gains_file(version)
     return PIDGains.load(path) if path.exists() else PIDGains()
 
 

@@ -20,7 +20,6 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Literal
 
@@ -92,16 +91,14 @@ def _describe_passive(policy: Any) -> str:
 
 
 def _describe_pid(policy: Any) -> str:
-    from agents.baselines.pid import GAINS_FALLBACK, GAINS_FILES
+    from agents.baselines.pid import gains_file
 
     version = int(policy.params.version)
-    gains_file = GAINS_FILES.get(version)
-    if gains_file is not None and not Path(gains_file).exists() and version in GAINS_FALLBACK:
-        gains_file = GAINS_FILES[GAINS_FALLBACK[version]]  # the rig reads another's tuning (v2: v1's, one machine)
-    if gains_file is not None and not Path(gains_file).exists():
-        source = f"built-in default gains ({Path(gains_file).name} not found; run `python train.py tune-pid`)"
+    path = gains_file(version)
+    if not path.exists():
+        source = f"built-in default gains ({path.name} not found; run `python train.py tune-pid`)"
     else:
-        source = f"tuned gains of agents/{Path(gains_file).name if gains_file else 'pid_gains.json'}"
+        source = f"tuned gains of agents/{path.name}"
     gains = getattr(policy, "gains", None)
     if gains is not None and dataclasses.is_dataclass(gains) and not isinstance(gains, type):
         source += ": " + ", ".join(f"{k} = {v:.4g}" for k, v in dataclasses.asdict(gains).items())
@@ -115,12 +112,13 @@ def _describe_lqg(policy: Any) -> str:
     version = int(policy.params.version)
     rig = rig_for(version)
     weights = dataclasses.asdict(policy.weights)
-    if filter_force_noise(policy.params, policy.weights) != policy.weights.force_noise:
+    force_noise = filter_force_noise(policy.params, policy.weights)
+    if force_noise != policy.weights.force_noise:
         # the rig's force model gives the filter's force noise (v2): the tuned weight is not used
         del weights["force_noise"]
         noise = (
             "; the filter's force noise from the force model, F0 sigma sqrt(2 / (w_c Ts)) per control period "
-            f"({filter_force_noise(policy.params, policy.weights):.3g} N at the default condition)"
+            f"({force_noise:.3g} N at the default condition)"
         )
     else:
         noise = ""
