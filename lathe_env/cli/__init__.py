@@ -2,9 +2,10 @@
 
 Commands (one ``@dataclass`` config each; ``python train.py COMMAND --help`` lists its fields)::
 
-    python train.py evaluate --policy passive|pid|PATH.zip [--out results] [--reduced] [--version 0|1]
-    python train.py benchmark [--out results] [--reduced] [--models models] [--version 0|1]
-    python train.py robustness [--out results] [--reduced] [--models models] [--version 0|1]
+    python train.py evaluate --policy passive|pid|lqg|PATH.zip|module:attr [--env ID] [--out runs/evaluate]
+                             [--reduced] [--version 0|1|2]
+    python train.py benchmark [--out results] [--reduced] [--models models] [--version 0|1|2]
+    python train.py robustness [--out results] [--reduced] [--models models] [--version 0|1|2]
     python train.py tune-pid [--trials N] [--seed S] [--out agents/pid_gains.json] [--method optuna|de] [--version 0|1]
     python train.py tune-lqg [--version 0|1] [--out agents/lqg_weights.json --force]
     python train.py sweep --algo sac|td3|ppo|pid [--trials N] [--study NAME] [--storage URL] [--out runs/sweeps]
@@ -18,7 +19,8 @@ Commands (one ``@dataclass`` config each; ``python train.py COMMAND --help`` lis
     python train.py response [--out results/v1] [--models models] [--version 0|1]
     python train.py headroom [--runs A_runs.csv,B_runs.csv] [--baseline lqg] [--out results/v1/headroom.md]
 
-``evaluate`` scores one policy with :func:`lathe_env.evaluation.evaluate` and writes ``OUT/eval_<name>.csv``;
+``evaluate`` scores one policy with :func:`lathe_env.evaluation.evaluate` on the rig of ``--env`` (a registered
+id), of the policy's record, or else on the recommended ``lathe_env/Turning-v2``, and writes ``OUT/eval_<name>.csv``;
 ``benchmark`` scores the passive holder, the cascade PID and every SB3 model under ``--models`` and writes
 ``OUT/benchmark.md``, ``OUT/benchmark_runs.csv``, ``OUT/fig8.png`` and ``OUT/benchmark_bars.png``; ``robustness``
 runs the same policies, unchanged, on plant errors and on the held-out grid (``OUT/robustness.md``); ``tune-pid``

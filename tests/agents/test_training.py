@@ -198,7 +198,8 @@ def test_a_plain_sb3_model_is_scored_through_its_own_normaliser(tmp_path: Path) 
     np.testing.assert_allclose(policy.normalize(obs), venv.normalize_obs(obs), rtol=1e-6, atol=1e-6)
     # and from the command line
     args = ["evaluate", "--policy", str(tmp_path / "mine.zip"), "--reduced", "--out", str(tmp_path / "out"),
-            "--env-kwargs", '{"action_volts": 0.05}', "--vecnormalize", str(tmp_path / "vecnormalize.pkl")]  # fmt: skip
+            "--env", "lathe_env/Turning-v0", "--env-kwargs", '{"action_volts": 0.05}',
+            "--vecnormalize", str(tmp_path / "vecnormalize.pkl")]  # fmt: skip
     assert train.main(args) == 0
 
 

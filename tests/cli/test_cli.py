@@ -27,7 +27,7 @@ DEMO_FILES = {"lobes_passive.png", "fig8_passive.png", "summary.md"}
 
 # -------------------------------------------------------------------------------------------------- evaluate
 def test_evaluate_passive_writes_csv(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["evaluate", "--policy", "passive", "--reduced", "--out", str(tmp_path)]) == 0
+    assert main(["evaluate", "--policy", "passive", "--reduced", "--version", "0", "--out", str(tmp_path)]) == 0
     assert {p.name for p in tmp_path.iterdir()} == {"eval_passive.csv"}  # no temporary file left behind
     rows = read_csv(tmp_path / "eval_passive.csv")
     assert len(rows) == 4  # 2 speeds x 2 widths of cut x 1 seed
@@ -103,11 +103,10 @@ def test_missing_required_option_exits_2(capsys: pytest.CaptureFixture[str]) -> 
     assert "--policy" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize(
-    "argv", [["evaluate", "--policy", "passive", "--env", "lathe_env/Turning-v1"], ["evaluate", "--pol", "pid"]]
-)
+@pytest.mark.parametrize("argv", [["evaluate", "--policy", "passive", "--env-kw", "{}"], ["evaluate", "--pol", "pid"]])
 def test_abbreviated_options_are_refused(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
-    """An option is spelled out: `--env` is not an abbreviation of `--env-kwargs`, nor `--pol` of `--policy`."""
+    """An option is spelled out: `--env-kw` is not an abbreviation of `--env-kwargs` (`--env` is an option of
+    its own, as in rl-zoo3), nor `--pol` of `--policy`."""
     with pytest.raises(SystemExit) as exc:
         main(argv)
     assert exc.value.code == 2
@@ -138,7 +137,8 @@ def test_sb3_model_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     out = tmp_path / "out"
     # a bare SB3 file does not say which env options it was trained with: exit 2, nothing written
     assert main(["evaluate", "--policy", str(path), "--reduced", "--out", str(out)]) == 2
-    assert "no model record (ppo_test.json)" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "no record ppo_test.json" in err and "--env" in err  # the line names the flag to pass
     assert not out.exists()
     # with a record of its env (here the options of Turning-v0, the env it was trained on) it is scored
     record = json.dumps({"env_id": "lathe_env/Turning-v0", "env_kwargs": {}})
@@ -294,7 +294,12 @@ def test_a_bare_model_scores_with_its_env_options_given(tmp_path: Path, capsys: 
     args = ["evaluate", "--policy", str(bare), "--reduced", "--out", str(tmp_path / "out")]
     assert main(args) == 2
     assert "--env-kwargs" in capsys.readouterr().err  # the line says what to pass
-    assert main([*args, "--env-kwargs", json.dumps(kwargs)]) == 0
+    # --env-kwargs alone is on the recommended rig (v2), where this v0 model's observations do not fit
+    assert main([*args, "--env-kwargs", json.dumps(kwargs)]) == 2
+    assert "rig version 2" in capsys.readouterr().err
+    assert main([*args, "--env", "lathe_env/Turning-v0", "--env-kwargs", json.dumps(kwargs)]) == 0
+    err = capsys.readouterr().err
+    assert "warning:" in err and "--vecnormalize" in err  # a bare model may have been trained normalised
     assert main([*args, "--env-kwargs", "{history: 3}"]) == 2
     assert "--env-kwargs: not JSON" in capsys.readouterr().err
 
@@ -309,7 +314,7 @@ def test_evaluate_on_v1(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     # a policy's own version wins; a contradicting --version is refused in one line
     spec = ["--policy", "lathe_env.evaluation:PassivePolicy", "--env-kwargs", '{"version": 1}', "--version", "0"]
     assert main(["evaluate", *spec, "--reduced", "--out", str(tmp_path)]) == 2
-    assert "was made for rig version 1" in capsys.readouterr().err
+    assert "--env-kwargs asks for rig version 1, --version 0" in capsys.readouterr().err
     assert main(["evaluate", "--policy", "pid", "--version", "4", "--reduced", "--out", str(tmp_path)]) == 2
 
 
