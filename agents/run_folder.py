@@ -23,6 +23,7 @@ from pathlib import Path
 
 __all__ = ["LOCK_NAME", "RunLocked", "clean_temporaries", "hold_run"]
 
+#: The lock file of a run folder, ``<run>/.lock`` (:func:`hold_run`; never removed).
 LOCK_NAME = ".lock"
 #: The temporary names of :func:`lathe_env.atomic.atomic_output`: ``.`` + target name + ``.`` + mkstemp's random
 #: part + ``.tmp`` + the target's suffix (or nothing).

@@ -63,6 +63,7 @@ ALGOS: dict[str, str] = {
 OFF_POLICY = frozenset({"sac", "td3"})
 #: Recurrent algorithms (their ``predict`` carries an LSTM state).
 RECURRENT = frozenset({"recurrentppo"})
+#: The folder of the rl-zoo3 hyperparameter files, ``agents/hyperparams/<algo>.yml`` (:func:`hyperparams_path`).
 HYPERPARAMS_DIR = Path(__file__).resolve().with_name("hyperparams")
 #: Keys of the YAML entry that are not arguments of the algorithm's constructor.
 _SETUP_KEYS = frozenset(

@@ -18,6 +18,7 @@ __all__ = ["FORCE_NOISES", "U_REFS", "tune"]
 
 #: The candidates of :func:`tune`: voltage weights ``u_ref`` [V] x the filter's force noise ``force_noise`` [N].
 U_REFS = (0.3, 1.0, 3.0)
+#: The candidates of :func:`tune` for the Kalman filter's force noise ``force_noise`` [N] (x :data:`U_REFS`).
 FORCE_NOISES = (0.1, 0.3, 1.0)
 
 

@@ -41,9 +41,13 @@ MAX_PERTURBATION = 1e-2
 #: The programmed condition of ``observe_condition``: the scales of the spindle speed [rpm] and the width of cut
 #: [m] (the position is observed as a fraction of the bar's length ``bar.L``)
 CONDITION_SCALES = (1000.0, 1e-4)
+#: The number of observed condition entries of ``observe_condition``: spindle speed, width of cut, position.
 N_CONDITION = 3
 
+#: The observation kinds by name: ``"measured"`` (the rig's sensors with history) or ``"full"`` (the state).
 ObsMode = Literal["measured", "full"]
+#: The starts of a reset by name: ``"entry"`` (at rest, the tool entering the cut) or ``"steady"`` (steady
+#: cutting, optionally perturbed; :meth:`lathe_env.plant.core.TurningCore.reset`).
 StartMode = Literal["entry", "steady"]
 #: The reward kinds by name (their definitions and codes: :data:`lathe_env.envs.task.REWARDS`).
 RewardKind = Literal["quadratic", "log"]

@@ -27,6 +27,7 @@ Source = Literal["state", "output", "env", "core", "vibration"]
 ENV_VALUES = ("d_eq", "rpm", "b0", "position")
 #: ... and those of the physics core: the voltage applied [V] (with latency, an earlier command) and the time [s].
 CORE_VALUES = ("u", "t")
+#: ... and the per-env flags of the batch: the action was clipped to the action space, the state is not finite.
 ENV_FLAGS = ("action_clipped", "non_finite")
 
 #: Every key of the per-step ``info``: (key, source, signal name, is a flag). Every env has all of them at every

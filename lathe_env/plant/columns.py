@@ -20,6 +20,7 @@ def out_columns(plant: Plant, params: TurningParams) -> tuple[str, ...]:
 #: the output layout :class:`OUT` names, the same for every rig (:mod:`lathe_env.plant.rigs` checks each
 #: registered plant against it). A rig with more signals appends them after these.
 COMMON_PROBES = ("a_w", "F_ext", "a_meas", "stroke")
+#: ... and the limit flags every rig's plant reports, after its probes.
 COMMON_FLAGS = ("spool_saturated", "pressure_saturated", END_STOP_FLAG)
 #: The names of the columns of :class:`OUT`, in order.
 COMMON_COLUMNS = (*kernel.BASE_COLUMNS._fields, *COMMON_PROBES, *COMMON_FLAGS)

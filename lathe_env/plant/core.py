@@ -30,6 +30,7 @@ __all__ = ["COMMON_COLUMNS", "OUT", "PARALLEL_MIN_ENVS", "StartMode", "TurningCo
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+#: The starts of :meth:`TurningCore.reset` by name: ``"entry"`` (at rest, entering the cut) or ``"steady"``.
 StartMode = Literal["entry", "steady"]
 
 #: Batches at least this large may be stepped on all of numba's threads (``numba.set_num_threads``); smaller ones

@@ -63,26 +63,26 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
+_MapRows = namedtuple("_MapRows", "gu g01 guc gw0 gwm gw1")
 #: Rows of the input-map array ``G[env, row, state]``: out of cut ``g_u`` and ``g_0 - g_1``; in cut ``g_uc`` and
 #: the weights of ``w_0``, ``w_m``, ``w_1`` (the quadratic hold of the delayed input).
-_MapRows = namedtuple("_MapRows", "gu g01 guc gw0 gwm gw1")
 MAP_ROWS = _MapRows(0, 1, 2, 3, 4, 5)
 N_MAP_ROWS = len(MAP_ROWS)
+_ExtRows = namedtuple("_ExtRows", "gu g01 guc gw0 gwm gw1 gcmd gcmd_c")
 #: Plants with nonlinear stages (a valve input stage, end stops) have two blocks of input rows, free of the stops
 #: and in contact, each these rows: the six above (of which ``gu`` and ``guc`` go unused: the kernel adds the
 #: voltage's step to the coil current alone, see ``v_gu`` in :data:`lathe_env.plant.maps.KERNEL_SCALARS`), then the
 #: held spool command out of cut and in cut. Block ``b`` starts at row ``b * N_EXT_ROWS``; its maps are
 #: ``PhiT[env, 2 b]`` (out of cut) and ``PhiT[env, 2 b + 1]`` (in cut). (The stop's preload needs no row: see
 #: :func:`_step_env`.)
-_ExtRows = namedtuple("_ExtRows", "gu g01 guc gw0 gwm gw1 gcmd gcmd_c")
 EXT_ROWS = _ExtRows(*range(8))
 N_EXT_ROWS = len(EXT_ROWS)
 #: Indices into the kernel's ``ext_idx`` argument: the valve's source state, the stop's two states.
 EXT_SOURCE, EXT_STOP_A, EXT_STOP_B = 0, 1, 2
 
+_BaseColumns = namedtuple("_BaseColumns", "d F_mp msv in_cut cut_fraction max_abs_v s")
 #: The first columns of the per-control-step output, the same for every plant; the plant's probes and limit
 #: flags follow (:class:`lathe_env.plant.core.TurningCore` names them all).
-_BaseColumns = namedtuple("_BaseColumns", "d F_mp msv in_cut cut_fraction max_abs_v s")
 BASE_COLUMNS = _BaseColumns(0, 1, 2, 3, 4, 5, 6)
 N_BASE_COLUMNS = len(BASE_COLUMNS)
 
@@ -137,9 +137,9 @@ class KernelArrays(NamedTuple):
     pars: NDArray[np.void]  #: (n,) records of :data:`lathe_env.plant.maps.KERNEL_SCALARS`
 
 
+_ProcState = namedtuple("_ProcState", "eps h fk")
 #: The columns of :attr:`KernelArrays.proc_state` (one array, not three: the compiled entry point unboxes every
 #: array of every call, 60 ns each, a tenth of a single env's step for these, measured)
-_ProcState = namedtuple("_ProcState", "eps h fk")
 PROC_STATE = _ProcState(0, 1, 2)
 
 #: The leading fields of :class:`KernelArrays` that are tuples of sizes rather than arrays (:func:`step_parallel`)

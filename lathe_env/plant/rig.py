@@ -41,10 +41,14 @@ FloatArray = NDArray[np.float64]
 
 #: Observation scales (value that maps to 1.0). Accelerations: 10 um at 500 Hz is about 100 m/s^2.
 ACC_SCALE = 100.0  # m/s^2
-POS_SCALE = 1e-5  # m (10 um)
-VEL_SCALE = 1e-2  # m/s (10 um at about 160 Hz)
-STROKE_SCALE = 1e-3  # m: the eliminator drifts on the oil column whenever the valve is open
-PLAY_SCALE = 0.1  # the valve's play state (spool command before the dead band), fraction of rated current
+#: Observation scale of a position [m]: 10 um.
+POS_SCALE = 1e-5
+#: Observation scale of a velocity [m/s]: 10 um at about 160 Hz.
+VEL_SCALE = 1e-2
+#: Observation scale of the cylinder's stroke [m]: the eliminator drifts on the oil column whenever the valve is open.
+STROKE_SCALE = 1e-3
+#: Observation scale of the valve's play state (the spool command before the dead band) [fraction of rated current].
+PLAY_SCALE = 0.1
 #: Scaled observations are clipped to +-OBS_BOUND so the Box is finite; for the vibration signals that is 1 mm or
 #: 1e4 m/s^2, beyond the damage limit.
 OBS_BOUND = 100.0

@@ -109,11 +109,14 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
+#: The number of states of the paper's plant (version 0, :data:`PLANT`).
 N_STATES = 12
+#: The names of its states, in the order of the state vector.
 STATE_NAMES = ("x_ct", "x_w", "x_b", "x_e", "v_ct", "v_w", "v_b", "v_e", "P_L", "i", "x_v", "xdot_v")
 X_CT, X_W, X_B, X_E, V_CT, V_W, V_B, V_E, P_L, I_COIL, X_V, XD_V = range(N_STATES)
 #: The realistic rig (version 1) appends the accelerometer's anti-aliasing filter: its output [m/s^2] and rate.
 N_STATES_V1 = 14
+#: The names of the realistic rig's states: the paper's, then the filter's.
 STATE_NAMES_V1 = (*STATE_NAMES, "a_f", "adot_f")
 ACC_F, ACC_FD = N_STATES, N_STATES + 1
 
@@ -124,6 +127,7 @@ STATE_SCALE = np.array([1e-5] * 4 + [1e-2] * 4 + [1e6, 1e-2, 1.0, 1e3])
 STATE_SCALE_V1 = np.concatenate([STATE_SCALE, [1e2, 3e5]])
 #: The second bar mode's share of ``x_w`` and its rate (``bar.n_modes = 2``), appended after a rig's states.
 BAR2_NAMES = ("x_w2", "v_w2")
+#: ... and their typical sizes (10 um, 1 cm/s), as :data:`STATE_SCALE`.
 BAR2_SCALE = np.array([1e-5, 1e-2])
 
 
