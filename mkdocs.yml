@@ -14,6 +14,7 @@ nav:
   - Getting started: getting-started.md
   - Environments: environments.md
   - Physics: physics.md
+  - Results in depth: results.md
   - Benchmark: benchmark.md
   - Evaluate your controller: evaluate-your-controller.md
   - API: api.md
