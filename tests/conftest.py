@@ -51,8 +51,10 @@ def p1() -> TurningParams:
 
 
 def read_csv(path: Path) -> list[dict[str, str]]:
-    """The rows of the CSV file ``path`` as dicts (the per-run tables the commands write)."""
-    with open(path, newline="", encoding="utf-8") as fh:
+    """The rows of the CSV file ``path`` (``.csv.gz`` too) as dicts (the per-run tables the commands write)."""
+    from lathe_env.evaluation.tables import open_runs
+
+    with open_runs(path) as fh:
         return list(csv.DictReader(fh))
 
 

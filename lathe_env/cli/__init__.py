@@ -22,7 +22,7 @@ Commands (one ``@dataclass`` config each; ``python train.py COMMAND --help`` lis
 ``evaluate`` scores one policy with :func:`lathe_env.evaluation.evaluate` on the rig of ``--env`` (a registered
 id), of the policy's record, or else on the recommended ``lathe_env/Turning-v2``, and writes ``OUT/eval_<name>.csv``;
 ``benchmark`` scores the passive holder, the cascade PID and every SB3 model under ``--models`` and writes
-``OUT/benchmark.md``, ``OUT/benchmark_runs.csv``, ``OUT/fig8.png`` and ``OUT/benchmark_bars.png``; ``robustness``
+``OUT/benchmark.md``, ``OUT/benchmark_runs.csv.gz``, ``OUT/fig8.png`` and ``OUT/benchmark_bars.png``; ``robustness``
 runs the same policies, unchanged, on plant errors and on the held-out grid (``OUT/robustness.md``); ``tune-pid``
 tunes the PID gains (:func:`agents.pid.tune`); ``train`` trains an SB3 agent (:mod:`agents.training`); ``lobes``
 draws the analytic lobes with and without the PID; ``bar-map`` maps them along the bar (tool position x speed,

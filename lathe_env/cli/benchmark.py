@@ -1,5 +1,5 @@
 """``python train.py benchmark``: the passive holder, the cascade PID and every trained model on one protocol;
-the table (``benchmark.md``), every run (``benchmark_runs.csv``) and the figures (``fig8.png``,
+the table (``benchmark.md``), every run (``benchmark_runs.csv.gz``) and the figures (``fig8.png``,
 ``benchmark_bars.png``)."""
 
 from __future__ import annotations
@@ -30,16 +30,18 @@ from lathe_env.evaluation.tables import (
     part_table,
     position_table,
     protocol_text,
-    runs_csv,
     seed_groups,
     seed_table,
     summary_table,
+    write_runs,
 )
 from lathe_env.figures import plot_bars, plot_fig8
 from lathe_env.params import default_params
 from lathe_env.stability import b_lim
 
-FILES = ("benchmark.md", "benchmark_runs.csv", "fig8.png", "benchmark_bars.png")
+#: The table of every run (gzip-compressed CSV: :func:`lathe_env.evaluation.tables.write_runs`).
+RUNS_FILE = "benchmark_runs.csv.gz"
+FILES = ("benchmark.md", RUNS_FILE, "fig8.png", "benchmark_bars.png")
 
 
 @dataclass
@@ -47,7 +49,7 @@ class BenchmarkArgs:
     """Score passive, pid and every SB3 model under --models; write the table, all runs and the figures."""
 
     out: str = "results"
-    """output folder: benchmark.md, benchmark_runs.csv, fig8.png, benchmark_bars.png"""
+    """output folder: benchmark.md, benchmark_runs.csv.gz, fig8.png, benchmark_bars.png"""
     reduced: bool = False
     """use the reduced protocol (1300, 1900 rpm x b0 = 0.7, 1.6 x the passive floor x seed 0, 0.3 s: 4 runs per
     policy), for tests"""
@@ -97,7 +99,7 @@ def markdown(
     md = [
         f"# Benchmark: active chatter suppression on lathe_env/Turning-v{proto.version}",
         "",
-        f"Produced by `{command_line(argv)}` (lathe_env {__version__}); every run is in `benchmark_runs.csv`.",
+        f"Produced by `{command_line(argv)}` (lathe_env {__version__}); every run is in `benchmark_runs.csv.gz`.",
         "",
         protocol_text(proto, reduced),
         "**Policies**:",
@@ -185,7 +187,7 @@ def run(cfg: BenchmarkArgs, argv: Sequence[str]) -> int:
     results = [run_evaluation(lp, proto) for lp in policies]
     passive = results[0]
 
-    atomic_write(out / "benchmark_runs.csv", runs_csv([run for res in results for run in res.runs]))
+    write_runs(out / RUNS_FILE, [run for res in results for run in res.runs])
     best = best_baseline(results, compared_names())
     table = summary_table(results, reference=[passive] + ([best] if best is not None else []))
     by_seed = seed_table(results, best) if best is not None and seed_groups(results) else ""

@@ -17,8 +17,8 @@ from lathe_env.cli.common import CLIError, command_line
 class HeadroomArgs:
     """Where each policy's steady RMS comes from, per protocol grid, read from per-run tables."""
 
-    runs: str = "results/v1/benchmark_runs.csv,results/v1/robustness_runs.csv"
-    """comma-separated per-run tables (benchmark/robustness *_runs.csv), each with its passive runs"""
+    runs: str = "results/v1/benchmark_runs.csv.gz,results/v1/robustness_runs.csv.gz"
+    """comma-separated per-run tables (benchmark/robustness *_runs.csv.gz, or plain .csv), each with its passive runs"""
     baseline: str = "lqg"
     """the policy the changes are against (a policy name of the tables)"""
     out: str = "results/v1/headroom.md"

@@ -2,7 +2,7 @@
 (:func:`lathe_env.evaluation.stability_gain`), and, unchanged, on the robustness set (plant errors:
 :data:`lathe_env.evaluation.ROBUSTNESS_V0` / ``ROBUSTNESS_V1``) and on the held-out grid
 (:func:`lathe_env.evaluation.held_out_protocol`: speeds, depths, seeds and positions no tuner or trainer sees);
-the tables (``robustness.md``) and every run (``robustness_runs.csv``)."""
+the tables (``robustness.md``) and every run (``robustness_runs.csv.gz``)."""
 
 from __future__ import annotations
 
@@ -34,13 +34,15 @@ from lathe_env.evaluation import (
     held_out_protocol,
     stability_gain,
 )
-from lathe_env.evaluation.tables import best_baseline, runs_csv, summary_table
+from lathe_env.evaluation.tables import best_baseline, summary_table, write_runs
 from lathe_env.params import TurningParams, default_params
 from lathe_env.plant.rigs import rig_for
 from lathe_env.stability import b_lim
 from lathe_env.workpiece import DEFAULT_POSITION, bar_at
 
-FILES = ("robustness.md", "robustness_runs.csv")
+#: The table of every run (gzip-compressed CSV: :func:`lathe_env.evaluation.tables.write_runs`).
+RUNS_FILE = "robustness_runs.csv.gz"
+FILES = ("robustness.md", RUNS_FILE)
 
 
 @dataclass
@@ -48,7 +50,7 @@ class RobustnessArgs:
     """Every benchmark policy, unchanged, on plant errors and on the held-out grid (robustness.md, runs CSV)."""
 
     out: str = "results"
-    """output folder: robustness.md, robustness_runs.csv"""
+    """output folder: robustness.md, robustness_runs.csv.gz"""
     reduced: bool = False
     """the reduced protocol of the benchmark (4 runs per variation), for tests"""
     models: str = "models"
@@ -136,7 +138,7 @@ def run(cfg: RobustnessArgs, argv: Sequence[str]) -> int:
     gains, _ = gain_table(policies, proto, cfg.reduced)
     runs = [{**run, "grid": "robustness"} for r in rob for res in r.results.values() for run in res.runs]
     runs += [{**run, "grid": "held-out"} for res in held_res for run in res.runs]
-    atomic_write(out / "robustness_runs.csv", runs_csv(runs))
+    write_runs(out / RUNS_FILE, runs)
     best = best_baseline(held_res, compared_names())
     passive = held_res[0]
     rob_md = robustness_table(rob)
@@ -145,7 +147,7 @@ def run(cfg: RobustnessArgs, argv: Sequence[str]) -> int:
     md = [
         f"# Stability gain, robustness and held-out grid on lathe_env/Turning-v{cfg.version}",
         "",
-        f"Produced by `{command_line(argv)}` (lathe_env {__version__}); every run is in `robustness_runs.csv`.",
+        f"Produced by `{command_line(argv)}` (lathe_env {__version__}); every run is in `robustness_runs.csv.gz`.",
         "",
         "**Stability gain from every start** (the simulated boundary over the protocol's speeds "
         f"{', '.join(f'{r:g}' for r in proto.rpm_grid)} rpm: the smallest stable width of cut over the smallest "

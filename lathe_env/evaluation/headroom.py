@@ -30,7 +30,7 @@ import os
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
-from lathe_env.evaluation.tables import _change
+from lathe_env.evaluation.tables import _change, open_runs
 
 __all__ = ["RmsSources", "read_runs", "rms_sources", "sources_table"]
 
@@ -65,12 +65,12 @@ def read_runs(paths: Iterable[str | os.PathLike[str]]) -> list[dict[str, str]]:
     grid); ``ValueError`` naming the file and the column if one of :data:`REQUIRED` is missing."""
     rows: list[dict[str, str]] = []
     for path in paths:
-        with open(path, encoding="utf-8", newline="") as fh:
+        with open_runs(path) as fh:
             reader = csv.DictReader(fh)
             missing = [c for c in REQUIRED if c not in (reader.fieldnames or ())]
             if missing:
                 raise ValueError(f"{path}: not a per-run table (no column {', '.join(missing)})")
-            grid = os.path.basename(os.fspath(path)).removesuffix(".csv").removesuffix("_runs")
+            grid = os.path.basename(os.fspath(path)).removesuffix(".gz").removesuffix(".csv").removesuffix("_runs")
             for r in reader:
                 r.setdefault("grid", grid)
                 rows.append(r)

@@ -5,10 +5,13 @@ write them; any script can build the same tables from :class:`~lathe_env.evaluat
 from __future__ import annotations
 
 import csv
+import gzip
 import io
 import math
+import os
 import re
 from collections.abc import Collection, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -20,9 +23,11 @@ from lathe_env.plant.rigs import rig_for
 
 __all__ = [
     "PART_METRICS",
+    "RUNS_DIGITS",
     "TABLE_METRICS",
     "best_baseline",
     "harm_table",
+    "open_runs",
     "part_table",
     "position_table",
     "protocol_text",
@@ -30,6 +35,7 @@ __all__ = [
     "seed_groups",
     "seed_table",
     "summary_table",
+    "write_runs",
 ]
 
 #: Table columns: metric key of :data:`lathe_env.evaluation.METRICS`, header, decimals.
@@ -46,14 +52,47 @@ TABLE_METRICS = (
 )
 
 
+#: Significant digits of a real number in a table of runs: six reproduce every table, verdict and ratio read
+#: from them (the tables print three; a chatter verdict or ``b0 / b_lim`` moves in the sixth digit only at
+#: 1e-6 of its threshold), and the last digits of a run differ between machines anyway (numba compiles the
+#: kernel for the host CPU).
+RUNS_DIGITS = 6
+
+
+def _cell(value: Any) -> Any:
+    """A run's value as the table writes it: a real number to :data:`RUNS_DIGITS` significant digits."""
+    if isinstance(value, float | np.floating):
+        return format(float(value), f".{RUNS_DIGITS}g")
+    return value
+
+
 def runs_csv(runs: Sequence[dict[str, Any]]) -> str:
-    """CSV text of ``runs`` (one row per run, every key that occurs as a column, in first-seen order)."""
+    """CSV text of ``runs`` (one row per run, every key that occurs as a column, in first-seen order; real
+    numbers to :data:`RUNS_DIGITS` significant digits)."""
     keys = list(dict.fromkeys(k for r in runs for k in r))
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=keys, lineterminator="\n")
     writer.writeheader()
-    writer.writerows(runs)
+    writer.writerows({k: _cell(v) for k, v in r.items()} for r in runs)
     return buf.getvalue()
+
+
+def write_runs(path: str | os.PathLike[str], runs: Sequence[dict[str, Any]]) -> None:
+    """Write :func:`runs_csv` of ``runs`` to ``path`` atomically, gzip-compressed when ``path`` ends in ``.gz``
+    (without a time stamp or a file name in the header: the same runs give the same bytes, so a re-run that
+    changes nothing leaves a tracked table unchanged)."""
+    from lathe_env.atomic import atomic_write
+
+    text = runs_csv(runs).encode("utf-8")
+    atomic_write(path, gzip.compress(text, compresslevel=9, mtime=0) if os.fspath(path).endswith(".gz") else text)
+
+
+def open_runs(path: str | os.PathLike[str]) -> io.TextIOBase:
+    """A table of runs opened for reading as text (``csv.DictReader(open_runs(path))``), a ``.gz`` one
+    decompressed."""
+    if Path(path).suffix == ".gz":
+        return io.TextIOWrapper(gzip.open(path, "rb"), encoding="utf-8", newline="")
+    return open(path, encoding="utf-8", newline="")  # the caller closes it
 
 
 def _decimals(mean: float, decimals: int) -> int:

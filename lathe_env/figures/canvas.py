@@ -7,11 +7,12 @@ command line passes the baselines' of :mod:`agents.baselines.registry`) passes t
 
 from __future__ import annotations
 
+import io
 import os
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from lathe_env.atomic import atomic_output
+from lathe_env.atomic import atomic_write
 
 __all__ = ["DPI", "legend_name", "new_figure", "policy_colors", "save_png"]
 
@@ -43,10 +44,22 @@ def new_figure(width: float, height: float, dpi: int = DPI) -> Any:
 
 
 def save_png(fig: Any, path: str | os.PathLike[str], *, tight: bool = True) -> None:
-    """Write ``fig`` to ``path`` as PNG, atomically (:func:`lathe_env.atomic.atomic_output`)."""
+    """Write ``fig`` to ``path`` as a PNG of 256 colours, atomically (:func:`lathe_env.atomic.atomic_write`).
+
+    Line plots have a few dozen colours and their anti-aliased edges: an adaptive palette of 256 (Pillow's
+    octree, no dithering) looks the same and the file is about a third of the full-colour one (measured on the
+    shipped figures: 4.7 MB of PNG became 1.5 MB), which keeps the repository light as figures are re-run."""
     if tight:
         fig.tight_layout()
-    atomic_output(path, lambda tmp: fig.savefig(tmp, format="png", dpi=fig.dpi), suffix=".png")
+    from PIL import Image  # matplotlib's own dependency, so there whenever a figure is
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=fig.dpi)
+    buf.seek(0)
+    image = Image.open(buf).convert("RGB").quantize(256, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE)
+    out = io.BytesIO()
+    image.save(out, format="PNG", optimize=True)
+    atomic_write(path, out.getvalue())
 
 
 def policy_colors(names: Sequence[str], palette: Mapping[str, str] | None = None) -> list[str]:

@@ -1,5 +1,5 @@
 """The shipped trained models: each loads, carries its record, and reproduces its rows of the committed benchmark
-of its rig (results/benchmark_runs.csv for TurningRandom-v0, results/v1/benchmark_runs.csv for TurningRandom-v1,
+of its rig (results/benchmark_runs.csv.gz for TurningRandom-v0, results/v1/benchmark_runs.csv.gz for TurningRandom-v1,
 written by `make demo`) when evaluated again on that rig's default protocol (on TurningRandom-v1 its first seed's
 30 runs at two of the four widths)."""
 
@@ -16,13 +16,14 @@ import pytest
 
 from agents.policy_files import env_config_for, load_policy
 from lathe_env.evaluation import default_protocol, evaluate
+from lathe_env.evaluation.tables import open_runs
 
 ROOT = Path(__file__).resolve().parents[2]
 MODELS = sorted((ROOT / "models").rglob("*.zip"))
 #: Per rig version: the env id the models are trained on, the benchmark's runs and how many a policy has there.
 RIGS = {
-    0: ("TurningRandom-v0", ROOT / "results" / "benchmark_runs.csv", 60),
-    1: ("TurningRandom-v1", ROOT / "results" / "v1" / "benchmark_runs.csv", 180),
+    0: ("TurningRandom-v0", ROOT / "results" / "benchmark_runs.csv.gz", 60),
+    1: ("TurningRandom-v1", ROOT / "results" / "v1" / "benchmark_runs.csv.gz", 180),
 }
 
 
@@ -78,7 +79,7 @@ def test_model_record_is_complete(path: Path) -> None:
 def test_model_reproduces_its_benchmark_rows(path: Path) -> None:
     version = _version(path)
     _, runs_csv, n_rows = RIGS[version]
-    with runs_csv.open() as fh:
+    with open_runs(runs_csv) as fh:
         recorded = [r for r in csv.DictReader(fh) if r["policy"] == _name(path)]
     assert len(recorded) == n_rows, f"{_name(path)}: {len(recorded)} rows in {runs_csv}; rerun `make demo`"
     protocol = default_protocol(version)

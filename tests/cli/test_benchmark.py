@@ -16,7 +16,7 @@ from lathe_env.evaluation import METRICS, EvalResult
 from lathe_env.evaluation.tables import TABLE_METRICS, protocol_text, runs_csv, seed_groups, seed_table, summary_table
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
-BENCH_FILES = {"benchmark.md", "benchmark_runs.csv", "fig8.png", "benchmark_bars.png"}
+BENCH_FILES = {"benchmark.md", "benchmark_runs.csv.gz", "fig8.png", "benchmark_bars.png"}
 
 
 # ------------------------------------------------------------------------------------------------- benchmark
@@ -49,7 +49,7 @@ def test_benchmark_table_and_runs(bench: dict[str, Any]) -> None:
     assert rows["passive"][-2] == "reference"  # RMS vs passive, then RMS vs the best baseline
     assert "python train.py benchmark --reduced" in md  # the command that produced it
     assert "1300, 1900 rpm" in md and "0.3 s" in md  # the protocol
-    runs = read_csv(out / "benchmark_runs.csv")
+    runs = read_csv(out / "benchmark_runs.csv.gz")
     assert sum(r["policy"] == "passive" for r in runs) == 4
     assert len(runs) == 4 * len({r["policy"] for r in runs})
 
@@ -116,7 +116,9 @@ def test_runs_csv_keeps_every_key_in_order() -> None:
     lines = runs_csv(res.runs).splitlines()
     assert lines[0].split(",") == list(res.runs[0])
     assert len(lines) == 3
-    assert list(csv.DictReader(lines))[1]["rms_um"] == "2.0"  # full precision (repr of the float)
+    assert list(csv.DictReader(lines))[1]["rms_um"] == "2"  # a real number to 6 significant digits
+    res.runs[0]["rms_um"] = 1 / 3
+    assert list(csv.DictReader(runs_csv(res.runs).splitlines()))[0]["rms_um"] == "0.333333"
 
 
 def test_protocol_text_describes_the_grid() -> None:
@@ -159,7 +161,7 @@ def test_robustness_runs_every_policy_on_every_variation_and_the_held_out_grid(t
     models.mkdir()
     out = tmp_path / "out"
     assert main(["robustness", "--reduced", "--out", str(out), "--models", str(models)]) == 0
-    assert {p.name for p in out.iterdir()} == {"robustness.md", "robustness_runs.csv"}
+    assert {p.name for p in out.iterdir()} == {"robustness.md", "robustness_runs.csv.gz"}
     md = (out / "robustness.md").read_text(encoding="utf-8")
     for v in ROBUSTNESS_V0:
         assert (
@@ -173,7 +175,7 @@ def test_robustness_runs_every_policy_on_every_variation_and_the_held_out_grid(t
     assert "| policy | 1 um kick | 10 um kick | 50 um kick | from entry | worst |" in md
     worst = [float(c.strip().lstrip(">= ")) for c in (r.split("|")[-2] for r in gain_rows)]
     assert worst[0] < worst[1]  # the passive holder's gain is below the LQG's
-    runs = read_csv(out / "robustness_runs.csv")
+    runs = read_csv(out / "robustness_runs.csv.gz")
     assert {r["policy"] for r in runs} == {"passive", "pid", "lqg"}
     rob = [r for r in runs if r["grid"] == "robustness"]
     assert len(rob) == 3 * 4 * len(ROBUSTNESS_V0)

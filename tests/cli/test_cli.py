@@ -37,8 +37,8 @@ def test_evaluate_passive_writes_csv(tmp_path: Path, capsys: pytest.CaptureFixtu
     for row, run in zip(rows, expected, strict=True):
         assert row["policy"] == "passive"
         for key in ("rpm", "b0", *METRICS):
-            # written at full precision (NaN where a 0.3 s run has too few revolutions for the roughness)
-            assert float(row[key]) == run[key] or (math.isnan(float(row[key])) and math.isnan(run[key]))
+            # written to 6 significant digits (NaN where a 0.3 s run has too few revolutions for the roughness)
+            assert float(row[key]) == float(f"{run[key]:.6g}") or (math.isnan(float(row[key])) and math.isnan(run[key]))
         assert row["chatter"] == str(run["chatter"])
     out = capsys.readouterr().out
     assert "| passive | 4 |" in out

@@ -15,8 +15,8 @@ from lathe_env.evaluation.headroom import read_runs, rms_sources, sources_table
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = {
-    "v0": [ROOT / "results" / "benchmark_runs.csv", ROOT / "results" / "robustness_runs.csv"],
-    "v1": [ROOT / "results" / "v1" / "benchmark_runs.csv", ROOT / "results" / "v1" / "robustness_runs.csv"],
+    "v0": [ROOT / "results" / "benchmark_runs.csv.gz", ROOT / "results" / "robustness_runs.csv.gz"],
+    "v1": [ROOT / "results" / "v1" / "benchmark_runs.csv.gz", ROOT / "results" / "v1" / "robustness_runs.csv.gz"],
 }
 FIELDS = ("variation", "policy", "rpm", "b_ratio", "seed", "rms_um", "rms_quiet_um", "chatter")
 

@@ -399,7 +399,7 @@ def test_chatter_rule_on_the_quiet_twin() -> None:
     """A quiet twin's vibration above 1 um is chatter unless it dies out (decays faster than 0.1 /s with 97.5 %
     confidence): growing, or held in a saturated limit cycle. Below 1 um a dead-band limit cycle building up at
     nanometres is not; leaving the cut always is; without a quiet twin the noisy run is read the same way.
-    The cases are runs of the shipped v1 tables (results/v1/robustness_runs.csv)."""
+    The cases are runs of the shipped v1 tables (results/v1/robustness_runs.csv.gz)."""
     from lathe_env.evaluation.scoring import CHATTER_GROWTH, is_chatter
 
     base = {"terminated": False, "left_cut": False, "rms_um": 0.008, "growth": 0.9, "growth_se": 0.2}
@@ -430,13 +430,15 @@ def test_chatter_rule_on_the_quiet_twin() -> None:
 
 RESULTS = Path(__file__).resolve().parents[2] / "results"
 #: Every shipped table of runs the chatter rule decides (benchmark and robustness, both rig versions).
-SHIPPED_RUNS = sorted(RESULTS.glob("**/*_runs.csv"))
+SHIPPED_RUNS = sorted(RESULTS.glob("**/*_runs.csv.gz"))
 
 
 def _shipped_rows(path: Path) -> list[dict[str, Any]]:
     """The runs of a shipped CSV with the chatter rule's inputs as numbers and flags."""
     rows = []
-    with path.open(newline="") as f:
+    from lathe_env.evaluation.tables import open_runs
+
+    with open_runs(path) as f:
         for r in csv.DictReader(f):
             m: dict[str, Any] = dict(r)
             for k in (
@@ -468,7 +470,7 @@ def test_shipped_tables_are_decided_by_the_chatter_rule() -> None:
         assert not stale, f"{path.relative_to(RESULTS)}: {len(stale)} of {len(rows)} runs, first {stale[0]}"
 
 
-@pytest.mark.parametrize("table", ["benchmark_runs.csv", "v1/benchmark_runs.csv"])
+@pytest.mark.parametrize("table", ["benchmark_runs.csv.gz", "v1/benchmark_runs.csv.gz"])
 def test_passive_verdicts_are_the_analytic_lobes(table: str) -> None:
     """The passive holder chatters exactly where the analytic boundary says it must, b0 > b_lim (section 2), on
     every benchmark run of the rig, a slow instability 0.3 % beyond the boundary included (v1: 1200 rpm, 1.6 x the
