@@ -5,7 +5,8 @@ algorithm, env id and env options, the observation normalisation statistics (``m
 ``epsilon`` of ``VecNormalize``, as ``obs_n = clip((obs - mean) / sqrt(var + epsilon), +-clip_obs)``), the
 hyperparameters, seed, budget and the command that trained it. :func:`load_policy` returns an object with SB3's
 ``predict`` that applies that normalisation, so a shipped model is evaluated exactly like the PID
-(:func:`lathe_env.evaluation.evaluate` with the model's ``env_kwargs``).
+(:func:`lathe_env.evaluation.evaluate` and every other function that takes a policy run it with its own
+``env_kwargs``: :func:`lathe_env.evaluation.policy_env_config`).
 Records written elsewhere are read too: an rl-zoo3 run folder (``config.yml``, ``args.yml``,
 ``vecnormalize.pkl``), or a bare SB3 model with its env options and a ``VecNormalize.save`` file passed along.
 Loading unpickles the model's objects (SB3's format): load model files from trusted sources only.
@@ -110,7 +111,8 @@ class SB3Policy:
 
     @property
     def env_kwargs(self) -> dict[str, Any]:
-        """The env options as keyword arguments (``gym.make``, :func:`lathe_env.evaluation.evaluate`)."""
+        """The env options as keyword arguments (``gym.make``); the functions of :mod:`lathe_env.evaluation` that
+        take a policy read them as its own (:func:`lathe_env.evaluation.policy_env_config`)."""
         return self.env_config.to_kwargs()
 
     @property

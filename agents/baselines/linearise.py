@@ -39,6 +39,7 @@ own law (tested).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -49,6 +50,7 @@ from agents.baselines.lqg import LQG
 from lathe_env import default_params
 from lathe_env.envs.config import EnvConfig
 from lathe_env.envs.vector_env import TurningVectorEnv
+from lathe_env.evaluation.rollout import policy_env_config
 from lathe_env.evaluation.scoring import without_sensor_noise
 from lathe_env.params import TurningParams
 from lathe_env.plant.rigs import rig_for
@@ -210,22 +212,36 @@ def base_law(residual: Any, params: TurningParams) -> StateSpace:
 
 
 def operating_point(
-    policy: Any, params: TurningParams, env_config: EnvConfig, seconds: float = 2.0, seed: int = 0
+    policy: Any,
+    params: TurningParams,
+    env_config: EnvConfig | Mapping[str, Any] | None = None,
+    seconds: float = 2.0,
+    seed: int = 0,
 ) -> FloatArray:
     """The raw observation of the steady closed loop at ``params`` without sensor noise: ``seconds`` [s] from a
     steady start (1 um off the cutting equilibrium), the last observation. A run that chatters or ends early
-    has no equilibrium to linearise about: ``ValueError``."""
-    return steady_state(policy, params, env_config, seconds, seed)[0]
+    has no equilibrium to linearise about: ``ValueError``. ``env_config`` defaults to the policy's own env
+    options (its ``env_kwargs``); a caller's other value of one of them is a ``ValueError``
+    (:func:`lathe_env.evaluation.rollout.policy_env_config`)."""
+    cfg = policy_env_config(policy, env_config, "operating_point", params.version)
+    return steady_state(policy, params, cfg, seconds, seed)[0]
 
 
 def steady_state(
-    policy: Any, params: TurningParams, env_config: EnvConfig, seconds: float = 2.0, seed: int = 0
+    policy: Any,
+    params: TurningParams,
+    env_config: EnvConfig | Mapping[str, Any] | None = None,
+    seconds: float = 2.0,
+    seed: int = 0,
 ) -> tuple[FloatArray, Any]:
     """:func:`operating_point` and the policy's memory there (what its ``predict`` returned last: a residual's
-    base filter and model state), to continue the run from it."""
+    base filter and model state), to continue the run from it. ``env_config`` defaults to the policy's own env
+    options (its ``env_kwargs``); a caller's other value of one of them is a ``ValueError``
+    (:func:`lathe_env.evaluation.rollout.policy_env_config`)."""
     quiet = without_sensor_noise(params)
     quiet = quiet.replace(sim=quiet.sim.replace(episode_s=max(seconds, quiet.sim.dt_control * 2)))
-    cfg = env_config.replace(randomize=None, version=params.version)
+    cfg = policy_env_config(policy, env_config, "steady_state", params.version)
+    cfg = cfg.replace(randomize=None, version=params.version)
     venv = TurningVectorEnv(1, [quiet], config=cfg)
     who = getattr(policy, "name", "policy")
     try:

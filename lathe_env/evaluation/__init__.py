@@ -1,7 +1,8 @@
 """The evaluation layer: protocol, rollouts, metrics, scores, simulated stability maps and tables.
 
 * :mod:`~lathe_env.evaluation.protocol`: the fixed grid of cutting conditions and seeds (:class:`EvalProtocol`);
-* :mod:`~lathe_env.evaluation.rollout`: any policy with SB3's ``predict`` on many lathes at once;
+* :mod:`~lathe_env.evaluation.rollout`: any policy with SB3's ``predict`` on many lathes at once, with its own
+  env options (:func:`policy_env_config`, which every function here that takes a policy uses);
 * :mod:`~lathe_env.evaluation.metrics`: RMS, peak, growth rate, envelope, dominant frequency, settling time;
 * :mod:`~lathe_env.evaluation.scoring`: :func:`evaluate`, the per-run metrics and the chatter rule;
 * :mod:`~lathe_env.evaluation.robustness`: the robustness set (plant errors, the policy unchanged) and the held-out
@@ -27,7 +28,14 @@ from lathe_env.evaluation.robustness import (
     held_out_protocol,
     robustness_variations,
 )
-from lathe_env.evaluation.rollout import PassivePolicy, Policy, record_episode, run_lockstep
+from lathe_env.evaluation.rollout import (
+    RUN_OPTIONS,
+    PassivePolicy,
+    Policy,
+    policy_env_config,
+    record_episode,
+    run_lockstep,
+)
 from lathe_env.evaluation.scoring import CHATTER_GROWTH, CHATTER_RMS_UM, METRICS, EvalResult, evaluate
 from lathe_env.evaluation.stability_maps import (
     StabilityGain,
@@ -48,6 +56,7 @@ __all__ = [
     "METRICS",
     "ROBUSTNESS_V0",
     "ROBUSTNESS_V1",
+    "RUN_OPTIONS",
     "EvalProtocol",
     "EvalResult",
     "PassResult",
@@ -61,6 +70,7 @@ __all__ = [
     "evaluate",
     "evaluate_robustness",
     "held_out_protocol",
+    "policy_env_config",
     "record_episode",
     "robustness_variations",
     "run_lockstep",

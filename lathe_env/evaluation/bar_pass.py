@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from lathe_env.envs.config import EnvConfig
-from lathe_env.evaluation.rollout import Policy, progress_bar, run_lockstep
+from lathe_env.evaluation.rollout import Policy, policy_env_config, progress_bar, run_lockstep
 from lathe_env.evaluation.scoring import CHATTER_RMS_UM
 from lathe_env.params import TurningParams
 
@@ -102,9 +102,12 @@ def simulate_pass(
     """Cut the bar's working length (``params.bar.working_range``) at ``(b0, rpm)`` (default: ``params.cut``'s)
     with ``policy``, in ``segments`` pieces side by side (module docstring); windows of ``window`` metres.
 
-    ``env_kwargs`` are the policy's env options (its observation, action scale); ``start``, ``position`` and the
-    traverse are set here. Deterministic for a given ``seed`` (sensor noise of segment ``k``: ``seed + k``).
+    ``env_kwargs`` are the policy's env options (its observation, action scale), by default its own (its
+    ``env_kwargs``; a caller's other value of one of those is a ``ValueError``:
+    :func:`~lathe_env.evaluation.rollout.policy_env_config`); ``start``, ``position`` and the traverse are set
+    here. Deterministic for a given ``seed`` (sensor noise of segment ``k``: ``seed + k``).
     """
+    own = policy_env_config(policy, env_kwargs, "simulate_pass", params.version)
     if isinstance(segments, bool) or not isinstance(segments, int) or segments < 1:
         raise ValueError(f"segments must be a whole number >= 1, got {segments!r}")
     if not (math.isfinite(window) and window > 0):
@@ -119,7 +122,7 @@ def simulate_pass(
     # one more control step than the segment needs: the env truncates at the end of the working length itself
     episode_s = seg_len / speed + 2.0 * params.sim.dt_control
     q = params.replace(cut=cut, sim=params.sim.replace(episode_s=episode_s))
-    cfg = EnvConfig.from_kwargs(env_kwargs).replace(traverse=True)
+    cfg = own.replace(traverse=True)
     t0 = time.perf_counter()
     bar = progress_bar(progress, q.sim.max_steps, f"pass b0={cut.b0 * 1e3:.3g} mm")
     on_step = (lambda _k: bar.update(1)) if bar else None

@@ -44,7 +44,7 @@ import numpy as np
 
 from lathe_env.envs.config import EnvConfig
 from lathe_env.evaluation.protocol import EvalProtocol, default_protocol
-from lathe_env.evaluation.rollout import Policy
+from lathe_env.evaluation.rollout import Policy, policy_env_config
 from lathe_env.evaluation.scoring import EvalResult, evaluate
 from lathe_env.params import VERSIONS, TurningParams, default_params
 from lathe_env.plant.rigs import rig_for
@@ -401,18 +401,23 @@ def evaluate_robustness(
 ) -> RobustnessResult:
     """Score ``policy``, unchanged, on ``protocol`` once per plant variation (and once on the nominal machine).
 
-    ``protocol``: default ``default_protocol(version)`` of the parameters' rig version (a smaller grid or a
-    shorter episode: pass your own :class:`EvalProtocol`); ``params``: the nominal machine (default
-    ``default_params(protocol.version)``); ``variations``: default :func:`robustness_variations` of that version.
-    ``nominal=False`` skips the nominal run (then ``rms_vs_nominal`` is NaN). Deterministic.
+    ``protocol``: default ``default_protocol(version)`` of the parameters' rig version (without ``params``, of the
+    env options' version; a smaller grid or a shorter episode: pass your own :class:`EvalProtocol`); ``params``:
+    the nominal machine (default ``default_params(protocol.version)``); ``variations``: default
+    :func:`robustness_variations` of that version. ``nominal=False`` skips the nominal run (then
+    ``rms_vs_nominal`` is NaN). Deterministic. ``env_kwargs`` default to the policy's own env options (its
+    ``env_kwargs``); a caller's other value of one of them is a ``ValueError``
+    (:func:`~lathe_env.evaluation.rollout.policy_env_config`).
 
     ``ValueError`` when a variation does not exist on the rig version of ``params`` or two share a name."""
+    cfg = policy_env_config(policy, env_kwargs, "evaluate_robustness")
     if params is None:
-        proto = default_protocol(0) if protocol is None else protocol
+        proto = default_protocol(cfg.version) if protocol is None else protocol
         base = default_params(proto.version)
     else:
         base = params
         proto = default_protocol(params.version) if protocol is None else protocol
+    cfg = policy_env_config(policy, cfg, "evaluate_robustness", base.version)
     chosen = robustness_variations(base.version) if variations is None else tuple(variations)
     if not chosen:
         raise ValueError("variations must not be empty")
@@ -424,9 +429,9 @@ def evaluate_robustness(
         raise ValueError(f"variations {foreign} do not exist on rig version {base.version}")
     nom = None
     if nominal:
-        nom = evaluate(policy, proto, params=base, name=name, progress=progress, env_kwargs=env_kwargs)
+        nom = evaluate(policy, proto, params=base, name=name, progress=progress, env_kwargs=cfg)
         nom = EvalResult(name=name, runs=[{"variation": "nominal", **r} for r in nom.runs])
-    results = {v.name: _evaluate_variation(policy, proto, v, base, name, env_kwargs, progress) for v in chosen}
+    results = {v.name: _evaluate_variation(policy, proto, v, base, name, cfg, progress) for v in chosen}
     return RobustnessResult(name=name, results=results, nominal=nom, variations=chosen)
 
 

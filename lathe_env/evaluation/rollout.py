@@ -4,10 +4,15 @@ A policy is any object with ``predict(observation, state, episode_start, determi
 cascade PID of ``agents.pid``, :class:`PassivePolicy`, or your own. :func:`run_lockstep` runs one episode of
 each of many parameter sets in one :class:`~lathe_env.envs.vector_env.TurningVectorEnv`, so the policy sees
 the batch of observations and the physics advances in one call per step.
+
+A policy that carries its env options (an ``env_kwargs`` mapping, as a loaded SB3 model does:
+``agents.policy_files.SB3Policy``) is run with them by every function that takes a policy
+(:func:`policy_env_config`): the caller's ``env_kwargs`` only add what the policy leaves open.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Protocol
 
@@ -18,7 +23,26 @@ from lathe_env.envs.config import EnvConfig
 from lathe_env.envs.vector_env import TurningVectorEnv
 from lathe_env.params import TurningParams
 
-__all__ = ["PassivePolicy", "Policy", "progress_bar", "record_episode", "run_lockstep"]
+__all__ = [
+    "RUN_OPTIONS",
+    "PassivePolicy",
+    "Policy",
+    "policy_env_config",
+    "progress_bar",
+    "record_episode",
+    "run_lockstep",
+]
+
+#: The env options that describe the run, not the policy: what a reset draws and where it starts
+#: (``randomize``, ``start``, ``position``, ``traverse``, ``traverse_bin``), when it ends (``damage_limit``) and
+#: its reward, which no rollout reads (``reward``, ``d_ref``, ``effort_weight``, ``log_floor``). A policy's own
+#: value of one is the default, and a caller may set another; every other option (``obs``, ``history``,
+#: ``version``, ``observe_condition``, ``action_volts``: what the policy observes and what its action means) is
+#: the policy's, and a caller's other value of it is refused (:func:`policy_env_config`).
+RUN_OPTIONS = frozenset(
+    {"randomize", "start", "position", "traverse", "traverse_bin", "damage_limit", "reward", "d_ref",
+     "effort_weight", "log_floor"}
+)  # fmt: skip
 
 
 def progress_bar(show: bool, total: int, desc: str) -> Any:
@@ -60,6 +84,68 @@ class PassivePolicy:
         return np.zeros((n, 1), dtype=np.float32), state
 
 
+def _own_options(policy: object, where: str) -> tuple[EnvConfig, frozenset[str]]:
+    """The policy's own env options (its ``env_kwargs``: a mapping or an :class:`EnvConfig`; none: the defaults)
+    and the names it sets."""
+    own = getattr(policy, "env_kwargs", None)
+    if own is None:
+        return EnvConfig(), frozenset()
+    if isinstance(own, EnvConfig):
+        return own, frozenset(f.name for f in dataclasses.fields(EnvConfig))
+    if not isinstance(own, Mapping):
+        raise ValueError(
+            f"{where}: the policy's env_kwargs must be a mapping of env options or an EnvConfig, got "
+            f"{type(own).__name__}"
+        )
+    try:
+        return EnvConfig.from_dict(own), frozenset(own)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{where}: the policy's env_kwargs: {' '.join(str(exc).split())}") from None
+
+
+def policy_env_config(
+    policy: object,
+    env_kwargs: EnvConfig | Mapping[str, Any] | None,
+    where: str,
+    version: int | None = None,
+) -> EnvConfig:
+    """The env options to run ``policy`` with: its own (``policy.env_kwargs``, duck-typed: a mapping of options
+    or an :class:`EnvConfig`; a policy without it has none) with the caller's ``env_kwargs`` on top.
+
+    The caller's options add what the policy leaves open and may change the :data:`RUN_OPTIONS` (where the run
+    starts, when it ends, its reward); an option of the policy's observation or action (``history``, ``obs``,
+    ``version``, ...) given another value than the policy's own is a one-line ``ValueError`` naming ``where``
+    (the calling function), the option and both values. ``version``: the rig version of the parameters the run
+    uses, which must be the policy's own when it has one (``ValueError`` otherwise). An :class:`EnvConfig` as
+    ``env_kwargs`` gives every option; a policy without ``env_kwargs`` runs with the defaults and the caller's.
+    """
+    own, fixed = _own_options(policy, where)
+    if env_kwargs is None:
+        cfg = own
+    else:
+        if isinstance(env_kwargs, EnvConfig):
+            given, keys = env_kwargs, [f.name for f in dataclasses.fields(EnvConfig)]
+        elif isinstance(env_kwargs, Mapping):
+            given, keys = EnvConfig.from_dict(env_kwargs), list(env_kwargs)
+        else:
+            raise ValueError(
+                f"{where}: env_kwargs must be an EnvConfig, a mapping or None, got {type(env_kwargs).__name__}"
+            )
+        for key in keys:
+            if key in fixed and key not in RUN_OPTIONS and getattr(given, key) != getattr(own, key):
+                raise ValueError(
+                    f"{where}: env_kwargs {key} = {getattr(given, key)!r} contradicts the policy's own {key} = "
+                    f"{getattr(own, key)!r} (leave it out to run the policy with its own)"
+                )
+        cfg = given if isinstance(env_kwargs, EnvConfig) else own.replace(**{k: getattr(given, k) for k in keys})
+    if version is not None and "version" in fixed and own.version != version:
+        raise ValueError(
+            f"{where}: the parameters are of rig version {version} but the policy's own env options are version "
+            f"{own.version} (run it on that rig: default_params({own.version}), default_protocol({own.version}))"
+        )
+    return cfg
+
+
 def run_lockstep(
     policy: Policy,
     params: Sequence[TurningParams],
@@ -71,7 +157,8 @@ def run_lockstep(
     """One episode of each parameter set (seeded ``seeds``), all in one
     :class:`lathe_env.envs.vector_env.TurningVectorEnv` with the env options ``env_kwargs`` (an
     :class:`EnvConfig` or its keywords), so that ``policy.predict`` sees the batch of observations and the
-    physics advances in one call per step.
+    physics advances in one call per step. The policy's own env options are the default, and a caller's other
+    value of one is a ``ValueError`` (:func:`policy_env_config`).
 
     Returns arrays ``(n_steps, n_envs)``: ``vibration`` [m], ``u`` [V], ``i`` [A], ``x_v`` [1], ``P_L`` [Pa],
     ``stroke`` [m], ``position`` [m from the tailstock end], ``sat`` (any hardware limit active), ``own_sat``
@@ -88,7 +175,8 @@ def run_lockstep(
     plist = list(params)
     n = len(plist)
     # the parameter sets fix the conditions: a trained policy's own randomisation must not redraw them
-    cfg = EnvConfig.from_kwargs(env_kwargs).replace(randomize=None, version=plist[0].version)
+    cfg = policy_env_config(policy, env_kwargs, "run_lockstep", plist[0].version)
+    cfg = cfg.replace(randomize=None, version=plist[0].version)
     venv = TurningVectorEnv(n, plist, config=cfg)
     obs, reset_info = venv.reset(seed=[int(s) for s in seeds], options=options)
     schedule = getattr(policy, "schedule", None)
@@ -138,8 +226,13 @@ def record_episode(
     **env_kwargs: Any,
 ) -> dict[str, NDArray[Any]]:
     """Time traces of one episode (``t``, ``vibration``, ``u``, ``F_mp``, ``F_ext``, ...) for plots; the env
-    options as a ``config`` and/or keywords."""
-    rec = run_lockstep(
-        policy, [params], [seed], {"start": start}, env_kwargs=EnvConfig.from_kwargs(config, **env_kwargs)
-    )
+    options as a ``config`` (every option) and/or keywords, the policy's own by default (a caller's other value
+    of one is a ``ValueError``: :func:`policy_env_config`)."""
+    given: EnvConfig | dict[str, Any] | None = None
+    if config is not None:
+        given = EnvConfig.from_kwargs(config, **env_kwargs)
+    elif env_kwargs:
+        given = dict(env_kwargs)
+    cfg = policy_env_config(policy, given, "record_episode", params.version)
+    rec = run_lockstep(policy, [params], [seed], {"start": start}, env_kwargs=cfg)
     return {k: v[:, 0] if v.ndim == 2 else v for k, v in rec.items()}

@@ -91,7 +91,7 @@ from numpy.typing import NDArray
 from lathe_env.envs.config import EnvConfig
 from lathe_env.evaluation.metrics import growth_fit, peak, rms, settling_time
 from lathe_env.evaluation.protocol import EvalProtocol, default_protocol
-from lathe_env.evaluation.rollout import Policy, progress_bar, run_lockstep
+from lathe_env.evaluation.rollout import Policy, policy_env_config, progress_bar, run_lockstep
 from lathe_env.evaluation.surface import surface_metrics
 from lathe_env.params import TurningParams
 
@@ -224,8 +224,13 @@ def evaluate(
 
     ``variation`` changes each run's machine after the protocol built it (:meth:`EvalProtocol.conditions`): the
     plant errors of a robustness check, the policy unchanged. ``noise_floor``: run every condition a second time
-    without sensor noise, for ``rms_quiet_um`` (twice the cost; NaN when off)."""
-    proto = default_protocol() if protocol is None else protocol
+    without sensor noise, for ``rms_quiet_um`` (twice the cost; NaN when off). ``env_kwargs`` default to the
+    policy's own env options (its ``env_kwargs``), and ``protocol`` to :func:`default_protocol` of their rig
+    version; a caller's other value of one of the policy's options is a ``ValueError``
+    (:func:`~lathe_env.evaluation.rollout.policy_env_config`)."""
+    cfg = policy_env_config(policy, env_kwargs, "evaluate")
+    proto = default_protocol(cfg.version) if protocol is None else protocol
+    cfg = policy_env_config(policy, cfg, "evaluate", proto.version if params is None else params.version)
     runs = proto.conditions(params, variation)
     plist = [r["params"] for r in runs]
     seeds = [r["seed"] for r in runs]
@@ -240,7 +245,7 @@ def evaluate(
         # the tool is, so that a scheduled controller and an observed condition see it, without recomputing them
         at = [r["position"] for r in runs]
         options["at_position"] = at + at if noise_floor else at
-    rec = run_lockstep(policy, plist, seeds, options, on_step, env_kwargs)
+    rec = run_lockstep(policy, plist, seeds, options, on_step, cfg)
     if bar is not None:
         bar.close()
     p0 = runs[0]["params"]

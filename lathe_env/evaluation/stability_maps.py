@@ -18,7 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 from lathe_env.analysis.frequency import b_lim
 from lathe_env.envs.config import EnvConfig
 from lathe_env.evaluation.metrics import dominant_frequency, growth_rate, rms
-from lathe_env.evaluation.rollout import Policy, progress_bar, run_lockstep
+from lathe_env.evaluation.rollout import Policy, policy_env_config, progress_bar, run_lockstep
 from lathe_env.params import TurningParams
 from lathe_env.plant import OUT, simulate
 
@@ -103,10 +103,13 @@ def stability_map(
     the growth rate is fitted over the second half (:func:`growth_rate`). Sensor noise is off by default: with
     it, a stable closed loop settles on a noise floor whose fitted growth is about zero, which blurs the
     classification near the boundary; pass ``sensor_noise=True`` to map the loop as the sensors see it.
-    ``env_kwargs`` are the TurningEnv options the policy needs (a trained model's observation history, say).
+    ``env_kwargs`` are the TurningEnv options the policy needs, by default the policy's own (its
+    ``env_kwargs``: a trained model's observation history, say); a caller's other value of one of those is a
+    ``ValueError`` (:func:`~lathe_env.evaluation.rollout.policy_env_config`).
     ``start="entry"``: every point starts at tool entry instead (at rest, the full chip at ``t = 0``: the
     transient a policy meets first on a real cut; ``perturbation`` is then unused).
     """
+    cfg = policy_env_config(policy, env_kwargs, "stability_map", params.version)
     if start not in ("steady", "entry"):
         raise ValueError(f"start must be 'steady' or 'entry', got {start!r}")
     rpm = np.atleast_1d(np.asarray(rpm_grid, dtype=float))
@@ -125,7 +128,7 @@ def stability_map(
         [s for _, _, s in points],
         {"start": "steady", "perturbation": perturbation} if start == "steady" else {"start": "entry"},
         (lambda _k: bar.update(1)) if bar else None,
-        env_kwargs,
+        cfg,
     )
     if bar is not None:
         bar.close()
@@ -207,7 +210,10 @@ def stability_gain(
     ``include_entry``, from tool entry. Gain of a start: ``min_rpm boundary / min_rpm b_lim_passive`` (the
     passive limit is analytic: the passive machine is linear). ``b_grid`` [m] (default 25 depths from 0.5 to 6 x
     the smallest passive limit, geometric) must span the boundary: a boundary at its last depth means "at least".
+    ``env_kwargs`` default to the policy's own env options (its ``env_kwargs``); a caller's other value of one of
+    them is a ``ValueError`` (:func:`~lathe_env.evaluation.rollout.policy_env_config`).
     """
+    cfg = policy_env_config(policy, env_kwargs, "stability_gain", params.version)
     rpm = np.atleast_1d(np.asarray(rpm_grid, dtype=float))
     if rpm.size == 0:
         raise ValueError("rpm_grid must be non-empty")
@@ -231,7 +237,7 @@ def stability_gain(
             duration=duration,
             perturbation=st if isinstance(st, float) else 0.0,
             sensor_noise=sensor_noise,
-            env_kwargs=env_kwargs,
+            env_kwargs=cfg,
             start="entry" if st == "entry" else "steady",
         )
         bnd = m.boundary()
