@@ -227,10 +227,10 @@ def parse_env_kwargs(text: str | None) -> EnvConfig | None:
         raise CLIError(f"--env-kwargs: {exc}") from None
 
 
-def load_attr(spec: str, env_config: EnvConfig | None) -> LoadedPolicy:
+def load_attr(spec: str, env_config: EnvConfig | None, version: int = 0) -> LoadedPolicy:
     """``module:attr``: a policy object with ``predict``, or a class or factory that makes one when called
-    without arguments (your own controller, scored like the PID). Its env options: ``env_config`` or the
-    defaults."""
+    without arguments (your own controller, scored like the PID). Its env options: ``env_config``, else the
+    object's own ``env_kwargs`` (a policy that says what it observes), else the defaults of rig ``version``."""
     mod_name, _, attr = spec.partition(":")
     try:
         module = importlib.import_module(mod_name)
@@ -248,7 +248,11 @@ def load_attr(spec: str, env_config: EnvConfig | None) -> LoadedPolicy:
             raise CLIError(f"--policy {spec!r}: {attr}() failed: {type(exc).__name__}: {exc}") from None
     if not callable(getattr(obj, "predict", None)):
         raise CLIError(f"--policy {spec!r}: {type(obj).__name__} has no predict(observation, state, episode_start)")
-    cfg = env_config or EnvConfig()
+    own = getattr(obj, "env_kwargs", None)
+    try:
+        cfg = env_config or (EnvConfig.from_kwargs(own) if own is not None else EnvConfig(version=version))
+    except (ValueError, TypeError) as exc:
+        raise CLIError(f"--policy {spec!r}: its env_kwargs: {exc}") from None
     return LoadedPolicy(attr, obj, f"`{spec}` (your own policy)", cfg.to_kwargs())
 
 
@@ -313,11 +317,19 @@ def load_policy(
     if path.suffix.lower() == ".zip" or path.is_dir():  # a model file, or an rl-zoo3 run folder
         return load_sb3(path, env_config, vecnormalize)
     if ":" in spec and not path.exists():
-        return load_attr(spec, env_config)
+        return load_attr(spec, env_config, version)
     names = ", ".join(repr(name) for name in baseline_names())
     raise CLIError(f"unknown --policy {spec!r}: expected {names}, the path of an SB3 model .zip or module:attr")
 
 
 def run_evaluation(lp: LoadedPolicy, proto: EvalProtocol, progress: bool | None = None) -> EvalResult:
-    """:func:`lathe_env.evaluation.evaluate` under the policy's name (a progress bar on a terminal)."""
-    return evaluate(lp.policy, proto, name=lp.name, progress=show_progress(progress), env_kwargs=lp.env_kwargs or None)
+    """:func:`lathe_env.evaluation.evaluate` under the policy's name (a progress bar on a terminal); env options
+    that contradict the policy's own are a :class:`CLIError`."""
+    try:
+        return evaluate(
+            lp.policy, proto, name=lp.name, progress=show_progress(progress), env_kwargs=lp.env_kwargs or None
+        )
+    except ValueError as exc:
+        if "contradicts the policy's own" not in str(exc):
+            raise
+        raise CLIError(f"{exc}; the command line's --env / --env-kwargs give the env options") from None

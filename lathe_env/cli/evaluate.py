@@ -132,7 +132,8 @@ def resolve(cfg: EvaluateArgs) -> tuple[LoadedPolicy, int]:
     # a model with a record reads its own options (--env / --version only have to name the same rig); a bare
     # model and your own policy take what was asked for, else the default env; a baseline is made for the rig
     chosen = asked if asked is not None else default
-    lp = load_policy(cfg.policy, None if model and not bare else chosen, cfg.vecnormalize, chosen.version)
+    given = chosen if bare else asked  # your own policy may say what it observes (its env_kwargs)
+    lp = load_policy(cfg.policy, None if model and not bare else given, cfg.vecnormalize, chosen.version)
     own = lp.env_kwargs.get("version")
     if own is not None and version is not None and int(own) != version:
         flag = f"--env {cfg.env}" if cfg.env is not None else f"--version {version}"

@@ -118,7 +118,7 @@ def test_runs_csv_keeps_every_key_in_order() -> None:
     assert len(lines) == 3
     assert list(csv.DictReader(lines))[1]["rms_um"] == "2"  # a real number to 6 significant digits
     res.runs[0]["rms_um"] = 1 / 3
-    assert list(csv.DictReader(runs_csv(res.runs).splitlines()))[0]["rms_um"] == "0.333333"
+    assert next(iter(csv.DictReader(runs_csv(res.runs).splitlines())))["rms_um"] == "0.333333"
 
 
 def test_protocol_text_describes_the_grid() -> None:

@@ -339,3 +339,24 @@ def test_scoring_a_model_runs_torch_on_one_thread_unless_told(monkeypatch: pytes
             set_torch_threads()
     finally:
         torch.set_num_threads(before)
+
+
+def test_your_own_policy_may_say_what_it_observes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A module:attr policy with its own ``env_kwargs`` is scored with them (no flag needed); a flag that asks for
+    other observations is refused in one line."""
+    (tmp_path / "own_kw.py").write_text(
+        "import numpy as np\n\n"
+        "class Hist8:\n"
+        "    env_kwargs = {'version': 2, 'history': 8}\n\n"
+        "    def predict(self, observation, state=None, episode_start=None, deterministic=True):\n"
+        "        assert observation.shape[1] == 32, observation.shape  # 4 channels x 8 steps\n"
+        "        return np.zeros((observation.shape[0], 1), np.float32), state\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    args = ["evaluate", "--policy", "own_kw:Hist8", "--reduced", "--out", str(tmp_path / "out")]
+    assert main(args) == 0
+    assert "scoring Hist8 on rig version 2" in capsys.readouterr().out
+    assert main([*args, "--env-kwargs", '{"history": 4}']) == 2
+    assert "history = 4 contradicts the policy's own history = 8" in capsys.readouterr().err
