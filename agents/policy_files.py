@@ -15,18 +15,21 @@ Loading unpickles the model's objects (SB3's format): load model files from trus
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import yaml
 from numpy.typing import NDArray
 
 from agents.sb3 import ALGOS, algo_class, normalize_kwargs
 from lathe_env.atomic import atomic_output, atomic_write
 from lathe_env.envs.config import EnvConfig
+
+if TYPE_CHECKING:
+    import yaml
 
 __all__ = [
     "SB3Policy",
@@ -314,21 +317,28 @@ def _rig_hint(cfg: EnvConfig, obs_space: Any) -> str:
     return f"; the model's shape is that of {' or '.join(fits)}: the record names another rig than the model's"
 
 
-class _ZooLoader(yaml.SafeLoader):
-    """rl-zoo3's ``config.yml``/``args.yml`` with their ``OrderedDict`` tags read as plain dicts (no code runs)."""
+@functools.cache
+def _zoo_loader() -> type[yaml.SafeLoader]:
+    """rl-zoo3's ``config.yml``/``args.yml`` with their ``OrderedDict`` tags read as plain dicts (no code runs).
+    Made on first use: PyYAML is the sb3 extra's, and a core install imports this module with the command line."""
+    import yaml
 
+    class _ZooLoader(yaml.SafeLoader):
+        pass
 
-def _ordered_dict(loader: yaml.SafeLoader, node: yaml.Node) -> dict[str, Any]:
-    pairs = loader.construct_sequence(node.value[0], deep=True) if isinstance(node, yaml.SequenceNode) else []
-    return {k: v for k, v in pairs}
+    def ordered_dict(loader: yaml.SafeLoader, node: yaml.Node) -> dict[str, Any]:
+        pairs = loader.construct_sequence(node.value[0], deep=True) if isinstance(node, yaml.SequenceNode) else []
+        return {k: v for k, v in pairs}
 
-
-_ZooLoader.add_constructor("tag:yaml.org,2002:python/object/apply:collections.OrderedDict", _ordered_dict)
+    _ZooLoader.add_constructor("tag:yaml.org,2002:python/object/apply:collections.OrderedDict", ordered_dict)
+    return _ZooLoader
 
 
 def _zoo_yaml(path: Path) -> dict[str, Any]:
+    import yaml  # the sb3 extra (pyyaml): imported when used
+
     try:
-        data = yaml.load(path.read_text(encoding="utf-8"), Loader=_ZooLoader)
+        data = yaml.load(path.read_text(encoding="utf-8"), Loader=_zoo_loader())
     except (OSError, yaml.YAMLError) as exc:
         raise ValueError(f"{path}: unreadable rl-zoo3 file: {str(exc).splitlines()[0]}") from None
     if not isinstance(data, dict):

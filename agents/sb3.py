@@ -21,6 +21,7 @@ Trained models and their records are :mod:`agents.policy_files`.
 
 from __future__ import annotations
 
+import functools
 import importlib
 import inspect
 import json
@@ -28,13 +29,15 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import yaml
 from numpy.typing import NDArray
 
 from agents.hyperparam_checks import check_algo_kwargs, number, whole_number
+
+if TYPE_CHECKING:
+    import yaml
 
 __all__ = [
     "ALGOS",
@@ -94,22 +97,28 @@ def algo_class(algo: str) -> Any:
         raise ValueError(f"algorithm {algo!r} needs the package {module!r} (pip install lathe_env[sb3])") from exc
 
 
-class _StrictLoader(yaml.SafeLoader):
+@functools.cache
+def _strict_loader() -> type[yaml.SafeLoader]:
     """PyYAML's safe loader that refuses a key given twice in one mapping (the safe loader keeps the last one
-    silently); keys brought in by a merge (``<<: *anchor``) may be overridden, as rl-zoo3's files do."""
+    silently); keys brought in by a merge (``<<: *anchor``) may be overridden, as rl-zoo3's files do. Made on
+    first use: PyYAML is the sb3 extra's, and a core install imports this module with the command line."""
+    import yaml
 
-    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
-        seen: dict[Any, yaml.Node] = {}
-        for key_node, _ in node.value:
-            if key_node.tag == "tag:yaml.org,2002:merge":
-                continue
-            key = self.construct_object(key_node, deep=True)
-            if isinstance(key, str | int | float | bool) and key in seen:
-                raise yaml.constructor.ConstructorError(
-                    "while reading a mapping", node.start_mark, f"found the key {key!r} twice", key_node.start_mark
-                )
-            seen[key] = key_node
-        return super().construct_mapping(node, deep=deep)
+    class _StrictLoader(yaml.SafeLoader):
+        def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+            seen: dict[Any, yaml.Node] = {}
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue
+                key = self.construct_object(key_node, deep=True)
+                if isinstance(key, str | int | float | bool) and key in seen:
+                    raise yaml.constructor.ConstructorError(
+                        "while reading a mapping", node.start_mark, f"found the key {key!r} twice", key_node.start_mark
+                    )
+                seen[key] = key_node
+            return super().construct_mapping(node, deep=deep)
+
+    return _StrictLoader
 
 
 def yaml_error(path: Path, exc: yaml.YAMLError) -> str:
@@ -133,8 +142,10 @@ def read_hyperparams(algo: str, env_id: str, conf_file: str | Path | None = None
     path = hyperparams_path(algo, conf_file)
     if not path.is_file():
         raise ValueError(f"hyperparameter file {str(path)!r} does not exist")
+    import yaml  # the sb3 extra (pyyaml): imported when used
+
     try:
-        data = yaml.load(path.read_text(encoding="utf-8"), Loader=_StrictLoader) or {}
+        data = yaml.load(path.read_text(encoding="utf-8"), Loader=_strict_loader()) or {}
     except UnicodeDecodeError as exc:
         raise ValueError(f"{path}: not a text file (UTF-8): {exc.reason} at byte {exc.start}") from None
     except yaml.YAMLError as exc:

@@ -10,8 +10,6 @@ import warnings
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from agents.sweep.config import SweepConfig
 from agents.sweep.space import pid_gains_from, rl_hyperparams
 
@@ -157,6 +155,8 @@ def _write_results(
                 f"Train with: python train.py train --algo {cfg.algo.lower()} --env {cfg.env} --conf-file THIS_FILE",
             )
         )
+        import yaml  # the sb3 extra (pyyaml): imported when used
+
         text = header + yaml.safe_dump({cfg.env: hp}, sort_keys=False, default_flow_style=None)
         path = out / f"{name}_best.yml"
         atomic_write(path, text)

@@ -14,8 +14,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 #: The search spaces beside the hyperparameter files (``agents/hyperparams/``, one level above this package).
 SEARCH_SPACES = Path(__file__).resolve().parents[1] / "hyperparams" / "search_spaces.yml"
 
@@ -106,6 +104,8 @@ def load_space(algo: str, path: str | os.PathLike[str] | None = None) -> list[Pa
     p = Path(path) if path is not None else SEARCH_SPACES
     if not p.is_file():
         raise ValueError(f"search-space file {str(p)!r} does not exist")
+    import yaml  # the sb3 extra (pyyaml): imported when used, so that a core install imports the command line
+
     try:
         data = yaml.safe_load(p.read_text()) or {}
     except yaml.YAMLError as exc:

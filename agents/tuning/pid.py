@@ -131,11 +131,15 @@ def _search(
 ) -> tuple[PIDGains, float, int]:
     """Differential evolution (scipy, seeded, Sobol start plus ``x0``, default :data:`_X0`) minimising
     ``objective(gains)`` over the tuner's coordinates (``gains_of``, default :func:`_gains_of`, maps them to
-    gains); returns the best gains, their objective and the number of evaluations."""
+    gains); returns the best gains, their objective and the number of evaluations. The progress bar is tqdm's
+    (the sb3 extra): a core install tunes without one."""
     import scipy.optimize
-    from tqdm.auto import tqdm
 
-    bar = tqdm(total=n_trials, desc=desc, disable=not progress)
+    try:
+        from tqdm.auto import tqdm  # optional dependency: imported when used
+    except ImportError:
+        progress = False
+    bar = tqdm(total=n_trials, desc=desc) if progress else None
     start = _X0 if x0 is None else x0
     to_gains = _gains_of if gains_of is None else gains_of
     best: dict[str, Any] = {"f": math.inf, "x": start}
@@ -146,8 +150,9 @@ def _search(
         count["n"] += 1
         if val < best["f"]:
             best.update(f=val, x=np.array(x))
-        bar.update(1)
-        bar.set_postfix(best=f"{best['f']:.4f}")
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(best=f"{best['f']:.4f}")
         return val
 
     bounds = [(-1.0, 1.0)] * len(_SPACE) + [_KP_I]
@@ -156,7 +161,8 @@ def _search(
     scipy.optimize.differential_evolution(
         f, bounds, seed=seed, popsize=popsize, maxiter=maxiter, tol=1e-4, polish=False, init="sobol", x0=start
     )
-    bar.close()
+    if bar is not None:
+        bar.close()
     return to_gains(best["x"]), float(best["f"]), count["n"]
 
 

@@ -39,8 +39,10 @@ script ``lathe-env``.
 
 One module per command (its config dataclass and its ``run(cfg, argv)``), the shared pieces in
 :mod:`lathe_env.cli.common`. The command line is the top layer: it imports :mod:`agents` and the rest of
-:mod:`lathe_env`, and nothing imports it. Heavy optional dependencies (torch, SB3, optuna, matplotlib) are
-imported by the functions that use them, so that ``--help`` stays fast.
+:mod:`lathe_env`, and nothing imports it. The optional dependencies (the extras: torch, SB3, optuna, matplotlib,
+PyYAML, tqdm) are imported by the functions that use them, so that ``--help`` stays fast and works on a core
+install; a command that needs an extra says in one line which one to install
+(:func:`lathe_env.cli.common.require_extra`, ``ci/core_install.sh``).
 """
 
 from __future__ import annotations
@@ -68,7 +70,7 @@ from lathe_env.cli import (
     tune_pid,
     valve_sweep,
 )
-from lathe_env.cli.common import CLIError, add_dataclass_arguments
+from lathe_env.cli.common import OPTIONAL_PACKAGES, CLIError, add_dataclass_arguments, extra_error
 
 __all__ = ["COMMANDS", "CLIError", "build_parser", "main"]
 
@@ -110,7 +112,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse ``argv`` (default: ``sys.argv[1:]``), run the command; 0 on success, 2 on a bad value or a file that
-    cannot be read or written (``error: <path>: <reason>``), 1 on a missing optional part (matplotlib)."""
+    cannot be read or written (``error: <path>: <reason>``), 1 on a missing optional part (a package of an extra:
+    ``error: ... needs <package>: pip install 'lathe_env[<extra>]'``, checked up front where a command can, else
+    when its import fails)."""
     args = sys.argv[1:] if argv is None else list(argv)
     ns = build_parser().parse_args(args)
     cls, run = COMMANDS[ns.command]
@@ -120,6 +124,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CLIError as exc:
         print(f"python train.py {ns.command}: error: {exc}", file=sys.stderr)
         return exc.code
+    except ModuleNotFoundError as exc:  # a package of an extra that no up-front check of the command named
+        top = (exc.name or "").partition(".")[0]
+        if top not in OPTIONAL_PACKAGES:
+            raise
+        print(f"python train.py {ns.command}: error: {extra_error(ns.command, [top])}", file=sys.stderr)
+        return 1
     except OSError as exc:  # a full or read-only disk, a missing folder: the path and the reason, not a traceback
         where = exc.filename if exc.filename is not None else "(no path)"
         print(f"python train.py {ns.command}: error: {where}: {exc.strerror or exc}", file=sys.stderr)

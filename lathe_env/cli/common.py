@@ -32,11 +32,13 @@ from lathe_env.params import VERSIONS
 from lathe_env.plant.rigs import rig_for
 
 __all__ = [
+    "OPTIONAL_PACKAGES",
     "REDUCED_PROTOCOL",
     "CLIError",
     "LoadedPolicy",
     "add_dataclass_arguments",
     "command_line",
+    "extra_error",
     "field_docs",
     "import_pid",
     "load_attr",
@@ -47,6 +49,7 @@ __all__ = [
     "load_sb3",
     "parse_env_kwargs",
     "protocol",
+    "require_extra",
     "require_pid",
     "require_plotting",
     "run_evaluation",
@@ -86,10 +89,45 @@ def command_line(argv: Sequence[str]) -> str:
     return "python train.py " + shlex.join(argv)
 
 
+#: The optional packages (the extras of pyproject.toml) by import name: (distribution, extra). A core install
+#: (``pip install lathe_env``) has none of them; the commands that need one say which extra to install.
+OPTIONAL_PACKAGES: dict[str, tuple[str, str]] = {
+    "matplotlib": ("matplotlib", "plot"),
+    "moviepy": ("moviepy", "plot"),
+    "stable_baselines3": ("stable-baselines3", "sb3"),
+    "sb3_contrib": ("sb3-contrib", "sb3"),
+    "rl_zoo3": ("rl-zoo3", "sb3"),
+    "torch": ("torch", "sb3"),
+    "tensorboard": ("tensorboard", "sb3"),
+    "yaml": ("pyyaml", "sb3"),
+    "optuna": ("optuna", "sb3"),
+    "psycopg2": ("psycopg2-binary", "sb3"),
+    "tqdm": ("tqdm", "sb3"),
+    "rich": ("rich", "sb3"),
+    "requests": ("requests", "sb3"),
+    "jitcdde": ("jitcdde", "bench"),
+}
+
+
+def extra_error(what: str, modules: Sequence[str], purpose: str = "") -> CLIError:
+    """The one-line CLIError (exit 1) of ``what`` missing the optional packages ``modules`` (import names of
+    :data:`OPTIONAL_PACKAGES`): the distributions, then the ``pip install`` of their extras."""
+    names = ", ".join(OPTIONAL_PACKAGES[m][0] for m in modules)
+    extras = ",".join(sorted({OPTIONAL_PACKAGES[m][1] for m in modules}))
+    return CLIError(f"{what} needs {names}{' ' + purpose if purpose else ''}: pip install 'lathe_env[{extras}]'", 1)
+
+
+def require_extra(what: str, *modules: str, purpose: str = "") -> None:
+    """A CLIError (exit 1) unless every one of ``modules`` (import names of :data:`OPTIONAL_PACKAGES`) is
+    installed; checked before a command spends time computing or writes anything."""
+    missing = [m for m in modules if importlib.util.find_spec(m) is None]
+    if missing:
+        raise extra_error(what, missing, purpose)
+
+
 def require_plotting(what: str) -> None:
     """A CLIError (exit 1) unless matplotlib is installed; checked before a command spends time computing."""
-    if importlib.util.find_spec("matplotlib") is None:
-        raise CLIError(f"{what} needs matplotlib for its figures: pip install 'lathe_env[plot]'", code=1)
+    require_extra(what, "matplotlib", purpose="for its figures")
 
 
 # ------------------------------------------------------------------------------------------- dataclass -> CLI
@@ -284,6 +322,7 @@ def load_sb3(path: Path, env_config: EnvConfig | None = None, vecnormalize: str 
     bare model), with torch on :func:`set_torch_threads` threads."""
     if not path.exists():
         raise CLIError(f"--policy {str(path)!r}: no such model file or run folder")
+    require_extra(f"the SB3 model {str(path)!r}", "stable_baselines3", "torch")
     set_torch_threads()
     try:
         pol = load_sb3_policy(path, env_config=env_config, vecnormalize=vecnormalize)

@@ -6,7 +6,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from agents.sweep import SweepConfig, run_sweep
-from lathe_env.cli.common import CLIError, command_line
+from lathe_env.cli.common import CLIError, command_line, require_extra
 
 #: The options of the command are the fields of :class:`agents.sweep.SweepConfig`.
 Args = SweepConfig
@@ -14,6 +14,8 @@ Args = SweepConfig
 
 def run(cfg: SweepConfig, argv: Sequence[str]) -> int:
     """Run the worker until the study has its trials; print the best trial."""
+    training = ("stable_baselines3", "torch") if cfg.algo.lower() != "pid" else ()  # each RL trial trains a model
+    require_extra("sweep", "optuna", "yaml", "tqdm", *training)
     try:
         res = run_sweep(cfg, command=command_line(argv))
     except ValueError as exc:

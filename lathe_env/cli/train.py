@@ -6,7 +6,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from agents.training import TrainConfig, train
-from lathe_env.cli.common import CLIError, command_line
+from lathe_env.cli.common import CLIError, command_line, require_extra, show_progress
 
 #: The options of the command are the fields of :class:`agents.training.TrainConfig`.
 Args = TrainConfig
@@ -15,6 +15,12 @@ Args = TrainConfig
 def run(cfg: TrainConfig, argv: Sequence[str]) -> int:
     """One training run; print where the model is and its last held-out evaluation (a resume of a finished run
     says that it had nothing to do)."""
+    needs = ["stable_baselines3", "torch", "yaml"]  # the algorithm, its network, the hyperparameter file
+    if cfg.tensorboard:
+        needs.append("tensorboard")
+    if show_progress(cfg.progress):
+        needs += ["tqdm", "rich"]  # SB3's progress bar
+    require_extra("train", *needs)
     try:
         res = train(cfg, command=command_line(argv))
     except ValueError as exc:

@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 import agents.sweep
-from lathe_env.cli.common import CLIError, check_version, command_line, require_pid, show_progress
+from lathe_env.cli.common import CLIError, check_version, command_line, require_extra, require_pid, show_progress
 from lathe_env.params import default_params
 from lathe_env.plant.rigs import plant_for
 
@@ -65,6 +65,7 @@ def run(cfg: TunePidArgs, argv: Sequence[str]) -> int:
             raise CLIError("--storage is for --method optuna on version 0")
         gains = mod.tune_v1(**kwargs)
     elif cfg.method == "optuna":
+        require_extra("tune-pid --method optuna", "optuna", "yaml", "tqdm", purpose="(--method de does not)")
         sweep = agents.sweep.SweepConfig(
             algo="pid",
             trials=cfg.trials or 100,
