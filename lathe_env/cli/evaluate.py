@@ -20,6 +20,7 @@ from lathe_env.cli.common import (
     load_policy,
     parse_env_kwargs,
     protocol,
+    require_extra,
     run_evaluation,
 )
 from lathe_env.envs import EnvConfig
@@ -113,6 +114,8 @@ def resolve(cfg: EvaluateArgs) -> tuple[LoadedPolicy, int]:
     path = Path(cfg.policy)
     model = path.suffix.lower() == ".zip" or path.is_dir()
     bare = model and path.is_file() and not path.with_suffix(".json").is_file()
+    if model and path.exists():  # the extra first: without it nothing about the file can be read
+        require_extra(f"the SB3 model {cfg.policy!r}", "stable_baselines3", "torch")
     if bare and asked is None:
         raise CLIError(
             f"--policy {cfg.policy}: a bare SB3 model (no record {path.with_suffix('.json').name} beside it); name "
