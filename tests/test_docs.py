@@ -21,6 +21,7 @@ PAGES = (
     "physics.md",
     "results.md",
     "benchmark.md",
+    "training.md",
     "evaluate-your-controller.md",
     "api.md",
     "speed.md",

@@ -273,7 +273,15 @@ def load_attr(spec: str, env_config: EnvConfig | None, version: int = 0) -> Load
     try:
         module = importlib.import_module(mod_name)
     except ImportError as exc:
-        raise CLIError(f"--policy {spec!r}: cannot import {mod_name!r} ({exc})") from None
+        hint = (
+            ""
+            if (exc.name or "") != mod_name.split(".")[0]
+            else (
+                f"; Python looks for it on sys.path, not in the current folder: run from the folder that holds "
+                f"{mod_name.replace('.', '/')}.py with PYTHONPATH=. (or install it)"
+            )
+        )
+        raise CLIError(f"--policy {spec!r}: cannot import {mod_name!r} ({exc}){hint}") from None
     if not hasattr(module, attr):
         raise CLIError(f"--policy {spec!r}: module {mod_name!r} has no attribute {attr!r}")
     obj = getattr(module, attr)

@@ -11,9 +11,10 @@ import numpy as np
 
 from lathe_env.evaluation import EvalResult
 from lathe_env.evaluation.metrics import envelope, rms
+from lathe_env.evaluation.tables import seed_groups
 from lathe_env.figures.canvas import new_figure, policy_colors, save_png
 
-__all__ = ["Trace", "fig8_label", "plot_bars", "plot_fig8"]
+__all__ = ["Trace", "bar_groups", "fig8_label", "plot_bars", "plot_fig8"]
 
 #: A trace of :func:`plot_fig8`: a name and its time records (``t`` [s], ``vibration`` [m], ``F_ext``, ``F_mp``
 #: [N], optionally ``terminated``), as :func:`lathe_env.evaluation.record_episode` returns them.
@@ -109,6 +110,24 @@ def plot_fig8(
 
 
 # ------------------------------------------------------------------------------------------------------ bars
+def bar_groups(results: Sequence[EvalResult]) -> list[tuple[str, list[EvalResult]]]:
+    """The bars of :func:`plot_bars`: a policy alone, or the training seeds of one set-up together (the names
+    without ``_seed<S>``, :func:`lathe_env.evaluation.tables.seed_groups`), in the order of first appearance."""
+    seeded = seed_groups(results)
+    member = {id(r): key for key, group in seeded.items() for r in group}
+    bars: list[tuple[str, list[EvalResult]]] = []
+    seen: set[str] = set()
+    for res in results:
+        key = member.get(id(res))
+        if key is None:
+            bars.append((res.name, [res]))
+        elif key not in seen:
+            seen.add(key)
+            n = len(seeded[key])
+            bars.append((f"{key} ({n} seed{'s' if n > 1 else ''})", seeded[key]))
+    return bars
+
+
 def plot_bars(
     results: Sequence[EvalResult],
     path: str | os.PathLike[str],
@@ -117,9 +136,11 @@ def plot_bars(
     palette: Mapping[str, str] | None = None,
 ) -> None:
     """Bar chart per policy: mean steady RMS and peak vibration, steady RMS voltage (the steady window of the
-    protocol) and chatter-free runs, error bars = std; ``palette``: fixed colours by policy name (the others
-    cycle)."""
-    names = [r.name for r in results]
+    protocol) and chatter-free runs. A policy alone: its mean over the runs, error bars = std; the training seeds
+    of one set-up (:func:`bar_groups`): one bar, the median of the seeds' means, error bars = their range, so a
+    benchmark of many models stays readable. ``palette``: fixed colours by policy name (the others cycle)."""
+    bars = bar_groups(results)
+    names = [name for name, _ in bars]
     colors = policy_colors(names, palette)
     # (label, unit, value of a run, top of the range, log scale): the vibrations and the voltage span decades
     # between the passive holder and a good controller, so they are drawn on log axes
@@ -129,19 +150,27 @@ def plot_bars(
         ("steady RMS servovalve voltage", "[V], log scale", lambda r: float(r["u_rms_V"]), None, True),
         ("chatter-free runs", "[%]", lambda r: 0.0 if r["chatter"] else 100.0, 100.0, False),
     ]
-    fig = new_figure(max(10.0, 2.0 * (0.65 * len(results) + 1.2)), 7.0)
+    fig = new_figure(max(10.0, 2.0 * (0.65 * len(bars) + 1.2)), 7.5)
     axes = fig.subplots(2, 2)
-    x = np.arange(len(results))
+    x = np.arange(len(bars))
     for ax, (label, unit, get, top, log) in zip(axes.flat, panels, strict=True):
-        vals = [np.array([get(run) for run in res.runs], dtype=float) for res in results]
-        mean = np.array([float(np.mean(v)) for v in vals])
-        std = np.array([float(np.std(v)) for v in vals])
-        lower = np.minimum(std, mean)  # the quantities are >= 0: clip the bars at the physical range
-        upper = std if top is None else np.minimum(std, top - mean)
+        mean, lower, upper = (np.empty(len(bars)) for _ in range(3))
+        for k, (_, group) in enumerate(bars):
+            per = [np.array([get(run) for run in res.runs], dtype=float) for res in group]
+            if len(group) == 1:
+                mean[k] = float(np.mean(per[0]))
+                lower[k] = upper[k] = float(np.std(per[0]))
+            else:
+                means = np.array([float(np.mean(v)) for v in per])
+                mean[k] = float(np.median(means))
+                lower[k], upper[k] = mean[k] - float(means.min()), float(means.max()) - mean[k]
+        lower = np.minimum(lower, mean)  # the quantities are >= 0: clip the bars at the physical range
+        if top is not None:
+            upper = np.minimum(upper, top - mean)
         positive = mean[mean > 0]
         log = log and positive.size > 0
         if log:
-            lower = np.minimum(std, 0.9 * mean)  # a log axis has no 0: the lower bar stops at a tenth of the mean
+            lower = np.minimum(lower, 0.9 * mean)  # a log axis has no 0: the lower bar stops at a tenth of the mean
             floor = float(np.min(positive)) / 5.0
             ax.set_yscale("log")
         ax.bar(x, mean, color=colors, alpha=0.85, yerr=np.vstack([lower, upper]), capsize=5, ecolor="black")
@@ -161,9 +190,11 @@ def plot_bars(
         ax.set_ylabel(unit)
         ax.set_xticks(x)
         if len(names) > 3:
-            ax.set_xticklabels(names, rotation=30, ha="right", rotation_mode="anchor")
+            ax.set_xticklabels(names, rotation=30, ha="right", rotation_mode="anchor", fontsize=8)
         else:
             ax.set_xticklabels(names)
         ax.grid(alpha=0.3, axis="y")
-    fig.suptitle(title, fontsize=10)
+    grouped = any(len(group) > 1 for _, group in bars)
+    note = "\nthe training seeds of one set-up: the median of their means, error bars their range" if grouped else ""
+    fig.suptitle(title + note, fontsize=10)
     save_png(fig, path)

@@ -44,7 +44,7 @@ import numba.core.config
 import numpy as np
 from numpy.typing import NDArray
 
-from lathe_env.plant.normals import normal
+from lathe_env.plant.normals import normal_step
 
 __all__ = [
     "BASE_COLUMNS",
@@ -372,6 +372,7 @@ def _step_env(e: int, a: KernelArrays, u_in: FloatArray, y: FloatArray) -> None:
     ep = ps[e, PROC_STATE.eps]
     hs = ps[e, PROC_STATE.h]
     fb = ps[e, PROC_STATE.fk]
+    rs = rng[e]  # the stream's state in a register over the sub-steps, written back once
     for _ in range(nsub):
         # k is kept as a ring-buffer index in [0, L) (wrapped here, not by a modulo)
         j = k[e] + 1
@@ -383,7 +384,8 @@ def _step_env(e: int, a: KernelArrays, u_in: FloatArray, y: FloatArray) -> None:
         if has_proc:
             # eps at the end of the sub-step (the exact recursion), linear between; the force beyond the tangent,
             # (1 + eps) F_K(h0) - k_c h0, with the chip h0 of the sub-step's start (0 out of the cut)
-            e1 = ou_phi * ep + ou_q * normal(rng, e)
+            z, rs = normal_step(rs)
+            e1 = ou_phi * ep + ou_q * z
             em = 0.5 * (ep + e1)
             rest = fb - (kc * hs if hs > 0.0 else 0.0)
             w0x = wk + (rest + ep * fb)
@@ -504,6 +506,7 @@ def _step_env(e: int, a: KernelArrays, u_in: FloatArray, y: FloatArray) -> None:
         ps[e, PROC_STATE.eps] = ep
         ps[e, PROC_STATE.h] = hs
         ps[e, PROC_STATE.fk] = fb
+        rng[e] = rs
     t[e] += nsub * pe.dt
     out[e, BASE_COLUMNS.d] = d
     out[e, BASE_COLUMNS.F_mp] = Fk

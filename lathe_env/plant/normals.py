@@ -8,7 +8,11 @@ seed alone, whatever shares its batch and whichever kernel (serial or threaded) 
 
 Why not NumPy's generators: the force noise needs one number per env and physics sub-step; drawing them in NumPy,
 one generator per env, cost 10-16 ns a number plus a call per env and block, about a third of the process's time
-at 256 envs; here a number costs a few nanoseconds inside the kernel (measured: ``bench/throughput.py``).
+at 256 envs; here a number costs a few nanoseconds inside the kernel (measured: ``bench/throughput.py``). The
+kernel carries an env's state as a value through its sub-steps (:func:`normal_step`) and writes it back once:
+read and written through the array at every sub-step (:func:`normal`), the store and the next load of the same
+word stood in every sub-step's way: Turning-v2 ran at 0.80 x of Turning-v1 at 256 envs on one thread, with the
+state in a register at 0.86 and 0.88 x (the same-process pair of ``bench/throughput.py``; the same numbers).
 """
 
 from __future__ import annotations
@@ -18,7 +22,7 @@ import numpy as np
 from numba.np.random._constants import fi_double, ki_double, wi_double, ziggurat_nor_inv_r, ziggurat_nor_r
 from numpy.typing import NDArray
 
-__all__ = ["normal", "seed_state", "standard_normal"]
+__all__ = ["normal", "normal_step", "seed_state", "standard_normal"]
 
 UIntArray = NDArray[np.uint64]
 
@@ -44,20 +48,21 @@ def seed_state(seed: int | np.random.SeedSequence) -> np.uint64:
 
 
 @numba.njit(cache=True, inline="always")
-def _next(state: UIntArray, e: int) -> np.uint64:
-    """SplitMix64: the next 64-bit output of stream ``e``."""
-    z = state[e] + _GAMMA
-    state[e] = z
+def _mix(z: np.uint64) -> np.uint64:
+    """SplitMix64's output function of the counter ``z``."""
     z = (z ^ (z >> _S30)) * _M1
     z = (z ^ (z >> _S27)) * _M2
     return z ^ (z >> _S31)
 
 
 @numba.njit(cache=True, inline="always")
-def normal(state: UIntArray, e: int) -> float:
-    """A standard normal number from stream ``e`` (NumPy's ziggurat; 99 % of the calls take its first branch)."""
+def normal_step(s: np.uint64) -> tuple[float, np.uint64]:
+    """A standard normal number from the stream whose state is ``s``, and the state after it (NumPy's ziggurat;
+    99 % of the calls take its first branch). The state travels as a value, so that a loop over sub-steps keeps
+    it in a register instead of storing and loading it through an array every time."""
     while True:
-        r = _next(state, e)
+        s = s + _GAMMA
+        r = _mix(s)
         idx = r & _LOW8
         r >>= _S8
         sign = r & _ONE
@@ -67,15 +72,26 @@ def normal(state: UIntArray, e: int) -> float:
         if sign & _ONE:
             x = -x
         if rabs < _KI[idx]:
-            return x
+            return x, s
         if idx == 0:
             while True:  # the tail beyond the base layer
-                xx = -ziggurat_nor_inv_r * np.log1p(-((_next(state, e) >> _S11) * _TO_DOUBLE))
-                yy = -np.log1p(-((_next(state, e) >> _S11) * _TO_DOUBLE))
+                s = s + _GAMMA
+                xx = -ziggurat_nor_inv_r * np.log1p(-((_mix(s) >> _S11) * _TO_DOUBLE))
+                s = s + _GAMMA
+                yy = -np.log1p(-((_mix(s) >> _S11) * _TO_DOUBLE))
                 if yy + yy > xx * xx:
-                    return -(ziggurat_nor_r + xx) if (rabs >> _S8) & _ONE else ziggurat_nor_r + xx
-        elif (_FI[idx - 1] - _FI[idx]) * ((_next(state, e) >> _S11) * _TO_DOUBLE) + _FI[idx] < np.exp(-0.5 * x * x):
-            return x
+                    return (-(ziggurat_nor_r + xx) if (rabs >> _S8) & _ONE else ziggurat_nor_r + xx), s
+        else:
+            s = s + _GAMMA
+            if (_FI[idx - 1] - _FI[idx]) * ((_mix(s) >> _S11) * _TO_DOUBLE) + _FI[idx] < np.exp(-0.5 * x * x):
+                return x, s
+
+
+@numba.njit(cache=True, inline="always")
+def normal(state: UIntArray, e: int) -> float:
+    """A standard normal number from stream ``e`` of the array of states ``state`` (:func:`normal_step`)."""
+    x, state[e] = normal_step(state[e])
+    return x
 
 
 @numba.njit(cache=True)

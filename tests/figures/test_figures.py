@@ -148,3 +148,18 @@ def test_learning_curve_axis_is_log_only_over_a_decade(
     plot_learning_curve(rows, tmp_path / "curve.png", "t")
     (fig,) = saved
     assert fig.axes[0].get_yscale() == scale
+
+
+def test_bar_groups_put_the_seeds_of_one_set_up_together(tmp_path: Path) -> None:
+    """Many models stay readable: one bar per set-up, its seeds' median, not one bar per seed."""
+    from lathe_env.figures.benchmark import bar_groups
+
+    def res(name: str, rms: float) -> EvalResult:
+        return EvalResult(name, [{**{m: rms for m in METRICS}, "chatter": False}])
+
+    results = [res("passive", 8.0), *(res(f"sac_X_seed{k}", v) for k, v in enumerate((1.0, 3.0, 2.0))), res("lqg", 0.1)]
+    bars = bar_groups(results)
+    assert [name for name, _ in bars] == ["passive", "sac_X (3 seeds)", "lqg"]
+    assert [r.name for r in bars[1][1]] == ["sac_X_seed0", "sac_X_seed1", "sac_X_seed2"]
+    plot_bars(results, tmp_path / "bars.png", "grouped")
+    assert_png(tmp_path / "bars.png")
