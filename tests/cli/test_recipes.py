@@ -59,6 +59,9 @@ def _resolve(line: str, cwd: Path, monkeypatch: pytest.MonkeyPatch) -> tuple[str
     if words[0] == "PYTHONPATH=.":
         monkeypatch.syspath_prepend(str(cwd))
         words = words[1:]
+    for name in [k for k, m in sys.modules.items() if (getattr(m, "__file__", None) or "").startswith(str(cwd))]:
+        monkeypatch.delitem(sys.modules, name)
+    monkeypatch.delitem(sys.modules, "my_controller", raising=False)  # another test's module of that name
     assert words[:2] == ["lathe-env", "evaluate"], line
     ns = build_parser().parse_args(words[1:])
     cfg = EvaluateArgs(**{k: v for k, v in vars(ns).items() if k != "command"})
