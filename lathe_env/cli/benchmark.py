@@ -51,8 +51,8 @@ class BenchmarkArgs:
     out: str = "results"
     """output folder: benchmark.md, benchmark_runs.csv.gz, fig8.png, benchmark_bars.png"""
     reduced: bool = False
-    """use the reduced protocol (1300, 1900 rpm x b0 = 0.7, 1.6 x the passive floor x seed 0, 0.3 s: 4 runs per
-    policy), for tests"""
+    """use the reduced protocol (1300, 1900 rpm x b0 = 0.7, 1.6 x the passive floor x seed 0, 0.3 s; on the rigs
+    with a bar (1, 2) at two tool positions: 8 runs per policy, on rig 0 4), for tests"""
     models: str = "models"
     """folder searched (recursively) for SB3 model .zip files; skipped when it does not exist (models trained on
     another rig version are left out)"""

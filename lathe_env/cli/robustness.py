@@ -52,7 +52,7 @@ class RobustnessArgs:
     out: str = "results"
     """output folder: robustness.md, robustness_runs.csv.gz"""
     reduced: bool = False
-    """the reduced protocol of the benchmark (4 runs per variation), for tests"""
+    """the reduced protocol of the benchmark (8 runs per variation on the rigs with a bar, 4 on rig 0), for tests"""
     models: str = "models"
     """folder searched (recursively) for SB3 model .zip files of the rig version"""
     version: int = dataclasses.field(default=0, metadata={"choices": ("0", "1", "2")})

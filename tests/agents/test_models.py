@@ -1,7 +1,7 @@
 """The shipped trained models: each loads, carries its record, and reproduces its rows of the committed benchmark
 of its rig (results/benchmark_runs.csv.gz for TurningRandom-v0, results/v1/benchmark_runs.csv.gz for TurningRandom-v1,
-written by `make demo`) when evaluated again on that rig's default protocol (on TurningRandom-v1 its first seed's
-30 runs at two of the four widths)."""
+written by `make demo`) when evaluated again on that rig's default protocol (at two of the four widths; on
+TurningRandom-v1 its first seed's runs)."""
 
 from __future__ import annotations
 
@@ -83,16 +83,16 @@ def test_model_reproduces_its_benchmark_rows(path: Path) -> None:
         recorded = [r for r in csv.DictReader(fh) if r["policy"] == _name(path)]
     assert len(recorded) == n_rows, f"{_name(path)}: {len(recorded)} rows in {runs_csv}; rerun `make demo`"
     protocol = default_protocol(version)
-    if version == 1:
-        # the realistic rig's 180 runs take ~45 s a model, and 19 models are shipped: its first seed's 30 runs at
-        # every speed and position and two of the four widths of cut (taken in turn along the sorted models, so
-        # each width is checked on half of them) keep the suite inside its budget as models are added. Every run
-        # is seeded by its own seed and condition, and the depths are multiples of the grid's passive floor
-        # (over its speeds and positions, not its widths), so a subset of widths reproduces as the whole grid
-        half = MODELS.index(path) % 2
-        ratios = protocol.b_ratios[half::2]
-        protocol = dataclasses.replace(protocol, seeds=protocol.seeds[:1], b_ratios=ratios)
-        recorded = [r for r in recorded if int(r["seed"]) == protocol.seeds[0] and float(r["b_ratio"]) in ratios]
+    # a model's whole grid (v1: 180 runs, ~45 s a model; 19 models are shipped) would not fit the suite's budget:
+    # two of the four widths of cut (taken in turn along the sorted models, so each width is checked on half of
+    # them), and on v1 its first seed's runs at every speed and position (30 runs; v0: every seed, 30 runs).
+    # Every run is seeded by its own seed and condition, and the depths are multiples of the grid's passive floor
+    # (over its speeds and positions, not its widths), so a subset of widths reproduces as the whole grid
+    half = MODELS.index(path) % 2
+    ratios = protocol.b_ratios[half::2]
+    seeds = protocol.seeds[:1] if version == 1 else protocol.seeds
+    protocol = dataclasses.replace(protocol, seeds=seeds, b_ratios=ratios)
+    recorded = [r for r in recorded if int(r["seed"]) in seeds and float(r["b_ratio"]) in ratios]
     policy = load_policy(path)
     result = evaluate(policy, protocol, name=_name(path), env_kwargs=policy.env_kwargs)
     assert len(result.runs) == len(recorded)
