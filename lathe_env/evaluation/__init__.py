@@ -9,11 +9,20 @@
   grid;
 * :mod:`~lathe_env.evaluation.stability_maps`: the simulated stability boundary of any policy;
 * :mod:`~lathe_env.evaluation.tables`: the benchmark's Markdown tables and CSV;
+* :mod:`~lathe_env.evaluation.productivity`: the productivity score, the deepest chatter-free whole pass at
+  each speed (:func:`pass_limit`) and the material removal rate it allows;
 * :mod:`~lathe_env.evaluation.headroom`: where a policy's steady RMS comes from (noise fed back, vibration held,
   chatter), read from the per-run tables.
 """
 
 from lathe_env.evaluation.bar_pass import PassResult, simulate_pass
+from lathe_env.evaluation.productivity import (
+    PassLimit,
+    best_speed,
+    material_removal_rate,
+    pass_limit,
+    productivity_curve,
+)
 from lathe_env.evaluation.protocol import EvalProtocol, default_protocol
 from lathe_env.evaluation.robustness import (
     HELD_OUT_B_RATIOS,
@@ -59,6 +68,7 @@ __all__ = [
     "RUN_OPTIONS",
     "EvalProtocol",
     "EvalResult",
+    "PassLimit",
     "PassResult",
     "PassivePolicy",
     "PlantVariation",
@@ -66,11 +76,15 @@ __all__ = [
     "RobustnessResult",
     "StabilityGain",
     "StabilityMap",
+    "best_speed",
     "default_protocol",
     "evaluate",
     "evaluate_robustness",
     "held_out_protocol",
+    "material_removal_rate",
+    "pass_limit",
     "policy_env_config",
+    "productivity_curve",
     "record_episode",
     "robustness_variations",
     "run_lockstep",
