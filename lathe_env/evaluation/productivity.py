@@ -59,13 +59,15 @@ cheaper in wall time.
 The whole bar, 50-950 mm (``--margin 0.05 --segments 36``; analytic whole-bar limit over 41 positions 0.1578 mm
 at 1500 rpm, 0.4573 mm at 2050 rpm; same machine)::
 
-    rule    rpm   segments=36                        segments=1
-    1 um    1500  0.1282 (0.813)  92.1 s, 10.2 s     not run
-    1 um    2050  0.3025 (0.661)  41.0 s,  4.6 s     not run
-    5 um    1500  0.1592 (1.009)  86.2 s, 10.8 s     not measured
-    5 um    2050  0.4665 (1.020)  39.9 s,  5.0 s     not measured
+    rule    rpm   segments=36                       segments=1                         36 against 1
+    1 um    1500  0.1282 (0.813)  92.1 s, 10.2 s    not run
+    1 um    2050  0.3025 (0.661)  41.0 s,  4.6 s    not run
+    5 um    1500  0.1592 (1.009)  86.2 s, 10.8 s    0.1543 (0.978)  532.5 s, 76.1 s    +3.2 %
+    5 um    2050  0.4665 (1.020)  39.9 s,  5.0 s    0.4619 (1.010)  456.7 s, 65.2 s    +1.0 %
 
-(1 um: bracket 0.3-1.2; 5 um: 0.6-1.2 with 36 segments, 0.85-1.2 with one.)
+(1 um: bracket 0.3-1.2; 5 um: 0.6-1.2 with 36 segments, 0.85-1.2 with one; 7-9 passes per search.) Over the
+whole bar the 36 segments find a limit 1-3 % deeper than the continuous pass (of the order of ``rtol``; the
+restarts' bias is towards the deeper cut) for a sixth to a tenth of the wall time.
 
 The tables' command lines (``PYTHONPATH=. OMP_NUM_THREADS=1 python -W ignore -m lathe_env.evaluation.productivity``
 followed by the options below; the defaults are ``--margin 0.45 --rpm 1500 2050 --segments 8 1 --rtol 0.02 --seed 0``)::
