@@ -276,9 +276,9 @@ def _bias_table(argv: Sequence[str] | None = None) -> None:  # pragma: no cover 
     """Print the segment-bias measurement of the module docstring."""
     import argparse
 
-    from lathe_env import default_params
     from lathe_env.analysis.along_bar import lobes_along_bar
     from lathe_env.evaluation.rollout import PassivePolicy
+    from lathe_env.params import default_params
 
     ap = argparse.ArgumentParser(description="pass limit with segments against a continuous pass (passive, v2)")
     ap.add_argument("--margin", type=float, default=0.45)
