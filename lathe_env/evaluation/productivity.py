@@ -94,7 +94,7 @@ from numpy.typing import ArrayLike
 
 from lathe_env.envs.config import EnvConfig
 from lathe_env.evaluation.bar_pass import simulate_pass
-from lathe_env.evaluation.rollout import Policy
+from lathe_env.evaluation.rollout import Policy, policy_env_config
 from lathe_env.evaluation.scoring import CHATTER_RMS_UM
 from lathe_env.params import TurningParams
 
@@ -190,6 +190,8 @@ def pass_limit(
     if not tol < 1.0:
         raise ValueError(f"rtol must be in (0, 1), got {rtol!r}")
     thr = _finite(chatter_um, "chatter_um (window RMS of chatter [um])", positive=True)
+    # resolved here, so that a contradicting option is refused under this function's name before any pass
+    cfg = policy_env_config(policy, env_kwargs, "pass_limit")
     t0 = time.perf_counter()
     count = 0
 
@@ -205,7 +207,7 @@ def pass_limit(
             window=window,
             perturbation=perturbation,
             seed=seed,
-            env_kwargs=env_kwargs,
+            env_kwargs=cfg,
             progress=progress,
         )
         rms = np.nan_to_num(res.rms_um, nan=0.0)
@@ -259,8 +261,9 @@ def productivity_curve(
         raise ValueError(
             f"b_lo and b_hi must be one value or one per speed ({grid.size}), got {los.shape}, {his.shape}"
         )
+    cfg = policy_env_config(policy, kwargs.pop("env_kwargs", None), "productivity_curve")
     return [
-        pass_limit(policy, params, float(r), b_lo=float(a), b_hi=float(b), **kwargs)
+        pass_limit(policy, params, float(r), b_lo=float(a), b_hi=float(b), env_kwargs=cfg, **kwargs)
         for r, a, b in zip(grid, los, his, strict=True)
     ]
 

@@ -26,7 +26,9 @@ from lathe_env.evaluation import (
     EvalProtocol,
     evaluate,
     evaluate_robustness,
+    pass_limit,
     policy_env_config,
+    productivity_curve,
     record_episode,
     run_lockstep,
     simulate_pass,
@@ -46,6 +48,9 @@ SHORT = P0.replace(sim=P0.sim.replace(episode_s=0.1))
 #: A bar with 2 mm of working length: a pass of 0.8 s at 1500 rpm and 0.1 mm/rev, in 4 segments of 0.2 s.
 SHORT_BAR = P0.replace(bar=P0.bar.replace(margin=0.5 * P0.bar.L - 1e-3))
 TINY = EvalProtocol(rpm_grid=(1600.0,), b_ratios=(0.7,), seeds=(0,), episode_s=0.1)
+#: The shortest search of a pass limit: two passes, the bracket taken as given
+PASS_SEARCH: dict[str, Any] = {"b_lo": 5e-5, "b_hi": 4e-4, "rtol": 0.9, "segments": 2, "window": 1e-3,
+                               "check_bracket": False}  # fmt: skip
 
 
 class OwnOptionsPolicy:
@@ -83,6 +88,8 @@ CASES: dict[str, Callable[[Any, dict[str, Any] | None], object]] = {
         pol, P0, [1500.0], (1e-6,), False, b_grid=[1e-4, 2e-4], duration=0.2, env_kwargs=kw
     ),
     "simulate_pass": lambda pol, kw: simulate_pass(pol, SHORT_BAR, segments=4, window=1e-3, env_kwargs=kw),
+    "pass_limit": lambda pol, kw: pass_limit(pol, SHORT_BAR, 1500.0, **PASS_SEARCH, env_kwargs=kw),
+    "productivity_curve": lambda pol, kw: productivity_curve(pol, SHORT_BAR, [1500.0], **PASS_SEARCH, env_kwargs=kw),
     "operating_point": lambda pol, kw: operating_point(pol, P0, kw, seconds=0.1),
     "steady_state": lambda pol, kw: steady_state(pol, P0, kw, seconds=0.1),
 }
