@@ -10,8 +10,8 @@ Why not NumPy's generators: the force noise needs one number per env and physics
 one generator per env, cost 10-16 ns a number plus a call per env and block, about a third of the process's time
 at 256 envs; here a number costs a few nanoseconds inside the kernel (measured: ``bench/throughput.py``). The
 kernel carries an env's state as a value through its sub-steps (:func:`normal_step`) and writes it back once:
-read and written through the array at every sub-step (:func:`normal`), the store and the next load of the same
-word stood in every sub-step's way: Turning-v2 ran at 0.80 x of Turning-v1 at 256 envs on one thread, with the
+read and written through the array at every sub-step, the store and the next load of the same word stood in
+every sub-step's way: Turning-v2 ran at 0.80 x of Turning-v1 at 256 envs on one thread, with the
 state in a register at 0.86 and 0.88 x (the same-process pair of ``bench/throughput.py``; the same numbers).
 """
 
@@ -22,7 +22,7 @@ import numpy as np
 from numba.np.random._constants import fi_double, ki_double, wi_double, ziggurat_nor_inv_r, ziggurat_nor_r
 from numpy.typing import NDArray
 
-__all__ = ["normal", "normal_step", "seed_state", "standard_normal"]
+__all__ = ["normal_step", "seed_state", "standard_normal"]
 
 UIntArray = NDArray[np.uint64]
 
@@ -87,15 +87,10 @@ def normal_step(s: np.uint64) -> tuple[float, np.uint64]:
                 return x, s
 
 
-@numba.njit(cache=True, inline="always")
-def normal(state: UIntArray, e: int) -> float:
-    """A standard normal number from stream ``e`` of the array of states ``state`` (:func:`normal_step`)."""
-    x, state[e] = normal_step(state[e])
-    return x
-
-
 @numba.njit(cache=True)
 def standard_normal(state: UIntArray, e: int, out: NDArray[np.float64]) -> None:
     """Fill ``out`` with the next standard normal numbers of stream ``e`` (the kernel's numbers, from Python)."""
+    s = state[e]
     for i in range(out.shape[0]):
-        out[i] = normal(state, e)
+        out[i], s = normal_step(s)
+    state[e] = s
