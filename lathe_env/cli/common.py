@@ -27,7 +27,7 @@ from typing import Any
 from agents.baselines.registry import baseline, baseline_names
 from agents.policy_files import load_policy as load_sb3_policy
 from lathe_env.envs import EnvConfig
-from lathe_env.evaluation import EvalProtocol, EvalResult, Policy, default_protocol, evaluate
+from lathe_env.evaluation import EnvOptionConflict, EvalProtocol, EvalResult, Policy, default_protocol, evaluate
 from lathe_env.params import VERSIONS
 from lathe_env.plant.rigs import rig_for
 
@@ -376,7 +376,5 @@ def run_evaluation(lp: LoadedPolicy, proto: EvalProtocol, progress: bool | None 
         return evaluate(
             lp.policy, proto, name=lp.name, progress=show_progress(progress), env_kwargs=lp.env_kwargs or None
         )
-    except ValueError as exc:
-        if "contradicts the policy's own" not in str(exc):
-            raise
+    except EnvOptionConflict as exc:
         raise CLIError(f"{exc}; the command line's --env / --env-kwargs give the env options") from None

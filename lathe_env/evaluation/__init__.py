@@ -39,6 +39,7 @@ from lathe_env.evaluation.robustness import (
 )
 from lathe_env.evaluation.rollout import (
     RUN_OPTIONS,
+    EnvOptionConflict,
     PassivePolicy,
     Policy,
     policy_env_config,
@@ -66,6 +67,7 @@ __all__ = [
     "ROBUSTNESS_V0",
     "ROBUSTNESS_V1",
     "RUN_OPTIONS",
+    "EnvOptionConflict",
     "EvalProtocol",
     "EvalResult",
     "PassLimit",

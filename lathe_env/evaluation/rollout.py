@@ -25,6 +25,7 @@ from lathe_env.params import TurningParams
 
 __all__ = [
     "RUN_OPTIONS",
+    "EnvOptionConflict",
     "PassivePolicy",
     "Policy",
     "policy_env_config",
@@ -84,6 +85,11 @@ class PassivePolicy:
         return np.zeros((n, 1), dtype=np.float32), state
 
 
+class EnvOptionConflict(ValueError):
+    """A caller's env option that contradicts the policy's own (:func:`policy_env_config`): a ``ValueError``, of
+    its own type so that a command line can tell its user which flag to drop."""
+
+
 def _own_options(policy: object, where: str) -> tuple[EnvConfig, frozenset[str]]:
     """The policy's own env options (its ``env_kwargs``: a mapping or an :class:`EnvConfig`; none: the defaults)
     and the names it sets."""
@@ -115,8 +121,9 @@ def policy_env_config(
     The caller's options add what the policy leaves open and may change the :data:`RUN_OPTIONS` (where the run
     starts, when it ends, its reward); an option of the policy's observation or action (``history``, ``obs``,
     ``version``, ...) given another value than the policy's own is a one-line ``ValueError`` naming ``where``
-    (the calling function), the option and both values. ``version``: the rig version of the parameters the run
-    uses, which must be the policy's own when it has one (``ValueError`` otherwise). An :class:`EnvConfig` as
+    (the calling function), the option and both values (:class:`EnvOptionConflict`). ``version``: the rig
+    version of the parameters the run uses, which must be the policy's own when it has one (an
+    :class:`EnvOptionConflict` otherwise). An :class:`EnvConfig` as
     ``env_kwargs`` gives every option; a policy without ``env_kwargs`` runs with the defaults and the caller's.
     """
     own, fixed = _own_options(policy, where)
@@ -133,13 +140,13 @@ def policy_env_config(
             )
         for key in keys:
             if key in fixed and key not in RUN_OPTIONS and getattr(given, key) != getattr(own, key):
-                raise ValueError(
+                raise EnvOptionConflict(
                     f"{where}: env_kwargs {key} = {getattr(given, key)!r} contradicts the policy's own {key} = "
                     f"{getattr(own, key)!r} (leave it out to run the policy with its own)"
                 )
         cfg = given if isinstance(env_kwargs, EnvConfig) else own.replace(**{k: getattr(given, k) for k in keys})
     if version is not None and "version" in fixed and own.version != version:
-        raise ValueError(
+        raise EnvOptionConflict(
             f"{where}: the parameters are of rig version {version} but the policy's own env options are version "
             f"{own.version} (run it on that rig: default_params({own.version}), default_protocol({own.version}))"
         )

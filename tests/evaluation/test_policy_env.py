@@ -23,6 +23,7 @@ from lathe_env.envs.config import EnvConfig
 from lathe_env.evaluation import (
     ROBUSTNESS_V0,
     RUN_OPTIONS,
+    EnvOptionConflict,
     EvalProtocol,
     evaluate,
     evaluate_robustness,
@@ -146,7 +147,7 @@ def test_the_policy_s_own_options_are_the_default(name: str) -> None:
 @pytest.mark.parametrize("name", sorted(CASES))
 def test_a_contradicting_option_is_refused_in_one_line(name: str) -> None:
     pol = OwnOptionsPolicy()
-    with pytest.raises(ValueError) as err:
+    with pytest.raises(EnvOptionConflict) as err:  # a ValueError of its own type: a command line names the flag
         CASES[name](pol, OTHER)
     msg = str(err.value)
     assert msg.startswith(f"{name}: env_kwargs history = 4 contradicts the policy's own history = 7"), msg
