@@ -16,6 +16,7 @@ nav:
   - Physics: physics.md
   - Results in depth: results.md
   - Benchmark: benchmark.md
+  - The machinist's benchmark: machinist.md
   - Training and the shipped models: training.md
   - Evaluate your controller: evaluate-your-controller.md
   - API: api.md

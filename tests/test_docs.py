@@ -21,6 +21,7 @@ PAGES = (
     "physics.md",
     "results.md",
     "benchmark.md",
+    "machinist.md",
     "training.md",
     "evaluate-your-controller.md",
     "api.md",

@@ -74,9 +74,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
+from agents.baselines.riccati import SOLVERS, dare
+from agents.baselines.sparse import CooStack, coo_matvec
 from lathe_env.analysis.frequency import measured_outputs
 from lathe_env.params import TurningParams, default_params
 from lathe_env.plant.maps import step_maps
@@ -115,7 +116,9 @@ ComplexArray = NDArray[np.complex128]
 #: it share them (a design is a function of the nominal machine, the weights and the condition only), and a
 #: residual's training, which draws a new condition every episode, does not grow them without bound.
 DESIGN_CACHE = 512
-_DESIGNS: OrderedDict[tuple[TurningParams, LQGWeights, tuple[float, float, float | None]], LQGDesign] = OrderedDict()
+_DESIGNS: OrderedDict[tuple[TurningParams, LQGWeights, tuple[float, float, float | None], str], LQGDesign] = (
+    OrderedDict()
+)
 
 #: The sensors of each rig version, as its rig declares them (the PID's signals; v1 with the stroke).
 SENSORS = {version: rig.sensor_names for version, rig in RIGS.items()}
@@ -336,38 +339,9 @@ class LQGDesign:
         return tuple(C[:, m] * zoh for m in range(C.shape[1]))
 
 
-def _dare(A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray) -> FloatArray:
-    """The stabilising solution ``X`` of ``X = A' X A - A' X B (R + B' X B)^-1 B' X A + Q``.
-
-    scipy's generalized-Schur solver first; where it gives up on an ill-conditioned pencil (a few of the
-    Kalman filter's designs: the 100-sample delay line puts many eigenvalues near the origin), the
-    structure-preserving doubling algorithm (Chu, Fan, Lin, Wang 2004: quadratically convergent, no eigenvalue
-    ordering), accepted when its residual is below 1e-9 of ``|Q| + |A' X A|``."""
-    try:
-        return np.asarray(scipy.linalg.solve_discrete_are(A, B, Q, R))
-    except (ValueError, np.linalg.LinAlgError):
-        pass
-    n = A.shape[0]
-    Ak, Gk, Hk = A.copy(), B @ np.linalg.solve(R, B.T), Q.copy()
-    for _ in range(100):
-        Winv = np.linalg.inv(np.eye(n) + Gk @ Hk)
-        AW = Ak @ Winv
-        Ak, Gk, Hn = AW @ Ak, Gk + AW @ Gk @ Ak.T, Hk + Ak.T @ Hk @ Winv @ Ak
-        done = np.linalg.norm(Hn - Hk) <= 1e-13 * np.linalg.norm(Hn)
-        Hk = 0.5 * (Hn + Hn.T)
-        if done:
-            break
-    X = Hk
-    res = A.T @ X @ A - A.T @ X @ B @ np.linalg.solve(R + B.T @ X @ B, B.T @ X @ A) + Q - X
-    if not np.linalg.norm(res) <= 1e-9 * (np.linalg.norm(Q) + np.linalg.norm(A.T @ X @ A)):
-        raise ValueError(
-            f"the Riccati equation of the LQG design did not converge (residual {np.linalg.norm(res):.3g})"
-        )
-    return np.asarray(X)
-
-
-def design(params: TurningParams, weights: LQGWeights | None = None) -> LQGDesign:
-    """The LQG of ``params`` at its own speed and width of cut (module docstring)."""
+def design(params: TurningParams, weights: LQGWeights | None = None, solver: str = "schur") -> LQGDesign:
+    """The LQG of ``params`` at its own speed and width of cut (module docstring); ``solver``: the Riccati
+    solver (:data:`SOLVERS`)."""
     wts = LQGWeights() if weights is None else weights
     mdl = delayed_model(params)
     nc = mdl.n_ctrl
@@ -376,7 +350,7 @@ def design(params: TurningParams, weights: LQGWeights | None = None) -> LQGDesig
     if np.any(mdl.c_s):
         Q = Q + np.outer(mdl.c_s[:nc], mdl.c_s[:nc]) / wts.s_ref**2
     Rw = np.array([[1.0 / wts.u_ref**2]])
-    X = _dare(F, G, Q, Rw)
+    X = dare(F, G, Q, Rw, solver)
     K = np.linalg.solve(Rw + G.T @ X @ G, G.T @ X @ F)[0]
     if mdl.n_ctrl < mdl.F.shape[0]:
         # cancel the estimated null shift at DC: a current of -beta i_max needs a voltage of -beta i_max / g_i
@@ -392,7 +366,7 @@ def design(params: TurningParams, weights: LQGWeights | None = None) -> LQGDesig
     # scale the sensors to unit noise for the solver (the gain is invariant to it)
     S = 1.0 / mdl.y_noise
     Hs = mdl.H * S[:, None]
-    P = _dare(mdl.F.T, Hs.T, W, np.eye(len(S)))
+    P = dare(mdl.F.T, Hs.T, W, np.eye(len(S)), solver)
     Ms = P @ Hs.T @ np.linalg.inv(Hs @ P @ Hs.T + np.eye(len(S)))
     M = Ms * S[None, :]
     return LQGDesign(F=mdl.F, G=mdl.G, H=mdl.H, M=M, K=K, u_max=params.valve.u_max, sensors=mdl.sensors, Ts=mdl.Ts)
@@ -409,9 +383,25 @@ class LQG:
     weights:
         Design weights; default: those :func:`agents.tuning.lqg.tune` chose for the rig version
         (:func:`default_weights`).
+    solver:
+        The Riccati solver of the designs (:data:`SOLVERS`): ``"schur"`` (the shipped results') or ``"doubling"``
+        (the machinist's benchmark, which designs thousands).
+    sparse:
+        Run the filter's big product on its non-zero entries (:mod:`agents.baselines.sparse`; the same law to the
+        rounding of the sums, 10-20 x less memory a step on many envs) instead of dense (the shipped results').
     """
 
-    def __init__(self, params: TurningParams | None = None, weights: LQGWeights | None = None) -> None:
+    def __init__(
+        self,
+        params: TurningParams | None = None,
+        weights: LQGWeights | None = None,
+        solver: str = "schur",
+        sparse: bool = False,
+    ) -> None:
+        if solver not in SOLVERS:
+            raise ValueError(f"LQG: solver must be one of {SOLVERS}, got {solver!r}")
+        self.solver = solver
+        self.sparse = bool(sparse)
         self.params = default_params() if params is None else params
         self.version = self.params.version
         self.rig = rig_for(self.params)
@@ -419,7 +409,7 @@ class LQG:
         self.u_max = self.params.valve.u_max
         self.i_scale = self.params.valve.u_max / self.params.valve.R
         self._scheduled: list[tuple[float, float, float | None]] = []
-        self._stacked: dict[str, FloatArray] = {}
+        self._stacked: dict[str, Any] = {}
         self._stacked_key: tuple[tuple[float, float, float | None], ...] | None = None
 
     def machine(self, rpm: float, b0: float, position: float | None = None) -> TurningParams:
@@ -433,11 +423,12 @@ class LQG:
         cond = (round(float(rpm), 6), round(float(b0) * 1e9) / 1e9, None if position is None else round(position, 6))
         if not self.rig.along_bar:  # the bar's modes do not depend on the tool's position
             cond = (cond[0], cond[1], None)
-        key = (self.params, self.weights, cond)
+        solver = getattr(self, "solver", "schur")  # an LQG pickled before the solver was a choice
+        key = (self.params, self.weights, cond, solver)
         if key in _DESIGNS:
             _DESIGNS.move_to_end(key)
         else:
-            _DESIGNS[key] = design(self.machine(*cond), self.weights)
+            _DESIGNS[key] = design(self.machine(*cond), self.weights, solver)
             if len(_DESIGNS) > DESIGN_CACHE:
                 _DESIGNS.popitem(last=False)
         return _DESIGNS[key]
@@ -446,7 +437,9 @@ class LQG:
     def designs(self) -> dict[tuple[float, float, float | None], LQGDesign]:
         """The cached designs of this LQG's machine and weights, by condition ``(rpm, b0, position)``."""
         return {
-            c: d for (p, w, c), d in _DESIGNS.items() if w == self.weights and (p is self.params or p == self.params)
+            c: d
+            for (p, w, c, sv), d in _DESIGNS.items()
+            if w == self.weights and sv == self.solver and (p is self.params or p == self.params)
         }
 
     def discrete_state_space(self) -> StateSpace:
@@ -474,7 +467,7 @@ class LQG:
             (float(a), float(c), None if p is None else float(p)) for a, c, p in zip(r, b, x, strict=True)
         ]
 
-    def _stack(self, n: int) -> dict[str, FloatArray]:
+    def _stack(self, n: int) -> dict[str, Any]:
         """The designs of ``n`` envs stacked (zero-padded to the largest state: a padded state stays 0), so one
         batched product per step serves all; rebuilt when the schedule changes."""
         conds = self._scheduled if len(self._scheduled) == n else [(self.params.cut.rpm, self.params.cut.b0, None)] * n
@@ -485,12 +478,23 @@ class LQG:
             p = designs[0].H.shape[0]
             # fused: u = -(K A1 zp + K M y), zp+ = F A1 zp + F M y + G u with A1 = I - M H (one batched product
             # of the big matrices a step: the step is memory-bound, 5 ms for 420 envs of 92 states)
-            st = {k: np.zeros(shape) for k, shape in (("FA1", (n, N, N)), ("FM", (n, N, p)), ("G", (n, N)),
-                                                      ("KA1", (n, N)), ("KM", (n, p)))}  # fmt: skip
+            sparse = getattr(self, "sparse", False)
+            shapes = (("FM", (n, N, p)), ("G", (n, N)), ("KA1", (n, N)), ("KM", (n, p)))
+            st: dict[str, Any] = {k: np.zeros(shape) for k, shape in shapes}
+            st["N"] = N
+            if not sparse:
+                st["FA1"] = np.zeros((n, N, N))
+            fa1 = []
             for e, d in enumerate(designs):
                 k = d.F.shape[0]
-                st["FA1"][e, :k, :k], st["FM"][e, :k], st["KA1"][e, :k], st["KM"][e] = d.fused()
+                FA1, st["FM"][e, :k], st["KA1"][e, :k], st["KM"][e] = d.fused()
+                if sparse:
+                    fa1.append(FA1)
+                else:
+                    st["FA1"][e, :k, :k] = FA1
                 st["G"][e, :k] = d.G
+            if sparse:  # the delay line's shift is most of F A1: its non-zero entries only (agents.baselines.sparse)
+                st["FA1"] = CooStack.of(fa1, N)
             self._stacked, self._stacked_key = st, key
         return self._stacked
 
@@ -508,14 +512,16 @@ class LQG:
         y = np.column_stack([sig[s][:, 0] for s in self.rig.sensor_names])  # in the design's sensor order
         n = y.shape[0]
         st = self._stack(n)
-        N = st["FA1"].shape[1]
+        N = st["N"]
         zp = np.zeros((n, N)) if state is None or np.shape(state) != (n, N) else np.array(state, dtype=np.float64)
         if episode_start is not None:
             zp[np.asarray(episode_start, dtype=bool).reshape(n)] = 0.0
         u = np.clip(
             -(np.einsum("ni,ni->n", st["KA1"], zp) + np.einsum("ni,ni->n", st["KM"], y)), -self.u_max, self.u_max
         )
-        zp = np.matmul(st["FA1"], zp[:, :, None])[:, :, 0] + np.einsum("nij,nj->ni", st["FM"], y) + st["G"] * u[:, None]
+        FA1 = st["FA1"]
+        FA1_zp = coo_matvec(FA1, zp) if isinstance(FA1, CooStack) else np.matmul(FA1, zp[:, :, None])[:, :, 0]
+        zp = FA1_zp + np.einsum("nij,nj->ni", st["FM"], y) + st["G"] * u[:, None]
         return (u / self.u_max).astype(np.float32)[:, None], zp
 
     def sent(self, state: FloatArray, planned: ArrayLike, sent: ArrayLike) -> FloatArray:

@@ -18,6 +18,7 @@ Commands (one ``@dataclass`` config each; ``python train.py COMMAND --help`` lis
     python train.py rig-report [--out results/v1] [--seconds 1] [--bias-seconds 10] [--bias 0.02]
     python train.py response [--out results/v1] [--models models] [--version 0|1]
     python train.py headroom [--runs A_runs.csv,B_runs.csv] [--baseline lqg] [--out results/v1/headroom.md]
+    python train.py machinist [--out results/v2] [--quick] [--version 2|1]
 
 ``evaluate`` scores one policy with :func:`lathe_env.evaluation.evaluate` on the rig of ``--env`` (a registered
 id), of the policy's record, or else on the recommended ``lathe_env/Turning-v2``, and writes ``OUT/eval_<name>.csv``;
@@ -33,7 +34,9 @@ realistic rig's hardware and what each of its nonidealities costs (``OUT/rig_rep
 the PID, the LQG and every trained model of a rig as linear laws (frequency responses, closed-loop compliance,
 analytic limits: ``OUT/response.md``, ``OUT/response.png``); ``headroom`` splits every policy's mean steady RMS
 on the shipped per-run tables into the noise it feeds back where the passive machine survives, the vibration it
-holds and its chatter runs (``results/v1/headroom.md``). Every result file is
+holds and its chatter runs (``results/v1/headroom.md``); ``machinist`` asks how much metal per minute each holder
+removes over the whole bar against choosing the spindle speed (``OUT/machinist.md``, ``OUT/mrr_speed.png``:
+:mod:`lathe_env.evaluation.machinist`). Every result file is
 written atomically (temporary file in the same folder, then :func:`os.replace`). The same commands are the console
 script ``lathe-env``.
 
@@ -61,6 +64,7 @@ from lathe_env.cli import (
     evaluate,
     headroom,
     lobes,
+    machinist,
     response,
     rig_report,
     robustness,
@@ -90,6 +94,7 @@ COMMANDS: dict[str, tuple[type, Callable[[Any, Sequence[str]], int]]] = {
     "rig-report": (rig_report.RigReportArgs, rig_report.run),
     "response": (response.ResponseArgs, response.run),
     "headroom": (headroom.HeadroomArgs, headroom.run),
+    "machinist": (machinist.MachinistArgs, machinist.run),
 }
 
 

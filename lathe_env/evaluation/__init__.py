@@ -10,17 +10,29 @@
 * :mod:`~lathe_env.evaluation.stability_maps`: the simulated stability boundary of any policy;
 * :mod:`~lathe_env.evaluation.tables`: the benchmark's Markdown tables and CSV;
 * :mod:`~lathe_env.evaluation.productivity`: the productivity score, the deepest chatter-free whole pass at
-  each speed (:func:`pass_limit`) and the material removal rate it allows;
+  each speed (:func:`pass_limit`, many at once: :func:`pass_limits`) and the material removal rate it allows;
+* :mod:`~lathe_env.evaluation.machinist`: the machinist's benchmark, chatter-free removal rate over the whole
+  bar against choosing the speed, on nominal and held-out plants (:func:`machinist_score`);
 * :mod:`~lathe_env.evaluation.headroom`: where a policy's steady RMS comes from (noise fed back, vibration held,
   chatter), read from the per-run tables.
 """
 
-from lathe_env.evaluation.bar_pass import PassResult, simulate_pass
+from lathe_env.evaluation.bar_pass import PassResult, simulate_pass, simulate_passes
+from lathe_env.evaluation.machinist import (
+    Entry,
+    MachinistConfig,
+    MachinistResult,
+    PolicyScore,
+    held_out_plants,
+    lobe_speed,
+    machinist_score,
+)
 from lathe_env.evaluation.productivity import (
     PassLimit,
     best_speed,
     material_removal_rate,
     pass_limit,
+    pass_limits,
     productivity_curve,
 )
 from lathe_env.evaluation.protocol import EvalProtocol, default_protocol
@@ -42,6 +54,7 @@ from lathe_env.evaluation.rollout import (
     EnvOptionConflict,
     PassivePolicy,
     Policy,
+    PolicyBatch,
     policy_env_config,
     record_episode,
     run_lockstep,
@@ -67,14 +80,19 @@ __all__ = [
     "ROBUSTNESS_V0",
     "ROBUSTNESS_V1",
     "RUN_OPTIONS",
+    "Entry",
     "EnvOptionConflict",
     "EvalProtocol",
     "EvalResult",
+    "MachinistConfig",
+    "MachinistResult",
     "PassLimit",
     "PassResult",
     "PassivePolicy",
     "PlantVariation",
     "Policy",
+    "PolicyBatch",
+    "PolicyScore",
     "RobustnessResult",
     "StabilityGain",
     "StabilityMap",
@@ -82,9 +100,13 @@ __all__ = [
     "default_protocol",
     "evaluate",
     "evaluate_robustness",
+    "held_out_plants",
     "held_out_protocol",
+    "lobe_speed",
+    "machinist_score",
     "material_removal_rate",
     "pass_limit",
+    "pass_limits",
     "policy_env_config",
     "productivity_curve",
     "record_episode",
@@ -93,6 +115,7 @@ __all__ = [
     "runs_csv",
     "seed_table",
     "simulate_pass",
+    "simulate_passes",
     "simulated_growth_rate",
     "stability_gain",
     "stability_map",

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -27,11 +27,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from lathe_env.envs.config import EnvConfig
-from lathe_env.evaluation.rollout import Policy, policy_env_config, progress_bar, run_lockstep
+from lathe_env.evaluation.rollout import Policy, PolicyBatch, policy_env_config, progress_bar, run_lockstep
 from lathe_env.evaluation.scoring import CHATTER_RMS_UM
+from lathe_env.evaluation.surface import SurfaceMetrics, surface_metrics
 from lathe_env.params import TurningParams
 
-__all__ = ["PassResult", "runs_of", "simulate_pass"]
+__all__ = ["PassResult", "runs_of", "simulate_pass", "simulate_passes"]
+
+
+#: The start of each segment left out of its surface metrics [s]: the 1 um kick decays in a few tens of milliseconds
+#: at a stable cut, so 0.2 s leaves the surface of steady cutting.
+SURFACE_SETTLE_S = 0.2
 
 
 def runs_of(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
@@ -56,8 +62,18 @@ class PassResult:
     b0: float
     rpm: float
     feed_speed: float
-    #: wall time of the simulation [s]
+    #: wall time of the simulation [s] (of the whole batch when the pass shared one: :func:`simulate_passes`)
     wall_s: float
+    #: the coil current over the pass: RMS and peak magnitude [A] (0 for the passive holder)
+    i_rms: float = math.nan
+    i_peak: float = math.nan
+    #: the largest eliminator stroke magnitude over the pass [m]
+    stroke_peak: float = math.nan
+    #: the part's surface (:func:`lathe_env.evaluation.surface.surface_metrics`), the mean over the segments of each
+    #: one's metrics after its first :data:`SURFACE_SETTLE_S` (the kick's transient); ``None`` unless asked for
+    surface: SurfaceMetrics | None = None
+    #: the worst segment's roundness [um] (``nan`` unless the surface was asked for)
+    roundness_max_um: float = math.nan
 
     @property
     def positions(self) -> NDArray[np.float64]:
@@ -98,6 +114,7 @@ def simulate_pass(
     seed: int = 0,
     env_kwargs: EnvConfig | Mapping[str, Any] | None = None,
     progress: bool = False,
+    surface: bool = False,
 ) -> PassResult:
     """Cut the bar's working length (``params.bar.working_range``) at ``(b0, rpm)`` (default: ``params.cut``'s)
     with ``policy``, in ``segments`` pieces side by side (module docstring); windows of ``window`` metres.
@@ -105,67 +122,175 @@ def simulate_pass(
     ``env_kwargs`` are the policy's env options (its observation, action scale), by default its own (its
     ``env_kwargs``; a caller's other value of one of those is a ``ValueError``:
     :func:`~lathe_env.evaluation.rollout.policy_env_config`); ``start``, ``position`` and the traverse are set
-    here. Deterministic for a given ``seed`` (sensor noise of segment ``k``: ``seed + k``).
+    here (``traverse_bin`` may be given). Deterministic for a given ``seed`` (sensor and process noise of segment
+    ``k``: ``seed + k``). ``surface``: compute the part's surface metrics too (:attr:`PassResult.surface`).
     """
     own = policy_env_config(policy, env_kwargs, "simulate_pass", params.version)
+    cut = params.cut.replace(b0=params.cut.b0 if b0 is None else b0, rpm=params.cut.rpm if rpm is None else rpm)
+    return simulate_passes(
+        policy,
+        [params.replace(cut=cut)],
+        segments=segments,
+        window=window,
+        perturbation=perturbation,
+        seed=seed,
+        env_kwargs=own,
+        progress=progress,
+        surface=surface,
+    )[0]
+
+
+def simulate_passes(
+    policy: Policy | Sequence[Policy],
+    params: Sequence[TurningParams],
+    *,
+    segments: int = 36,
+    window: float = 2e-3,
+    perturbation: float = 1e-6,
+    seed: int = 0,
+    env_kwargs: EnvConfig | Mapping[str, Any] | None = None,
+    progress: bool = False,
+    surface: bool = False,
+) -> list[PassResult]:
+    """One whole pass (:func:`simulate_pass`) of each parameter set, at its own ``cut.b0`` and ``cut.rpm``, all
+    in one vector env (``len(params) x segments`` runs side by side), so that the policy sees the whole batch at
+    each step: a search over many depths, speeds and plants costs one Python loop, not one per pass.
+
+    The parameter sets must share a rig version and a working range. Each pass is the same as alone (a run's
+    record does not depend on its batch: :func:`~lathe_env.evaluation.rollout.run_lockstep`); the batch runs for
+    the longest pass (the slowest feed), the others hold their last values. ``wall_s`` of every result is the
+    batch's. ``policy``: one for every pass, or one per parameter set (a benchmark of several controllers, or of
+    controllers designed for each plant, in one batch: :class:`~lathe_env.evaluation.rollout.PolicyBatch`); they
+    must run on the same env options.
+    """
+    plist = list(params)
+    if not plist:
+        raise ValueError("simulate_passes needs at least one parameter set")
     if isinstance(segments, bool) or not isinstance(segments, int) or segments < 1:
         raise ValueError(f"segments must be a whole number >= 1, got {segments!r}")
-    if not (math.isfinite(window) and window > 0):
+    if not (isinstance(window, int | float) and math.isfinite(window) and window > 0):
         raise ValueError(f"window must be a length > 0 [m], got {window!r}")
-    cut = params.cut.replace(b0=params.cut.b0 if b0 is None else b0, rpm=params.cut.rpm if rpm is None else rpm)
-    lo, hi = params.bar.working_range
+    versions = {p.version for p in plist}
+    if len(versions) > 1:
+        raise ValueError(f"simulate_passes: the parameter sets must share a rig version, got {sorted(versions)}")
+    lo, hi = plist[0].bar.working_range
+    if any(p.bar.working_range != (lo, hi) for p in plist):
+        raise ValueError("simulate_passes: the parameter sets must share a working range (bar.L and bar.margin)")
     if window > hi - lo:
         raise ValueError(f"window = {window!r} m is longer than the working length {hi - lo:.4g} m")
-    speed = cut.a0 * cut.rpm / 60.0
+    pols = list(policy) if isinstance(policy, Sequence) else [policy] * len(plist)
+    if len(pols) != len(plist):
+        raise ValueError(f"simulate_passes: one policy or one per parameter set ({len(plist)}), got {len(pols)}")
+    own = policy_env_config(pols[0], env_kwargs, "simulate_passes", plist[0].version)
+    for pol in {id(q): q for q in pols}.values():
+        if policy_env_config(pol, env_kwargs, "simulate_passes", plist[0].version) != own:
+            raise ValueError("simulate_passes: the policies of one batch must run on the same env options")
+    # consecutive passes of one policy share its slice of the batch
+    groups: list[tuple[Policy, int]] = []
+    for pol in pols:
+        if groups and groups[-1][0] is pol:
+            groups[-1] = (pol, groups[-1][1] + segments)
+        else:
+            groups.append((pol, segments))
+    runner: Policy = groups[0][0] if len(groups) == 1 else PolicyBatch([g for g, _ in groups], [n for _, n in groups])
     seg_len = (hi - lo) / segments
     starts = lo + seg_len * np.arange(segments)
-    # one more control step than the segment needs: the env truncates at the end of the working length itself
-    episode_s = seg_len / speed + 2.0 * params.sim.dt_control
-    q = params.replace(cut=cut, sim=params.sim.replace(episode_s=episode_s))
-    cfg = own.replace(traverse=True)
+    runs: list[TurningParams] = []
+    speeds = []
+    for p in plist:
+        speed = p.cut.a0 * p.cut.rpm / 60.0
+        speeds.append(speed)
+        # one more control step than the segment needs: the env truncates at the end of the working length itself
+        episode_s = seg_len / speed + 2.0 * p.sim.dt_control
+        runs += [p.replace(sim=p.sim.replace(episode_s=episode_s))] * segments
     t0 = time.perf_counter()
-    bar = progress_bar(progress, q.sim.max_steps, f"pass b0={cut.b0 * 1e3:.3g} mm")
+    bar = progress_bar(progress, max(q.sim.max_steps for q in runs), f"{len(plist)} passes x {segments} segments")
     on_step = (lambda _k: bar.update(1)) if bar else None
+    keys = ["vibration", "position", "i", "stroke"] + (["surface"] if surface else [])
     rec = run_lockstep(
-        policy,
-        [q] * segments,
-        [seed + k for k in range(segments)],
-        {"start": "steady", "perturbation": perturbation, "position": starts},
+        runner,
+        runs,
+        [seed + k for _ in plist for k in range(segments)],
+        {"start": "steady", "perturbation": perturbation, "position": np.tile(starts, len(plist))},
         on_step,
-        cfg,
+        own.replace(traverse=True),
+        keys=keys,
     )
     if bar is not None:
         bar.close()
     wall = time.perf_counter() - t0
+    out = []
+    for j, p in enumerate(plist):
+        cols = slice(j * segments, (j + 1) * segments)
+        part = {k: v[:, cols] if v.ndim == 2 else v[cols] for k, v in rec.items()}
+        out.append(_one_pass(p, part, starts, seg_len, window, speeds[j], wall, surface))
+    return out
 
+
+def _one_pass(
+    p: TurningParams,
+    rec: dict[str, NDArray[Any]],
+    starts: NDArray[np.float64],
+    seg_len: float,
+    window: float,
+    speed: float,
+    wall: float,
+    surface: bool,
+) -> PassResult:
+    """The windows, the current and the surface of one pass from its segments' records (columns of ``rec``)."""
+    lo, hi = p.bar.working_range
     n_win = max(1, round((hi - lo) / window))
     edges = np.linspace(lo, hi, n_win + 1)
     sq = np.zeros(n_win)
     cnt = np.zeros(n_win)
     ended_at = np.full(n_win, False)
-    for k in range(segments):
+    i_sq, i_n, i_pk, s_pk = 0.0, 0, 0.0, 0.0
+    surfaces: list[SurfaceMetrics] = []
+    settle = round(SURFACE_SETTLE_S / p.sim.dt_control)
+    for k in range(len(starts)):
         x = rec["position"][:, k]
         v = rec["vibration"][:, k]
+        # the steps of this segment's own cut: the batch may run longer (a slower pass), holding the last values
+        moved = np.flatnonzero(np.diff(x) > 0)
+        last = int(moved[-1]) + 2 if moved.size else 1
+        x, v = x[:last], v[:last]
         if rec["terminated"][k]:
-            # the held values after the end are not the cut: keep the steps up to the last new position; every
-            # window from there to the segment's end chatters
-            last = int(np.flatnonzero(np.diff(x) > 0)[-1]) + 2 if np.any(np.diff(x) > 0) else 1
-            x, v = x[:last], v[:last]
+            # every window from the end to the segment's end chatters
             seg_end = starts[k] + seg_len
             ended_at |= (edges[1:] > x[-1]) & (edges[:-1] < seg_end)
         j = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, n_win - 1)
         np.add.at(sq, j, v**2)
         np.add.at(cnt, j, 1.0)
+        i = rec["i"][:last, k]
+        i_sq += float(np.sum(i**2))
+        i_n += i.size
+        i_pk = max(i_pk, float(np.max(np.abs(i))))
+        s_pk = max(s_pk, float(np.max(np.abs(rec["stroke"][:last, k]))))
+        if surface and not rec["terminated"][k] and last > settle:
+            surfaces.append(
+                surface_metrics(rec["surface"][settle:last, k], p.sim.dt_control, p.cut.tau, p.cut.a0, p.cut.r_eps)
+            )
     with np.errstate(invalid="ignore", divide="ignore"):
         rms_um = np.where(cnt > 0, np.sqrt(sq / np.maximum(cnt, 1.0)) * 1e6, np.nan)
     chatter = ended_at | (np.nan_to_num(rms_um, nan=0.0) > CHATTER_RMS_UM)
+    mean_surface = None
+    rnd_max = math.nan
+    if surface and surfaces:
+        fields = np.array([[m.roundness_um, m.waviness_um, m.ra_um, m.rz_um] for m in surfaces])
+        mean_surface = SurfaceMetrics(*(float(v) for v in np.nanmean(fields, axis=0)))
+        rnd_max = float(np.nanmax(fields[:, 0]))
     return PassResult(
         edges=edges,
         rms_um=rms_um,
         chatter=chatter,
         segment_starts=np.asarray(starts, dtype=np.float64),
-        b0=float(cut.b0),
-        rpm=float(cut.rpm),
+        b0=float(p.cut.b0),
+        rpm=float(p.cut.rpm),
         feed_speed=float(speed),
         wall_s=wall,
+        i_rms=math.sqrt(i_sq / max(i_n, 1)),
+        i_peak=i_pk,
+        stroke_peak=s_pk,
+        surface=mean_surface,
+        roundness_max_um=rnd_max,
     )

@@ -28,6 +28,7 @@ __all__ = [
     "EnvOptionConflict",
     "PassivePolicy",
     "Policy",
+    "PolicyBatch",
     "policy_env_config",
     "progress_bar",
     "record_episode",
@@ -83,6 +84,55 @@ class PassivePolicy:
         obs = np.asarray(observation)
         n = obs.shape[0] if obs.ndim > 1 else 1
         return np.zeros((n, 1), dtype=np.float32), state
+
+
+class PolicyBatch:
+    """Several policies side by side on one batch of envs: policy ``j`` acts on the ``sizes[j]`` envs after those
+    of the policies before it. Their observations are split, each predicts on its own slice with its own memory,
+    and the actions are joined, so a benchmark of many controllers advances the physics in one call per step (the
+    Python cost of a step is paid once, not once per controller). A policy with a ``schedule`` method is told its
+    envs' conditions. The policies must run on the same env options (:func:`policy_env_config`; the caller
+    checks: :func:`lathe_env.evaluation.bar_pass.simulate_passes`)."""
+
+    def __init__(self, policies: Sequence[Policy], sizes: Sequence[int]) -> None:
+        if len(policies) != len(sizes) or not policies or any(int(n) < 1 for n in sizes):
+            raise ValueError("PolicyBatch: one size >= 1 per policy, and at least one policy")
+        self.policies = list(policies)
+        self.sizes = [int(n) for n in sizes]
+        self.edges = np.concatenate([[0], np.cumsum(self.sizes)])
+        # the first policy's env options are the batch's (all must agree)
+        self.env_kwargs = getattr(self.policies[0], "env_kwargs", None)
+
+    def _slices(self) -> list[slice]:
+        return [slice(int(a), int(b)) for a, b in zip(self.edges[:-1], self.edges[1:], strict=True)]
+
+    def schedule(self, rpm: Any, b0: Any, position: Any = None) -> None:
+        """Pass each scheduled policy the conditions of its envs."""
+        for pol, sl in zip(self.policies, self._slices(), strict=True):
+            sched = getattr(pol, "schedule", None)
+            if callable(sched):
+                sched(rpm=np.asarray(rpm)[sl], b0=np.asarray(b0)[sl],
+                      position=None if position is None else np.asarray(position)[sl])  # fmt: skip
+
+    def predict(
+        self,
+        observation: NDArray[Any],
+        state: Any = None,
+        episode_start: NDArray[np.bool_] | None = None,
+        deterministic: bool = True,
+    ) -> tuple[NDArray[np.float32], list[Any]]:
+        """Each policy on its slice; the memory is the list of theirs."""
+        obs = np.asarray(observation)
+        if obs.shape[0] != self.edges[-1]:
+            raise ValueError(f"PolicyBatch: {obs.shape[0]} observations for {int(self.edges[-1])} envs")
+        states = [None] * len(self.policies) if state is None else list(state)
+        acts, new = [], []
+        for j, (pol, sl) in enumerate(zip(self.policies, self._slices(), strict=True)):
+            start = None if episode_start is None else np.asarray(episode_start)[sl]
+            a, st = pol.predict(obs[sl], state=states[j], episode_start=start, deterministic=deterministic)
+            acts.append(np.asarray(a, dtype=np.float32).reshape(self.sizes[j], -1))
+            new.append(st)
+        return np.concatenate(acts, axis=0), new
 
 
 class EnvOptionConflict(ValueError):
@@ -153,6 +203,10 @@ def policy_env_config(
     return cfg
 
 
+#: The float records of :func:`run_lockstep`, one value per step and run (its flags come beside them).
+_RECORDED = ("vibration", "u", "i", "x_v", "P_L", "stroke", "F_mp", "F_ext", "t", "position", "surface")
+
+
 def run_lockstep(
     policy: Policy,
     params: Sequence[TurningParams],
@@ -160,6 +214,7 @@ def run_lockstep(
     options: dict[str, Any] | None = None,
     on_step: Callable[[int], None] | None = None,
     env_kwargs: EnvConfig | Mapping[str, Any] | None = None,
+    keys: Sequence[str] | None = None,
 ) -> dict[str, NDArray[Any]]:
     """One episode of each parameter set (seeded ``seeds``), all in one
     :class:`lathe_env.envs.vector_env.TurningVectorEnv` with the env options ``env_kwargs`` (an
@@ -171,7 +226,9 @@ def run_lockstep(
     ``stroke`` [m], ``position`` [m from the tailstock end], ``sat`` (any hardware limit active), ``own_sat``
     (the action at the end of the policy's own range, +-1), ``at_end_stop``, ``in_cut``, ``F_mp`` and ``F_ext``
     [N], ``t`` [s],
-    and ``terminated`` (n_envs,). The env runs the rig version of the parameters (``EnvConfig.version``).
+    and ``terminated`` (n_envs,); ``keys``: only these of the step records (``terminated`` always), to keep the
+    memory of long batches small (a whole pass of hundreds of runs). The env runs the rig version of the
+    parameters (``EnvConfig.version``).
     A policy with a ``schedule(rpm, b0, position)`` method (a gain-scheduled controller, ``agents.lqg.LQG``)
     is told each run's programmed speed [1/min], width of cut [m] and tool position [m] after the reset: what the
     machine's control knows, never the run's drawn plant. ``n_steps`` is the longest episode of the batch; a run
@@ -191,12 +248,12 @@ def run_lockstep(
         schedule(rpm=reset_info["rpm"], b0=reset_info["b0"], position=reset_info.get("position"))
     n_steps = max(q.sim.max_steps for q in plist)
     u_lim = np.array([q.valve.u_max for q in plist]) * (1.0 - 1e-9)
-    keys = ("vibration", "u", "i", "x_v", "P_L", "stroke", "F_mp", "F_ext", "t", "position", "surface")
-    rec: dict[str, NDArray[Any]] = {k: np.zeros((n_steps, n)) for k in keys}
-    rec["sat"] = np.zeros((n_steps, n), dtype=bool)
-    rec["own_sat"] = np.zeros((n_steps, n), dtype=bool)
-    rec["at_end_stop"] = np.zeros((n_steps, n), dtype=bool)
-    rec["in_cut"] = np.ones((n_steps, n), dtype=bool)
+    flags = ("sat", "own_sat", "at_end_stop", "in_cut")
+    wanted = set(_RECORDED + flags) if keys is None else set(keys)
+    if not wanted <= set(_RECORDED + flags):
+        raise ValueError(f"run_lockstep: unknown record keys {sorted(wanted - set(_RECORDED + flags))}")
+    rec: dict[str, NDArray[Any]] = {k: np.zeros((n_steps, n)) for k in _RECORDED if k in wanted}
+    rec.update({k: np.zeros((n_steps, n), dtype=bool) for k in flags if k in wanted})
     done = np.zeros(n, dtype=bool)
     terminated = np.zeros(n, dtype=bool)
     state: Any = None
@@ -206,11 +263,14 @@ def run_lockstep(
         episode_start[:] = False
         act = np.asarray(actions, dtype=np.float32).reshape(n, -1)
         obs, _, term, trunc, info = venv.step(act)
-        step = {key: info[key] for key in keys}
-        step["sat"] = (np.abs(info["u"]) >= u_lim) | info["spool_saturated"] | info["pressure_saturated"]
-        step["own_sat"] = np.abs(act[:, 0]) >= 1.0 - 1e-6  # at (or beyond) the end of the policy's own range
-        step["in_cut"] = info["in_cut"]
-        step["at_end_stop"] = info["at_end_stop"]
+        step = {key: info[key] for key in _RECORDED if key in rec}
+        if "sat" in rec:
+            step["sat"] = (np.abs(info["u"]) >= u_lim) | info["spool_saturated"] | info["pressure_saturated"]
+        if "own_sat" in rec:
+            step["own_sat"] = np.abs(act[:, 0]) >= 1.0 - 1e-6  # at (or beyond) the end of the policy's own range
+        for key in ("in_cut", "at_end_stop"):
+            if key in rec:
+                step[key] = info[key]
         for key, val in step.items():
             rec[key][k] = np.where(done, rec[key][k - 1], val) if k else val
         terminated |= ~done & term

@@ -147,6 +147,42 @@ def test_position_changes_the_design_on_v1_only() -> None:
     assert v0.design_for(1500.0, 2e-4, 0.1) is v0.design_for(1500.0, 2e-4, 0.5)
 
 
+@pytest.mark.parametrize(("rpm", "position"), [(1000.0, 0.5), (2050.0, 0.2)])
+def test_the_doubling_solver_gives_the_schur_design(rpm: float, position: float) -> None:
+    """The two Riccati solvers solve one equation: on v2 at the slowest speed of the machinist's grid (139 states)
+    and at its best one near a support, the gains of the regulator (K) and of the filter (M) agree to 1e-4 of
+    their size (the Schur method's own rounding on this pencil is a few 1e-6 of the solution, measured), and the
+    closed loops have the same slowest pole to 1e-6."""
+    p = default_params(2)
+    a = LQG(p).design_for(rpm, 2e-4, position)
+    b = LQG(p, solver="doubling").design_for(rpm, 2e-4, position)
+    assert a is not b
+    assert np.linalg.norm(b.K - a.K) <= 1e-4 * np.linalg.norm(a.K)
+    assert np.linalg.norm(b.M - a.M) <= 1e-4 * np.linalg.norm(a.M)
+
+    def rho(d: Any) -> float:  # the slowest regulator pole, the null shift's integrator (a pole at 1) left out
+        lam = np.linalg.eigvals(d.F - np.outer(d.G, d.K))
+        return float(np.max(np.abs(lam[np.abs(lam - 1.0) > 1e-9])))
+
+    assert rho(b) == pytest.approx(rho(a), abs=1e-6) and rho(a) < 1.0
+    with pytest.raises(ValueError, match="solver must be one of"):
+        LQG(p, solver="newton")
+
+
+def test_the_sparse_product_is_the_dense_one() -> None:
+    """The filter's product on its non-zero entries only: the same actions as the dense product over a pass's first
+    0.2 s on v2 at two speeds and positions side by side (the delays, so the states, differ), to the rounding of
+    the sums."""
+    p = default_params(2).replace(sim=default_params(2).sim.replace(episode_s=0.2))
+    runs = [p.replace(cut=p.cut.replace(rpm=r, b0=2e-4)) for r in (1200.0, 2050.0)]
+    opts = {"start": "entry", "position": np.array([0.3, 0.5])}
+    dense = run_lockstep(LQG(p), runs, [0, 1], opts, keys=["u", "vibration"])
+    sparse = run_lockstep(LQG(p, sparse=True), runs, [0, 1], opts, keys=["u", "vibration"])
+    assert np.max(np.abs(dense["u"])) > 0.05  # the law acts
+    assert np.allclose(sparse["u"], dense["u"], rtol=0.0, atol=1e-9 * p.valve.u_max)
+    assert np.allclose(sparse["vibration"], dense["vibration"], rtol=0.0, atol=1e-12)
+
+
 @pytest.mark.usefixtures("fresh_designs")  # the test edits its designs: they must not leak into other tests
 def test_the_null_shift_estimate_holds_the_stroke() -> None:
     """A 2 % null shift (the catalogue maximum) is estimated and cancelled: the stroke's mean over the second

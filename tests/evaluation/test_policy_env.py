@@ -28,11 +28,13 @@ from lathe_env.evaluation import (
     evaluate,
     evaluate_robustness,
     pass_limit,
+    pass_limits,
     policy_env_config,
     productivity_curve,
     record_episode,
     run_lockstep,
     simulate_pass,
+    simulate_passes,
     stability_gain,
     stability_map,
 )
@@ -90,6 +92,10 @@ CASES: dict[str, Callable[[Any, dict[str, Any] | None], object]] = {
     ),
     "simulate_pass": lambda pol, kw: simulate_pass(pol, SHORT_BAR, segments=4, window=1e-3, env_kwargs=kw),
     "pass_limit": lambda pol, kw: pass_limit(pol, SHORT_BAR, 1500.0, **PASS_SEARCH, env_kwargs=kw),
+    "simulate_passes": lambda pol, kw: simulate_passes(pol, [SHORT_BAR], segments=2, window=1e-3, env_kwargs=kw),
+    "pass_limits": lambda pol, kw: pass_limits(
+        pol, [SHORT_BAR], 2e-4, rtol=0.5, grow=1.6, segments=2, window=1e-3, env_kwargs=kw
+    ),
     "productivity_curve": lambda pol, kw: productivity_curve(pol, SHORT_BAR, [1500.0], **PASS_SEARCH, env_kwargs=kw),
     "operating_point": lambda pol, kw: operating_point(pol, P0, kw, seconds=0.1),
     "steady_state": lambda pol, kw: steady_state(pol, P0, kw, seconds=0.1),

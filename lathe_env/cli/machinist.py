@@ -1,0 +1,258 @@
+"""``python train.py machinist``: the machinist's benchmark (:mod:`lathe_env.evaluation.machinist`) of the
+passive holder, speed selection, the cascade PID and the LQG designed on the nominal model (practical) and on each
+true plant (oracle): the table (``machinist.md``), every search (``machinist_runs.csv.gz``) and the removal rate
+against speed (``mrr_speed.png``); ``--quick`` writes ``machinist_quick.md`` and ``mrr_speed_quick.png`` instead, so
+that the shipped full score is only replaced on purpose."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from agents.baselines.registry import baseline
+from lathe_env import __version__
+from lathe_env.atomic import atomic_write
+from lathe_env.cli.common import CLIError, check_version, command_line, require_plotting, show_progress
+from lathe_env.evaluation.machinist import (
+    Entry,
+    MachinistConfig,
+    MachinistResult,
+    held_out_mrr,
+    machinist_score,
+    mrr_gain,
+)
+from lathe_env.evaluation.surface import kinematic_ra
+from lathe_env.evaluation.tables import write_runs
+from lathe_env.params import TurningParams, default_params
+
+#: The order and the names of the rows.
+ROWS = ("passive", "speed selection", "pid", "lqg", "lqg oracle")
+NAMES = {
+    "passive": "passive holder at the programmed speed",
+    "speed selection": "speed selection (passive, nominal lobes)",
+    "pid": "cascade PID",
+    "lqg": "LQG on the nominal model",
+    "lqg oracle": "LQG on the true plant",
+}
+
+
+@dataclass
+class MachinistArgs:
+    """The machinist's benchmark on the whole bar: chatter-free removal rate against choosing the speed."""
+
+    out: str = "results/v2"
+    """output folder: machinist.md, machinist_runs.csv.gz, mrr_speed.png (with --quick: *_quick.*)"""
+    quick: bool = False
+    """four speeds, two held-out plants, one refinement (a few minutes, for the demo and checks)"""
+    version: int = dataclasses.field(default=2, metadata={"choices": ("1", "2")})
+    """rig version: 2 the cutting process as it is (the score's rig), 1 the realistic rig without it"""
+    progress: bool | None = None
+    """one line per batch of passes on stderr (default: when stderr is a terminal)"""
+
+
+def entries(p: TurningParams) -> list[Entry]:
+    """The baselines of the benchmark on the nominal machine ``p``: the passive holder, the PID and the LQG
+    (practical: designed on ``p``), and the LQG designed on each plant it runs on (oracle)."""
+    from agents.lqg import LQG
+
+    passive, pid = (baseline(n).make(params=p) for n in ("passive", "pid"))
+    # the registry's LQG, with the Riccati solver that makes the thousands of designs of a score affordable
+    # (agents.baselines.lqg.SOLVERS: the same designs to 1e-4); the oracle is designed again on each plant
+    lqg = LQG(p, solver="doubling", sparse=True)
+    oracles: dict[TurningParams, Any] = {}
+
+    def oracle(q: TurningParams) -> Any:
+        if q not in oracles:
+            oracles[q] = LQG(q, solver="doubling", sparse=True)
+        return oracles[q]
+
+    return [
+        Entry("passive", "passive", lambda _q: passive),
+        Entry("pid", "practical", lambda _q: pid),
+        Entry("lqg", "practical", lambda _q: lqg),
+        Entry("lqg oracle", "oracle", oracle, nominal_as="lqg"),
+    ]
+
+
+def _f(v: float, digits: int = 3) -> str:
+    return "-" if not math.isfinite(v) else f"{v:.{digits}g}"
+
+
+def headline(res: MachinistResult) -> str:
+    """The headline table (markdown)."""
+    p, sel = res.params, res.scores["speed selection"]
+    i_max = p.valve.i_max
+    lines = [
+        f"| holder | designed on | MRR at {res.config.programmed_rpm:.0f} rpm | best speed | MRR there | vs speed "
+        "selection | roundness | Ra | coil current RMS | MRR, held-out plants | chatters where passive does not |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|",
+    ]
+    n_plants = len(res.config.plants)
+    for name in ROWS:
+        s = res.scores.get(name)
+        if s is None:
+            continue
+        at_prog = "-" if name == "speed selection" else _f(s.at(res.config.programmed_rpm).mrr)
+        surf = s.common.surface if s.common is not None else None
+        i_rms = s.common.i_rms if s.common is not None else math.nan
+        gain = 0.0 if name == "speed selection" else mrr_gain(s, sel)
+        kind = {"passive": "-", "practical": "nominal model", "oracle": "true plant"}[s.kind]
+        harm = ", ".join(s.harm) if s.harm else f"none of {n_plants + 1}"
+        lines.append(
+            f"| {NAMES[name]} | {kind} | {at_prog} | {s.best.rpm:.0f} | {_f(s.best.mrr)} | {100 * gain:+.0f} % | "
+            f"{_f(surf.roundness_um if surf else math.nan)} | {_f(surf.ra_um if surf else math.nan)} | "
+            f"{1e3 * i_rms:.2f} mA ({100 * i_rms / i_max:.0f} %) | {_f(held_out_mrr(s))} | {harm} |"
+        )
+    return "\n".join(lines)
+
+
+def held_out_table(res: MachinistResult) -> str:
+    """Depth limit and removal rate of every policy on every held-out plant (markdown)."""
+    plants = list(res.config.plants)
+    lines = ["| holder | speed | " + " | ".join(plants) + " |", "|---|---:|" + "---:|" * len(plants)]
+    for name in ROWS:
+        s = res.scores.get(name)
+        if s is None or not s.held_out:
+            continue
+        cells = [f"{s.held_out[n].b0 * 1e3:.3f} mm, {_f(s.held_out[n].mrr)}" for n in plants]
+        lines.append(f"| {NAMES[name]} | {s.chosen_rpm:.0f} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def curve_table(res: MachinistResult) -> str:
+    """The pass limit [mm] of each searched policy at each simulated speed (markdown)."""
+    names = [n for n in ROWS if n in res.scores and n not in ("speed selection", "lqg oracle")]
+    speeds = sorted({round(lim.rpm, 6) for n in names for lim in res.scores[n].curve})
+    lines = ["| rpm | " + " | ".join(names) + " |", "|---:|" + "---:|" * len(names)]
+    for r in speeds:
+        cells = []
+        for n in names:
+            hit = [lim for lim in res.scores[n].curve if abs(lim.rpm - r) < 1e-6]
+            cells.append(f"{hit[0].b0 * 1e3:.3f}" if hit else "")
+        lines.append(f"| {r:.0f} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def markdown(res: MachinistResult, argv: Sequence[str], stem: str = "") -> str:
+    """The text of ``machinist.md``."""
+    cfg, p = res.config, res.params
+    x0, x1 = p.bar.working_range
+    ra_floor = kinematic_ra(p.cut.a0, p.cut.r_eps) * 1e6
+    sel, pas = res.scores["speed selection"], res.scores["passive"]
+    active = [res.scores[n] for n in ("pid", "lqg") if n in res.scores]
+    best = max(active, key=lambda s: s.best.mrr) if active else None
+    answer = ""
+    if best is not None:
+        answer = (
+            f"**The answer for this lathe**: choosing the speed from the nominal lobes ({res.lobe_rpm:.0f} rpm) "
+            f"raises the removal rate from {_f(pas.at(cfg.programmed_rpm).mrr)} to {_f(sel.best.mrr)} cm^3/min "
+            f"({sel.best.mrr / pas.at(cfg.programmed_rpm).mrr:.1f} x). The best practical active holder "
+            f"({NAMES[best.name]}) at its best speed adds {100 * mrr_gain(best, sel):+.0f} % on the nominal plant "
+            f"and {100 * (held_out_mrr(best) / held_out_mrr(sel) - 1):+.0f} % on the held-out plants (mean removal "
+            f"rate at the speed each was given on the nominal plant)."
+        )
+    return "\n".join(
+        [
+            f"# The machinist's benchmark on lathe_env/Turning-v{p.version}",
+            "",
+            f"Produced by `{command_line(argv)}` (lathe_env {__version__}) in {res.wall_s / 60:.1f} min; every search "
+            f"is in `machinist_runs{stem}.csv.gz`.",
+            "",
+            answer,
+            "",
+            headline(res),
+            "",
+            f"- **MRR** [cm^3/min] = pi D n f a_p of the deepest depth a whole pass ({x0 * 1e3:.0f}-"
+            f"{x1 * 1e3:.0f} mm, tool entry, feed {p.cut.a0 * 1e3:.2f} mm/rev, process noise on) "
+            f"cuts without chatter (window RMS above {cfg.chatter_um:g} um or damage), found by bisection to "
+            f"{100 * cfg.rtol:.0f} %; {cfg.segments} segments side by side, workpiece bins of "
+            f"{cfg.traverse_bin * 1e3:g} mm. Best speed: of {min(cfg.speeds):.0f}-{max(cfg.speeds):.0f} rpm in steps "
+            f"of {cfg.speeds[1] - cfg.speeds[0]:.0f}, refined by {', '.join(f'{r:g}' for r in cfg.refine)} rpm around "
+            "each holder's best.",
+            f"- **Speed selection**: the passive holder at {res.lobe_rpm:.0f} rpm, the speed of the largest analytic "
+            f"whole-bar removal rate of the nominal machine ({res.lobe_b_lim * 1e3:.3f} mm; lobes on a "
+            f"{cfg.lobe_step:g}-rpm grid, 41 positions), scored by simulation on each plant.",
+            f"- **Surface and current** at the common depth {res.common_b0 * 1e3:.3f} mm "
+            f"({cfg.common_fraction:g} x the speed-selection limit) at {res.lobe_rpm:.0f} rpm: roundness and Ra [um] "
+            f"(mean over the segments), the kinematic Ra of the feed marks alone {ra_floor:.2f} um; coil current "
+            f"RMS (and % of the rated {p.valve.i_max * 1e3:.0f} mA).",
+            f"- **Held-out plants** ({len(cfg.plants)}): each holder at the speed it was given on the nominal plant "
+            "(passive: the programmed speed; speed selection: the lobe speed; the others: their nominal best). The LQG "
+            "on the nominal model is the same controller on every plant (practical); the oracle is designed again on "
+            "each; on the nominal plant both are one design.",
+            "- **Do no harm**: on the nominal and every held-out plant, a pass at the passive holder's own clean limit "
+            "at the holder's speed; listed where it chatters.",
+            "",
+            "## On the held-out plants",
+            "",
+            "Depth limit and MRR [cm^3/min] at the holder's speed:",
+            "",
+            held_out_table(res),
+            "",
+            "## The productivity curve",
+            "",
+            "Deepest chatter-free pass [mm] at each simulated speed (nominal plant):",
+            "",
+            curve_table(res),
+            "",
+            f"![MRR against speed](mrr_speed{stem}.png)",
+            "",
+        ]
+    )
+
+
+def runs(res: MachinistResult) -> list[dict[str, Any]]:
+    """Every search as a row: holder, plant, speed, the limit and its chattering neighbour, MRR, passes."""
+    rows = []
+
+    def add(name: str, plant: str, lim: Any) -> None:
+        rows.append({"holder": name, "plant": plant, "rpm": lim.rpm, "b0_mm": lim.b0 * 1e3,
+                     "b_chatter_mm": lim.b_chatter * 1e3, "mrr_cm3_min": lim.mrr, "passes": lim.n_passes})  # fmt: skip
+
+    for name, s in res.scores.items():
+        if name == "speed selection":
+            continue
+        for lim in s.curve:
+            add(name, "nominal", lim)
+        for plant, lim in s.held_out.items():
+            add(name, plant, lim)
+    for (plant, _r), lim in res.passive_at.items():
+        if plant != "nominal":
+            add("passive", plant, lim)
+    return rows
+
+
+def run(cfg: MachinistArgs, argv: Sequence[str]) -> int:
+    check_version(cfg.version)
+    if cfg.version not in (1, 2):
+        raise CLIError(f"--version {cfg.version}: the machinist's benchmark needs a bar along its length (1 or 2)")
+    require_plotting("machinist")
+    from lathe_env.figures.machinist import plot_mrr_speed
+
+    p = default_params(cfg.version)
+    mcfg = MachinistConfig.quick(p) if cfg.quick else MachinistConfig.full(p)
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    show = show_progress(cfg.progress)
+    t0 = time.perf_counter()
+
+    def log(line: str) -> None:
+        print(f"[{time.perf_counter() - t0:6.0f} s] {line}", flush=True)
+
+    def on_round(k: int, n_open: int) -> None:
+        if show:
+            print(f"  batch {k}: {n_open} searches open, {time.perf_counter() - t0:.0f} s", flush=True)
+
+    res = machinist_score(entries(p), p, mcfg, on_round=on_round, log=log)
+    stem = "_quick" if cfg.quick else ""
+    write_runs(out / f"machinist_runs{stem}.csv.gz", runs(res))
+    plot_mrr_speed(res, out / f"mrr_speed{stem}.png", names=NAMES, order=ROWS)
+    atomic_write(out / f"machinist{stem}.md", markdown(res, argv, stem).encode("utf-8"))
+    print(headline(res))
+    print(f"wrote {out / f'machinist{stem}.md'} in {res.wall_s / 60:.1f} min")
+    return 0
