@@ -28,6 +28,8 @@ from lathe_env.workpiece import bar_at
 __version__ = "0.1.0"
 
 __all__ = [
+    "PASS_DRAW",
+    "PASS_SECONDS",
     "RANDOM_V1",
     "RL_OPTIONS_V0",
     "BarParams",
@@ -64,9 +66,20 @@ RANDOM_V1 = RandomConditions(null_bias_range=(-0.02, 0.02), position_range=BarPa
 RL_OPTIONS_V0 = {"history": 16, "action_volts": 0.01, "start": "steady", "reward": "log", "effort_weight": 1e4}
 
 
+#: What ``lathe_env/TurningPass-v2`` draws at each reset: the spindle speed over the machine's range and the depth
+#: of cut as 0.5-4 x 0.15 mm, the passive holder's whole-bar limit at its worst speeds (0.57 mm at most, past what
+#: it holds at its best: 0.46 mm at 2050 rpm); the nominal machine (no modal spread), the tool from entry at the
+#: start of the working length.
+PASS_DRAW = RandomConditions(rpm_range=(1000.0, 2500.0), b_ratio_range=(0.5, 4.0), modal_spread=0.0,
+                             b_reference=1.5e-4)  # fmt: skip
+#: The longest pass of that draw: 0.9 m at 0.1 mm/rev and 1000 rpm is 540 s of cutting.
+PASS_SECONDS = 600.0
+
+
 def register_envs() -> None:
     """Register ``lathe_env/Turning-v2``, ``lathe_env/TurningRandom-v2`` (the realistic rig with the cutting
-    process as it is), ``lathe_env/Turning-v1``, ``lathe_env/TurningRandom-v1`` (the realistic rig),
+    process as it is), ``lathe_env/TurningPass-v2`` (one whole pass per episode: :data:`PASS_DRAW`),
+    ``lathe_env/Turning-v1``, ``lathe_env/TurningRandom-v1`` (the realistic rig),
     ``lathe_env/Turning-v0``, ``lathe_env/TurningRandom-v0`` and ``lathe_env/TurningRL-v0`` (the paper's idealised
     rig) (idempotent).
 
@@ -104,14 +117,21 @@ def register_envs() -> None:
         "lathe_env/TurningRandom-v0": {"randomize": RandomConditions()},
         "lathe_env/TurningRL-v0": {"randomize": RandomConditions(), **RL_OPTIONS_V0},
     }
+    p2 = default_params(2)
+    pass_params = p2.replace(sim=p2.sim.replace(episode_s=PASS_SECONDS))
+    ids["lathe_env/TurningPass-v2"] = {
+        "version": 2, "params": pass_params, "randomize": PASS_DRAW, "traverse": True, "traverse_bin": 5e-3,
+        "reward": "pass", "d_ref": 5e-6,
+    }  # fmt: skip
     for env_id, kwargs in ids.items():
         if env_id not in registry:
+            steps = kwargs["params"].sim.max_steps if "params" in kwargs else None
             register(
                 id=env_id,
                 entry_point=_ENTRY,
                 vector_entry_point=_VECTOR,
                 kwargs=kwargs,
-                max_episode_steps=default_params(int(kwargs.get("version", 0))).sim.max_steps,
+                max_episode_steps=steps or default_params(int(kwargs.get("version", 0))).sim.max_steps,
             )
 
 

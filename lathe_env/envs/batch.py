@@ -12,6 +12,7 @@ the options are one :class:`lathe_env.envs.config.EnvConfig`.
 
 from __future__ import annotations
 
+import math
 import warnings
 from collections.abc import Sequence
 from typing import Any
@@ -162,6 +163,9 @@ class EnvBatch:
         self._flags = np.zeros((len(ENV_FLAGS), n), dtype=bool)
         self.clipped, self.non_finite = self._flags
         self.reward = np.zeros(n)
+        #: the metal a control step removes, pi D n a0 b0 dt [cm^3] (the ``pass`` reward's unit)
+        self.volume = np.zeros(n)
+        self._pays_volume = cfg.reward == "pass"
         self.terminated = np.zeros(n, dtype=bool)
         self.truncated = np.zeros(n, dtype=bool)
         self._s_del = np.zeros(n)
@@ -217,6 +221,8 @@ class EnvBatch:
         self.d_eq[e] = float(self.core.d_eq(e))
         self.rpm[e] = p.cut.rpm
         self.b0[e] = p.cut.b0
+        # [m] x [1/s] x [m] x [m] x [s] = m^3, x 1e6 cm^3/m^3
+        self.volume[e] = math.pi * p.bar.d * (p.cut.rpm / 60.0) * p.cut.a0 * p.cut.b0 * p.sim.dt_control * 1e6
         self.observer.set_scales(e, p)
 
     def reset(
@@ -346,6 +352,8 @@ class EnvBatch:
             # tuples on every call (lathe_env.plant.kernel.compile_kernel)
             self._post = compile_kernel(_post_step, args)
         self._post(*args)
+        if self._pays_volume:
+            self.reward *= self.volume
         if cfg.traverse:
             # the pass ends where the working length does (the position after this step)
             self.truncated |= ~self.terminated & self.scenario.pass_ended()

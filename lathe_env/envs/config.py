@@ -50,7 +50,7 @@ ObsMode = Literal["measured", "full"]
 #: cutting, optionally perturbed; :meth:`lathe_env.plant.core.TurningCore.reset`).
 StartMode = Literal["entry", "steady"]
 #: The reward kinds by name (their definitions and codes: :data:`lathe_env.envs.task.REWARDS`).
-RewardKind = Literal["quadratic", "log"]
+RewardKind = Literal["quadratic", "log", "pass"]
 
 
 def _real(value: Any) -> bool:

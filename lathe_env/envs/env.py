@@ -113,6 +113,12 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     reward spans nine decades between a quiet cut and chatter at the damage limit, so that, normalised for
     learning, chattering episodes drown every difference between good controllers.
 
+    ``reward="pass"`` (``lathe_env/TurningPass-v2``, one whole pass) pays the metal the step removes when the
+    cut it leaves is acceptable: ``r = V (1[<e^2> <= d_ref^2] - effort_weight (u / u_max)^2)`` with ``V = pi D n
+    a0 b0 dt`` [cm^3] (the bar's diameter, the speed [1/s], feed, depth, control period), so the return of a
+    pass is the volume it cut with a vibration RMS within ``d_ref``, less the effort; on termination the step also
+    receives ``-effort_weight V`` for every step left.
+
     ## Starting State
     ``reset(options={"start": "entry" | "steady", "perturbation": metres})``; without the option, the ``start``
     argument of the env decides (so that autoresets of vector envs can start steady too). ``"entry"`` (default):
@@ -170,7 +176,7 @@ class TurningEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     ``config`` (:class:`lathe_env.envs.config.EnvConfig`) and/or as keywords on top of it: ``obs``, ``history``
     (4), ``d_ref`` (1e-5 m), ``effort_weight`` (0.01), ``damage_limit`` (2.5e-4 m), ``action_volts`` (V of
     action 1, default ``None``: ``params.valve.u_max``), ``start`` (``"entry"``: the start of resets without
-    options), ``reward`` (``"quadratic"`` or ``"log"``), ``log_floor`` (1e-4), ``randomize``
+    options), ``reward`` (``"quadratic"``, ``"log"`` or ``"pass"``), ``log_floor`` (1e-4), ``randomize``
     (:class:`RandomConditions` or ``None``), ``position`` (m from the tailstock end, or ``None``), ``traverse``
     (``False``), ``traverse_bin`` (1e-3 m); unknown
     keywords raise ``ValueError``. Display: ``render_mode`` (``"rgb_array"`` or ``None``), ``render_revs``

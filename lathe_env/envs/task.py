@@ -5,10 +5,16 @@ Reward of a step (``TurningEnv`` documents the terms), with ``msv`` the mean ove
 
     quadratic:  r = -min(msv / d_ref^2, r_cap) - effort_weight a^2
     log:        r = -log(log_floor - r_quadratic)                     (r_quadratic <= 0 always)
+    pass:       r = V (1[msv <= d_ref^2] - effort_weight a^2)
+
+``pass`` (``lathe_env/TurningPass-v2``) pays the metal a step removes, ``V = pi D n a0 b0 dt`` [cm^3] (the batch
+multiplies it in: :attr:`lathe_env.envs.batch.EnvBatch.volume`), when the step's vibration RMS is within ``d_ref``
+(an acceptable surface), so a pass's return is the volume it cut acceptably, less the effort.
 
 An episode terminates when the largest ``|d - d_eq|`` of a step exceeds ``damage_limit`` (its reward then also
-pays ``-r_cap`` for every step left, so that diverging never pays) or when a state goes non-finite (the same
-ending, with a zero observation); it is truncated at ``max_steps`` (or at the end of a traverse's pass).
+pays ``-r_cap`` for every step left, ``pass``: ``-effort_weight`` of every step's volume, so that diverging never
+pays) or when a state goes non-finite (the same ending, with a zero observation); it is truncated at
+``max_steps`` (or at the end of a traverse's pass).
 
 The reward kinds are :data:`REWARDS` (name -> code); a new kind is one entry there and one branch in
 :func:`reward_env`.
@@ -30,8 +36,9 @@ __all__ = ["REWARDS", "TaskScalars", "as_real_actions", "non_finite", "reward_en
 FloatArray = NDArray[np.float64]
 
 #: The reward kinds: their names (``EnvConfig.reward``) and the codes :func:`reward_env` branches on.
-REWARDS: Mapping[str, int] = {"quadratic": 0, "log": 1}
+REWARDS: Mapping[str, int] = {"quadratic": 0, "log": 1, "pass": 2}
 _LOG = REWARDS["log"]
+_PASS = REWARDS["pass"]
 
 
 @dataclass(frozen=True)
@@ -70,6 +77,19 @@ def reward_env(
     :meth:`TaskScalars.as_array`); ``bad``: a state went non-finite, which ends the episode as the damage limit
     does (its reward for this and every step left), so that no NaN reaches a reward and diverging never pays."""
     inv_dref2, r_cap, effort_weight, damage_limit, log_floor = task[0], task[1], task[2], task[3], task[4]
+    if int(task[5]) == _PASS:  # per unit of the step's volume, which the batch multiplies in
+        if bad:
+            r = -effort_weight * (max_steps[e] - steps[e] + 1)
+            term = True
+        else:
+            r = (1.0 if msv * inv_dref2 <= 1.0 else 0.0) - effort_weight * a[e] * a[e]
+            term = max_abs_v > damage_limit
+            if term:
+                r -= effort_weight * (max_steps[e] - steps[e])
+        reward[e] = r
+        terminated[e] = term
+        truncated[e] = steps[e] >= max_steps[e] and not term
+        return
     if bad:
         r = -r_cap * (max_steps[e] - steps[e] + 1)
         term = True

@@ -123,12 +123,28 @@ class MachinistConfig:
     lobe_step: float = 10.0
     #: the held-out plants scored (names of :func:`held_out_plants`; empty: none)
     plants: tuple[str, ...] = ()
+    #: the bisection's relative tolerance, the segments of a pass (25 mm each on the whole bar), the workpiece's
+    #: bins [m], the chatter rule [um of window RMS], the common depth as a fraction of the speed-selection limit,
+    #: the seed of every pass's noise
     rtol: float = 2e-2
     segments: int = 36
     traverse_bin: float = 5e-3
     chatter_um: float = CHATTER_UM
     common_fraction: float = 0.8
     seed: int = 0
+
+    def __post_init__(self) -> None:
+        grid = np.asarray(self.speeds, dtype=float)
+        if grid.ndim != 1 or grid.size == 0 or not np.all(np.isfinite(grid) & (grid > 0)):
+            raise ValueError(f"MachinistConfig.speeds must be speeds > 0 [1/min], got {self.speeds!r}")
+        for name in ("programmed_rpm", "lobe_step", "rtol", "traverse_bin", "chatter_um", "common_fraction"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+                raise ValueError(f"MachinistConfig.{name} must be a finite number > 0, got {v!r}")
+        if not all(isinstance(r, int | float) and math.isfinite(r) and r > 0 for r in self.refine):
+            raise ValueError(f"MachinistConfig.refine must be steps > 0 [1/min], got {self.refine!r}")
+        if isinstance(self.segments, bool) or not isinstance(self.segments, int) or self.segments < 1:
+            raise ValueError(f"MachinistConfig.segments must be a whole number >= 1, got {self.segments!r}")
 
     @classmethod
     def full(cls, p: TurningParams) -> MachinistConfig:
@@ -138,7 +154,7 @@ class MachinistConfig:
     @classmethod
     def quick(cls, p: TurningParams) -> MachinistConfig:
         """Three speeds around the nominal lobes' peak and the programmed one, two held-out plants, one refinement:
-        a few minutes, for the demo."""
+        for the demo."""
         return cls(speeds=(1500.0, 1900.0, 2000.0, 2100.0), refine=(50.0,), plants=("pinned-pinned", "kc1.1 +20 %"))
 
 
