@@ -80,7 +80,7 @@ def test_chatter_is_not_paid() -> None:
     """At 2 x the analytic limit (0.16 mm at 1500 rpm on this stretch) the passive cut chatters: most of the pass
     is unpaid, or the damage limit ends it."""
     env = gym.make(ID, params=_short(3.3e-4), randomize=None)
-    total, _, term, info = _run(env)
+    total, _, _, _ = _run(env)
     p = _short(3.3e-4)
     x0, x1 = p.bar.working_range
     volume = math.pi * p.bar.d * 3.3e-4 * (x1 - x0) * 1e6
