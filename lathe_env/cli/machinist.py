@@ -14,6 +14,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from agents.baselines.registry import baseline
 from lathe_env import __version__
 from lathe_env.atomic import atomic_write
@@ -124,21 +126,46 @@ def held_out_table(res: MachinistResult) -> str:
     return "\n".join(lines)
 
 
-def curve_table(res: MachinistResult) -> str:
-    """The pass limit [mm] of each searched policy at each simulated speed (markdown)."""
+def curve_table(res: MachinistResult, analytic: dict[str, dict[float, float]] | None = None) -> str:
+    """The pass limit [mm] of each searched policy at each simulated speed, with the analytic whole-bar limit of
+    the linear laws in ``analytic`` (name -> rpm -> [m]) beside their own column (markdown)."""
     names = [n for n in ROWS if n in res.scores and n not in ("speed selection", "lqg oracle")]
+    an = analytic or {}
     speeds = sorted({round(lim.rpm, 6) for n in names for lim in res.scores[n].curve})
-    lines = ["| rpm | " + " | ".join(names) + " |", "|---:|" + "---:|" * len(names)]
+    head = [h for n in names for h in ([n, f"{n}, analytic"] if n in an else [n])]
+    lines = ["| rpm | " + " | ".join(head) + " |", "|---:|" + "---:|" * len(head)]
     for r in speeds:
         cells = []
         for n in names:
             hit = [lim for lim in res.scores[n].curve if abs(lim.rpm - r) < 1e-6]
             cells.append(f"{hit[0].b0 * 1e3:.3f}" if hit else "")
+            if n in an:
+                b = an[n].get(r)
+                cells.append(f"{b * 1e3:.3f}" if b is not None and hit else "")
         lines.append(f"| {r:.0f} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
-def markdown(res: MachinistResult, argv: Sequence[str], stem: str = "") -> str:
+def analytic_limits(res: MachinistResult, controllers: dict[str, Any]) -> dict[str, dict[float, float]]:
+    """The analytic whole-bar limit [m] of each linear law of ``controllers`` (name -> controller, ``None``: the
+    passive holder) at the speeds its curve simulated: the minimum over 41 positions of the lobes with the law
+    (:func:`lathe_env.analysis.along_bar.lobes_along_bar`; the PID's valve nonlinearities left out)."""
+    from lathe_env.analysis.along_bar import lobes_along_bar
+
+    x0, x1 = res.params.bar.working_range
+    out = {}
+    for name, ctrl in controllers.items():
+        if ctrl is not None and not hasattr(ctrl, "discrete_state_space"):
+            continue  # not a linear law (lathe_env.analysis.frequency.LinearController)
+        speeds = [lim.rpm for lim in res.scores[name].curve]
+        whole = lobes_along_bar(res.params, np.linspace(x0, x1, 41), speeds, controller=ctrl).whole_bar
+        out[name] = {round(r, 6): float(b) for r, b in zip(speeds, whole, strict=True)}
+    return out
+
+
+def markdown(
+    res: MachinistResult, argv: Sequence[str], stem: str = "", analytic: dict[str, dict[float, float]] | None = None
+) -> str:
     """The text of ``machinist.md``."""
     cfg, p = res.config, res.params
     x0, x1 = p.bar.working_range
@@ -248,11 +275,13 @@ def run(cfg: MachinistArgs, argv: Sequence[str]) -> int:
         if show:
             print(f"  batch {k}: {n_open} searches open, {time.perf_counter() - t0:.0f} s", flush=True)
 
-    res = machinist_score(entries(p), p, mcfg, on_round=on_round, log=log)
+    ents = entries(p)
+    res = machinist_score(ents, p, mcfg, on_round=on_round, log=log)
+    analytic = analytic_limits(res, {"passive": None, "pid": ents[1].make(p)})
     stem = "_quick" if cfg.quick else ""
     write_runs(out / f"machinist_runs{stem}.csv.gz", runs(res))
     plot_mrr_speed(res, out / f"mrr_speed{stem}.png", names=NAMES, order=ROWS)
-    atomic_write(out / f"machinist{stem}.md", markdown(res, argv, stem).encode("utf-8"))
+    atomic_write(out / f"machinist{stem}.md", markdown(res, argv, stem, analytic).encode("utf-8"))
     print(headline(res))
     print(f"wrote {out / f'machinist{stem}.md'} in {res.wall_s / 60:.1f} min")
     return 0

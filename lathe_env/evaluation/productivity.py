@@ -28,8 +28,9 @@ cutting force's 5 % noise drives the bar's mode even when the cut is stable, by 
 mid-span (2 mm windows, linear in depth far from the limit, amplified close to it), so at 1 um the pass limit is
 where that forced vibration reaches 1 um, below the stability limit: 0.84 x the analytic limit at 1500 rpm and
 0.57 x at 2050 rpm on mid-span (table below). With ``chatter_um = 5`` only growth reaches the threshold and the
-passive holder's pass limit is its analytic whole-bar limit (``tests/evaluation/test_productivity.py``). Which one
-is the score is the benchmark's choice; the 1 um limit is a surface criterion as much as a stability one.
+passive holder's pass limit is its analytic whole-bar limit (``tests/evaluation/test_productivity.py``). The
+machinist's benchmark (:mod:`lathe_env.evaluation.machinist`) scores with 5 um and reads the surface apart; the
+1 um limit is a surface criterion as much as a stability one.
 
 Cost and the bias of the segment shortcut. A pass at 0.1 mm/rev cuts 2.5 mm/s at 1500 rpm (3.4 mm/s at
 2050 rpm), so the 0.9 m working length is 360 s of cutting, 720 000 control steps.
