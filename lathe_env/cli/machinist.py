@@ -50,11 +50,11 @@ class MachinistArgs:
     out: str = "results/v2"
     """output folder: machinist.md, machinist_runs.csv.gz, mrr_speed.png (with --quick: *_quick.*)"""
     quick: bool = False
-    """four speeds, two held-out plants, one refinement (a few minutes, for the demo and checks)"""
+    """the programmed speed and the lobes' peak, one held-out plant, no refinement (for the demo and checks)"""
     version: int = dataclasses.field(default=2, metadata={"choices": ("1", "2")})
     """rig version: 2 the cutting process as it is (the score's rig), 1 the realistic rig without it"""
     progress: bool | None = None
-    """one line per batch of passes on stderr (default: when stderr is a terminal)"""
+    """a progress bar of the batches of passes on stderr (default: when stderr is a terminal)"""
 
 
 def entries(p: TurningParams) -> list[Entry]:
@@ -143,6 +143,22 @@ def curve_table(res: MachinistResult, analytic: dict[str, dict[float, float]] | 
                 b = an[n].get(r)
                 cells.append(f"{b * 1e3:.3f}" if b is not None and hit else "")
         lines.append(f"| {r:.0f} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def lowered(res: MachinistResult) -> str:
+    """The speeds of the nominal curve where an active holder's pass limit is below the passive holder's by more
+    than the bisection's tolerance (it lowers the depth a machinist could cut there without it): markdown."""
+    pas = res.scores["passive"]
+    lines = []
+    for name in ROWS:
+        s = res.scores.get(name)
+        if s is None or s.kind == "passive" or name in ("speed selection", "lqg oracle"):
+            continue
+        both = [(lim, pas.at(lim.rpm)) for lim in s.curve if any(abs(q.rpm - lim.rpm) < 1e-6 for q in pas.curve)]
+        low = [f"{a.rpm:.0f} rpm ({a.b0 * 1e3:.3f} against {b.b0 * 1e3:.3f} mm)" for a, b in both
+               if a.b0 * (1.0 + res.config.rtol) < b.b0]  # fmt: skip
+        lines.append(f"- {NAMES[name]}: " + (", ".join(low) if low else "none") + f" (of {len(both)} speeds)")
     return "\n".join(lines)
 
 
@@ -265,18 +281,28 @@ def run(cfg: MachinistArgs, argv: Sequence[str]) -> int:
     mcfg = MachinistConfig.quick(p) if cfg.quick else MachinistConfig.full(p)
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
-    show = show_progress(cfg.progress)
     t0 = time.perf_counter()
+    bar = None
+    if show_progress(cfg.progress):
+        try:
+            from tqdm.auto import tqdm  # optional (the sb3 extra): without it, the stage lines only
+        except ImportError:
+            tqdm = None
+        if tqdm is not None:
+            bar = tqdm(desc="batches of passes", unit="batch")
 
     def log(line: str) -> None:
         print(f"[{time.perf_counter() - t0:6.0f} s] {line}", flush=True)
 
     def on_round(k: int, n_open: int) -> None:
-        if show:
-            print(f"  batch {k}: {n_open} searches open, {time.perf_counter() - t0:.0f} s", flush=True)
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix_str(f"{n_open} searches in this batch")
 
     ents = entries(p)
     res = machinist_score(ents, p, mcfg, on_round=on_round, log=log)
+    if bar is not None:
+        bar.close()
     analytic = analytic_limits(res, {"passive": None, "pid": ents[1].make(p)})
     stem = "_quick" if cfg.quick else ""
     write_runs(out / f"machinist_runs{stem}.csv.gz", runs(res))

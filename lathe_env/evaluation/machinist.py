@@ -153,9 +153,8 @@ class MachinistConfig:
 
     @classmethod
     def quick(cls, p: TurningParams) -> MachinistConfig:
-        """Three speeds around the nominal lobes' peak and the programmed one, two held-out plants, one refinement:
-        for the demo."""
-        return cls(speeds=(1500.0, 1900.0, 2000.0, 2100.0), refine=(50.0,), plants=("pinned-pinned", "kc1.1 +20 %"))
+        """The programmed speed and the nominal lobes' peak, no refinement, one held-out plant: for the demo."""
+        return cls(speeds=(1500.0, 2050.0), refine=(), plants=("pinned-pinned",))
 
 
 @dataclass
