@@ -197,7 +197,7 @@ def test_the_lqg_keeps_a_bounded_number_of_designs(monkeypatch: pytest.MonkeyPat
     lqg.design_for(1700.0, 1e-4, 0.3)
     assert len(lqg_module._DESIGNS) == 2
     assert lqg.design_for(1500.0, 1e-4, 0.3) is first  # 1600 rpm was dropped, not 1500
-    assert all(cond != (1600.0, 1e-4, 0.3) for _, _, cond in lqg_module._DESIGNS)
+    assert all(cond != (1600.0, 1e-4, 0.3) for _, _, cond, _ in lqg_module._DESIGNS)
     # another machine is another design
     other = LQG(default_params(1).replace(sim=default_params(1).sim.replace(latency_steps=2)))
     assert other.design_for(1500.0, 1e-4, 0.3) is not first
