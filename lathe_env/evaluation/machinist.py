@@ -199,14 +199,24 @@ class MachinistResult:
     wall_s: float = 0.0
 
 
+#: How far above the passive holder's limit an active holder's first bracket reaches (x 1.2): the analytic
+#: whole-bar limits of the PID and the scheduled LQG are 1-4 x the passive one over the speed grid (v1's bar map),
+#: so one bracket holds them and no search walks.
+ACTIVE_REACH = 4.0
+#: The first bracket on a held-out plant: ``[0.67, 1.44] x`` the holder's nominal limit at that speed (the plants
+#: lower the limit more often than they raise it); beside the best speed the same, times the best limit.
+HELD_OUT_GUESS, HELD_OUT_REACH = 0.8, 1.5
+
+
 def _search(
-    conds: Sequence[tuple[Policy, TurningParams, float, float]], cfg: MachinistConfig, on_round: Any
+    conds: Sequence[tuple[Policy, TurningParams, float, float, float]], cfg: MachinistConfig, on_round: Any
 ) -> list[PassLimit]:
-    """:func:`pass_limits` of each ``(policy, plant, rpm, guess)``, all in one batch."""
+    """:func:`pass_limits` of each ``(policy, plant, rpm, guess, reach)``, all in one batch."""
     if not conds:
         return []
     return pass_limits(
-        [c[0] for c in conds], [q.replace(cut=q.cut.replace(rpm=r)) for _, q, r, _ in conds], [c[3] for c in conds],
+        [c[0] for c in conds], [c[1].replace(cut=c[1].cut.replace(rpm=c[2])) for c in conds], [c[3] for c in conds],
+        reach=[c[4] for c in conds],
         rtol=cfg.rtol, chatter_um=cfg.chatter_um, segments=cfg.segments, seed=cfg.seed,
         env_kwargs={"traverse_bin": cfg.traverse_bin}, on_round=on_round,
     )  # fmt: skip
@@ -276,7 +286,8 @@ def machinist_score(
         raise ValueError("machinist_score: an entry's nominal_as must name another entry without one")
     searched = [e for e in entries if e.name not in twins]
     conds = [(e.name, r) for e in searched for r in grids[e.name]]
-    got = _search([(nominal[n], p, r, guess(r)) for n, r in conds], cfg, on_round)
+    reach = {e.name: 1.0 if e.kind == "passive" else ACTIVE_REACH for e in entries}
+    got = _search([(nominal[n], p, r, guess(r), reach[n]) for n, r in conds], cfg, on_round)
     curves: dict[str, list[PassLimit]] = {e.name: [] for e in entries}
     for (n, _), lim in zip(conds, got, strict=True):
         curves[n].append(lim)
@@ -290,7 +301,11 @@ def machinist_score(
                 if lo <= r <= hi and round(r, 6) not in done:
                     conds.append((e.name, r))
                     gs.append(max(best.b0, 2e-6))
-        got = _search([(nominal[n], p, r, g) for (n, r), g in zip(conds, gs, strict=True)], cfg, on_round)
+        # a lobe's flank falls fast beside its peak: the held-out bracket, below the best limit
+        got = _search(
+            [(nominal[n], p, r, HELD_OUT_GUESS * g, HELD_OUT_REACH) for (n, r), g in zip(conds, gs, strict=True)],
+            cfg, on_round,
+        )  # fmt: skip
         for (n, _), lim in zip(conds, got, strict=True):
             curves[n].append(lim)
         say(f"refined by {step:g} rpm: {len(conds)} searches, {time.perf_counter() - t0:.0f} s")
@@ -309,7 +324,7 @@ def machinist_score(
     needed = sorted({sc.chosen_rpm for sc in scores.values()})
     missing = [r for r in needed if not any(abs(lim.rpm - r) < 1e-6 for lim in passive.curve)]
     passive.curve = sorted(
-        passive.curve + _search([(nominal[passive_name], p, r, guess(r)) for r in missing], cfg, on_round),
+        passive.curve + _search([(nominal[passive_name], p, r, guess(r), 1.0) for r in missing], cfg, on_round),
         key=lambda lim: lim.rpm,
     )
     # the held-out plants: the passive holder at every speed a policy runs, each active policy at its own
@@ -323,7 +338,7 @@ def machinist_score(
         return e.make(plants[plant]) if e.kind == "oracle" else nominal[name]
 
     got = _search(
-        [(policy_on(name, n), plants[n], r, scores[name].at(r).b0 if name != passive_name else passive.at(r).b0)
+        [(policy_on(name, n), plants[n], r, HELD_OUT_GUESS * max(scores[name].at(r).b0, 1e-5), HELD_OUT_REACH)
          for name, n, r in jobs], cfg, on_round,
     )  # fmt: skip
     for (name, n, r), lim in zip(jobs, got, strict=True):

@@ -257,6 +257,7 @@ class _Search:
     count: int = 0
     done: bool = False
     expanding: bool = False
+    stride: float = 1.0
 
     def next_depth(self, tol: float) -> float | None:
         """The depth to simulate next, or ``None`` when the search is over."""
@@ -276,19 +277,21 @@ class _Search:
         return None
 
     def update(self, b: float, clean: bool, res: PassResult, grow: float, b_min: float, b_max: float) -> None:
-        """Keep the half that still brackets the limit; move an end the simulation contradicted by ``grow``."""
+        """Keep the half that still brackets the limit; move an end the simulation contradicted by ``grow``, by
+        ``grow^2``, ``grow^4``, ... while the contradictions go on (the walk doubles its stride)."""
         self.count += 1
+        stride = self.stride * self.stride if self.expanding else grow
         self.expanding = False
         if clean:
             self.lo, self.lo_seen = b, res
             if b >= self.hi:  # the assumed chattering end is clean: look deeper
-                self.hi, self.hi_seen = (math.inf, True) if b >= b_max else (min(b * grow, b_max), False)
-                self.expanding = True
+                self.hi, self.hi_seen = (math.inf, True) if b >= b_max else (min(b * stride, b_max), False)
+                self.expanding, self.stride = True, stride
         else:
             self.hi, self.hi_seen = b, True
             if b <= self.lo:  # the assumed clean end chatters: look shallower
-                self.lo, self.lo_seen = (0.0, None) if b <= b_min else (max(b / grow, b_min), None)
-                self.expanding = True
+                self.lo, self.lo_seen = (0.0, None) if b <= b_min else (max(b / stride, b_min), None)
+                self.expanding, self.stride = True, stride
 
 
 def pass_limits(
@@ -296,6 +299,7 @@ def pass_limits(
     params: Sequence[TurningParams],
     guess: float | Sequence[float],
     *,
+    reach: float | Sequence[float] = 1.0,
     rtol: float = 2e-2,
     grow: float = 1.2,
     b_min: float = 1e-6,
@@ -314,12 +318,14 @@ def pass_limits(
     speeds (or of plants) costs about as many batches as one search has passes. ``policy``: one for every set,
     or one per set (several controllers searched in one batch).
 
-    Each search starts from the bracket ``[guess / grow, guess grow]`` [m] (``guess``: one depth or one per
-    set) without simulating it, bisects it geometrically to ``b_hi / b_lo - 1 <= rtol``, and then simulates
-    the end it rests on if that was only assumed; an end the simulation contradicts moves by ``grow``, and the
-    search walks on by ``grow`` a pass until the limit is bracketed again. So the result is always a pair of
-    simulated passes, ``b0`` clean and ``b_chatter`` chattering (the same as :func:`pass_limit` with a checked
-    bracket), and a bad guess costs passes, not a wrong answer (a guess 3 x off: 15-16 passes instead of 5). A
+    Each search starts from the bracket ``[guess / grow, guess grow reach]`` [m] (``guess``, ``reach``: one
+    value or one per set; ``reach > 1`` for a policy whose limit may lie well above the guess) without
+    simulating it, bisects it geometrically to ``b_hi / b_lo - 1 <= rtol``, and then simulates the end it rests
+    on if that was only assumed; an end the simulation contradicts moves by ``grow``, and the search walks on,
+    its stride doubling (``grow^2``, ``grow^4``, ...), until the limit is bracketed again. So the result is
+    always a pair of simulated passes, ``b0`` clean and ``b_chatter`` chattering (the same as :func:`pass_limit`
+    with a checked bracket), and a bad guess costs passes, not a wrong answer (a guess 3 x off: 12-14 passes
+    instead of 5). A
     pass clean at ``b_max`` [m] gives ``b0 = b_max``, ``b_chatter = inf``; one that chatters at ``b_min`` [m] gives
     ``b0 = 0``. ``on_round(k, n_open)``: called after each round. Other arguments as :func:`pass_limit` (the
     bias of the segments against a continuous pass: module docstring).
@@ -349,7 +355,12 @@ def pass_limits(
     if len(pols) != len(plist):
         raise ValueError(f"pass_limits: one policy or one per parameter set ({len(plist)}), got {len(pols)}")
     cfg = policy_env_config(pols[0], env_kwargs, "pass_limits", plist[0].version if plist else None)
-    searches = [_Search(lo=max(g / g_up, lo_b), hi=min(g * g_up, hi_b)) for g in guesses]
+    reaches = [float(r) for r in np.broadcast_to(np.asarray(reach, dtype=float), (len(plist),))]
+    if not all(math.isfinite(r) and r >= 1.0 for r in reaches):
+        raise ValueError(f"reach must be one number >= 1 or one per parameter set, got {reach!r}")
+    searches = [
+        _Search(lo=max(g / g_up, lo_b), hi=min(g * g_up * r, hi_b)) for g, r in zip(guesses, reaches, strict=True)
+    ]
     t0 = time.perf_counter()
     k = 0
     while True:
