@@ -145,6 +145,7 @@ def simulate_passes(
     params: Sequence[TurningParams],
     *,
     segments: int = 36,
+    segment_s: float | None = None,
     window: float = 2e-3,
     perturbation: float = 1e-6,
     seed: int = 0,
@@ -161,13 +162,20 @@ def simulate_passes(
     the longest pass (the slowest feed), the others hold their last values. ``wall_s`` of every result is the
     batch's. ``policy``: one for every pass, or one per parameter set (a benchmark of several controllers, or of
     controllers designed for each plant, in one batch: :class:`~lathe_env.evaluation.rollout.PolicyBatch`); they
-    must run on the same env options.
+    must run on the same env options. ``segment_s`` [s]: instead of ``segments`` for every pass, as many segments
+    as make each one at most ``segment_s`` of cutting at its pass's feed (so that every segment of a batch of
+    speeds ends together: no run idles while the slowest feed finishes, and every position has the same time to
+    grow chatter).
     """
     plist = list(params)
     if not plist:
         raise ValueError("simulate_passes needs at least one parameter set")
     if isinstance(segments, bool) or not isinstance(segments, int) or segments < 1:
         raise ValueError(f"segments must be a whole number >= 1, got {segments!r}")
+    if segment_s is not None and not (
+        isinstance(segment_s, int | float) and math.isfinite(segment_s) and segment_s > 0
+    ):
+        raise ValueError(f"segment_s must be a duration > 0 [s] or None, got {segment_s!r}")
     if not (isinstance(window, int | float) and math.isfinite(window) and window > 0):
         raise ValueError(f"window must be a length > 0 [m], got {window!r}")
     versions = {p.version for p in plist}
@@ -185,33 +193,41 @@ def simulate_passes(
     for pol in {id(q): q for q in pols}.values():
         if policy_env_config(pol, env_kwargs, "simulate_passes", plist[0].version) != own:
             raise ValueError("simulate_passes: the policies of one batch must run on the same env options")
+    # the segments of each pass: ``segments``, or as many as make each one ``segment_s`` of cutting
+    counts = []
+    for p in plist:
+        if segment_s is None:
+            counts.append(segments)
+        else:
+            counts.append(max(1, math.ceil((hi - lo) / (p.cut.a0 * p.cut.rpm / 60.0 * segment_s) - 1e-9)))
     # consecutive passes of one policy share its slice of the batch
     groups: list[tuple[Policy, int]] = []
-    for pol in pols:
+    for pol, n_seg in zip(pols, counts, strict=True):
         if groups and groups[-1][0] is pol:
-            groups[-1] = (pol, groups[-1][1] + segments)
+            groups[-1] = (pol, groups[-1][1] + n_seg)
         else:
-            groups.append((pol, segments))
+            groups.append((pol, n_seg))
     runner: Policy = groups[0][0] if len(groups) == 1 else PolicyBatch([g for g, _ in groups], [n for _, n in groups])
-    seg_len = (hi - lo) / segments
-    starts = lo + seg_len * np.arange(segments)
     runs: list[TurningParams] = []
-    speeds = []
-    for p in plist:
+    speeds, all_starts, seeds = [], [], []
+    for p, n_seg in zip(plist, counts, strict=True):
         speed = p.cut.a0 * p.cut.rpm / 60.0
         speeds.append(speed)
+        seg_len = (hi - lo) / n_seg
+        all_starts.append(lo + seg_len * np.arange(n_seg))
+        seeds += [seed + k for k in range(n_seg)]
         # one more control step than the segment needs: the env truncates at the end of the working length itself
         episode_s = seg_len / speed + 2.0 * p.sim.dt_control
-        runs += [p.replace(sim=p.sim.replace(episode_s=episode_s))] * segments
+        runs += [p.replace(sim=p.sim.replace(episode_s=episode_s))] * n_seg
     t0 = time.perf_counter()
-    bar = progress_bar(progress, max(q.sim.max_steps for q in runs), f"{len(plist)} passes x {segments} segments")
+    bar = progress_bar(progress, max(q.sim.max_steps for q in runs), f"{len(plist)} passes, {len(runs)} segments")
     on_step = (lambda _k: bar.update(1)) if bar else None
     keys = ["vibration", "position", "i", "stroke"] + (["surface"] if surface else [])
     rec = run_lockstep(
         runner,
         runs,
-        [seed + k for _ in plist for k in range(segments)],
-        {"start": "steady", "perturbation": perturbation, "position": np.tile(starts, len(plist))},
+        seeds,
+        {"start": "steady", "perturbation": perturbation, "position": np.concatenate(all_starts)},
         on_step,
         own.replace(traverse=True),
         keys=keys,
@@ -220,10 +236,13 @@ def simulate_passes(
         bar.close()
     wall = time.perf_counter() - t0
     out = []
+    first = 0
     for j, p in enumerate(plist):
-        cols = slice(j * segments, (j + 1) * segments)
+        cols = slice(first, first + counts[j])
+        first += counts[j]
         part = {k: v[:, cols] if v.ndim == 2 else v[cols] for k, v in rec.items()}
-        out.append(_one_pass(p, part, starts, seg_len, window, speeds[j], wall, surface))
+        seg_len = (hi - lo) / counts[j]
+        out.append(_one_pass(p, part, all_starts[j], seg_len, window, speeds[j], wall, surface))
     return out
 
 

@@ -123,10 +123,12 @@ class MachinistConfig:
     lobe_step: float = 10.0
     #: the held-out plants scored (names of :func:`held_out_plants`; empty: none)
     plants: tuple[str, ...] = ()
-    #: the bisection's relative tolerance, the segments of a pass (25 mm each on the whole bar), the workpiece's
-    #: bins [m], the chatter rule [um of window RMS], the common depth as a fraction of the speed-selection limit,
-    #: the seed of every pass's noise
+    #: the bisection's relative tolerance, the cutting time of each segment of a pass [s] (10 s: 25 mm at 1500 rpm,
+    #: 36 segments on the whole bar; 54 at 1000 rpm, 22 at 2500) or, with ``segment_s = None``, the segments of
+    #: every pass, the workpiece's bins [m], the chatter rule [um of window RMS], the common depth as a fraction
+    #: of the speed-selection limit, the seed of every pass's noise
     rtol: float = 2e-2
+    segment_s: float | None = 10.0
     segments: int = 36
     traverse_bin: float = 5e-3
     chatter_um: float = CHATTER_UM
@@ -143,6 +145,10 @@ class MachinistConfig:
                 raise ValueError(f"MachinistConfig.{name} must be a finite number > 0, got {v!r}")
         if not all(isinstance(r, int | float) and math.isfinite(r) and r > 0 for r in self.refine):
             raise ValueError(f"MachinistConfig.refine must be steps > 0 [1/min], got {self.refine!r}")
+        if self.segment_s is not None and not (
+            isinstance(self.segment_s, int | float) and math.isfinite(self.segment_s) and self.segment_s > 0
+        ):
+            raise ValueError(f"MachinistConfig.segment_s must be a duration > 0 [s] or None, got {self.segment_s!r}")
         if isinstance(self.segments, bool) or not isinstance(self.segments, int) or self.segments < 1:
             raise ValueError(f"MachinistConfig.segments must be a whole number >= 1, got {self.segments!r}")
 
@@ -217,7 +223,7 @@ def _search(
     return pass_limits(
         [c[0] for c in conds], [c[1].replace(cut=c[1].cut.replace(rpm=c[2])) for c in conds], [c[3] for c in conds],
         reach=[c[4] for c in conds],
-        rtol=cfg.rtol, chatter_um=cfg.chatter_um, segments=cfg.segments, seed=cfg.seed,
+        rtol=cfg.rtol, chatter_um=cfg.chatter_um, segments=cfg.segments, segment_s=cfg.segment_s, seed=cfg.seed,
         env_kwargs={"traverse_bin": cfg.traverse_bin}, on_round=on_round,
     )  # fmt: skip
 
@@ -229,7 +235,7 @@ def _passes(
     if not runs:
         return []
     return simulate_passes(
-        [r[0] for r in runs], [r[1] for r in runs], segments=cfg.segments, seed=cfg.seed,
+        [r[0] for r in runs], [r[1] for r in runs], segments=cfg.segments, segment_s=cfg.segment_s, seed=cfg.seed,
         env_kwargs={"traverse_bin": cfg.traverse_bin}, surface=surface,
     )  # fmt: skip
 

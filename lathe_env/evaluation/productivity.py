@@ -306,6 +306,7 @@ def pass_limits(
     b_max: float = 5e-3,
     chatter_um: float = CHATTER_RMS_UM,
     segments: int = 18,
+    segment_s: float | None = None,
     window: float = 2e-3,
     perturbation: float = 1e-6,
     seed: int = 0,
@@ -375,7 +376,8 @@ def pass_limits(
             break
         runs = [plist[j].replace(cut=plist[j].cut.replace(b0=b)) for j, b in todo]
         results = simulate_passes(
-            [pols[j] for j, _ in todo], runs, segments=segments, window=window, perturbation=perturbation, seed=seed,
+            [pols[j] for j, _ in todo], runs, segments=segments, segment_s=segment_s, window=window,
+            perturbation=perturbation, seed=seed,
             env_kwargs=cfg, progress=progress,
         )  # fmt: skip
         for (j, b), res in zip(todo, results, strict=True):
@@ -392,7 +394,7 @@ def pass_limits(
             mrr=material_removal_rate(p, sr.lo, p.cut.rpm),
             n_passes=sr.count,
             wall_s=wall,
-            segments=segments,
+            segments=segments if sr.lo_seen is None else len(sr.lo_seen.segment_starts),
             at_limit=sr.lo_seen,
         )
         for p, sr in zip(plist, searches, strict=True)
