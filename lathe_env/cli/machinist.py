@@ -146,6 +146,28 @@ def curve_table(res: MachinistResult, analytic: dict[str, dict[float, float]] | 
     return "\n".join(lines)
 
 
+def hardware_table(res: MachinistResult) -> str:
+    """Peak coil current and stroke of the clean pass at each active holder's best limit (markdown)."""
+    v, hy = res.params.valve, res.params.hydraulic
+    lines = ["| holder | speed | depth | peak coil current | peak stroke |", "|---|---:|---:|---:|---:|"]
+    for name in ROWS:
+        s = res.scores.get(name)
+        if s is None or s.kind == "passive" or name in ("speed selection", "lqg oracle"):
+            continue
+        r = s.best.at_limit
+        if r is None:
+            continue
+        stroke = f"{r.stroke_peak * 1e3:.3f} mm" + (
+            f" ({100 * r.stroke_peak / hy.stroke_max:.0f} % of the {hy.stroke_max * 1e3:g} mm half stroke)"
+            if hy.stroke_max > 0 else ""
+        )  # fmt: skip
+        lines.append(
+            f"| {NAMES[name]} | {s.best.rpm:.0f} | {s.best.b0 * 1e3:.3f} mm | {r.i_peak * 1e3:.2f} mA "
+            f"({100 * r.i_peak / v.i_max:.0f} % of rated) | {stroke} |"
+        )
+    return "\n".join(lines)
+
+
 def lowered(res: MachinistResult) -> str:
     """The speeds of the nominal curve where an active holder's pass limit is below the passive holder's by more
     than the bisection's tolerance (it lowers the depth a machinist could cut there without it): markdown."""
@@ -239,9 +261,22 @@ def markdown(
             "",
             "## The productivity curve",
             "",
-            "Deepest chatter-free pass [mm] at each simulated speed (nominal plant):",
+            "Deepest chatter-free pass [mm] at each simulated speed (nominal plant), with the analytic whole-bar "
+            "limit of the linear laws beside it (41 positions; the PID as a linear law, its valve's threshold and "
+            "hysteresis left out):",
             "",
-            curve_table(res),
+            curve_table(res, analytic),
+            "",
+            "Speeds where an active holder cuts less deep than the passive holder (beyond the bisection's tolerance):",
+            "",
+            lowered(res),
+            "",
+            "## The hardware at the limit",
+            "",
+            "In the deepest clean pass at each holder's best speed (nominal plant): the peak coil current and the peak "
+            "eliminator stroke against the rig's limits (a holder must not win by a current or a stroke no rig has):",
+            "",
+            hardware_table(res),
             "",
             f"![MRR against speed](mrr_speed{stem}.png)",
             "",
@@ -306,7 +341,7 @@ def run(cfg: MachinistArgs, argv: Sequence[str]) -> int:
     analytic = analytic_limits(res, {"passive": None, "pid": ents[1].make(p)})
     stem = "_quick" if cfg.quick else ""
     write_runs(out / f"machinist_runs{stem}.csv.gz", runs(res))
-    plot_mrr_speed(res, out / f"mrr_speed{stem}.png", names=NAMES, order=ROWS)
+    plot_mrr_speed(res, out / f"mrr_speed{stem}.png", names={**NAMES, "passive": "passive holder"}, order=ROWS)
     atomic_write(out / f"machinist{stem}.md", markdown(res, argv, stem, analytic).encode("utf-8"))
     print(headline(res))
     print(f"wrote {out / f'machinist{stem}.md'} in {res.wall_s / 60:.1f} min")

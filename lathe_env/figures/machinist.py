@@ -52,7 +52,9 @@ def plot_mrr_speed(
         ax.plot([sel.best.rpm], [sel.best.mrr], "D", ms=7, mfc="none", mec="k", mew=1.2,
                 label=f"speed selection ({sel.best.rpm:.0f} rpm, nominal lobes)")  # fmt: skip
     ax.axvline(cfg.programmed_rpm, color="0.3", ls=":", lw=1)
-    ax.text(cfg.programmed_rpm, ax.get_ylim()[1] * 0.98, " programmed", va="top", fontsize=8, color="0.3")
+    lo_y, hi_y = ax.get_ylim()
+    ax.text(cfg.programmed_rpm, lo_y + 0.02 * (hi_y - lo_y), " programmed speed", va="bottom", fontsize=8,
+            color="0.3")  # fmt: skip
     ax.set_xlabel("spindle speed [rpm]")
     ax.set_ylabel("chatter-free MRR, whole pass [cm$^3$/min]")
     ax.set_title(

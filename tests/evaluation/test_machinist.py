@@ -92,6 +92,19 @@ def test_policy_batch_is_each_policy_alone() -> None:
         simulate_passes([PassivePolicy()], [q, q], segments=3)
 
 
+def test_segments_of_equal_cutting_time() -> None:
+    """``segment_s``: each pass in as many segments as make each one at most that long at its own feed (60 mm at
+    1500 rpm is 24 s: 3 of 8 s; at 2500 rpm 14.4 s: 2), each pass the same as with that many ``segments``."""
+    runs = [P.replace(cut=P.cut.replace(rpm=r, b0=1e-4)) for r in (1500.0, 2500.0)]
+    both = simulate_passes(PassivePolicy(), runs, segment_s=8.0)
+    assert [len(r.segment_starts) for r in both] == [3, 2]
+    for res, n, q in zip(both, (3, 2), runs, strict=True):
+        alone = simulate_passes(PassivePolicy(), [q], segments=n)[0]
+        assert np.array_equal(alone.rms_um, res.rms_um)
+    with pytest.raises(ValueError, match="segment_s"):
+        simulate_passes(PassivePolicy(), runs, segment_s=0.0)
+
+
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
