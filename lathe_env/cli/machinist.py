@@ -297,8 +297,9 @@ def runs(res: MachinistResult) -> list[dict[str, Any]]:
             continue
         for lim in s.curve:
             add(name, "nominal", lim)
-        for plant, lim in s.held_out.items():
-            add(name, plant, lim)
+        if s.kind != "passive":  # the passive holder's are all in passive_at
+            for plant, lim in s.held_out.items():
+                add(name, plant, lim)
     for (plant, _r), lim in res.passive_at.items():
         if plant != "nominal":
             add("passive", plant, lim)
