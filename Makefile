@@ -34,6 +34,7 @@ test-slow: setup
 demo robustness: export OMP_NUM_THREADS = 1
 demo: setup
 	$(BIN)/python train.py benchmark --version 2 --out results/v2
+	$(BIN)/python train.py machinist --quick --out results/v2
 	$(BIN)/python train.py benchmark --version 1 --out results/v1
 	$(BIN)/python train.py rig-report --out results/v1
 	$(BIN)/python train.py response --version 1 --out results/v1
