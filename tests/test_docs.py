@@ -69,7 +69,7 @@ def test_relative_links_point_to_files(path):
 def test_the_link_check_sees_links():
     # the README links the docs pages and a figure; a check that found none would pass vacuously
     links = relative_links(ROOT / "README.md")
-    assert "docs/index.md" in links and "results/v2/fig8.png" in links
+    assert "docs/index.md" in links and "results/v2/mrr_speed.png" in links
     assert any(t.startswith("../results/") for t in relative_links(DOCS / "benchmark.md"))
 
 

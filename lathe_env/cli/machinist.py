@@ -1,6 +1,6 @@
 """``python train.py machinist``: the machinist's benchmark (:mod:`lathe_env.evaluation.machinist`) of the
 passive holder, speed selection, the cascade PID and the LQG designed on the nominal model (practical) and on each
-true plant (oracle): the table (``machinist.md``), every search (``machinist_runs.csv.gz``) and the removal rate
+true plant (oracle): the table (``machinist.md``), every search (``machinist_searches.csv.gz``) and the removal rate
 against speed (``mrr_speed.png``); ``--quick`` writes ``machinist_quick.md`` and ``mrr_speed_quick.png`` instead, so
 that the shipped full score is only replaced on purpose."""
 
@@ -48,7 +48,7 @@ class MachinistArgs:
     """The machinist's benchmark on the whole bar: chatter-free removal rate against choosing the speed."""
 
     out: str = "results/v2"
-    """output folder: machinist.md, machinist_runs.csv.gz, mrr_speed.png (with --quick: *_quick.*)"""
+    """output folder: machinist.md, machinist_searches.csv.gz, mrr_speed.png (with --quick: *_quick.*)"""
     quick: bool = False
     """the programmed speed and the lobes' peak, one held-out plant, no refinement (for the demo and checks)"""
     version: int = dataclasses.field(default=2, metadata={"choices": ("1", "2")})
@@ -226,7 +226,7 @@ def markdown(
             f"# The machinist's benchmark on lathe_env/Turning-v{p.version}",
             "",
             f"Produced by `{command_line(argv)}` (lathe_env {__version__}) in {res.wall_s / 60:.1f} min; every search "
-            f"is in `machinist_runs{stem}.csv.gz`.",
+            f"is in `machinist_searches{stem}.csv.gz`.",
             "",
             answer,
             "",
@@ -341,7 +341,7 @@ def run(cfg: MachinistArgs, argv: Sequence[str]) -> int:
         bar.close()
     analytic = analytic_limits(res, {"passive": None, "pid": ents[1].make(p)})
     stem = "_quick" if cfg.quick else ""
-    write_runs(out / f"machinist_runs{stem}.csv.gz", runs(res))
+    write_runs(out / f"machinist_searches{stem}.csv.gz", runs(res))
     plot_mrr_speed(res, out / f"mrr_speed{stem}.png", names={**NAMES, "passive": "passive holder"}, order=ROWS)
     atomic_write(out / f"machinist{stem}.md", markdown(res, argv, stem, analytic).encode("utf-8"))
     print(headline(res))

@@ -39,11 +39,11 @@ def test_quick_writes_its_own_files(tmp_path: Path, monkeypatch: pytest.MonkeyPa
         speeds=(1500.0, 2050.0), refine=(), plants=("kc1.1 -20 %",), segments=3, lobe_step=25.0)))  # fmt: skip
     assert main(["machinist", "--quick", "--out", str(tmp_path)]) == 0
     names = sorted(f.name for f in tmp_path.iterdir())
-    assert names == ["machinist_quick.md", "machinist_runs_quick.csv.gz", "mrr_speed_quick.png"]
+    assert names == ["machinist_quick.md", "machinist_searches_quick.csv.gz", "mrr_speed_quick.png"]
     md = (tmp_path / "machinist_quick.md").read_text()
     assert "**The answer for this lathe**" in md and "| cascade PID | nominal model |" in md
     assert "speed selection (passive, nominal lobes)" in md and "(mrr_speed_quick.png)" in md
-    with open_runs(tmp_path / "machinist_runs_quick.csv.gz") as fh:
+    with open_runs(tmp_path / "machinist_searches_quick.csv.gz") as fh:
         rows = list(csv.DictReader(fh))
     assert {r["plant"] for r in rows} == {"nominal", "kc1.1 -20 %"}
     for r in rows:  # every search ends on a clean depth below a chattering one
