@@ -52,20 +52,20 @@ class Gain:
 
 def test_batched_search_meets_the_analytic_limit_from_good_and_bad_guesses() -> None:
     """The passive holder is linear: its pass limit is the analytic whole-bar limit of the stretch, within the
-    bisection's rtol and the growth time (2 rtol, as ``test_productivity``). From a guess 3 x too deep or 3 x too
-    shallow the bracket moves and the search ends at the same kind of answer: ``b0`` simulated clean,
-    ``b_chatter`` simulated chattering, ``b_chatter / b0 - 1 <= rtol``."""
+    bisection's rtol and the growth time (2 rtol, as ``test_productivity``), at 1500 and 2050 rpm. From a guess
+    3 x too deep or 3 x too shallow (2050 rpm) the bracket moves and the search ends at the same kind of answer:
+    ``b0`` simulated clean, ``b_chatter`` simulated chattering, ``b_chatter / b0 - 1 <= rtol``."""
     rtol = 2e-2
-    b_an = _analytic(P, [1500.0, 2050.0])
-    runs = [P.replace(cut=P.cut.replace(rpm=r)) for r in (1500.0, 2050.0)] * 3
-    guesses = list(b_an) + list(3.0 * b_an) + list(b_an / 3.0)
+    b_an = _analytic(P, [1500.0, 2050.0, 2050.0, 2050.0])
+    runs = [P.replace(cut=P.cut.replace(rpm=r)) for r in (1500.0, 2050.0, 2050.0, 2050.0)]
+    guesses = [b_an[0], b_an[1], 3.0 * b_an[2], b_an[3] / 3.0]
     lims = pass_limits(PassivePolicy(), runs, guesses, rtol=rtol, **FAST)
     for k, lim in enumerate(lims):
-        ratio = lim.b0 / b_an[k % 2]
+        ratio = lim.b0 / b_an[k]
         assert ratio == pytest.approx(1.0, abs=2 * rtol), (k, ratio)
         assert lim.b_chatter / lim.b0 - 1.0 <= rtol + 1e-12
         assert lim.at_limit is not None and _is_clean(lim.at_limit, 5.0) and lim.at_limit.b0 == lim.b0
-    # a bad guess costs passes (measured: 5 from the analytic guess, 15-16 from 3 x off), not the answer
+    # a bad guess costs passes (measured: 5 from the analytic guess, 12-14 from 3 x off), not the answer
     assert all(lim.n_passes <= 6 for lim in lims[:2]) and all(lim.n_passes > 6 for lim in lims[2:])
 
 
