@@ -7,6 +7,7 @@ that the shipped full score is only replaced on purpose."""
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import time
 from collections.abc import Sequence
@@ -208,6 +209,17 @@ def markdown(
     cfg, p = res.config, res.params
     x0, x1 = p.bar.working_range
     ra_floor = kinematic_ra(p.cut.a0, p.cut.r_eps) * 1e6
+    segs = f"segments of {cfg.segment_s:g} s of cutting" if cfg.segment_s else f"{cfg.segments} segments"
+    speeds = sorted(cfg.speeds)
+    steps = {round(b - a, 6) for a, b in itertools.pairwise(speeds)}
+    grid = (
+        f"{speeds[0]:.0f}-{speeds[-1]:.0f} rpm in steps of {steps.pop():g}"
+        if len(steps) == 1 and len(speeds) > 2
+        else ", ".join(f"{r:.0f}" for r in speeds) + " rpm"
+    )
+    refine = (
+        f", refined by {', '.join(f'{r:g}' for r in cfg.refine)} rpm around each holder's best" if cfg.refine else ""
+    )
     sel, pas = res.scores["speed selection"], res.scores["passive"]
     active = [res.scores[n] for n in ("pid", "lqg") if n in res.scores]
     best = max(active, key=lambda s: s.best.mrr) if active else None
@@ -225,8 +237,9 @@ def markdown(
         [
             f"# The machinist's benchmark on lathe_env/Turning-v{p.version}",
             "",
-            f"Produced by `{command_line(argv)}` (lathe_env {__version__}) in {res.wall_s / 60:.1f} min; every search "
-            f"is in `machinist_searches{stem}.csv.gz`.",
+            # no wall time here: a re-run that finds the same leaves the tracked file unchanged (it is printed)
+            f"Produced by `{command_line(argv)}` (lathe_env {__version__}); every search is in "
+            f"`machinist_searches{stem}.csv.gz`.",
             "",
             answer,
             "",
@@ -235,10 +248,8 @@ def markdown(
             f"- **MRR** [cm^3/min] = pi D n f a_p of the deepest depth a whole pass ({x0 * 1e3:.0f}-"
             f"{x1 * 1e3:.0f} mm, tool entry, feed {p.cut.a0 * 1e3:.2f} mm/rev, process noise on) "
             f"cuts without chatter (window RMS above {cfg.chatter_um:g} um or damage), found by bisection to "
-            f"{100 * cfg.rtol:.0f} %; {cfg.segments} segments side by side, workpiece bins of "
-            f"{cfg.traverse_bin * 1e3:g} mm. Best speed: of {min(cfg.speeds):.0f}-{max(cfg.speeds):.0f} rpm in steps "
-            f"of {cfg.speeds[1] - cfg.speeds[0]:.0f}, refined by {', '.join(f'{r:g}' for r in cfg.refine)} rpm around "
-            "each holder's best.",
+            f"{100 * cfg.rtol:.0f} %; {segs} side by side, workpiece bins of "
+            f"{cfg.traverse_bin * 1e3:g} mm. Best speed: of {grid}{refine}.",
             f"- **Speed selection**: the passive holder at {res.lobe_rpm:.0f} rpm, the speed of the largest analytic "
             f"whole-bar removal rate of the nominal machine ({res.lobe_b_lim * 1e3:.3f} mm; lobes on a "
             f"{cfg.lobe_step:g}-rpm grid, 41 positions), scored by simulation on each plant.",
