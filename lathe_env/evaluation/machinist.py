@@ -31,6 +31,7 @@ limit (``tests/evaluation/test_machinist.py``); what the noise does to the part 
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -259,8 +260,6 @@ def machinist_score(
     Every stage runs all policies side by side in one batch (:func:`~lathe_env.evaluation.productivity.pass_limits`
     with one policy per condition). ``on_round(k, n_open)`` after every batch of passes, ``log(line)`` after every
     stage (a progress report)."""
-    import time
-
     cfg = MachinistConfig.full(p) if cfg is None else cfg
     if not entries or entries[0].kind != "passive":
         raise ValueError("machinist_score: the first entry must be the passive holder (kind 'passive')")
