@@ -77,7 +77,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from agents.baselines.riccati import SOLVERS, dare
-from agents.baselines.sparse import CooStack, coo_matvec
+from agents.baselines.sparse import CooStack, filter_step
 from lathe_env.analysis.frequency import measured_outputs
 from lathe_env.params import TurningParams, default_params
 from lathe_env.plant.maps import step_maps
@@ -516,12 +516,14 @@ class LQG:
         zp = np.zeros((n, N)) if state is None or np.shape(state) != (n, N) else np.array(state, dtype=np.float64)
         if episode_start is not None:
             zp[np.asarray(episode_start, dtype=bool).reshape(n)] = 0.0
-        u = np.clip(
-            -(np.einsum("ni,ni->n", st["KA1"], zp) + np.einsum("ni,ni->n", st["KM"], y)), -self.u_max, self.u_max
-        )
         FA1 = st["FA1"]
-        FA1_zp = coo_matvec(FA1, zp) if isinstance(FA1, CooStack) else np.matmul(FA1, zp[:, :, None])[:, :, 0]
-        zp = FA1_zp + np.einsum("nij,nj->ni", st["FM"], y) + st["G"] * u[:, None]
+        if isinstance(FA1, CooStack):  # the whole step in one compiled pass (agents.baselines.sparse)
+            u, zp = filter_step(FA1, st["FM"], st["G"], st["KA1"], st["KM"], zp, y, self.u_max)
+        else:
+            u = np.clip(
+                -(np.einsum("ni,ni->n", st["KA1"], zp) + np.einsum("ni,ni->n", st["KM"], y)), -self.u_max, self.u_max
+            )
+            zp = np.matmul(FA1, zp[:, :, None])[:, :, 0] + np.einsum("nij,nj->ni", st["FM"], y) + st["G"] * u[:, None]
         return (u / self.u_max).astype(np.float32)[:, None], zp
 
     def sent(self, state: FloatArray, planned: ArrayLike, sent: ArrayLike) -> FloatArray:

@@ -169,6 +169,44 @@ def test_the_doubling_solver_gives_the_schur_design(rpm: float, position: float)
         LQG(p, solver="newton")
 
 
+def test_the_doubling_solution_is_kept_where_it_beats_the_schur_one(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Near a support (v2, 150 mm, 1000 and 2050 rpm) the regulator's doubling solution has a relative residual
+    near 1e-7, more than the old 1e-9 bound but below the Schur method's on the same equation (7e-7 and 2e-6,
+    measured): ``dare(..., "doubling")`` keeps it (scipy is not called), and it solves the equation better."""
+    import scipy.linalg
+
+    from agents.baselines import riccati
+    from agents.baselines.lqg import default_weights, delayed_model
+
+    w = default_weights(2)
+    calls: list[int] = []
+    real = scipy.linalg.solve_discrete_are
+
+    def spy(*args: Any) -> Any:
+        calls.append(1)
+        return real(*args)
+
+    def rel(A: Any, B: Any, Q: Any, R: Any, X: Any) -> float:
+        res = A.T @ X @ A - A.T @ X @ B @ np.linalg.solve(R + B.T @ X @ B, B.T @ X @ A) + Q - X
+        return float(np.linalg.norm(res) / (np.linalg.norm(Q) + np.linalg.norm(A.T @ X @ A)))
+
+    for rpm in (1000.0, 2050.0):
+        q = bar_at(default_params(2), 0.15)
+        mdl = delayed_model(q.replace(cut=q.cut.replace(rpm=rpm, b0=2e-4)))
+        nc = mdl.n_ctrl
+        F, G = mdl.F[:nc, :nc], mdl.G[:nc, None]
+        Q = np.outer(mdl.c_d[:nc], mdl.c_d[:nc]) / w.d_ref**2 + np.outer(mdl.c_s[:nc], mdl.c_s[:nc]) / w.s_ref**2
+        R = np.array([[1.0 / w.u_ref**2]])
+        schur = np.asarray(scipy.linalg.solve_discrete_are(F, G, Q, R))
+        monkeypatch.setattr(scipy.linalg, "solve_discrete_are", spy)
+        X = riccati.dare(F, G, Q, R, "doubling")
+        monkeypatch.undo()
+        assert not calls
+        assert 1e-9 < rel(F, G, Q, R, X) <= riccati.DOUBLING_RESIDUAL
+        assert rel(F, G, Q, R, X) < 0.5 * rel(F, G, Q, R, schur)
+        assert np.linalg.norm(X - schur) <= 1e-4 * np.linalg.norm(schur)
+
+
 def test_the_sparse_product_is_the_dense_one() -> None:
     """The filter's product on its non-zero entries only: the same actions as the dense product over a pass's first
     0.2 s on v2 at two speeds and positions side by side (the delays, so the states, differ), to the rounding of
