@@ -12,6 +12,7 @@ from typing import Any
 from gymnasium.envs.registration import register, registry
 
 from lathe_env.envs import EnvConfig, RandomConditions, TurningEnv, TurningVectorEnv
+from lathe_env.envs.plant_spread import ROBUST_V2
 from lathe_env.params import (
     BarParams,
     CutParams,
@@ -30,6 +31,7 @@ __version__ = "0.1.0"
 __all__ = [
     "PASS_DRAW",
     "PASS_SECONDS",
+    "RANDOM_ROBUST_V2",
     "RANDOM_V1",
     "RL_OPTIONS_V0",
     "BarParams",
@@ -60,6 +62,13 @@ _VECTOR = "lathe_env.envs.vector_env:TurningVectorEnv"
 #: :func:`lathe_env.workpiece.bar_at`).
 RANDOM_V1 = RandomConditions(null_bias_range=(-0.02, 0.02), position_range=BarParams().working_range)
 
+#: What ``lathe_env/TurningRobust-v2`` draws at each reset: :data:`RANDOM_V1`'s draw and the plant uncertainty
+#: :data:`lathe_env.envs.plant_spread.ROBUST_V2` (material, dampings, valve, supports, latency), in ranges the
+#: machinist's held-out plants lie outside: what a controller learned over many plants trains on.
+RANDOM_ROBUST_V2 = RandomConditions(
+    null_bias_range=(-0.02, 0.02), position_range=BarParams().working_range, plant=ROBUST_V2
+)
+
 #: The env options the shipped SAC agents learned on (``agents/hyperparams/sac.yml``): 16 steps of history, action
 #: 1.0 = 10 mV, starts 1 um off the cutting equilibrium, the log reward, the voltage weighed 1e4: the defaults of
 #: ``lathe_env/TurningRL-v0`` (the idealised rig; the realistic rig's own are found by its RL work).
@@ -86,7 +95,9 @@ def register_envs() -> None:
     ``Turning-v2``: ``Turning-v1``'s machine (:func:`lathe_env.default_params` with ``version=2``) cutting with
     the Kienzle force law, a random force variation of 5 % of the mean and the material's strength varying along
     the bar, drawn per episode (:mod:`lathe_env.plant.process`). ``TurningRandom-v2``: ``TurningRandom-v1``'s
-    draw (:data:`RANDOM_V1`) on that rig.
+    draw (:data:`RANDOM_V1`) on that rig. ``TurningRobust-v2``: that draw and the plant's uncertainty
+    (:data:`RANDOM_ROBUST_V2`: material, dampings, valve, supports, latency), for controllers learned over many
+    plants.
 
     ``Turning-v1``: the realistic rig (:func:`lathe_env.default_params` with ``version=1``: a micro servovalve
     with threshold and hysteresis, cylinder end stops, the accelerometer's anti-aliasing filter, one control
@@ -111,6 +122,7 @@ def register_envs() -> None:
     ids: dict[str, dict[str, Any]] = {
         "lathe_env/Turning-v2": {"version": 2},
         "lathe_env/TurningRandom-v2": {"version": 2, "randomize": RANDOM_V1},
+        "lathe_env/TurningRobust-v2": {"version": 2, "randomize": RANDOM_ROBUST_V2},
         "lathe_env/Turning-v1": {"version": 1},
         "lathe_env/TurningRandom-v1": {"version": 1, "randomize": RANDOM_V1},
         "lathe_env/Turning-v0": {},

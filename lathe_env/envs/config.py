@@ -17,6 +17,7 @@ from typing import Any, Literal, Self, cast
 import numpy as np
 
 from lathe_env.analysis.frequency import b_lim
+from lathe_env.envs.plant_spread import PlantSpread
 from lathe_env.envs.task import REWARDS
 from lathe_env.params import VERSIONS, TurningParams
 from lathe_env.plant.rigs import plant_for, rig_for
@@ -88,8 +89,12 @@ class RandomConditions:
     #: are deep (up to 2 x 1.3 mm) and chatter at the tool's mode above the 1 kHz Nyquist frequency, which no
     #: controller sampled at 2 kHz can suppress
     b_reference: float | None = None
+    #: the plant uncertainty drawn too (:class:`lathe_env.envs.plant_spread.PlantSpread`, or its fields as a
+    #: mapping; ``lathe_env/TurningRobust-v2``: :data:`lathe_env.envs.plant_spread.ROBUST_V2`); ``None``: none
+    plant: PlantSpread | None = None
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "plant", PlantSpread.of(self.plant))
         if self.position_range is not None:
             val = self.position_range
             if not (isinstance(val, tuple | list) and len(val) == 2 and all(_real(v) for v in val)):
@@ -123,8 +128,9 @@ class RandomConditions:
 
     def draw(
         self, base: TurningParams, rng: np.random.Generator, position: float | None = None
-    ) -> tuple[TurningParams, dict[str, float]]:
-        """A new parameter set drawn from ``rng`` around ``base``, and the drawn condition.
+    ) -> tuple[TurningParams, dict[str, Any]]:
+        """A new parameter set drawn from ``rng`` around ``base``, and the drawn condition (with ``plant``, the
+        drawn plant too: :meth:`lathe_env.envs.plant_spread.PlantSpread.draw`).
 
         ``position`` [m from the tailstock end] fixes the tool's position instead of drawing it.
         """
@@ -136,6 +142,14 @@ class RandomConditions:
                     f"randomize.position_range {self.position_range} reaches beyond the bar (bar.L = {base.bar.L} m)"
                 )
             position = float(rng.uniform(lo, hi))
+        plant_drawn: dict[str, Any] = {}
+        if self.plant is not None:  # before the bar's modes at the position: the supports and damping are the bar's
+            base, plant_drawn = self.plant.draw(base, rng)
+            if position is None and ("plant_supports" in plant_drawn or "plant_bar_zeta" in plant_drawn):
+                raise ValueError(
+                    "randomize.plant draws the bar's supports or damping: it needs a tool position (position_range, "
+                    "or a reset's position) to take the bar's modes there"
+                )
         if position is not None:
             base = bar_at(base, position)
         mech = base.mech
@@ -156,6 +170,7 @@ class RandomConditions:
         drawn = {"rpm": rpm, "b0": b0, "b_lim": limit, "b_ratio": ratio}
         if position is not None:
             drawn["position"] = position
+        drawn.update(plant_drawn)
         if self.null_bias_range != (0.0, 0.0):
             if plant_for(base).valve(base) is None:
                 raise ValueError(

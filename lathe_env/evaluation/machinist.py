@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from lathe_env.analysis.along_bar import lobes_along_bar
+from lathe_env.envs.plant_spread import scale_material
 from lathe_env.evaluation.bar_pass import PassResult, simulate_passes
 from lathe_env.evaluation.productivity import PassLimit, _is_clean, pass_limits
 from lathe_env.evaluation.rollout import Policy
@@ -62,7 +63,8 @@ CHATTER_UM = 5.0
 
 def held_out_plants(p: TurningParams) -> dict[str, TurningParams]:
     """The plants the benchmark scores on besides the nominal ``p``: what a controller designed on the nominal
-    model does not know, each off by as much as a shop's knowledge of its machine is.
+    model does not know, each off by as much as a shop's knowledge of its machine is (and outside every range of
+    :data:`lathe_env.envs.plant_spread.ROBUST_V2`, which learned controllers train on).
 
     * ``pinned-pinned``: the bar between centres instead of in the chuck (its mode 40 % lower at the same mass);
     * ``kc1.1 +20 %`` / ``kc1.1 -20 %``: a harder or softer batch of material (the cutting force and its tangent);
@@ -70,15 +72,11 @@ def held_out_plants(p: TurningParams) -> dict[str, TurningParams]:
     * ``holder damping -50 %``: the holder body's and the jaws' dampings ``h_b``, ``h_w`` halved;
     * ``valve omega_n -30 %``: a slower servovalve (105 Hz instead of 150 Hz).
     """
-    m, c, v = p.mech, p.cut, p.valve
-
-    def material(f: float) -> TurningParams:  # the coefficient of the rig's force law
-        return p.replace(cut=c.replace(kc11=f * c.kc11) if c.force_law == "kienzle" else c.replace(k_s=f * c.k_s))
-
+    m, v = p.mech, p.valve
     return {
         "pinned-pinned": p.replace(bar=p.bar.replace(supports="pinned-pinned")),
-        "kc1.1 +20 %": material(1.2),
-        "kc1.1 -20 %": material(0.8),
+        "kc1.1 +20 %": scale_material(p, 1.2),
+        "kc1.1 -20 %": scale_material(p, 0.8),
         "bar zeta -50 %": p.replace(bar=p.bar.replace(zeta=0.5 * p.bar.zeta)),
         "holder damping -50 %": p.replace(mech=m.replace(h_b=0.5 * m.h_b, h_w=0.5 * m.h_w)),
         "valve omega_n -30 %": p.replace(valve=v.replace(omega_n=0.7 * v.omega_n)),
