@@ -200,7 +200,13 @@ def simulate_passes(
             counts.append(segments)
         else:
             counts.append(max(1, math.ceil((hi - lo) / (p.cut.a0 * p.cut.rpm / 60.0 * segment_s) - 1e-9)))
-    # consecutive passes of one policy share its slice of the batch
+    # the passes of one policy are one slice of the batch, in the order of its first pass (a scheduled policy is
+    # told the conditions of one slice: PolicyBatch); the results come back in the caller's order
+    first: dict[int, int] = {}
+    for k, pol in enumerate(pols):
+        first.setdefault(id(pol), k)
+    order = sorted(range(len(plist)), key=lambda k: (first[id(pols[k])], k))
+    plist, pols, counts = [plist[k] for k in order], [pols[k] for k in order], [counts[k] for k in order]
     groups: list[tuple[Policy, int]] = []
     for pol, n_seg in zip(pols, counts, strict=True):
         if groups and groups[-1][0] is pol:
@@ -243,7 +249,10 @@ def simulate_passes(
         part = {k: v[:, cols] if v.ndim == 2 else v[cols] for k, v in rec.items()}
         seg_len = (hi - lo) / counts[j]
         out.append(_one_pass(p, part, all_starts[j], seg_len, window, speeds[j], wall, surface))
-    return out
+    back: list[PassResult] = [out[0]] * len(out)
+    for pos, k in enumerate(order):
+        back[k] = out[pos]
+    return back
 
 
 def _one_pass(

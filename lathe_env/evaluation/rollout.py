@@ -98,6 +98,10 @@ class PolicyBatch:
         if len(policies) != len(sizes) or not policies or any(int(n) < 1 for n in sizes):
             raise ValueError("PolicyBatch: one size >= 1 per policy, and at least one policy")
         self.policies = list(policies)
+        scheduled = [id(q) for q in self.policies if callable(getattr(q, "schedule", None))]
+        if len(scheduled) != len(set(scheduled)):
+            # its schedule would be the last slice's for all of them (simulate_passes groups a policy's passes)
+            raise ValueError("PolicyBatch: a scheduled policy (with a schedule method) can act on one slice only")
         self.sizes = [int(n) for n in sizes]
         self.edges = np.concatenate([[0], np.cumsum(self.sizes)])
         # the first policy's env options are the batch's (all must agree)

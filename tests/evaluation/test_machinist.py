@@ -96,6 +96,32 @@ def test_a_search_that_joins_a_running_pool_is_the_search_alone() -> None:
     assert (got.b0, got.b_chatter, got.n_passes) == (alone.b0, alone.b_chatter, alone.n_passes)
 
 
+class Scheduled(Gain):
+    """A gain scheduled on the speed it is told (``schedule``, as the LQG's designs): wrong conditions, other
+    actions."""
+
+    def schedule(self, rpm: Any, b0: Any, position: Any = None) -> None:
+        self.g = 0.5 * np.asarray(rpm, dtype=float)[:, None] / 1500.0
+
+    def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:  # fmt: skip
+        return np.clip(-self.g * np.asarray(observation)[:, :1], -1.0, 1.0).astype(np.float32), state
+
+
+def test_a_scheduled_policy_between_others_is_told_its_own_conditions() -> None:
+    """Passes of one scheduled policy with another's between them (a pool's order) are one slice of the batch,
+    each scheduled on its own speed: the same as alone; a PolicyBatch that would split it is refused."""
+    sched = Scheduled(0.0)
+    q1, q2 = (P.replace(cut=P.cut.replace(rpm=r, b0=1.2e-4)) for r in (1500.0, 2050.0))
+    mixed = simulate_passes([sched, PassivePolicy(), sched], [q1, q1, q2], segments=3)
+    for q, got in ((q1, mixed[0]), (q2, mixed[2])):
+        alone = simulate_passes(Scheduled(0.0), [q], segments=3)[0]
+        assert np.array_equal(got.rms_um, alone.rms_um) and got.i_rms == alone.i_rms > 0.0
+    assert mixed[1].i_rms == 0.0
+    with pytest.raises(ValueError, match="one slice only"):
+        PolicyBatch([sched, PassivePolicy(), sched], [3, 3, 3])
+
+
 def test_policy_batch_is_each_policy_alone() -> None:
     """Two policies side by side give each one's own passes, bit for bit."""
     q = P.replace(cut=P.cut.replace(rpm=1500.0, b0=1.2e-4))
