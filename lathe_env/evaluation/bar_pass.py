@@ -202,10 +202,10 @@ def simulate_passes(
             counts.append(max(1, math.ceil((hi - lo) / (p.cut.a0 * p.cut.rpm / 60.0 * segment_s) - 1e-9)))
     # the passes of one policy are one slice of the batch, in the order of its first pass (a scheduled policy is
     # told the conditions of one slice: PolicyBatch); the results come back in the caller's order
-    first: dict[int, int] = {}
+    first_of: dict[int, int] = {}
     for k, pol in enumerate(pols):
-        first.setdefault(id(pol), k)
-    order = sorted(range(len(plist)), key=lambda k: (first[id(pols[k])], k))
+        first_of.setdefault(id(pol), k)
+    order = sorted(range(len(plist)), key=lambda k: (first_of[id(pols[k])], k))
     plist, pols, counts = [plist[k] for k in order], [pols[k] for k in order], [counts[k] for k in order]
     groups: list[tuple[Policy, int]] = []
     for pol, n_seg in zip(pols, counts, strict=True):
