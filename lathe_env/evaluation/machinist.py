@@ -41,7 +41,7 @@ import numpy as np
 from lathe_env.analysis.along_bar import lobes_along_bar
 from lathe_env.envs.plant_spread import scale_material
 from lathe_env.evaluation.bar_pass import PassResult, simulate_passes
-from lathe_env.evaluation.pass_search import SearchPool
+from lathe_env.evaluation.pass_search import pass_limits
 from lathe_env.evaluation.productivity import PassLimit, _is_clean
 from lathe_env.evaluation.rollout import Policy
 from lathe_env.params import TurningParams
@@ -214,6 +214,20 @@ ACTIVE_REACH = 4.0
 HELD_OUT_GUESS, HELD_OUT_REACH = 0.8, 1.5
 
 
+def _search(
+    conds: Sequence[tuple[Policy, TurningParams, float, float, float]], cfg: MachinistConfig, on_round: Any
+) -> list[PassLimit]:
+    """:func:`pass_limits` of each ``(policy, plant, rpm, guess, reach)``, all in one batch."""
+    if not conds:
+        return []
+    return pass_limits(
+        [c[0] for c in conds], [c[1].replace(cut=c[1].cut.replace(rpm=c[2])) for c in conds], [c[3] for c in conds],
+        reach=[c[4] for c in conds],
+        rtol=cfg.rtol, chatter_um=cfg.chatter_um, segments=cfg.segments, segment_s=cfg.segment_s, seed=cfg.seed,
+        env_kwargs={"traverse_bin": cfg.traverse_bin}, on_round=on_round,
+    )  # fmt: skip
+
+
 def _passes(
     runs: Sequence[tuple[Policy, TurningParams]], cfg: MachinistConfig, surface: bool = False
 ) -> list[PassResult]:
@@ -242,11 +256,9 @@ def machinist_score(
     """The machinist's benchmark of ``entries`` on the nominal plant ``p`` and its held-out plants (module
     docstring). The first entry must be the passive holder (``kind == "passive"``): speed selection and do-no-harm
     are its. ``speed_selection``: add the row "speed selection" (the passive holder at :func:`lobe_speed`).
-    Every search runs in one pool (:class:`~lathe_env.evaluation.pass_search.SearchPool`, one policy per
-    condition), each stage's searches joining it as soon as what they start from is known: a policy's refinement
-    and held-out plants run beside the others' coarse grid, and the stages cost the batches of their longest
-    search, not one after another (the limits are the same). ``on_round(k, n_open)`` after every batch of
-    passes, ``log(line)`` when the nominal curves and the held-out plants are done (a progress report)."""
+    Every stage runs all policies side by side in one batch (:func:`~lathe_env.evaluation.pass_search.pass_limits`
+    with one policy per condition). ``on_round(k, n_open)`` after every batch of passes, ``log(line)`` after every
+    stage (a progress report)."""
     cfg = MachinistConfig.full(p) if cfg is None else cfg
     if not entries or entries[0].kind != "passive":
         raise ValueError("machinist_score: the first entry must be the passive holder (kind 'passive')")
@@ -277,125 +289,71 @@ def machinist_score(
     if any(t not in grids or t in twins for t in twins.values()):
         raise ValueError("machinist_score: an entry's nominal_as must name another entry without one")
     searched = [e for e in entries if e.name not in twins]
-    kinds = {e.name: e for e in entries}
-    pool = SearchPool(
-        rtol=cfg.rtol, chatter_um=cfg.chatter_um, segments=cfg.segments, segment_s=cfg.segment_s, seed=cfg.seed,
-        env_kwargs={"traverse_bin": cfg.traverse_bin}, on_round=on_round,
-    )  # fmt: skip
-
-    def search(policy: Policy, q: TurningParams, r: float, g: float, reach: float) -> int:
-        return pool.add([policy], [_at(q, r)], [g], [reach])[0]
-
-    def policy_on(name: str, plant: str) -> Policy:
-        return kinds[name].make(plants[plant]) if kinds[name].kind == "oracle" else nominal[name]
-
-    # Every stage's searches join one pool as soon as what they start from is known, so that one policy's
-    # refinement or held-out plants run beside another's coarse grid (a search's limit does not depend on which
-    # searches share its batches: the stages' results are those of running them one after another).
-    curves: dict[str, list[PassLimit]] = {e.name: [] for e in entries}
+    conds = [(e.name, r) for e in searched for r in grids[e.name]]
     reach = {e.name: 1.0 if e.kind == "passive" else ACTIVE_REACH for e in entries}
-    pending = {e.name: [search(nominal[e.name], p, r, guess(r), reach[e.name]) for r in grids[e.name]]
-               for e in searched}  # fmt: skip
-    n_coarse = sum(len(v) for v in pending.values())
-    stage = {e.name: 0 for e in searched}
-    scores: dict[str, PolicyScore] = {}
-    held: list[tuple[int, str, str, float]] = []  # (search, policy, plant, rpm)
-    # Searches started before it is known that they are needed, each used only if the stages run one after
-    # another would have made the very same search (same policy, speed and first bracket), so the results are
-    # theirs: a refinement step around the best speed so far (kept if the step before leaves the best where it
-    # was), and the passive holder at every speed an active refinement tries (a policy's chosen speed needs it).
-    spec: dict[tuple[str, float, float], int] = {}
-    passive_at_r: dict[float, int] = {}  # the passive holder's nominal searches off its own grid and refinement
-
-    def refine_search(name: str, r: float, best: PassLimit) -> int:
-        # a lobe's flank falls fast beside its peak: the held-out bracket, below the best limit
-        g = HELD_OUT_GUESS * max(best.b0, 2e-6)
-        key = (name, round(r, 6), g)
-        if key not in spec:
-            spec[key] = search(nominal[name], p, r, g, HELD_OUT_REACH)
-        if name != passive_name and round(r, 6) not in passive_at_r and r not in grids[passive_name]:
-            passive_at_r[round(r, 6)] = search(nominal[passive_name], p, r, guess(r), 1.0)
-        return spec[key]
-
-    def refinement(name: str, k: int, best: PassLimit, seen: set[float]) -> list[float]:
-        step = cfg.refine[k]
-        return [r for r in (best.rpm - step, best.rpm + step) if lo <= r <= hi and round(r, 6) not in seen]
-
-    def next_stage(name: str) -> bool:
-        """Take the finished searches of ``name`` and start its next refinement; ``True``: its curve is done."""
-        curves[name] += [pool.result(j) for j in pending[name]]
-        pending[name] = []
-        while stage[name] < len(cfg.refine):
-            k = stage[name]
-            stage[name] += 1
-            best = max(curves[name], key=lambda lim: lim.mrr)
-            seen = {round(lim.rpm, 6) for lim in curves[name]}
-            new = refinement(name, k, best, seen)
-            pending[name] = [refine_search(name, r, best) for r in new]
-            if new:
-                if k + 1 < len(cfg.refine):  # the next step, in case this one leaves the best where it is
-                    for r in refinement(name, k + 1, best, seen | {round(r, 6) for r in new}):
-                        refine_search(name, r, best)
-                return False
-        return True
-
-    def held_out(name: str, r: float, nominal_b0: float) -> None:  # on every held-out plant, from its nominal limit
-        g = HELD_OUT_GUESS * max(nominal_b0, 1e-5)
-        held.extend((search(policy_on(name, n), plants[n], r, g, HELD_OUT_REACH), name, n, r) for n in plants)
-
-    wanted = {cfg.programmed_rpm} | ({lobe_rpm} if speed_selection else set())  # the passive holder's speeds
-    passive_held: dict[float, PassLimit] = {}  # speed -> the passive holder's nominal limit its held-out started from
-    while True:
-        moved = False
+    got = _search([(nominal[n], p, r, guess(r), reach[n]) for n, r in conds], cfg, on_round)
+    curves: dict[str, list[PassLimit]] = {e.name: [] for e in entries}
+    for (n, _), lim in zip(conds, got, strict=True):
+        curves[n].append(lim)
+    say(f"coarse grid: {len(conds)} searches, {time.perf_counter() - t0:.0f} s")
+    for step in cfg.refine:  # around each policy's best speed so far
+        conds, gs = [], []
         for e in searched:
-            if e.name in scores or not pool.done(pending[e.name]) or not next_stage(e.name):
-                continue
-            moved = True
-            for name in [e.name] + [t for t, of in twins.items() if of == e.name]:
-                sc = PolicyScore(name, kinds[name].kind, sorted(curves[e.name], key=lambda lim: lim.rpm), 0.0)
-                sc.chosen_rpm = cfg.programmed_rpm if name == passive_name else sc.best.rpm
-                scores[name] = sc
-                wanted.add(sc.chosen_rpm)
-                if name != passive_name:
-                    held_out(name, sc.chosen_rpm, sc.at(sc.chosen_rpm).b0)
-            if len(scores) == len(entries):
-                say(f"nominal plant: {n_coarse} searches of the coarse grid and {len(spec)} of the refinements, "
-                    f"{time.perf_counter() - t0:.0f} s")  # fmt: skip
-        if passive_name in scores:  # the passive holder on every plant at every speed a policy runs
-            own = scores[passive_name]
-            for r in sorted(wanted - set(passive_held)):
-                lim = next((q for q in own.curve if abs(q.rpm - r) < 1e-6), None)
-                if lim is None:
-                    if round(r, 6) not in passive_at_r:
-                        passive_at_r[round(r, 6)] = search(nominal[passive_name], p, r, guess(r), 1.0)
-                        moved = True
-                    if not pool.done([passive_at_r[round(r, 6)]]):
-                        continue
-                    lim = pool.result(passive_at_r[round(r, 6)])
-                passive_held[r] = lim
-                held_out(passive_name, r, lim.b0)
-                moved = True
-        if not pool.step() and not moved:
-            break
-    needed = sorted(wanted)
-    scores = {e.name: scores[e.name] for e in entries}  # in the entries' order, whichever finished first
+            best = max(curves[e.name], key=lambda lim: lim.mrr)
+            done = {round(lim.rpm, 6) for lim in curves[e.name]}
+            for r in (best.rpm - step, best.rpm + step):
+                if lo <= r <= hi and round(r, 6) not in done:
+                    conds.append((e.name, r))
+                    gs.append(max(best.b0, 2e-6))
+        # a lobe's flank falls fast beside its peak: the held-out bracket, below the best limit
+        got = _search(
+            [(nominal[n], p, r, HELD_OUT_GUESS * g, HELD_OUT_REACH) for (n, r), g in zip(conds, gs, strict=True)],
+            cfg, on_round,
+        )  # fmt: skip
+        for (n, _), lim in zip(conds, got, strict=True):
+            curves[n].append(lim)
+        say(f"refined by {step:g} rpm: {len(conds)} searches, {time.perf_counter() - t0:.0f} s")
+    scores = {
+        e.name: PolicyScore(e.name, e.kind, sorted(curves[twins.get(e.name, e.name)], key=lambda lim: lim.rpm), 0.0)
+        for e in entries
+    }
     passive = scores[passive_name]
-    on_grid = {round(q.rpm, 6) for q in passive.curve}
-    passive.curve = sorted(
-        passive.curve + [passive_held[r] for r in needed if round(r, 6) not in on_grid], key=lambda lim: lim.rpm
-    )
+    passive.chosen_rpm = cfg.programmed_rpm
+    for e in entries[1:]:
+        scores[e.name].chosen_rpm = scores[e.name].best.rpm
     if speed_selection:
         scores["speed selection"] = PolicyScore("speed selection", "practical", [passive.at(lobe_rpm)], lobe_rpm)
+
+    # the passive holder on the nominal plant at every speed a policy runs that it has not cut yet
+    needed = sorted({sc.chosen_rpm for sc in scores.values()})
+    missing = [r for r in needed if not any(abs(lim.rpm - r) < 1e-6 for lim in passive.curve)]
+    passive.curve = sorted(
+        passive.curve + _search([(nominal[passive_name], p, r, guess(r), 1.0) for r in missing], cfg, on_round),
+        key=lambda lim: lim.rpm,
+    )
+    # the held-out plants: the passive holder at every speed a policy runs, each active policy at its own
     passive_at: dict[tuple[str, float], PassLimit] = {("nominal", r): passive.at(r) for r in needed}
-    for j, name, n, r in held:
+    jobs: list[tuple[str, str, float]] = [(passive_name, n, r) for n in plants for r in needed]
+    jobs += [(e.name, n, scores[e.name].chosen_rpm) for e in entries[1:] for n in plants]
+    kinds = {e.name: e for e in entries}
+
+    def policy_on(name: str, plant: str) -> Policy:
+        e = kinds[name]
+        return e.make(plants[plant]) if e.kind == "oracle" else nominal[name]
+
+    got = _search(
+        [(policy_on(name, n), plants[n], r, HELD_OUT_GUESS * max(scores[name].at(r).b0, 1e-5), HELD_OUT_REACH)
+         for name, n, r in jobs], cfg, on_round,
+    )  # fmt: skip
+    for (name, n, r), lim in zip(jobs, got, strict=True):
         if name == passive_name:
-            passive_at[(n, r)] = pool.result(j)
+            passive_at[(n, r)] = lim
         else:
-            scores[name].held_out[n] = pool.result(j)
+            scores[name].held_out[n] = lim
     passive.held_out = {n: passive_at[(n, passive.chosen_rpm)] for n in plants}
     if speed_selection:
         scores["speed selection"].held_out = {n: passive_at[(n, lobe_rpm)] for n in plants}
-    say(f"held-out plants: {len(held)} searches, {time.perf_counter() - t0:.0f} s")
+    say(f"held-out plants: {len(jobs)} searches, {time.perf_counter() - t0:.0f} s")
 
     # do no harm: each active policy at the passive holder's clean limit on every plant, at its own speed
     qs = {"nominal": p, **plants}
