@@ -18,17 +18,21 @@ FloatArray = NDArray[np.float64]
 #: own rounding on this ill-conditioned pencil), falling back to the Schur method where it does not converge.
 SOLVERS = ("schur", "doubling")
 
-#: The doubling solution is kept when its relative residual ``|A'XA - A'XB(R + B'XB)^-1 B'XA + Q - X| / (|Q| +
-#: |A'XA|)`` is at most this. Measured on v2's regulator designs at 1000-2500 rpm, 150-700 mm: the doubling
-#: residual is 2e-11 to 1e-7, the Schur method's on the same equations 5e-7 to 3e-5, so the old bound of 1e-9
-#: sent one design in six to a solver 8 x slower that solves it worse.
+#: The doubling-first solver keeps the doubling solution when its relative residual ``|A'XA - A'XB(R + B'XB)^-1
+#: B'XA + Q - X| / (|Q| + |A'XA|)`` is at most this and its loop is stable (the Schur method's fallback keeps
+#: 1e-9, as the shipped results were designed). Measured on v2's regulator designs at 1000-2500 rpm, 150-700 mm:
+#: the doubling residual is 2e-11 to 1e-7, the Schur method's on the same equations 5e-7 to 3e-5, so the old
+#: bound of 1e-9 sent one design in six to a solver 8 x slower that solves it worse.
 DOUBLING_RESIDUAL = 1e-6
 
 
-def _doubling(A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray) -> FloatArray | None:
+def _doubling(
+    A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray, tol: float = 1e-9, stabilising: bool = False
+) -> FloatArray | None:
     """The structure-preserving doubling algorithm (Chu, Fan, Lin, Wang 2004: quadratically convergent, no
-    eigenvalue ordering) for :func:`dare`'s equation; ``None`` unless its relative residual is at most
-    :data:`DOUBLING_RESIDUAL`."""
+    eigenvalue ordering) for :func:`dare`'s equation; ``None`` unless its relative residual is at most ``tol``
+    and, with ``stabilising``, the loop ``A - B K`` it gives has all its poles inside the unit circle (a
+    condition with no stabilising solution can still leave a small residual)."""
     n = A.shape[0]
     Ak, Gk, Hk = A.copy(), B @ np.linalg.solve(R, B.T), Q.copy()
     for _ in range(100):
@@ -41,10 +45,12 @@ def _doubling(A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray) -> Flo
             break
     X = Hk
     res = A.T @ X @ A - A.T @ X @ B @ np.linalg.solve(R + B.T @ X @ B, B.T @ X @ A) + Q - X
-    if not np.all(np.isfinite(X)) or not np.linalg.norm(res) <= DOUBLING_RESIDUAL * (
-        np.linalg.norm(Q) + np.linalg.norm(A.T @ X @ A)
-    ):
+    if not np.all(np.isfinite(X)) or not np.linalg.norm(res) <= tol * (np.linalg.norm(Q) + np.linalg.norm(A.T @ X @ A)):
         return None
+    if stabilising:
+        K = np.linalg.solve(R + B.T @ X @ B, B.T @ X @ A)
+        if not np.max(np.abs(np.linalg.eigvals(A - B @ K))) < 1.0:
+            return None
     return np.asarray(X)
 
 
@@ -57,7 +63,7 @@ def dare(A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray, solver: str
     if solver not in SOLVERS:
         raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
     if solver == "doubling":
-        X = _doubling(A, B, Q, R)
+        X = _doubling(A, B, Q, R, DOUBLING_RESIDUAL, stabilising=True)
         if X is not None:
             return X
     try:
