@@ -27,12 +27,12 @@ from lathe_env.evaluation.machinist import (
     lobe_speed,
     machinist_score,
 )
-from lathe_env.evaluation.pass_search import SearchPool, pass_limits
 from lathe_env.evaluation.productivity import (
     PassLimit,
     best_speed,
     material_removal_rate,
     pass_limit,
+    pass_limits,
     productivity_curve,
 )
 from lathe_env.evaluation.protocol import EvalProtocol, default_protocol
@@ -94,7 +94,6 @@ __all__ = [
     "PolicyBatch",
     "PolicyScore",
     "RobustnessResult",
-    "SearchPool",
     "StabilityGain",
     "StabilityMap",
     "best_speed",

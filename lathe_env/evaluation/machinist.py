@@ -7,7 +7,7 @@ noise, Kienzle law, hardness along the bar):
 
 * **The productivity curve** of each policy: at every speed of a grid over the machine's range, the deepest
   depth of cut at which a whole pass (tool entry to the end of the working length, real feed, process noise on)
-  does not chatter (:func:`~lathe_env.evaluation.pass_search.pass_limits`), and the removal rate it allows,
+  does not chatter (:func:`~lathe_env.evaluation.productivity.pass_limits`), and the removal rate it allows,
   ``MRR = pi D n a0 b0`` (:func:`~lathe_env.evaluation.productivity.material_removal_rate`). The grid is refined
   around each policy's best speed (the lobes' peaks are 50 rpm wide), and the policy's best speed and MRR read off.
 * **Speed selection** (a practical baseline): the passive holder at the speed the *nominal* analytic lobes
@@ -41,8 +41,7 @@ import numpy as np
 from lathe_env.analysis.along_bar import lobes_along_bar
 from lathe_env.envs.plant_spread import scale_material
 from lathe_env.evaluation.bar_pass import PassResult, simulate_passes
-from lathe_env.evaluation.pass_search import pass_limits
-from lathe_env.evaluation.productivity import PassLimit, _is_clean
+from lathe_env.evaluation.productivity import PassLimit, _is_clean, pass_limits
 from lathe_env.evaluation.rollout import Policy
 from lathe_env.params import TurningParams
 
@@ -256,7 +255,7 @@ def machinist_score(
     """The machinist's benchmark of ``entries`` on the nominal plant ``p`` and its held-out plants (module
     docstring). The first entry must be the passive holder (``kind == "passive"``): speed selection and do-no-harm
     are its. ``speed_selection``: add the row "speed selection" (the passive holder at :func:`lobe_speed`).
-    Every stage runs all policies side by side in one batch (:func:`~lathe_env.evaluation.pass_search.pass_limits`
+    Every stage runs all policies side by side in one batch (:func:`~lathe_env.evaluation.productivity.pass_limits`
     with one policy per condition). ``on_round(k, n_open)`` after every batch of passes, ``log(line)`` after every
     stage (a progress report)."""
     cfg = MachinistConfig.full(p) if cfg is None else cfg

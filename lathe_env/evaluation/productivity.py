@@ -94,12 +94,12 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from lathe_env.envs.config import EnvConfig
-from lathe_env.evaluation.bar_pass import PassResult, simulate_pass
+from lathe_env.evaluation.bar_pass import PassResult, simulate_pass, simulate_passes
 from lathe_env.evaluation.rollout import Policy, policy_env_config
 from lathe_env.evaluation.scoring import CHATTER_RMS_UM
 from lathe_env.params import TurningParams
 
-__all__ = ["PassLimit", "best_speed", "material_removal_rate", "pass_limit", "productivity_curve"]
+__all__ = ["PassLimit", "best_speed", "material_removal_rate", "pass_limit", "pass_limits", "productivity_curve"]
 
 
 def _finite(value: object, name: str, *, positive: bool) -> float:
@@ -243,6 +243,162 @@ def _is_clean(res: PassResult, chatter_um: float) -> bool:
     # the windows the pass flags without an RMS above its floor are those of a segment ended at the damage limit
     ended = res.chatter & ~(rms > CHATTER_RMS_UM)
     return not bool(np.any(ended | (rms > chatter_um)))
+
+
+@dataclass
+class _Search:
+    """The bracket of one condition of :func:`pass_limits`: ``lo`` clean, ``hi`` chatters, each verified (by a
+    simulated pass) or only assumed."""
+
+    lo: float
+    hi: float
+    lo_seen: PassResult | None = None
+    hi_seen: bool = False
+    count: int = 0
+    done: bool = False
+    expanding: bool = False
+    stride: float = 1.0
+
+    def next_depth(self, tol: float) -> float | None:
+        """The depth to simulate next, or ``None`` when the search is over."""
+        if self.lo == 0.0 or math.isinf(self.hi):
+            return None  # chatters at the shallowest depth, or clean at the deepest
+        # an end moved by a contradiction is checked at once (the limit is beyond the first bracket: walk to it)
+        if self.expanding and self.lo_seen is None:
+            return self.lo
+        if self.expanding and not self.hi_seen:
+            return self.hi
+        if self.hi / self.lo - 1.0 > tol:
+            return math.sqrt(self.lo * self.hi)
+        if self.lo_seen is None:
+            return self.lo  # converged on an assumed clean end: check it
+        if not self.hi_seen:
+            return self.hi
+        return None
+
+    def update(self, b: float, clean: bool, res: PassResult, grow: float, b_min: float, b_max: float) -> None:
+        """Keep the half that still brackets the limit; move an end the simulation contradicted by ``grow``, by
+        ``grow^2``, ``grow^4``, ... while the contradictions go on (the walk doubles its stride)."""
+        self.count += 1
+        stride = self.stride * self.stride if self.expanding else grow
+        self.expanding = False
+        if clean:
+            self.lo, self.lo_seen = b, res
+            if b >= self.hi:  # the assumed chattering end is clean: look deeper
+                self.hi, self.hi_seen = (math.inf, True) if b >= b_max else (min(b * stride, b_max), False)
+                self.expanding, self.stride = True, stride
+        else:
+            self.hi, self.hi_seen = b, True
+            if b <= self.lo:  # the assumed clean end chatters: look shallower
+                self.lo, self.lo_seen = (0.0, None) if b <= b_min else (max(b / stride, b_min), None)
+                self.expanding, self.stride = True, stride
+
+
+def pass_limits(
+    policy: Policy | Sequence[Policy],
+    params: Sequence[TurningParams],
+    guess: float | Sequence[float],
+    *,
+    reach: float | Sequence[float] = 1.0,
+    rtol: float = 2e-2,
+    grow: float = 1.2,
+    b_min: float = 1e-6,
+    b_max: float = 5e-3,
+    chatter_um: float = CHATTER_RMS_UM,
+    segments: int = 18,
+    segment_s: float | None = None,
+    window: float = 2e-3,
+    perturbation: float = 1e-6,
+    seed: int = 0,
+    env_kwargs: EnvConfig | Mapping[str, Any] | None = None,
+    progress: bool = False,
+    on_round: Any = None,
+) -> list[PassLimit]:
+    """The pass limit of each parameter set (its plant, at its own ``cut.rpm``), all searched at once: every
+    round simulates one pass of each unfinished condition in one batch (:func:`simulate_passes`), so a grid of
+    speeds (or of plants) costs about as many batches as one search has passes. ``policy``: one for every set,
+    or one per set (several controllers searched in one batch).
+
+    Each search starts from the bracket ``[guess / grow, guess grow reach]`` [m] (``guess``, ``reach``: one
+    value or one per set; ``reach > 1`` for a policy whose limit may lie well above the guess) without
+    simulating it, bisects it geometrically to ``b_hi / b_lo - 1 <= rtol``, and then simulates the end it rests
+    on if that was only assumed; an end the simulation contradicts moves by ``grow``, and the search walks on,
+    its stride doubling (``grow^2``, ``grow^4``, ...), until the limit is bracketed again. So the result is
+    always a pair of simulated passes, ``b0`` clean and ``b_chatter`` chattering (the same as :func:`pass_limit`
+    with a checked bracket), and a bad guess costs passes, not a wrong answer (a guess 3 x off: 12-14 passes
+    instead of 5). A
+    pass clean at ``b_max`` [m] gives ``b0 = b_max``, ``b_chatter = inf``; one that chatters at ``b_min`` [m] gives
+    ``b0 = 0``. ``on_round(k, n_open)``: called after each round. Other arguments as :func:`pass_limit` (the
+    bias of the segments against a continuous pass: module docstring).
+    """
+    plist = list(params)
+    guesses = (
+        list(np.broadcast_to(np.asarray(guess, dtype=float), (len(plist),)))
+        if np.ndim(guess) == 0
+        else [float(g) for g in np.asarray(guess, dtype=float)]
+    )
+    if len(guesses) != len(plist):
+        raise ValueError(f"pass_limits: one guess or one per parameter set ({len(plist)}), got {len(guesses)}")
+    g_up = _finite(grow, "grow (bracket factor)", positive=True)
+    if not g_up > 1.0:
+        raise ValueError(f"grow must be > 1, got {grow!r}")
+    tol = _finite(rtol, "rtol (relative tolerance)", positive=True)
+    if not tol < g_up - 1.0:
+        raise ValueError(f"rtol must be in (0, grow - 1), got {rtol!r}")
+    thr = _finite(chatter_um, "chatter_um (window RMS of chatter [um])", positive=True)
+    lo_b = _finite(b_min, "b_min (shallowest depth [m])", positive=True)
+    hi_b = _finite(b_max, "b_max (deepest depth [m])", positive=True)
+    for g in guesses:
+        _finite(g, "guess (depth of cut [m])", positive=True)
+        if not lo_b <= g <= hi_b:
+            raise ValueError(f"guess {g!r} m is outside [b_min, b_max] = [{lo_b!r}, {hi_b!r}] m")
+    pols = list(policy) if isinstance(policy, Sequence) else [policy] * len(plist)
+    if len(pols) != len(plist):
+        raise ValueError(f"pass_limits: one policy or one per parameter set ({len(plist)}), got {len(pols)}")
+    cfg = policy_env_config(pols[0], env_kwargs, "pass_limits", plist[0].version if plist else None)
+    reaches = [float(r) for r in np.broadcast_to(np.asarray(reach, dtype=float), (len(plist),))]
+    if not all(math.isfinite(r) and r >= 1.0 for r in reaches):
+        raise ValueError(f"reach must be one number >= 1 or one per parameter set, got {reach!r}")
+    searches = [
+        _Search(lo=max(g / g_up, lo_b), hi=min(g * g_up * r, hi_b)) for g, r in zip(guesses, reaches, strict=True)
+    ]
+    t0 = time.perf_counter()
+    k = 0
+    while True:
+        todo = []
+        for j, sr in enumerate(searches):
+            b = None if sr.done else sr.next_depth(tol)
+            if b is None:
+                sr.done = True
+            else:
+                todo.append((j, b))
+        if not todo:
+            break
+        runs = [plist[j].replace(cut=plist[j].cut.replace(b0=b)) for j, b in todo]
+        results = simulate_passes(
+            [pols[j] for j, _ in todo], runs, segments=segments, segment_s=segment_s, window=window,
+            perturbation=perturbation, seed=seed,
+            env_kwargs=cfg, progress=progress,
+        )  # fmt: skip
+        for (j, b), res in zip(todo, results, strict=True):
+            searches[j].update(b, _is_clean(res, thr), res, g_up, lo_b, hi_b)
+        k += 1
+        if on_round is not None:
+            on_round(k, len(todo))
+    wall = time.perf_counter() - t0
+    return [
+        PassLimit(
+            b0=sr.lo,
+            b_chatter=sr.hi,
+            rpm=float(p.cut.rpm),
+            mrr=material_removal_rate(p, sr.lo, p.cut.rpm),
+            n_passes=sr.count,
+            wall_s=wall,
+            segments=segments if sr.lo_seen is None else len(sr.lo_seen.segment_starts),
+            at_limit=sr.lo_seen,
+        )
+        for p, sr in zip(plist, searches, strict=True)
+    ]
 
 
 def productivity_curve(

@@ -1,4 +1,4 @@
-"""The batched pass search (:func:`lathe_env.evaluation.pass_search.pass_limits`), policies side by side
+"""The batched pass search (:func:`lathe_env.evaluation.productivity.pass_limits`), policies side by side
 (:class:`lathe_env.evaluation.rollout.PolicyBatch`) and the machinist's benchmark
 (:mod:`lathe_env.evaluation.machinist`) on a short stretch of mid-span, where a pass costs a second."""
 
@@ -23,8 +23,7 @@ from lathe_env.evaluation.machinist import (
     machinist_score,
     mrr_gain,
 )
-from lathe_env.evaluation.pass_search import SearchPool, pass_limits
-from lathe_env.evaluation.productivity import _is_clean
+from lathe_env.evaluation.productivity import _is_clean, pass_limits
 from lathe_env.evaluation.rollout import PolicyBatch
 from lathe_env.workpiece import bar_at
 
@@ -77,23 +76,6 @@ def test_a_search_in_a_batch_is_the_search_alone() -> None:
     runs = [P.replace(cut=P.cut.replace(rpm=r)) for r in (1500.0, 2050.0, 2050.0)]
     both = pass_limits([PassivePolicy(), PassivePolicy(), Gain(0.5)], runs, [1.6e-4, 4.5e-4, 4.5e-4], **FAST)
     assert both[1].b0 == alone.b0 and both[1].b_chatter == alone.b_chatter and both[1].n_passes == alone.n_passes
-
-
-def test_a_search_that_joins_a_running_pool_is_the_search_alone() -> None:
-    """:class:`SearchPool`: a search added after two rounds of another (the machinist's later stages joining its
-    earlier ones) gives the same limit, bracket and pass count as alone; an open search has no result yet."""
-    alone = pass_limits(Gain(0.5), [P.replace(cut=P.cut.replace(rpm=2050.0))], 4.5e-4, **FAST)[0]
-    pool = SearchPool(**FAST)
-    first = pool.add(PassivePolicy(), [P.replace(cut=P.cut.replace(rpm=1500.0))], 1.6e-4)
-    assert pool.step() == 1 and pool.step() == 1
-    with pytest.raises(ValueError, match="still open"):
-        pool.result(first[0])
-    late = pool.add(Gain(0.5), [P.replace(cut=P.cut.replace(rpm=2050.0))], 4.5e-4)
-    while pool.step():
-        pass
-    assert pool.done(first + late)
-    got = pool.result(late[0])
-    assert (got.b0, got.b_chatter, got.n_passes) == (alone.b0, alone.b_chatter, alone.n_passes)
 
 
 class Scheduled(Gain):
