@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q $(TORCH)
-	$(BIN)/pip install -q -e ".[plot,sb3,bench,dev,docs]"
+	$(BIN)/pip install -q -e ".[plot,sb3,sbx,bench,dev,docs]"
 	touch $(STAMP)
 
 test: setup

@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from agents.sb3 import ALGOS, algo_class, normalize_kwargs
+from agents.sb3 import ALGOS, BACKENDS, algo_class, normalize_kwargs
 from lathe_env.atomic import atomic_output, atomic_write
 from lathe_env.envs.config import EnvConfig
 
@@ -432,15 +432,19 @@ def load_policy(
     residual_on = meta.get("residual_on") or "pid"
     if residual_on not in bases:
         raise ValueError(f"{meta_path}: residual_on must be one of {', '.join(bases)} or null, got {residual_on!r}")
+    backend = str(meta.get("backend") or "sb3")
+    if backend not in BACKENDS:
+        raise ValueError(f"{meta_path}: backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    table = BACKENDS[backend]
     algo = str(meta.get("algo", "")).lower()
-    if algo and algo not in ALGOS:
-        raise ValueError(f"{meta_path}: algo must be one of {sorted(ALGOS)}, got {algo!r}")
+    if algo and algo not in table:
+        raise ValueError(f"{meta_path}: algo of backend {backend} must be one of {sorted(table)}, got {algo!r}")
     if not algo:
         algo = next((a for a in sorted(ALGOS, key=len, reverse=True) if p.stem.lower().startswith(a + "_")), "")
     candidates = [algo] if algo else ["ppo", "sac", "td3"]
     errors = []
     for name in candidates:
-        cls = algo_class(name)
+        cls = algo_class(name, backend)
         try:
             model = cls.load(p, device="cpu")
         except Exception as exc:  # a file of another algorithm fails in many ways

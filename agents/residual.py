@@ -48,7 +48,9 @@ class ResidualController:
     base:
         One of :data:`BASES`: ``"pid"`` or ``"lqg"``.
     version:
-        Rig version (0 or 1): the base is that rig's tuned PID or LQG on its nominal machine.
+        Rig version (0, 1 or 2): the base is that rig's tuned PID or LQG on its nominal machine (on v2 the LQG
+        with the doubling Riccati solver and the sparse filter step, as the machinist's benchmark runs it: the
+        same designs to 1e-4, affordable for the thousands of conditions of a whole pass).
     """
 
     def __init__(self, residual_volts: float, base: str = "pid", version: int = 0) -> None:
@@ -59,7 +61,10 @@ class ResidualController:
         self.base = base
         self.residual_volts = float(residual_volts)
         params = default_params(version)
-        self.controller = cast(CascadePID | LQG, make_baseline(base, params=params))
+        if base == "lqg" and version == 2:
+            self.controller: CascadePID | LQG = LQG(params, solver="doubling", sparse=True)
+        else:
+            self.controller = cast(CascadePID | LQG, make_baseline(base, params=params))
         self.u_max = params.valve.u_max
         self.k = self.residual_volts / self.u_max
 

@@ -26,6 +26,7 @@ import importlib
 import inspect
 import json
 import math
+import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -62,8 +63,19 @@ ALGOS: dict[str, str] = {
     "a2c": "stable_baselines3:A2C",
     "recurrentppo": "sb3_contrib:RecurrentPPO",
 }
+#: The same algorithms in SBX (``sbx-rl``: the JAX port of SB3 by its authors, with SB3's API, callbacks, vector
+#: envs and replay buffers; the ``sbx`` extra), and two that only it has.
+SBX_ALGOS: dict[str, str] = {
+    "sac": "sbx:SAC",
+    "td3": "sbx:TD3",
+    "ppo": "sbx:PPO",
+    "tqc": "sbx:TQC",
+    "crossq": "sbx:CrossQ",
+}
+#: The training backends: ``sb3`` (torch) and ``sbx`` (JAX), each its algorithm table.
+BACKENDS: dict[str, dict[str, str]] = {"sb3": ALGOS, "sbx": SBX_ALGOS}
 #: Off-policy algorithms (their replay buffer is checkpointed with the model).
-OFF_POLICY = frozenset({"sac", "td3"})
+OFF_POLICY = frozenset({"sac", "td3", "tqc", "crossq"})
 #: Recurrent algorithms (their ``predict`` carries an LSTM state).
 RECURRENT = frozenset({"recurrentppo"})
 #: The folder of the rl-zoo3 hyperparameter files, ``agents/hyperparams/<algo>.yml`` (:func:`hyperparams_path`).
@@ -85,16 +97,27 @@ _SETUP_KEYS = frozenset(
 _SCHEDULED = ("learning_rate", "clip_range", "clip_range_vf")
 
 
-def algo_class(algo: str) -> Any:
-    """The SB3 class of ``algo`` (``ppo``, ``sac``, ``td3``, ``a2c``, ``recurrentppo``); ``ValueError`` otherwise."""
+def algo_class(algo: str, backend: str = "sb3") -> Any:
+    """The class of ``algo`` in ``backend`` (:data:`BACKENDS`: SB3's ``ppo``, ``sac``, ``td3``, ``a2c``,
+    ``recurrentppo``; SBX's ``sac``, ``td3``, ``ppo``, ``tqc``, ``crossq``); ``ValueError`` otherwise.
+
+    SBX's JAX runs on one CPU thread unless ``XLA_FLAGS`` says otherwise (set before JAX is first imported): its
+    networks are small, and the simulation needs the other core."""
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
+    table = BACKENDS[backend]
     key = algo.lower()
-    if key not in ALGOS:
-        raise ValueError(f"unknown algorithm {algo!r}; known: {', '.join(sorted(ALGOS))}")
-    module, name = ALGOS[key].split(":")
+    if key not in table:
+        raise ValueError(f"unknown algorithm {algo!r} for backend {backend}; known: {', '.join(sorted(table))}")
+    module, name = table[key].split(":")
+    if backend == "sbx":
+        os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1")
     try:
         return getattr(importlib.import_module(module), name)
     except ImportError as exc:
-        raise ValueError(f"algorithm {algo!r} needs the package {module!r} (pip install lathe_env[sb3])") from exc
+        extra, pkg = ("sbx", "sbx-rl") if backend == "sbx" else ("sb3", module)
+        raise ValueError(f"algorithm {algo!r} of backend {backend} needs the package {pkg!r} "
+                         f"(pip install 'lathe_env[{extra}]')") from exc  # fmt: skip
 
 
 @functools.cache
@@ -135,10 +158,12 @@ def hyperparams_path(algo: str, conf_file: str | Path | None = None) -> Path:
     return Path(conf_file) if conf_file is not None else HYPERPARAMS_DIR / f"{algo.lower()}.yml"
 
 
-def read_hyperparams(algo: str, env_id: str, conf_file: str | Path | None = None) -> dict[str, Any]:
+def read_hyperparams(
+    algo: str, env_id: str, conf_file: str | Path | None = None, backend: str = "sb3"
+) -> dict[str, Any]:
     """The YAML entry of ``env_id`` in ``conf_file`` (default ``agents/hyperparams/<algo>.yml``); a file that
     does not read or parse is a one-line ``ValueError`` naming it (and the line and column of a syntax error)."""
-    algo_class(algo)  # unknown algorithms are rejected before any file is read
+    algo_class(algo, backend)  # unknown algorithms are rejected before any file is read
     path = hyperparams_path(algo, conf_file)
     if not path.is_file():
         raise ValueError(f"hyperparameter file {str(path)!r} does not exist")
@@ -215,6 +240,8 @@ class Setup:
     rl-zoo3 does not know the key)"""
     residual_on: str = "pid"
     """the base controller of a residual policy: ``"pid"`` or ``"lqg"`` (:mod:`agents.residual`)"""
+    backend: str = "sb3"
+    """the library the algorithm is taken from (:data:`BACKENDS`)"""
 
 
 def normalize_kwargs(norm: Any, where: str) -> dict[str, Any] | None:
@@ -240,10 +267,12 @@ def normalize_kwargs(norm: Any, where: str) -> dict[str, Any] | None:
     return normalize
 
 
-def setup_from_hyperparams(algo: str, env_id: str, hp: dict[str, Any], source: str | None = None) -> Setup:
-    """Convert an rl-zoo3 entry into a :class:`Setup`; every key is checked against the algorithm's constructor
-    (:mod:`agents.hyperparam_checks`) and a bad value raises a one-line ``ValueError`` naming ``source`` (the
-    file of the entry, if there is one) and the key."""
+def setup_from_hyperparams(
+    algo: str, env_id: str, hp: dict[str, Any], source: str | None = None, backend: str = "sb3"
+) -> Setup:
+    """Convert an rl-zoo3 entry into a :class:`Setup`; every key is checked against the constructor of the
+    algorithm in ``backend`` (:mod:`agents.hyperparam_checks`) and a bad value raises a one-line ``ValueError``
+    naming ``source`` (the file of the entry, if there is one) and the key."""
     where = f"{source}: entry {env_id!r}" if source is not None else f"hyperparameters of {algo} on {env_id}"
     algo_kwargs: dict[str, Any] = {}
     for key, value in hp.items():
@@ -267,7 +296,7 @@ def setup_from_hyperparams(algo: str, env_id: str, hp: dict[str, Any], source: s
             raise ValueError(f"{where}: {key!r} is not supported by train.py (use env_kwargs)")
         else:
             algo_kwargs[key] = value
-    cls = algo_class(algo)
+    cls = algo_class(algo, backend)
     algo_kwargs = check_algo_kwargs(cls, algo_kwargs, where)
     if "noise_type" in hp:
         if not isinstance(hp["noise_type"], str):
@@ -311,6 +340,7 @@ def setup_from_hyperparams(algo: str, env_id: str, hp: dict[str, Any], source: s
         hyperparams=json.loads(json.dumps(hp, default=str)),  # the record; action_noise is rebuilt from it
         residual_volts=residual,
         residual_on=str(residual_on),
+        backend=backend,
     )
 
 

@@ -7,7 +7,7 @@ import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
-from agents.sb3 import ALGOS, algo_class
+from agents.sb3 import ALGOS, BACKENDS, SBX_ALGOS, algo_class
 
 __all__ = ["TrainConfig", "TrainResult", "run_name", "validate"]
 
@@ -17,8 +17,10 @@ class TrainConfig:
     """Train an SB3 agent (PPO, SAC, TD3, RecurrentPPO) on a lathe_env environment, with TensorBoard logs,
     held-out evaluations, atomic checkpoints and --resume."""
 
-    algo: str = dataclasses.field(default="sac", metadata={"choices": tuple(ALGOS)})
-    """algorithm: ppo, sac, td3, a2c or recurrentppo (sb3-contrib)"""
+    algo: str = dataclasses.field(default="sac", metadata={"choices": tuple(dict.fromkeys([*ALGOS, *SBX_ALGOS]))})
+    """algorithm: ppo, sac, td3, a2c or recurrentppo (sb3-contrib); with --backend sbx: sac, td3, ppo, tqc, crossq"""
+    backend: str = dataclasses.field(default="sb3", metadata={"choices": tuple(BACKENDS)})
+    """the library of the algorithm: sb3 (Stable-Baselines3, torch) or sbx (SBX, its JAX port: the sbx extra)"""
     env: str = "lathe_env/TurningRandom-v0"
     """environment id (its entry in the hyperparameter file is used)"""
     timesteps: int | None = None
@@ -48,6 +50,10 @@ class TrainConfig:
     """also copy the model (.zip, .json) and the learning curve (_curve.png) into this folder, e.g. models"""
     ship: str = dataclasses.field(default="final", metadata={"choices": ("final", "best")})
     """the model --save-to copies: the final one, or the best by the model-selection score (best/ in the run)"""
+    selection: str = dataclasses.field(default="rms", metadata={"choices": ("rms", "machinist")})
+    """the model-selection score of the held-out evaluations: rms (the held-out RMS, chatter penalised) or
+    machinist (also the mean pass-limit removal rate on a selection set of plants, coil current and surface as
+    constraints: agents.pass_selection; v2 envs; about a minute an evaluation)"""
     torch_threads: int = 1
     """torch CPU threads (1: the small networks gain nothing from more, and the envs keep the other core)"""
     verbose: int = 0
@@ -75,7 +81,7 @@ def run_name(algo: str, env_id: str, seed: int) -> str:
 
 def validate(cfg: TrainConfig) -> None:
     """The options that need no file: the algorithm, the env id, counts and frequencies."""
-    algo_class(cfg.algo)  # unknown algorithms fail here, before anything runs
+    algo_class(cfg.algo, cfg.backend)  # unknown algorithms (and a backend not installed) fail here, before anything
     import gymnasium as gym
 
     import lathe_env  # noqa: F401  (registers the ids)
@@ -91,5 +97,7 @@ def validate(cfg: TrainConfig) -> None:
     for name in ("eval_freq", "checkpoint_freq"):
         if getattr(cfg, name) < 0:
             raise ValueError(f"{name} must be >= 0, got {getattr(cfg, name)}")
+    if cfg.selection not in ("rms", "machinist"):
+        raise ValueError(f"selection must be 'rms' or 'machinist', got {cfg.selection!r}")
     if cfg.torch_threads < 1:
         raise ValueError(f"torch_threads must be >= 1, got {cfg.torch_threads}")

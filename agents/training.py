@@ -91,6 +91,8 @@ __all__ = [
 #: Score penalty per run with chatter [um], so that a policy that chatters never scores better than one that does
 #: not.
 CHATTER_PENALTY_UM = 100.0
+#: Score penalty of a machinist's selection that breaks a constraint [cm^3/min], more than any removal rate here.
+CONSTRAINT_PENALTY = 1000.0
 
 
 # -------------------------------------------------------------------------------------------------- callbacks
@@ -121,6 +123,7 @@ def _callbacks() -> tuple[Any, Any]:
             self.history = history
             self.on_eval = on_eval
             self.config = config
+            self.selection = (config or {}).get("train_config", {}).get("selection", "rms")
             # a resumed run's best so far (its best/ model was saved then)
             self.best = min((h["score"] for h in history), default=math.inf)
             self._next: float = 0
@@ -137,11 +140,12 @@ def _callbacks() -> tuple[Any, Any]:
             return True
 
         def evaluate_now(self) -> dict[str, float]:
-            row = held_out_score(self.model, self.env_kwargs, self.algo, *self.residual)
+            row = held_out_score(self.model, self.env_kwargs, self.algo, *self.residual, selection=self.selection)
             row["step"] = float(self.num_timesteps)
             self.history.append(row)
-            for key in ("rms_um", "no_chatter", "score", "u_rms_V"):
-                self.logger.record(f"eval/{key}", row[key])
+            for key in row:
+                if key != "step":
+                    self.logger.record(f"eval/{key}", row[key])
             self.logger.dump(self.num_timesteps)
             write_evaluations(self.run_dir / "evaluations.csv", self.history)
             if self.config is not None and row["score"] < self.best:
@@ -189,31 +193,45 @@ def _callbacks() -> tuple[Any, Any]:
 
 
 def held_out_score(
-    model: Any, env_kwargs: dict[str, Any], algo: str, residual_volts: float | None = None, residual_on: str = "pid"
+    model: Any,
+    env_kwargs: dict[str, Any],
+    algo: str,
+    residual_volts: float | None = None,
+    residual_on: str = "pid",
+    selection: str = "rms",
 ) -> dict[str, float]:
     """Deterministic evaluation of ``model`` (with its env's current normaliser) on :data:`HELD_OUT`, on the
-    rig its env runs (``env_kwargs`` are the env's full options, the id's registered ones included)."""
+    rig its env runs (``env_kwargs`` are the env's full options, the id's registered ones included).
+    ``selection="machinist"``: also the machinist's selection score (:mod:`agents.pass_selection`), which then
+    sets ``score``: minus the mean removal rate [cm^3/min], plus :data:`CONSTRAINT_PENALTY` when a constraint
+    is broken (so that a model that keeps them always ranks first)."""
     policy = SB3Policy(
         model, normalization_stats(model.get_env()), env_kwargs, "eval", algo, residual_volts, residual_on
     )
     s = evaluate(policy, held_out(policy.env_config.version), env_kwargs=env_kwargs).summary()
     chatter = (1.0 - s["no_chatter_frac"]) * s["n_runs"]
     score = (s["rms_um_mean"] * s["n_runs"] + CHATTER_PENALTY_UM * chatter) / s["n_runs"]
-    return {
-        "rms_um": s["rms_um_mean"],
-        "no_chatter": s["no_chatter_frac"],
-        "u_rms_V": s["u_rms_V_mean"],
-        "score": score,
-    }
+    row = {"rms_um": s["rms_um_mean"], "no_chatter": s["no_chatter_frac"], "u_rms_V": s["u_rms_V_mean"], "score": score}
+    if selection == "machinist":
+        from agents.pass_selection import pass_selection_score
+        from lathe_env.params import default_params
+
+        sel = pass_selection_score(policy, default_params(policy.env_config.version))
+        row.update(sel.row())
+        row["score"] = -sel.mrr + (0.0 if sel.feasible else CONSTRAINT_PENALTY)
+    return row
 
 
 def write_evaluations(path: Path, rows: list[dict[str, float]]) -> None:
-    """``evaluations.csv``: one row per evaluation (step, rms_um, no_chatter, u_rms_V, score)."""
+    """``evaluations.csv``: one row per evaluation (step, rms_um, no_chatter, u_rms_V, score, and with the
+    machinist's selection mrr, i_rms_mA, roundness_ratio, feasible)."""
     buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=["step", "rms_um", "no_chatter", "u_rms_V", "score"], lineterminator="\n")
+    fields = ["step", "rms_um", "no_chatter", "u_rms_V", "score"]
+    fields += [k for k in dict.fromkeys(k for r in rows for k in r) if k not in fields]
+    w = csv.DictWriter(buf, fieldnames=fields, lineterminator="\n")
     w.writeheader()
     for r in rows:
-        w.writerow({k: r[k] for k in w.fieldnames})
+        w.writerow({k: r.get(k, "") for k in w.fieldnames})  # a resumed run's rows may lack a later column
     text = buf.getvalue()
     atomic_write(path, text)
 
@@ -223,7 +241,7 @@ def read_evaluations(path: Path) -> list[dict[str, float]]:
     if not path.is_file():
         return []
     with path.open() as fh:
-        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
+        return [{k: float(v) if v != "" else math.nan for k, v in row.items()} for row in csv.DictReader(fh)]
 
 
 # ------------------------------------------------------------------------------------------------------ train
@@ -231,8 +249,8 @@ def resolve_setup(cfg: TrainConfig) -> Setup:
     """The hyperparameter entry of ``cfg.algo`` on ``cfg.env`` with the config's overrides applied, every key
     checked against the algorithm (:mod:`agents.hyperparam_checks`)."""
     path = hyperparams_path(cfg.algo, cfg.conf_file)
-    hp = read_hyperparams(cfg.algo, cfg.env, path)
-    setup = setup_from_hyperparams(cfg.algo, cfg.env, hp, source=str(path))
+    hp = read_hyperparams(cfg.algo, cfg.env, path, cfg.backend)
+    setup = setup_from_hyperparams(cfg.algo, cfg.env, hp, source=str(path), backend=cfg.backend)
     if cfg.n_envs is not None:
         setup.n_envs = cfg.n_envs
     if cfg.timesteps is not None:
@@ -249,6 +267,9 @@ def _checked_setup(cfg: TrainConfig, setup: Setup | None) -> Setup:
     setup = resolve_setup(cfg) if setup is None else setup
     check_budget(setup.n_timesteps, cfg.force, "--timesteps" if cfg.timesteps is not None else f"{path}: n_timesteps")
     check_env_options(cfg.env, setup.env_kwargs, f"{path}: entry {cfg.env!r}")
+    version = env_config_for(cfg.env, setup.env_kwargs).version
+    if cfg.selection == "machinist" and version != 2:
+        raise ValueError(f"--selection machinist scores passes of v2's cutting process; {cfg.env} runs rig v{version}")
     if cfg.save_to:
         check_writable_folder(Path(cfg.save_to), "--save-to")
     return setup
@@ -270,7 +291,7 @@ def _new_model(cfg: TrainConfig, setup: Setup, run_dir: Path) -> tuple[Any, Any]
         cfg.env, setup.n_envs, cfg.seed, setup.env_kwargs, setup.normalize, setup.residual_volts, setup.residual_on
     )
     try:
-        model = algo_class(cfg.algo)(
+        model = algo_class(cfg.algo, cfg.backend)(
             setup.policy,
             venv,
             seed=cfg.seed,
@@ -339,7 +360,7 @@ def _run(
     checkpoint's for a resume (its env closed by ``stack``)."""
     from stable_baselines3.common.vec_env import VecNormalize
 
-    cls = algo_class(cfg.algo)
+    cls = algo_class(cfg.algo, cfg.backend)
     algo = cfg.algo.lower()
     name = run_dir.name
     model_path = run_dir / f"{name}.zip"
@@ -396,6 +417,7 @@ def _run(
         venv, model = fresh
     config = {
         "algo": algo,
+        "backend": cfg.backend,
         "env_id": cfg.env,
         "env_kwargs": setup.env_kwargs,
         "env_config": env_config_for(cfg.env, setup.env_kwargs).to_dict(),

@@ -62,3 +62,21 @@ lathe_env/Turning-v1:
   <<: *sac_random_v1
   n_timesteps: !!float 1e5
   env_kwargs: *sac_env_v1  # the fixed condition of Turning-v1: nothing drawn
+
+# The cutting process as it is (v2: force noise, Kienzle law, hardness along the bar) over plants the practical
+# baselines do not know (TurningRobust-v2 draws the material, the dampings, the valve, the supports and the latency:
+# lathe_env.envs.plant_spread.ROBUST_V2), over the machinist's whole speed range and up to 3 x the local passive
+# limit, with the programmed speed, width of cut and tool position observed (what the CNC knows; the scheduled
+# LQG is given the same). Otherwise the v1 entry's settings (not swept on v2). Model selection by the machinist's
+# score (agents/pass_selection.py):
+#   python train.py train --algo sac --env lathe_env/TurningRobust-v2 --selection machinist --ship best
+lathe_env/TurningRobust-v2: &sac_robust_v2
+  <<: *sac_random_v1
+  n_timesteps: !!float 2e5
+  env_kwargs:
+    <<: *sac_env_v1
+    observe_condition: true
+    randomize: {rpm_range: [1000.0, 2500.0], b_ratio_range: [0.5, 3.0], modal_spread: 0.1,
+                null_bias_range: [-0.02, 0.02], position_range: [0.05, 0.95],
+                plant: {kc: [0.9, 1.1], bar_zeta: [0.7, 1.5], holder_damping: [0.7, 1.5], valve_omega: [0.85, 1.15],
+                        valve_play: [0.5, 1.5], supports: [clamped-pinned, clamped-clamped], latency_steps: [1, 2]}}

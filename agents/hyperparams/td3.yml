@@ -40,3 +40,15 @@ lathe_env/Turning-v1:
   <<: *td3_random_v1
   n_timesteps: !!float 1e5
   env_kwargs: *td3_env_v1  # the fixed condition of Turning-v1: nothing drawn
+
+# v2 over the plants the practical baselines do not know: as sac.yml's TurningRobust-v2 entry (its comment says
+# why), with this file's v1 settings (not swept on v2).
+lathe_env/TurningRobust-v2:
+  <<: *td3_random_v1
+  env_kwargs:
+    <<: *td3_env_v1
+    observe_condition: true
+    randomize: {rpm_range: [1000.0, 2500.0], b_ratio_range: [0.5, 3.0], modal_spread: 0.1,
+                null_bias_range: [-0.02, 0.02], position_range: [0.05, 0.95],
+                plant: {kc: [0.9, 1.1], bar_zeta: [0.7, 1.5], holder_damping: [0.7, 1.5], valve_omega: [0.85, 1.15],
+                        valve_play: [0.5, 1.5], supports: [clamped-pinned, clamped-clamped], latency_steps: [1, 2]}}

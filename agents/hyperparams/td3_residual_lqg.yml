@@ -38,3 +38,37 @@ lathe_env/TurningRandom-v1:
   noise_type: normal
   noise_std: 0.251
   policy_kwargs: "dict(net_arch=[64, 64])"
+
+# v2 over the plants the practical LQG does not know (TurningRobust-v2's ROBUST_V2: the LQG under the residual is
+# designed on the nominal model, so this is the residual on the practical baseline), the condition observed, as
+# sac.yml's TurningRobust-v2 entry; otherwise the v1 entry's settings (not swept on v2):
+#   python train.py train --algo td3 --env lathe_env/TurningRobust-v2 --conf-file
+#   agents/hyperparams/td3_residual_lqg.yml --selection machinist --ship best
+lathe_env/TurningRobust-v2:
+  n_envs: 4
+  n_timesteps: !!float 2e5
+  policy: MlpPolicy
+  residual_volts: 0.0727
+  residual_on: lqg
+  normalize: "dict(norm_obs=True, norm_reward=True, clip_reward=10.0)"
+  env_kwargs:
+    history: 16
+    start: entry
+    reward: log
+    effort_weight: 0.00358
+    log_floor: 1.0e-8
+    observe_condition: true
+    randomize: {rpm_range: [1000.0, 2500.0], b_ratio_range: [0.5, 3.0], modal_spread: 0.1,
+                null_bias_range: [-0.02, 0.02], position_range: [0.05, 0.95],
+                plant: {kc: [0.9, 1.1], bar_zeta: [0.7, 1.5], holder_damping: [0.7, 1.5], valve_omega: [0.85, 1.15],
+                        valve_play: [0.5, 1.5], supports: [clamped-pinned, clamped-clamped], latency_steps: [1, 2]}}
+  learning_rate: !!float 3.56e-5
+  buffer_size: 300000
+  batch_size: 256
+  gamma: 0.99
+  train_freq: 1
+  gradient_steps: 1
+  learning_starts: 4000
+  noise_type: normal
+  noise_std: 0.251
+  policy_kwargs: "dict(net_arch=[64, 64])"

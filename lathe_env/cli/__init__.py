@@ -74,7 +74,7 @@ from lathe_env.cli import (
     tune_pid,
     valve_sweep,
 )
-from lathe_env.cli.common import OPTIONAL_PACKAGES, CLIError, add_dataclass_arguments, extra_error
+from lathe_env.cli.common import OPTIONAL_PACKAGES, CLIError, add_dataclass_arguments, extra_error, limit_blas_threads
 
 __all__ = ["COMMANDS", "CLIError", "build_parser", "main"]
 
@@ -125,6 +125,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     cls, run = COMMANDS[ns.command]
     cfg = cls(**{f.name: getattr(ns, f.name) for f in dataclasses.fields(cls)})
     try:
+        limit_blas_threads()
         return run(cfg, args)
     except CLIError as exc:
         print(f"python train.py {ns.command}: error: {exc}", file=sys.stderr)

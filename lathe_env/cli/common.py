@@ -302,6 +302,26 @@ def load_attr(spec: str, env_config: EnvConfig | None, version: int = 0) -> Load
     return LoadedPolicy(attr, obj, f"`{spec}` (your own policy)", cfg.to_kwargs())
 
 
+def limit_blas_threads() -> int:
+    """Run numpy's BLAS and LAPACK on one thread for the command (``$OPENBLAS_NUM_THREADS`` or
+    ``$OMP_NUM_THREADS`` when set; :mod:`threadpoolctl`); returns the number. The package's matrices are small
+    (the LQG's designs: 139 states), so BLAS's threads gain nothing and fight numba's for the cores: on 2 cores,
+    40 LQG designs with the Schur solver took 6.5 s on OpenBLAS's default of 2 threads against 3.0 s on one, and
+    12 passes of the machinist's benchmark 21.7 and 26.6 s against 21.0 and 18.1 s (alternating, in one process);
+    the numbers are the same either way. A bad value is a :class:`CLIError`."""
+    raw = os.environ.get("OPENBLAS_NUM_THREADS") or os.environ.get("OMP_NUM_THREADS") or "1"
+    try:
+        n = int(raw)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise CLIError(f"OPENBLAS_NUM_THREADS (or OMP_NUM_THREADS) = {raw!r}: expected a whole number >= 1")
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=n, user_api="blas")
+    return n
+
+
 #: The environment variable that sets torch's threads while a command scores a model (:func:`set_torch_threads`).
 TORCH_THREADS_ENV = "LATHE_ENV_TORCH_THREADS"
 

@@ -76,7 +76,9 @@ def entries(p: TurningParams) -> list[Entry]:
 
     return [
         Entry("passive", "passive", lambda _q: passive),
-        Entry("pid", "practical", lambda _q: pid),
+        # the PID's analytic whole-bar limit is 1.0-1.9 x the passive holder's over 1000-2500 rpm (machinist.md's
+        # curve table), so a bracket reaching 2.4 x holds it (the LQG's, 1.9-4 x, needs the default)
+        Entry("pid", "practical", lambda _q: pid, reach=2.0),
         Entry("lqg", "practical", lambda _q: lqg),
         Entry("lqg oracle", "oracle", oracle, nominal_as="lqg"),
     ]

@@ -101,12 +101,20 @@ class Entry:
     model, or ``"oracle"``: designed on the plant it runs on) and ``make(plant)``, the policy for a plant
     (a practical policy returns the same object for every plant). ``nominal_as``: the name of an entry that is
     the same controller on the nominal plant (an oracle designed on it is the practical design there), whose
-    nominal results it takes instead of simulating them again."""
+    nominal results it takes instead of simulating them again. ``reach``: how far above the passive holder's
+    analytic limit its first bracket on the nominal plant reaches (x 1.2; default 1 for the passive holder,
+    :data:`ACTIVE_REACH` for the others): a bracket too short costs passes (the search walks), never the result."""
 
     name: str
     kind: str
     make: Callable[[TurningParams], Policy]
     nominal_as: str = ""
+    reach: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.reach is not None and not (isinstance(self.reach, int | float) and math.isfinite(self.reach)
+                                           and self.reach >= 1.0):  # fmt: skip
+            raise ValueError(f"Entry {self.name!r}: reach must be a number >= 1, got {self.reach!r}")
 
 
 @dataclass(frozen=True)
@@ -208,8 +216,10 @@ class MachinistResult:
 #: whole-bar limits of the PID and the scheduled LQG are 1-4 x the passive one over the speed grid (v1's bar map),
 #: so one bracket holds them and no search walks.
 ACTIVE_REACH = 4.0
-#: The first bracket on a held-out plant: ``[0.67, 1.44] x`` the holder's nominal limit at that speed (the plants
-#: lower the limit more often than they raise it); beside the best speed the same, times the best limit.
+#: The first bracket of an active holder on a held-out plant: ``[0.67, 1.44] x`` its nominal limit at that speed
+#: times the ratio of the passive holder's analytic whole-bar limits on that plant and on the nominal one (the
+#: plants lower the limit more often than they raise it); beside the best speed the same, times the best limit.
+#: The passive holder's is its analytic whole-bar limit on that plant, as on the nominal plant.
 HELD_OUT_GUESS, HELD_OUT_REACH = 0.8, 1.5
 
 
@@ -289,7 +299,7 @@ def machinist_score(
         raise ValueError("machinist_score: an entry's nominal_as must name another entry without one")
     searched = [e for e in entries if e.name not in twins]
     conds = [(e.name, r) for e in searched for r in grids[e.name]]
-    reach = {e.name: 1.0 if e.kind == "passive" else ACTIVE_REACH for e in entries}
+    reach = {e.name: e.reach or (1.0 if e.kind == "passive" else ACTIVE_REACH) for e in entries}
     got = _search([(nominal[n], p, r, guess(r), reach[n]) for n, r in conds], cfg, on_round)
     curves: dict[str, list[PassLimit]] = {e.name: [] for e in entries}
     for (n, _), lim in zip(conds, got, strict=True):
@@ -304,9 +314,11 @@ def machinist_score(
                 if lo <= r <= hi and round(r, 6) not in done:
                     conds.append((e.name, r))
                     gs.append(max(best.b0, 2e-6))
-        # a lobe's flank falls fast beside its peak: the held-out bracket, below the best limit
+        # a lobe's flank falls fast beside its peak: the held-out bracket, below the best limit (the passive
+        # holder's own analytic limit, as on the coarse grid)
         got = _search(
-            [(nominal[n], p, r, HELD_OUT_GUESS * g, HELD_OUT_REACH) for (n, r), g in zip(conds, gs, strict=True)],
+            [(nominal[n], p, r, guess(r), 1.0) if n == passive_name else
+             (nominal[n], p, r, HELD_OUT_GUESS * g, HELD_OUT_REACH) for (n, r), g in zip(conds, gs, strict=True)],
             cfg, on_round,
         )  # fmt: skip
         for (n, _), lim in zip(conds, got, strict=True):
@@ -335,15 +347,27 @@ def machinist_score(
     jobs: list[tuple[str, str, float]] = [(passive_name, n, r) for n in plants for r in needed]
     jobs += [(e.name, n, scores[e.name].chosen_rpm) for e in entries[1:] for n in plants]
     kinds = {e.name: e for e in entries}
+    # the passive holder's analytic whole-bar limit on each plant (the lobes move with the plant: pinned-pinned
+    # halves it), its first bracket there as on the nominal plant; an active holder's is its nominal limit moved
+    # by as much as the passive holder's analytic one moves (the plant's change of the bar's compliance)
+    xs = np.linspace(x0, x1, 41)
+    held_analytic = {n: lobes_along_bar(q, xs, needed).whole_bar for n, q in plants.items()}
+    nominal_analytic = lobes_along_bar(p, xs, needed).whole_bar
 
     def policy_on(name: str, plant: str) -> Policy:
         e = kinds[name]
         return e.make(plants[plant]) if e.kind == "oracle" else nominal[name]
 
+    def first_bracket(name: str, plant: str, r: float) -> tuple[float, float]:
+        here = float(held_analytic[plant][needed.index(r)])
+        if name == passive_name:
+            return max(here, 1e-5), 1.0
+        moved = here / float(nominal_analytic[needed.index(r)])
+        return min(max(HELD_OUT_GUESS * moved * scores[name].at(r).b0, 1e-5), 4e-3), HELD_OUT_REACH
+
     got = _search(
-        [(policy_on(name, n), plants[n], r, HELD_OUT_GUESS * max(scores[name].at(r).b0, 1e-5), HELD_OUT_REACH)
-         for name, n, r in jobs], cfg, on_round,
-    )  # fmt: skip
+        [(policy_on(name, n), plants[n], r, *first_bracket(name, n, r)) for name, n, r in jobs], cfg, on_round
+    )
     for (name, n, r), lim in zip(jobs, got, strict=True):
         if name == passive_name:
             passive_at[(n, r)] = lim

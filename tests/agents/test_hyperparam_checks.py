@@ -148,3 +148,22 @@ def test_a_file_that_is_not_text_is_one_line(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match=r"binary\.yml") as info:
         read_hyperparams("ppo", ENV, path)
     assert len(str(info.value).splitlines()) == 1
+
+
+def test_an_algorithm_is_looked_up_in_its_backend() -> None:
+    """SB3 and SBX (its JAX port) are both backends: an algorithm only one has, or an unknown backend, is one line
+    naming what exists; an SBX algorithm without sbx-rl installed names the extra to install."""
+    from agents.sb3 import algo_class
+
+    assert algo_class("sac").__module__.startswith("stable_baselines3")
+    with pytest.raises(ValueError, match="unknown algorithm 'tqc' for backend sb3; known: a2c, ppo"):
+        algo_class("tqc")
+    with pytest.raises(ValueError, match="unknown backend 'jax'; known: sb3, sbx"):
+        algo_class("sac", "jax")
+    try:
+        import sbx  # noqa: F401
+    except ImportError:
+        with pytest.raises(ValueError, match=r"needs the package 'sbx-rl' \(pip install 'lathe_env\[sbx\]'\)"):
+            algo_class("tqc", "sbx")
+    else:
+        assert algo_class("tqc", "sbx").__name__ == "TQC"

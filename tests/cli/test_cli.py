@@ -233,7 +233,9 @@ def test_choices_are_shown_in_help(capsys: pytest.CaptureFixture[str]) -> None:
     from lathe_env.cli import build_parser
 
     cases = (
-        (["train", "--help"], "{ppo,sac,td3,a2c,recurrentppo}"),
+        (["train", "--help"], "{ppo,sac,td3,a2c,recurrentppo,tqc,crossq}"),
+        (["train", "--help"], "{sb3,sbx}"),
+        (["train", "--help"], "{rms,machinist}"),
         (["sweep", "--help"], "{sac,td3,ppo,recurrentppo,pid}"),
         (["tune-pid", "--help"], "{optuna,de}"),
     )
@@ -339,6 +341,28 @@ def test_scoring_a_model_runs_torch_on_one_thread_unless_told(monkeypatch: pytes
             set_torch_threads()
     finally:
         torch.set_num_threads(before)
+
+
+def test_a_command_runs_blas_on_one_thread_unless_told(monkeypatch: pytest.MonkeyPatch) -> None:
+    """numpy's BLAS threads fight numba's for the cores: every command sets one, or what OPENBLAS_NUM_THREADS
+    (else OMP_NUM_THREADS) says, read back from the BLAS library itself; a bad value is one line naming it."""
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    from lathe_env.cli.common import CLIError, limit_blas_threads
+
+    def blas_threads() -> set[int]:
+        return {i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"}
+
+    with threadpool_limits(limits=None):  # restores the threads this process had
+        monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+        monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+        threadpool_limits(limits=2, user_api="blas")
+        assert limit_blas_threads() == 1 and blas_threads() == {1}
+        monkeypatch.setenv("OMP_NUM_THREADS", "2")
+        assert limit_blas_threads() == 2 and blas_threads() == {2}
+        monkeypatch.setenv("OPENBLAS_NUM_THREADS", "0")
+        with pytest.raises(CLIError, match="OPENBLAS_NUM_THREADS"):
+            limit_blas_threads()
 
 
 def test_your_own_policy_may_say_what_it_observes(

@@ -120,3 +120,14 @@ def test_a_mapping_spread_from_a_yaml_file() -> None:
         RandomConditions(plant={"kc11": [0.9, 1.1]})
     with pytest.raises(ValueError, match="needs a tool position"):
         RandomConditions(plant={"supports": ["clamped-clamped"]}).draw(default_params(2), np.random.default_rng(0))
+
+
+@pytest.mark.parametrize("conf", ["sac", "td3", "td3_residual_lqg"])
+def test_the_robust_hyperparameters_draw_the_registered_spread(conf: str) -> None:
+    """The training entries of ``lathe_env/TurningRobust-v2`` replace the id's draw (wider speeds and depths,
+    the condition observed) but must draw the same plants as the id: the spread the held-out plants lie outside."""
+    from agents.sb3 import HYPERPARAMS_DIR, read_hyperparams
+
+    hp = read_hyperparams(conf.split("_")[0], "lathe_env/TurningRobust-v2", HYPERPARAMS_DIR / f"{conf}.yml")
+    assert PlantSpread.of(hp["env_kwargs"]["randomize"]["plant"]) == ROBUST_V2
+    assert hp["env_kwargs"]["observe_condition"] is True

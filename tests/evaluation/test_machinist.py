@@ -179,19 +179,27 @@ def test_machinist_score_on_a_stretch() -> None:
     the lobe speed; every chosen speed was simulated; the do-no-harm list holds exactly the plants where the
     policy's pass at the passive clean limit chatters), and the surface at the common depth is that of a cut."""
     gain = Gain(0.3)
-    cfg = MachinistConfig(speeds=(1500.0, 2050.0), refine=(50.0,), plants=("kc1.1 +20 %",), segments=6,
+    cfg = MachinistConfig(speeds=(1500.0, 2050.0), refine=(50.0,), plants=("pinned-pinned",), segments=6,
                           lobe_step=25.0)  # fmt: skip
     res = machinist_score([Entry("passive", "passive", lambda _q: PassivePolicy()),
                            Entry("gain", "practical", lambda _q: gain)], P, cfg)  # fmt: skip
     assert set(res.scores) == {"passive", "gain", "speed selection"}
     sel, pas, act = res.scores["speed selection"], res.scores["passive"], res.scores["gain"]
     assert sel.best is pas.at(res.lobe_rpm)
-    assert sel.held_out["kc1.1 +20 %"] is res.passive_at[("kc1.1 +20 %", res.lobe_rpm)]
+    assert sel.held_out["pinned-pinned"] is res.passive_at[("pinned-pinned", res.lobe_rpm)]
     assert act.chosen_rpm == act.best.rpm and len(act.curve) >= 3  # two speeds and at least one refinement
-    # harder material: every limit lower than on the nominal plant
-    assert res.passive_at[("kc1.1 +20 %", res.lobe_rpm)].b0 < pas.at(res.lobe_rpm).b0
-    assert act.held_out["kc1.1 +20 %"].b0 < act.best.b0
-    assert mrr_gain(sel, sel) == 0.0 and held_out_mrr(sel) == sel.held_out["kc1.1 +20 %"].mrr
+    # the bar between centres: every limit lower than on the nominal plant
+    assert res.passive_at[("pinned-pinned", res.lobe_rpm)].b0 < pas.at(res.lobe_rpm).b0
+    assert act.held_out["pinned-pinned"].b0 < act.best.b0
+    assert mrr_gain(sel, sel) == 0.0 and held_out_mrr(sel) == sel.held_out["pinned-pinned"].mrr
+    # the passive holder's first bracket on the plant is its analytic limit there (pinned-pinned about halves the
+    # nominal one): no walk, 5 bisections and at most 2 checks of an assumed end, and the limit found is the
+    # analytic one to the tolerance and the segments' bias
+    q = held_out_plants(P)["pinned-pinned"]
+    for (plant, rpm), lim in res.passive_at.items():
+        if plant == "pinned-pinned":
+            assert lim.n_passes <= 7
+            assert lim.b0 == pytest.approx(float(_analytic(q, [rpm])[0]), rel=0.05)
     for name in ("passive", "gain"):
         c = res.scores[name].common
         assert c is not None and c.surface is not None
@@ -201,6 +209,8 @@ def test_machinist_score_on_a_stretch() -> None:
     assert res.scores["passive"].common is not None and res.scores["passive"].common.i_rms == 0.0
     with pytest.raises(ValueError, match="first entry must be the passive"):
         machinist_score([Entry("gain", "practical", lambda _q: gain)], P, cfg)
+    with pytest.raises(ValueError, match="reach must be a number >= 1"):
+        Entry("gain", "practical", lambda _q: gain, reach=0.5)
     with pytest.raises(ValueError, match="unknown held-out"):
         machinist_score([Entry("passive", "passive", lambda _q: PassivePolicy())], P,
                         MachinistConfig(speeds=(1500.0,), plants=("steel",)))  # fmt: skip
