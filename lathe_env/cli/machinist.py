@@ -56,6 +56,8 @@ class MachinistArgs:
     """rig version: 2 the cutting process as it is (the score's rig), 1 the realistic rig without it"""
     progress: bool | None = None
     """a progress bar of the batches of passes on stderr (default: when stderr is a terminal)"""
+    workers: int = 2
+    """processes the searches of each stage are dealt to (the same results; 1: all in this one)"""
 
 
 def entries(p: TurningParams) -> list[Entry]:
@@ -327,7 +329,9 @@ def run(cfg: MachinistArgs, argv: Sequence[str]) -> int:
     from lathe_env.figures.machinist import plot_mrr_speed
 
     p = default_params(cfg.version)
-    mcfg = MachinistConfig.quick(p) if cfg.quick else MachinistConfig.full(p)
+    if isinstance(cfg.workers, bool) or not isinstance(cfg.workers, int) or cfg.workers < 1:
+        raise CLIError(f"--workers must be a whole number >= 1, got {cfg.workers!r}")
+    mcfg = dataclasses.replace(MachinistConfig.quick(p) if cfg.quick else MachinistConfig.full(p), workers=cfg.workers)
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()

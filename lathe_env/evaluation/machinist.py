@@ -41,7 +41,8 @@ import numpy as np
 from lathe_env.analysis.along_bar import lobes_along_bar
 from lathe_env.envs.plant_spread import scale_material
 from lathe_env.evaluation.bar_pass import PassResult, simulate_passes
-from lathe_env.evaluation.productivity import PassLimit, _is_clean, pass_limits
+from lathe_env.evaluation.parallel_search import pass_limits_parallel
+from lathe_env.evaluation.productivity import PassLimit, _is_clean
 from lathe_env.evaluation.rollout import Policy
 from lathe_env.params import TurningParams
 
@@ -141,6 +142,9 @@ class MachinistConfig:
     chatter_um: float = CHATTER_UM
     common_fraction: float = 0.8
     seed: int = 0
+    #: processes the searches of a stage are dealt to (:mod:`lathe_env.evaluation.parallel_search`: the same
+    #: results; 1: all in this process)
+    workers: int = 2
 
     def __post_init__(self) -> None:
         grid = np.asarray(self.speeds, dtype=float)
@@ -158,6 +162,8 @@ class MachinistConfig:
             raise ValueError(f"MachinistConfig.segment_s must be a duration > 0 [s] or None, got {self.segment_s!r}")
         if isinstance(self.segments, bool) or not isinstance(self.segments, int) or self.segments < 1:
             raise ValueError(f"MachinistConfig.segments must be a whole number >= 1, got {self.segments!r}")
+        if isinstance(self.workers, bool) or not isinstance(self.workers, int) or self.workers < 1:
+            raise ValueError(f"MachinistConfig.workers must be a whole number >= 1, got {self.workers!r}")
 
     @classmethod
     def full(cls, p: TurningParams) -> MachinistConfig:
@@ -226,12 +232,12 @@ HELD_OUT_GUESS, HELD_OUT_REACH = 0.8, 1.5
 def _search(
     conds: Sequence[tuple[Policy, TurningParams, float, float, float]], cfg: MachinistConfig, on_round: Any
 ) -> list[PassLimit]:
-    """:func:`pass_limits` of each ``(policy, plant, rpm, guess, reach)``, all in one batch."""
+    """:func:`pass_limits` of each ``(policy, plant, rpm, guess, reach)``, all in one batch (or one per worker)."""
     if not conds:
         return []
-    return pass_limits(
+    return pass_limits_parallel(
         [c[0] for c in conds], [c[1].replace(cut=c[1].cut.replace(rpm=c[2])) for c in conds], [c[3] for c in conds],
-        reach=[c[4] for c in conds],
+        reach=[c[4] for c in conds], workers=cfg.workers,
         rtol=cfg.rtol, chatter_um=cfg.chatter_um, segments=cfg.segments, segment_s=cfg.segment_s, seed=cfg.seed,
         env_kwargs={"traverse_bin": cfg.traverse_bin}, on_round=on_round,
     )  # fmt: skip

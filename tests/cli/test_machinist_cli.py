@@ -37,7 +37,7 @@ def test_quick_writes_its_own_files(tmp_path: Path, monkeypatch: pytest.MonkeyPa
                                                    Entry("pid", "practical", lambda _q: gain)])  # fmt: skip
     monkeypatch.setattr(MachinistConfig, "quick", classmethod(lambda cls, p: cls(
         speeds=(1500.0, 2050.0), refine=(), plants=("kc1.1 -20 %",), segments=3, lobe_step=25.0)))  # fmt: skip
-    assert main(["machinist", "--quick", "--out", str(tmp_path)]) == 0
+    assert main(["machinist", "--quick", "--workers", "1", "--out", str(tmp_path)]) == 0
     names = sorted(f.name for f in tmp_path.iterdir())
     assert names == ["machinist_quick.md", "machinist_searches_quick.csv.gz", "mrr_speed_quick.png"]
     md = (tmp_path / "machinist_quick.md").read_text()
@@ -55,3 +55,5 @@ def test_a_rig_without_a_bar_is_refused(tmp_path: Path, capsys: pytest.CaptureFi
     assert main(["machinist", "--version", "0", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "--version" in err and len(err.strip().splitlines()) == 1
+    assert main(["machinist", "--workers", "0", "--out", str(tmp_path)]) == 2
+    assert "--workers must be a whole number >= 1" in capsys.readouterr().err

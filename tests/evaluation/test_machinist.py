@@ -180,7 +180,7 @@ def test_machinist_score_on_a_stretch() -> None:
     policy's pass at the passive clean limit chatters), and the surface at the common depth is that of a cut."""
     gain = Gain(0.3)
     cfg = MachinistConfig(speeds=(1500.0, 2050.0), refine=(50.0,), plants=("pinned-pinned",), segments=6,
-                          lobe_step=25.0)  # fmt: skip
+                          lobe_step=25.0, workers=1)  # fmt: skip
     res = machinist_score([Entry("passive", "passive", lambda _q: PassivePolicy()),
                            Entry("gain", "practical", lambda _q: gain)], P, cfg)  # fmt: skip
     assert set(res.scores) == {"passive", "gain", "speed selection"}
