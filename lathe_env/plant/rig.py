@@ -59,9 +59,20 @@ def current_scale(p: TurningParams) -> float:
     return p.valve.u_max / p.valve.R
 
 
+@dataclass(frozen=True)
+class _Constant:
+    """A scale that does not depend on the parameters (a class, not a lambda: a rig, and a policy holding one,
+    must pickle to the processes of :mod:`lathe_env.evaluation.parallel_search`)."""
+
+    value: float
+
+    def __call__(self, p: TurningParams) -> float:
+        return self.value
+
+
 def constant(value: float) -> Callable[[TurningParams], float]:
     """A scale that does not depend on the parameters."""
-    return lambda p: value
+    return _Constant(float(value))
 
 
 #: Where a channel's signal comes from: a column of the core's per-step output (a plant probe), a state of the

@@ -41,6 +41,22 @@ def aa_rate_scale(p: TurningParams) -> float:
     return ACC_SCALE * 2.0 * math.pi * max(p.sensor.aa_cutoff_hz, 1.0)
 
 
+def _piston_speed_scale(p: TurningParams) -> float:
+    """The piston speed's scale [m/s]: ``K_q / A_p``, the speed of the full valve opening (named functions, not
+    lambdas, so that a rig pickles)."""
+    return p.hydraulic.K_q / p.hydraulic.A_p
+
+
+def _pressure_scale(p: TurningParams) -> float:
+    """The load pressure's scale [Pa]: the supply pressure."""
+    return p.hydraulic.P_s
+
+
+def _spool_rate_scale(p: TurningParams) -> float:
+    """The spool rate's scale [1/s]: the valve's natural frequency."""
+    return p.valve.omega_n
+
+
 _CURRENT = Channel("i", "state", "i", current_scale, "current_noise", "A", "coil current i")
 
 #: The 13 columns of the paper's model in the ``"full"`` observation: the 12 states about the equilibrium (the
@@ -53,11 +69,11 @@ _FULL_V0 = (
     StateColumn("v_ct", "deviation", constant(VEL_SCALE), "v_ct", unit="m/s"),
     StateColumn("v_w", "deviation", constant(VEL_SCALE), "v_w", unit="m/s"),
     StateColumn("v_b", "deviation", constant(VEL_SCALE), "v_b", unit="m/s"),
-    StateColumn("piston_speed", "relative", lambda p: p.hydraulic.K_q / p.hydraulic.A_p, "v_e", "v_b", unit="m/s"),
-    StateColumn("P_L", "deviation", lambda p: p.hydraulic.P_s, "P_L", unit="Pa"),
+    StateColumn("piston_speed", "relative", _piston_speed_scale, "v_e", "v_b", unit="m/s"),
+    StateColumn("P_L", "deviation", _pressure_scale, "P_L", unit="Pa"),
     StateColumn("i", "deviation", current_scale, "i", unit="A"),
     StateColumn("x_v", "deviation", constant(1.0), "x_v", unit="1"),
-    StateColumn("xdot_v", "deviation", lambda p: p.valve.omega_n, "xdot_v", unit="1/s"),
+    StateColumn("xdot_v", "deviation", _spool_rate_scale, "xdot_v", unit="1/s"),
     StateColumn("surface", "surface", constant(POS_SCALE), unit="m"),
 )
 

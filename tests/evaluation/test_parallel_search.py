@@ -38,3 +38,19 @@ def test_searches_in_two_processes_are_the_searches_in_one() -> None:
     assert rounds and rounds[-1][0] >= max(lim.n_passes for lim in one)  # every part's rounds reported
     with pytest.raises(ValueError, match="workers must be a whole number >= 1"):
         pass_limits_parallel(pols, runs, guesses, reach=reach, workers=0, **FAST)
+
+
+def test_the_benchmark_baselines_pickle_to_a_worker() -> None:
+    """The workers get their policies pickled: the PID and the LQG (their rig's observation scales included)."""
+    import pickle
+
+    from lathe_env.cli.machinist import entries
+    from lathe_env.params import default_params
+
+    p = default_params(2)
+    for e in entries(p):
+        pol = e.make(p)
+        back = pickle.loads(pickle.dumps(pol))
+        assert type(back) is type(pol)
+        if hasattr(pol, "rig"):
+            assert back.rig.decode is not None and back.rig == pol.rig
