@@ -38,7 +38,7 @@ CONFS: dict[str, dict[str, Any]] = {
 cli = load_script("train.py", "train_for_integrity")
 
 
-def fake_score(model: Any, env_kwargs: dict[str, Any], algo: str, *rest: Any) -> dict[str, float]:
+def fake_score(model: Any, env_kwargs: dict[str, Any], algo: str, *rest: Any, **kw: Any) -> dict[str, float]:
     """A held-out evaluation that costs nothing (the score falls with the step, so every evaluation is the best)."""
     return {"rms_um": 1.0, "no_chatter": 1.0, "u_rms_V": 0.01, "score": 1.0 / (1 + model.num_timesteps)}
 
