@@ -438,7 +438,7 @@ def load_policy(
     table = BACKENDS[backend]
     algo = str(meta.get("algo", "")).lower()
     if algo and algo not in table:
-        raise ValueError(f"{meta_path}: algo of backend {backend} must be one of {sorted(table)}, got {algo!r}")
+        raise ValueError(f"{meta_path}: algo must be one of {sorted(table)} (backend {backend}), got {algo!r}")
     if not algo:
         algo = next((a for a in sorted(ALGOS, key=len, reverse=True) if p.stem.lower().startswith(a + "_")), "")
     candidates = [algo] if algo else ["ppo", "sac", "td3"]

@@ -31,6 +31,7 @@ from agents.baselines.lqg import LQG
 from agents.baselines.pid import CascadePID
 from agents.baselines.registry import make_baseline, residual_bases
 from lathe_env.params import default_params
+from lathe_env.plant.rigs import rig_for
 
 __all__ = ["BASES", "ResidualController"]
 
@@ -61,7 +62,7 @@ class ResidualController:
         self.base = base
         self.residual_volts = float(residual_volts)
         params = default_params(version)
-        if base == "lqg" and version == 2:
+        if base == "lqg" and rig_for(version).cutting_process:
             self.controller: CascadePID | LQG = LQG(params, solver="doubling", sparse=True)
         else:
             self.controller = cast(CascadePID | LQG, make_baseline(base, params=params))

@@ -72,6 +72,7 @@ from agents.train_config import TrainConfig, TrainResult, run_name, validate
 from lathe_env.atomic import atomic_output, atomic_write
 from lathe_env.evaluation import evaluate
 from lathe_env.figures import plot_learning_curve
+from lathe_env.plant.rigs import rig_for
 
 __all__ = [
     "HELD_OUT",
@@ -268,7 +269,7 @@ def _checked_setup(cfg: TrainConfig, setup: Setup | None) -> Setup:
     check_budget(setup.n_timesteps, cfg.force, "--timesteps" if cfg.timesteps is not None else f"{path}: n_timesteps")
     check_env_options(cfg.env, setup.env_kwargs, f"{path}: entry {cfg.env!r}")
     version = env_config_for(cfg.env, setup.env_kwargs).version
-    if cfg.selection == "machinist" and version != 2:
+    if cfg.selection == "machinist" and not rig_for(version).cutting_process:
         raise ValueError(f"--selection machinist scores passes of v2's cutting process; {cfg.env} runs rig v{version}")
     if cfg.save_to:
         check_writable_folder(Path(cfg.save_to), "--save-to")

@@ -63,8 +63,11 @@ def test_a_law_that_breaks_the_current_limit_ranks_below_any_that_keeps_it() -> 
     res = pass_selection_score(Gain(0.3), P, strict)
     assert not res.feasible and any("coil current" in line for line in res.broken)
     assert max(res.i_rms) > 1e-9
-    passive = pass_selection_score(PassivePolicy(), P, strict)
-    assert passive.feasible and passive.key > res.key  # feasible first, whatever the removal rates
+    # the same limits with no current: feasible, so first, whatever the removal rates
+    n = len(res.conditions)
+    quiet = SelectionScore(res.conditions, res.limits, [True] * n, [0.0] * n, res.passive_roundness_um,
+                           res.passive_roundness_um, strict)  # fmt: skip
+    assert quiet.feasible and quiet.key > res.key
 
 
 def test_a_selection_score_says_what_was_broken() -> None:

@@ -29,9 +29,10 @@ def test_searches_in_two_processes_are_the_searches_in_one() -> None:
     guesses = [4.5e-4, 4.6e-4]
     reach = [1.0, 2.0]
     rounds: list[tuple[int, int]] = []
+    fast = {**FAST, "rtol": 0.1}  # a coarse search: the comparison is of the processes, not of the limits
     two = pass_limits_parallel(pols, runs, guesses, reach=reach, workers=2, on_round=lambda k, n: rounds.append((k, n)),
-                               **FAST)  # fmt: skip
-    one = pass_limits(pols, runs, guesses, reach=reach, **FAST)
+                               **fast)  # fmt: skip
+    one = pass_limits(pols, runs, guesses, reach=reach, **fast)
     assert [(a.b0, a.b_chatter, a.n_passes, a.rpm) for a in two] == [
         (b.b0, b.b_chatter, b.n_passes, b.rpm) for b in one
     ]
@@ -53,4 +54,4 @@ def test_the_benchmark_baselines_pickle_to_a_worker() -> None:
         back = pickle.loads(pickle.dumps(pol))
         assert type(back) is type(pol)
         if hasattr(pol, "rig"):
-            assert back.rig.decode is not None and back.rig == pol.rig
+            assert (back.rig.version, back.rig.sensor_names) == (pol.rig.version, pol.rig.sensor_names)

@@ -105,6 +105,8 @@ EXEMPT = {
     # an SB3 model's tangent law: it reads the loaded model's own env_config (and its network) itself and takes
     # no env options; its operating point is operating_point's, a case above
     "linearise": "takes no env options: the SB3Policy's own env_config",
+    # the machinist's selection score of a checkpoint: the policy's own options, the selection set's bins
+    "pass_selection_score": "takes no env options: the policy's own, through pass_limits (a case above)",
     # the helper every case goes through, checked on its own below
     "policy_env_config": "the resolution itself",
 }
