@@ -302,6 +302,19 @@ def load_attr(spec: str, env_config: EnvConfig | None, version: int = 0) -> Load
     return LoadedPolicy(attr, obj, f"`{spec}` (your own policy)", cfg.to_kwargs())
 
 
+def _threads_from_env(name: str) -> int:
+    """A thread count from ``$<name>``, else ``$OMP_NUM_THREADS``, else 1; anything but a whole number >= 1 is a
+    :class:`CLIError` naming the variable."""
+    raw = os.environ.get(name) or os.environ.get("OMP_NUM_THREADS") or "1"
+    try:
+        n = int(raw)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise CLIError(f"{name} (or OMP_NUM_THREADS) = {raw!r}: expected a whole number >= 1")
+    return n
+
+
 def limit_blas_threads() -> int:
     """Run numpy's BLAS and LAPACK on one thread for the command (``$OPENBLAS_NUM_THREADS`` or
     ``$OMP_NUM_THREADS`` when set; :mod:`threadpoolctl`); returns the number. The package's matrices are small
@@ -309,13 +322,7 @@ def limit_blas_threads() -> int:
     40 LQG designs with the Schur solver took 6.5 s on OpenBLAS's default of 2 threads against 3.0 s on one, and
     12 passes of the machinist's benchmark 21.7 and 26.6 s against 21.0 and 18.1 s (alternating, in one process);
     the numbers are the same either way. A bad value is a :class:`CLIError`."""
-    raw = os.environ.get("OPENBLAS_NUM_THREADS") or os.environ.get("OMP_NUM_THREADS") or "1"
-    try:
-        n = int(raw)
-    except ValueError:
-        n = 0
-    if n < 1:
-        raise CLIError(f"OPENBLAS_NUM_THREADS (or OMP_NUM_THREADS) = {raw!r}: expected a whole number >= 1")
+    n = _threads_from_env("OPENBLAS_NUM_THREADS")
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(limits=n, user_api="blas")
@@ -332,13 +339,7 @@ def set_torch_threads() -> int:
     the cores: torch's default threads can fight numba's for them on a shared machine (`evaluate` of a v1 SAC
     model was seen at 223 s against 32 s on one thread; on a quiet 2-core machine 42.7 s against 39.5 s), and
     the numbers are the same either way. A bad value is a :class:`CLIError`."""
-    raw = os.environ.get(TORCH_THREADS_ENV) or os.environ.get("OMP_NUM_THREADS") or "1"
-    try:
-        n = int(raw)
-    except ValueError:
-        n = 0
-    if n < 1:
-        raise CLIError(f"{TORCH_THREADS_ENV} (or OMP_NUM_THREADS) = {raw!r}: expected a whole number >= 1")
+    n = _threads_from_env(TORCH_THREADS_ENV)
     import torch  # only a model needs it (the sb3 extra)
 
     torch.set_num_threads(n)
