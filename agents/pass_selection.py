@@ -33,10 +33,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lathe_env.analysis.along_bar import lobes_along_bar
 from lathe_env.envs.plant_spread import ROBUST_V2
 from lathe_env.evaluation.bar_pass import simulate_passes
-from lathe_env.evaluation.machinist import ACTIVE_REACH, CHATTER_UM
+from lathe_env.evaluation.machinist import ACTIVE_REACH, CHATTER_UM, whole_bar_limit
 from lathe_env.evaluation.productivity import PassLimit, _is_clean, pass_limits
 from lathe_env.evaluation.rollout import PassivePolicy, Policy
 from lathe_env.params import TurningParams
@@ -136,11 +135,9 @@ def selection_set(p: TurningParams, cfg: SelectionConfig | None = None) -> list[
 def _passive_reference(p: TurningParams, cfg: SelectionConfig) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """The passive holder's analytic whole-bar limit [m] and its roundness at the common depth [um] at each
     condition of the set (cached: the same for every checkpoint)."""
-    x0, x1 = p.bar.working_range
     limits, runs = [], []
     for _name, q in selection_set(p, cfg):
-        whole = lobes_along_bar(q, np.linspace(x0, x1, 41), list(cfg.speeds)).whole_bar
-        for r, b in zip(cfg.speeds, whole, strict=True):
+        for r, b in zip(cfg.speeds, whole_bar_limit(q, cfg.speeds), strict=True):
             limits.append(float(b))
             runs.append(q.replace(cut=q.cut.replace(rpm=float(r), b0=cfg.common_fraction * float(b))))
     res = simulate_passes(PassivePolicy(), runs, segment_s=cfg.segment_s, env_kwargs={"traverse_bin": cfg.traverse_bin},

@@ -24,8 +24,8 @@ __all__ = ["CooStack", "filter_step"]
 class CooStack:
     """The non-zero entries of ``n`` matrices, each padded to ``k`` entries (padding: value 0 at row 0, col 0)."""
 
-    rows: NDArray[np.int32]  #: (n, k)
-    cols: NDArray[np.int32]  #: (n, k)
+    rows: NDArray[np.int64]  #: (n, k)
+    cols: NDArray[np.int64]  #: (n, k)
     vals: NDArray[np.float64]  #: (n, k)
     size: int  #: rows of the product (the largest matrix's)
 
@@ -34,7 +34,7 @@ class CooStack:
         """The stack of ``mats`` (square, at most ``size`` rows each)."""
         nz = [np.nonzero(m) for m in mats]
         k = max(1, max(len(r) for r, _ in nz))
-        rows, cols = np.zeros((len(mats), k), np.int32), np.zeros((len(mats), k), np.int32)
+        rows, cols = np.zeros((len(mats), k), np.int64), np.zeros((len(mats), k), np.int64)
         vals = np.zeros((len(mats), k))
         for e, (m, (r, c)) in enumerate(zip(mats, nz, strict=True)):
             rows[e, : len(r)], cols[e, : len(r)], vals[e, : len(r)] = r, c, m[r, c]
@@ -42,7 +42,7 @@ class CooStack:
 
 
 @njit(cache=True)
-def _filter_step(rows: NDArray[np.int32], cols: NDArray[np.int32], vals: NDArray[np.float64],
+def _filter_step(rows: NDArray[np.int64], cols: NDArray[np.int64], vals: NDArray[np.float64],
                  FM: NDArray[np.float64], G: NDArray[np.float64], KA1: NDArray[np.float64], KM: NDArray[np.float64],
                  zp: NDArray[np.float64], y: NDArray[np.float64], u_max: float, u: NDArray[np.float64],
                  out: NDArray[np.float64]) -> None:  # fmt: skip

@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from lathe_env.analysis.along_bar import lobes_along_bar
 from lathe_env.envs.plant_spread import scale_material
@@ -56,6 +57,7 @@ __all__ = [
     "lobe_speed",
     "machinist_score",
     "mrr_gain",
+    "whole_bar_limit",
 ]
 
 #: The chatter rule of the benchmark [um of window RMS] (module docstring).
@@ -84,16 +86,25 @@ def held_out_plants(p: TurningParams) -> dict[str, TurningParams]:
     }
 
 
+def whole_bar_limit(p: TurningParams, speeds: Sequence[float], positions: int = 41) -> NDArray[np.float64]:
+    """The passive holder's analytic whole-bar limit [m] on ``p`` at each of ``speeds`` [1/min]: the smallest
+    over ``positions`` along the working length (:func:`~lathe_env.analysis.along_bar.lobes_along_bar`)."""
+    x0, x1 = p.bar.working_range
+    return np.asarray(lobes_along_bar(p, np.linspace(x0, x1, positions), list(speeds)).whole_bar, dtype=float)
+
+
+def _best(speeds: Sequence[float], whole: NDArray[np.float64]) -> tuple[float, float]:
+    """The speed of the largest removal rate ``n b`` and its limit."""
+    grid = np.asarray(speeds, dtype=float)
+    k = int(np.argmax(grid * whole))
+    return float(grid[k]), float(whole[k])
+
+
 def lobe_speed(p: TurningParams, speeds: Sequence[float], positions: int = 41) -> tuple[float, float]:
     """The speed of ``speeds`` [1/min] where the analytic whole-bar limit of the passive holder on ``p`` removes
     the most metal, and that limit [m]: what a machinist reads off the lobes (``positions`` along the working
-    length, :func:`~lathe_env.analysis.along_bar.lobes_along_bar`)."""
-    x0, x1 = p.bar.working_range
-    grid = np.asarray(speeds, dtype=float)
-    whole = lobes_along_bar(p, np.linspace(x0, x1, positions), grid).whole_bar
-    mrr = grid * whole
-    k = int(np.argmax(mrr))
-    return float(grid[k]), float(whole[k])
+    length, :func:`whole_bar_limit`)."""
+    return _best(speeds, whole_bar_limit(p, speeds, positions))
 
 
 @dataclass(frozen=True)
@@ -288,9 +299,8 @@ def machinist_score(
     t0 = time.perf_counter()
     lo, hi = min(cfg.speeds), max(cfg.speeds)
     lobe_grid = np.arange(lo, hi + 0.5 * cfg.lobe_step, cfg.lobe_step)
-    lobe_rpm, lobe_b = lobe_speed(p, list(lobe_grid))
-    x0, x1 = p.bar.working_range
-    analytic = lobes_along_bar(p, np.linspace(x0, x1, 41), lobe_grid).whole_bar
+    analytic = whole_bar_limit(p, list(lobe_grid))
+    lobe_rpm, lobe_b = _best(list(lobe_grid), analytic)  # lobe_speed, from the limits computed once
 
     def guess(r: float) -> float:  # the passive holder's analytic whole-bar limit: every search's first bracket
         return float(np.interp(r, lobe_grid, analytic))
@@ -356,9 +366,8 @@ def machinist_score(
     # the passive holder's analytic whole-bar limit on each plant (the lobes move with the plant: pinned-pinned
     # halves it), its first bracket there as on the nominal plant; an active holder's is its nominal limit moved
     # by as much as the passive holder's analytic one moves (the plant's change of the bar's compliance)
-    xs = np.linspace(x0, x1, 41)
-    held_analytic = {n: lobes_along_bar(q, xs, needed).whole_bar for n, q in plants.items()}
-    nominal_analytic = lobes_along_bar(p, xs, needed).whole_bar
+    held_analytic = {n: whole_bar_limit(q, needed) for n, q in plants.items()}
+    nominal_analytic = whole_bar_limit(p, needed)
 
     def policy_on(name: str, plant: str) -> Policy:
         e = kinds[name]
@@ -369,6 +378,7 @@ def machinist_score(
         if name == passive_name:
             return max(here, 1e-5), 1.0
         moved = here / float(nominal_analytic[needed.index(r)])
+        # inside pass_limits' depths (1 um to 5 mm: a guess beyond them is refused)
         return min(max(HELD_OUT_GUESS * moved * scores[name].at(r).b0, 1e-5), 4e-3), HELD_OUT_REACH
 
     got = _search(
