@@ -151,6 +151,17 @@ class SB3Policy:
         sent, base_state = self.residual.combine(base, act, base_state)
         return sent, (base_state, model_state)
 
+    #: where :func:`load_policy` read the model: (path, env_config, vecnormalize); None for one built in memory
+    source: tuple[str, EnvConfig | None, str | None] | None = None
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        """Pickled as the file it was loaded from (:func:`load_policy` again in the other process: the processes
+        of :mod:`lathe_env.evaluation.parallel_search` need the policy, and a JAX or torch model does not pickle
+        by itself); a policy built in memory does not pickle."""
+        if self.source is None:
+            raise TypeError(f"{self.name}: an SB3Policy pickles only as the file it was loaded from (load_policy)")
+        return (load_policy, self.source)
+
     def schedule(self, rpm: Any, b0: Any, position: Any = None) -> None:
         """Each env's programmed condition, for a residual policy on the scheduled LQG
         (:meth:`agents.lqg.LQG.schedule`; the evaluation calls it after each reset); otherwise nothing."""
@@ -452,5 +463,7 @@ def load_policy(
             continue
         check_spaces(model, cfg, str(p))
         norm = check_normalization(meta.get("normalization"), cfg.n_obs, str(meta_path))
-        return SB3Policy(model, norm, cfg, p.stem, name, residual_volts=residual, residual_on=residual_on)
+        pol = SB3Policy(model, norm, cfg, p.stem, name, residual_volts=residual, residual_on=residual_on)
+        pol.source = (str(path), env_config, None if vecnormalize is None else str(vecnormalize))
+        return pol
     raise ValueError(f"{p}: cannot load as {' / '.join(candidates)}: " + "; ".join(errors))

@@ -70,7 +70,14 @@ def policies_to_score(models: Path, version: int = 0) -> list[LoadedPolicy]:
     """Every registered baseline (:func:`agents.baselines.registry.baseline_names`: passive, pid, lqg) on rig
     ``version`` and every model under ``models`` trained on it, with unique names."""
     policies = [load_baseline(name, version) for name in baseline_names()]
-    used = {lp.name for lp in policies}
+    return policies + model_policies(models, version, {lp.name for lp in policies})
+
+
+def model_policies(models: Path, version: int, taken: set[str] | None = None) -> list[LoadedPolicy]:
+    """Every SB3 model under ``models`` trained on rig ``version``, named by its file's stem, or by its path
+    relative to ``models`` when in a subfolder or when the stem is in ``taken`` (a baseline's name)."""
+    policies: list[LoadedPolicy] = []
+    used = set(taken or ())
     for f in model_files(models):
         lp = load_sb3(f)
         if int(lp.env_kwargs.get("version", 0)) != version:

@@ -1,12 +1,14 @@
 """``python train.py machinist``: the machinist's benchmark (:mod:`lathe_env.evaluation.machinist`) of the
 passive holder, speed selection, the cascade PID and the LQG designed on the nominal model (practical) and on each
-true plant (oracle): the table (``machinist.md``), every search (``machinist_searches.csv.gz``) and the removal rate
-against speed (``mrr_speed.png``); ``--quick`` writes ``machinist_quick.md`` and ``mrr_speed_quick.png`` instead, so
-that the shipped full score is only replaced on purpose."""
+true plant (oracle), and with ``--models`` every learned model trained on the rig (practical: trained on a spread of
+plants the held-out ones lie outside): the table (``machinist.md``), every search (``machinist_searches.csv.gz``) and
+the removal rate against speed (``mrr_speed.png``); ``--quick`` writes ``machinist_quick.md`` and
+``mrr_speed_quick.png`` instead, so that the shipped full score is only replaced on purpose."""
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import itertools
 import math
 import time
@@ -58,6 +60,35 @@ class MachinistArgs:
     """a progress bar of the batches of passes on stderr (default: when stderr is a terminal)"""
     workers: int = 2
     """processes the searches of each stage are dealt to (the same results; 1: all in this one)"""
+    models: str = ""
+    """folder searched (recursively) for SB3 model .zip files trained on this rig version, each scored as a
+    practical holder beside the baselines (empty: the baselines only)"""
+
+
+def rows(res: MachinistResult) -> list[str]:
+    """The order of the rows: the baselines of :data:`ROWS`, then every other holder scored (learned models)."""
+    return [n for n in ROWS if n in res.scores] + [n for n in res.scores if n not in ROWS]
+
+
+def _same(policy: Any, _plant: TurningParams) -> Any:
+    """``policy`` on every plant (a practical holder's ``make``)."""
+    return policy
+
+
+def model_entries(folder: str, version: int) -> tuple[list[Entry], list[str]]:
+    """An :class:`Entry` (practical) for every SB3 model under ``folder`` trained on rig ``version``, and a line
+    describing each; a CLIError when there is none."""
+    from lathe_env.cli.benchmark import model_policies
+
+    where = Path(folder)
+    if not where.is_dir():
+        raise CLIError(f"--models {folder!r}: no such folder")
+    found = model_policies(where, version, set(ROWS))
+    if not found:
+        raise CLIError(f"--models {folder!r}: no SB3 model trained on rig v{version} there")
+    # a model is one controller on every plant (practical); it pickles as its file for the search processes
+    ents = [Entry(lp.name, "practical", functools.partial(_same, lp.policy)) for lp in found]
+    return ents, [f"{lp.name}: {lp.description}" for lp in found]
 
 
 def entries(p: TurningParams) -> list[Entry]:
@@ -100,18 +131,19 @@ def headline(res: MachinistResult) -> str:
         "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|",
     ]
     n_plants = len(res.config.plants)
-    for name in ROWS:
-        s = res.scores.get(name)
-        if s is None:
-            continue
+    for name in rows(res):
+        s = res.scores[name]
         at_prog = "-" if name == "speed selection" else _f(s.at(res.config.programmed_rpm).mrr)
         surf = s.common.surface if s.common is not None else None
         i_rms = s.common.i_rms if s.common is not None else math.nan
         gain = 0.0 if name == "speed selection" else mrr_gain(s, sel)
         kind = {"passive": "-", "practical": "nominal model", "oracle": "true plant"}[s.kind]
+        if name not in ROWS:
+            kind = "training spread"  # a learned model (practical: none of the held-out plants is in it)
         harm = ", ".join(s.harm) if s.harm else f"none of {n_plants + 1}"
+        label = NAMES.get(name, name)
         lines.append(
-            f"| {NAMES[name]} | {kind} | {at_prog} | {s.best.rpm:.0f} | {_f(s.best.mrr)} | {100 * gain:+.0f} % | "
+            f"| {label} | {kind} | {at_prog} | {s.best.rpm:.0f} | {_f(s.best.mrr)} | {100 * gain:+.0f} % | "
             f"{_f(surf.roundness_um if surf else math.nan)} | {_f(surf.ra_um if surf else math.nan)} | "
             f"{1e3 * i_rms:.2f} mA ({100 * i_rms / i_max:.0f} %) | {_f(held_out_mrr(s))} | {harm} |"
         )
@@ -122,19 +154,19 @@ def held_out_table(res: MachinistResult) -> str:
     """Depth limit and removal rate of every policy on every held-out plant (markdown)."""
     plants = list(res.config.plants)
     lines = ["| holder | speed | " + " | ".join(plants) + " |", "|---|---:|" + "---:|" * len(plants)]
-    for name in ROWS:
-        s = res.scores.get(name)
-        if s is None or not s.held_out:
+    for name in rows(res):
+        s = res.scores[name]
+        if not s.held_out:
             continue
         cells = [f"{s.held_out[n].b0 * 1e3:.3f} mm, {_f(s.held_out[n].mrr)}" for n in plants]
-        lines.append(f"| {NAMES[name]} | {s.chosen_rpm:.0f} | " + " | ".join(cells) + " |")
+        lines.append(f"| {NAMES.get(name, name)} | {s.chosen_rpm:.0f} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
 def curve_table(res: MachinistResult, analytic: dict[str, dict[float, float]] | None = None) -> str:
     """The pass limit [mm] of each searched policy at each simulated speed, with the analytic whole-bar limit of
     the linear laws in ``analytic`` (name -> rpm -> [m]) beside their own column (markdown)."""
-    names = [n for n in ROWS if n in res.scores and n not in ("speed selection", "lqg oracle")]
+    names = [n for n in rows(res) if n not in ("speed selection", "lqg oracle")]
     an = analytic or {}
     speeds = sorted({round(lim.rpm, 6) for n in names for lim in res.scores[n].curve})
     head = [h for n in names for h in ([n, f"{n}, analytic"] if n in an else [n])]
@@ -155,9 +187,9 @@ def hardware_table(res: MachinistResult) -> str:
     """Peak coil current and stroke of the clean pass at each active holder's best limit (markdown)."""
     v, hy = res.params.valve, res.params.hydraulic
     lines = ["| holder | speed | depth | peak coil current | peak stroke |", "|---|---:|---:|---:|---:|"]
-    for name in ROWS:
-        s = res.scores.get(name)
-        if s is None or s.kind == "passive" or name in ("speed selection", "lqg oracle"):
+    for name in rows(res):
+        s = res.scores[name]
+        if s.kind == "passive" or name in ("speed selection", "lqg oracle"):
             continue
         r = s.best.at_limit
         if r is None:
@@ -167,7 +199,7 @@ def hardware_table(res: MachinistResult) -> str:
             if hy.stroke_max > 0 else ""
         )  # fmt: skip
         lines.append(
-            f"| {NAMES[name]} | {s.best.rpm:.0f} | {s.best.b0 * 1e3:.3f} mm | {r.i_peak * 1e3:.2f} mA "
+            f"| {NAMES.get(name, name)} | {s.best.rpm:.0f} | {s.best.b0 * 1e3:.3f} mm | {r.i_peak * 1e3:.2f} mA "
             f"({100 * r.i_peak / v.i_max:.0f} % of rated) | {stroke} |"
         )
     return "\n".join(lines)
@@ -178,14 +210,14 @@ def lowered(res: MachinistResult) -> str:
     than the bisection's tolerance (it lowers the depth a machinist could cut there without it): markdown."""
     pas = res.scores["passive"]
     lines = []
-    for name in ROWS:
-        s = res.scores.get(name)
-        if s is None or s.kind == "passive" or name in ("speed selection", "lqg oracle"):
+    for name in rows(res):
+        s = res.scores[name]
+        if s.kind == "passive" or name in ("speed selection", "lqg oracle"):
             continue
         both = [(lim, pas.at(lim.rpm)) for lim in s.curve if any(abs(q.rpm - lim.rpm) < 1e-6 for q in pas.curve)]
         low = [f"{a.rpm:.0f} rpm ({a.b0 * 1e3:.3f} against {b.b0 * 1e3:.3f} mm)" for a, b in both
                if a.b0 * (1.0 + res.config.rtol) < b.b0]  # fmt: skip
-        lines.append(f"- {NAMES[name]}: " + (", ".join(low) if low else "none") + f" (of {len(both)} speeds)")
+        lines.append(f"- {NAMES.get(name, name)}: " + (", ".join(low) if low else "none") + f" (of {len(both)} speeds)")
     return "\n".join(lines)
 
 
@@ -207,9 +239,13 @@ def analytic_limits(res: MachinistResult, controllers: dict[str, Any]) -> dict[s
 
 
 def markdown(
-    res: MachinistResult, argv: Sequence[str], stem: str = "", analytic: dict[str, dict[float, float]] | None = None
+    res: MachinistResult,
+    argv: Sequence[str],
+    stem: str = "",
+    analytic: dict[str, dict[float, float]] | None = None,
+    models: Sequence[str] = (),
 ) -> str:
-    """The text of ``machinist.md``."""
+    """The text of ``machinist.md`` (``models``: a line describing each learned model scored)."""
     cfg, p = res.config, res.params
     x0, x1 = p.bar.working_range
     ra_floor = kinematic_ra(p.cut.a0, p.cut.r_eps) * 1e6
@@ -225,15 +261,16 @@ def markdown(
         f", refined by {', '.join(f'{r:g}' for r in cfg.refine)} rpm around each holder's best" if cfg.refine else ""
     )
     sel, pas = res.scores["speed selection"], res.scores["passive"]
-    active = [res.scores[n] for n in ("pid", "lqg") if n in res.scores]
+    active = [s for s in res.scores.values() if s.kind == "practical"]
     best = max(active, key=lambda s: s.best.mrr) if active else None
+    best_name = NAMES.get(best.name, best.name) if best is not None else ""
     answer = ""
     if best is not None:
         answer = (
             f"**The answer for this lathe**: choosing the speed from the nominal lobes ({res.lobe_rpm:.0f} rpm) "
             f"raises the removal rate from {_f(pas.at(cfg.programmed_rpm).mrr)} to {_f(sel.best.mrr)} cm^3/min "
             f"({sel.best.mrr / pas.at(cfg.programmed_rpm).mrr:.1f} x). The best practical active holder "
-            f"({NAMES[best.name]}) at its best speed adds {100 * mrr_gain(best, sel):+.0f} % on the nominal plant "
+            f"({best_name}) at its best speed adds {100 * mrr_gain(best, sel):+.0f} % on the nominal plant "
             f"and {100 * (held_out_mrr(best) / held_out_mrr(sel) - 1):+.0f} % on the held-out plants (mean removal "
             f"rate at the speed each was given on the nominal plant)."
         )
@@ -267,6 +304,15 @@ def markdown(
             "each; on the nominal plant both are one design.",
             "- **Do no harm**: on the nominal and every held-out plant, a pass at the passive holder's own clean limit "
             "at the holder's speed; listed where it chatters.",
+            *(
+                [
+                    "- **Learned models** (practical: trained on a spread of plants none of the held-out ones is in; "
+                    "deterministic actions, the observations they were trained on):"
+                ]
+                if models
+                else []
+            ),
+            *(f"  - {line}" for line in models),
             "",
             "## On the held-out plants",
             "",
@@ -331,6 +377,7 @@ def run(cfg: MachinistArgs, argv: Sequence[str]) -> int:
     p = default_params(cfg.version)
     if isinstance(cfg.workers, bool) or not isinstance(cfg.workers, int) or cfg.workers < 1:
         raise CLIError(f"--workers must be a whole number >= 1, got {cfg.workers!r}")
+    learned, described = model_entries(cfg.models, cfg.version) if cfg.models else ([], [])
     mcfg = dataclasses.replace(MachinistConfig.quick(p) if cfg.quick else MachinistConfig.full(p), workers=cfg.workers)
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -353,14 +400,14 @@ def run(cfg: MachinistArgs, argv: Sequence[str]) -> int:
             bar.set_postfix_str(f"{n_open} searches in this batch")
 
     ents = entries(p)
-    res = machinist_score(ents, p, mcfg, on_round=on_round, log=log)
+    res = machinist_score(ents + learned, p, mcfg, on_round=on_round, log=log)
     if bar is not None:
         bar.close()
     analytic = analytic_limits(res, {"passive": None, "pid": ents[1].make(p)})
     stem = "_quick" if cfg.quick else ""
     write_runs(out / f"machinist_searches{stem}.csv.gz", runs(res))
-    plot_mrr_speed(res, out / f"mrr_speed{stem}.png", names={**NAMES, "passive": "passive holder"}, order=ROWS)
-    atomic_write(out / f"machinist{stem}.md", markdown(res, argv, stem, analytic).encode("utf-8"))
+    plot_mrr_speed(res, out / f"mrr_speed{stem}.png", names={**NAMES, "passive": "passive holder"}, order=rows(res))
+    atomic_write(out / f"machinist{stem}.md", markdown(res, argv, stem, analytic, described).encode("utf-8"))
     print(headline(res))
     print(f"wrote {out / f'machinist{stem}.md'} in {res.wall_s / 60:.1f} min")
     return 0

@@ -161,8 +161,9 @@ def simulate_passes(
     record does not depend on its batch: :func:`~lathe_env.evaluation.rollout.run_lockstep`); the batch runs for
     the longest pass (the slowest feed), the others hold their last values. ``wall_s`` of every result is the
     batch's. ``policy``: one for every pass, or one per parameter set (a benchmark of several controllers, or of
-    controllers designed for each plant, in one batch: :class:`~lathe_env.evaluation.rollout.PolicyBatch`); they
-    must run on the same env options. ``segment_s`` [s]: instead of ``segments`` for every pass, as many segments
+    controllers designed for each plant, in one batch: :class:`~lathe_env.evaluation.rollout.PolicyBatch`); the
+    passes of policies on other env options (a learned model's observation history beside a baseline's) run as a
+    batch of their own, with the same results. ``segment_s`` [s]: instead of ``segments`` for every pass, as many segments
     as make each one at most ``segment_s`` of cutting at its pass's feed (so that every segment of a batch of
     speeds ends together: no run idles while the slowest feed finishes, and every position has the same time to
     grow chatter).
@@ -189,10 +190,28 @@ def simulate_passes(
     pols = list(policy) if isinstance(policy, Sequence) else [policy] * len(plist)
     if len(pols) != len(plist):
         raise ValueError(f"simulate_passes: one policy or one per parameter set ({len(plist)}), got {len(pols)}")
-    own = policy_env_config(pols[0], env_kwargs, "simulate_passes", plist[0].version)
-    for pol in {id(q): q for q in pols}.values():
-        if policy_env_config(pol, env_kwargs, "simulate_passes", plist[0].version) != own:
-            raise ValueError("simulate_passes: the policies of one batch must run on the same env options")
+    # policies on other env options (a learned model's observation beside the baselines') run as batches of their
+    # own, one vector env per set of options; the results come back in the caller's order
+    configs: list[tuple[Any, list[int]]] = []
+    seen: dict[int, Any] = {}
+    for k, pol in enumerate(pols):
+        if id(pol) not in seen:
+            seen[id(pol)] = policy_env_config(pol, env_kwargs, "simulate_passes", plist[0].version)
+        hit = next((idx for cfg, idx in configs if cfg == seen[id(pol)]), None)
+        if hit is None:
+            configs.append((seen[id(pol)], [k]))
+        else:
+            hit.append(k)
+    if len(configs) > 1:
+        merged: list[PassResult | None] = [None] * len(plist)
+        for _cfg, idx in configs:
+            batch = simulate_passes([pols[k] for k in idx], [plist[k] for k in idx], segments=segments,
+                                   segment_s=segment_s, window=window, perturbation=perturbation, seed=seed,
+                                   env_kwargs=env_kwargs, progress=progress, surface=surface)  # fmt: skip
+            for k, one in zip(idx, batch, strict=True):
+                merged[k] = one
+        return [one for one in merged if one is not None]
+    own = configs[0][0]
     # the segments of each pass: ``segments``, or as many as make each one ``segment_s`` of cutting
     counts = []
     for p in plist:

@@ -48,8 +48,13 @@ def deal(keys: Sequence[Any], costs: Sequence[float], parts: int) -> list[list[i
 
 
 def _init_worker(progress: Any) -> None:
-    """A worker's set-up: one thread for numba and BLAS (the parts are the parallelism), and the progress queue."""
+    """A worker's set-up: one thread for numba, BLAS and torch (the parts are the parallelism), and the progress
+    queue. Torch reads ``OMP_NUM_THREADS`` when a learned policy's unpickling first imports it."""
+    import os
+
     import numba
+
+    os.environ["OMP_NUM_THREADS"] = "1"
     from threadpoolctl import threadpool_limits
 
     numba.set_num_threads(1)

@@ -355,7 +355,8 @@ def pass_limits(
     pols = list(policy) if isinstance(policy, Sequence) else [policy] * len(plist)
     if len(pols) != len(plist):
         raise ValueError(f"pass_limits: one policy or one per parameter set ({len(plist)}), got {len(pols)}")
-    cfg = policy_env_config(pols[0], env_kwargs, "pass_limits", plist[0].version if plist else None)
+    for pol in {id(q): q for q in pols}.values():  # a contradiction with a policy's own options fails here, once
+        policy_env_config(pol, env_kwargs, "pass_limits", plist[0].version if plist else None)
     reaches = [float(r) for r in np.broadcast_to(np.asarray(reach, dtype=float), (len(plist),))]
     if not all(math.isfinite(r) and r >= 1.0 for r in reaches):
         raise ValueError(f"reach must be one number >= 1 or one per parameter set, got {reach!r}")
@@ -378,7 +379,7 @@ def pass_limits(
         results = simulate_passes(
             [pols[j] for j, _ in todo], runs, segments=segments, segment_s=segment_s, window=window,
             perturbation=perturbation, seed=seed,
-            env_kwargs=cfg, progress=progress,
+            env_kwargs=env_kwargs, progress=progress,
         )  # fmt: skip
         for (j, b), res in zip(todo, results, strict=True):
             searches[j].update(b, _is_clean(res, thr), res, g_up, lo_b, hi_b)

@@ -3,6 +3,9 @@ for bit as in one process, on a short stretch of mid-span where a pass costs abo
 
 from __future__ import annotations
 
+from typing import Any
+
+import numpy as np
 import pytest
 from test_machinist import FAST, Gain, P
 
@@ -55,3 +58,37 @@ def test_the_benchmark_baselines_pickle_to_a_worker() -> None:
         assert type(back) is type(pol)
         if hasattr(pol, "rig"):
             assert (back.rig.version, back.rig.sensor_names) == (pol.rig.version, pol.rig.sensor_names)
+
+
+class Gain16(Gain):
+    """The gain law on a 16-step observation history (a learned model's options beside the baselines')."""
+
+    seen: set[int] = set()  # noqa: RUF012  (the observation widths it was given)
+
+    @property
+    def env_kwargs(self) -> dict[str, int]:
+        return {"history": 16}
+
+    def predict(self, observation: Any, *args: Any, **kwargs: Any) -> tuple[np.ndarray, Any]:
+        self.seen.add(np.asarray(observation).shape[1])
+        return super().predict(observation, *args, **kwargs)
+
+
+def test_a_batch_of_policies_on_other_env_options_gives_each_its_own_pass() -> None:
+    """Passes of policies on different env options share a call (the machinist's searches of a learned model
+    beside the baselines): each runs in a vector env of its own options, and its pass is the pass it has alone;
+    an option that contradicts one of the policies is refused before any pass."""
+    from lathe_env.evaluation import simulate_passes
+    from lathe_env.evaluation.rollout import EnvOptionConflict
+
+    pols = [Gain16(0.3), PassivePolicy(), Gain(0.3)]
+    runs = [P.replace(cut=P.cut.replace(rpm=2050.0, b0=4.5e-4))] * 3
+    env = FAST["env_kwargs"]
+    both = simulate_passes(pols, runs, segments=3, env_kwargs=env)
+    for pol, run, got in zip(pols, runs, both, strict=True):
+        alone = simulate_passes(pol, [run], segments=3, env_kwargs=env)[0]
+        np.testing.assert_array_equal(got.rms_um, alone.rms_um)
+        assert got.i_rms == alone.i_rms
+    assert Gain16.seen == {16 * 4}  # 16 steps of the 4 signals, in the batch and alone
+    with pytest.raises(EnvOptionConflict, match="history = 4 contradicts the policy's own history = 16"):
+        pass_limits(pols, runs, 4.5e-4, **{**FAST, "env_kwargs": {**env, "history": 4}})
