@@ -21,6 +21,13 @@ depth the passive holder cuts clean):
 
 A result that breaks one ranks below every one that keeps them all (:attr:`SelectionScore.key`).
 
+**The baselines on the default set** (``pass_selection_score(entries(p)[k].make(p), p)``, measured): the passive
+holder 7.30 cm^3/min, feasible; the cascade PID 8.00, 1.39 mA, roundness 0.99 x passive, feasible; the LQG
+designed on the nominal model 8.71, infeasible: on both drawn plants its current is 2.9-3.6 mA and its roundness
+1.2-2.2 x the passive holder's, and on draw 0 at 1500 rpm its limit (0.187 mm) is below the passive holder's
+(0.233 mm). The current limit comes from the LQG's current on the nominal plant; on plants it was not designed
+on the practical LQG itself breaks it, so a residual on it must do better than its base to be feasible.
+
 Cost: one search of about 7 passes and one pass at the common depth per condition, every condition in one batch
 (about a minute for the default 6 conditions with segments of 10 s of cutting on 2 cores).
 """

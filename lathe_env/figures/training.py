@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from lathe_env.figures.canvas import new_figure, save_png
 
@@ -16,11 +18,16 @@ def plot_learning_curve(
     rows: Sequence[Mapping[str, float]], path: str | os.PathLike[str], title: str, selected: float | None = None
 ) -> None:
     """Held-out RMS vibration and chatter-free fraction against training steps (rows of ``evaluations.csv``:
-    ``step``, ``rms_um``, ``no_chatter``); ``selected``: the step of the model kept (a vertical line)."""
+    ``step``, ``rms_um``, ``no_chatter``); ``selected``: the step of the model kept (a vertical line). Rows of a
+    run selected by the machinist's score (``mrr``, ``i_rms_mA``, ``feasible``: :mod:`agents.pass_selection`) get
+    a second panel: the selection set's removal rate (filled where every constraint held, hollow where one broke)
+    and the coil current at the common depth."""
     from matplotlib.ticker import FuncFormatter
 
-    fig = new_figure(6.4, 3.6)
-    ax = fig.subplots()
+    machinist = bool(rows) and all(np.isfinite(r.get("mrr", np.nan)) for r in rows)
+    fig = new_figure(6.4, 6.0 if machinist else 3.6)
+    axes = fig.subplots(2, 1, sharex=True) if machinist else [fig.subplots()]
+    ax = axes[0]
     steps = np.array([r["step"] for r in rows])
     rms = np.array([max(r["rms_um"], 1e-3) for r in rows])
     ax.plot(steps, rms, "o-", color="C0", label="RMS vibration")
@@ -41,4 +48,27 @@ def plot_learning_curve(
         ax.legend(fontsize=8, loc="best")  # not over the curve's own points
     ax.set_title(title, fontsize=9)
     ax.grid(True, alpha=0.3)
+    if machinist:
+        _selection_panel(axes[1], rows, steps, selected)
     save_png(fig, path)
+
+
+def _selection_panel(ax: Any, rows: Sequence[Mapping[str, float]], steps: NDArray[Any], selected: float | None) -> None:
+    """The machinist's selection score of each evaluation: removal rate [cm^3/min] and coil current [mA]."""
+    mrr = np.array([r["mrr"] for r in rows])
+    ok = np.array([r.get("feasible", 0.0) > 0.5 for r in rows])
+    ax.plot(steps, mrr, "-", color="C2")
+    if ok.any():  # no legend entry for a kind of point the run has none of
+        ax.plot(steps[ok], mrr[ok], "o", color="C2", label="removal rate, constraints kept")
+    if (~ok).any():
+        ax.plot(steps[~ok], mrr[~ok], "o", mfc="none", color="C2", label="removal rate, a constraint broken")
+    ax.set_ylabel("selection set's MRR [cm^3/min]", color="C2")
+    ax.set_xlabel("training steps")
+    ax2 = ax.twinx()
+    ax2.plot(steps, [r.get("i_rms_mA", np.nan) for r in rows], "^--", color="C1", label="coil current")
+    ax2.set_ylabel("coil current RMS [mA]", color="C1")
+    ax2.set_ylim(bottom=0.0)
+    if selected is not None:
+        ax.axvline(selected, color="0.3", lw=1.0, ls=":")
+    ax.legend(fontsize=8, loc="best")
+    ax.grid(True, alpha=0.3)

@@ -88,9 +88,7 @@ def test_a_loaded_model_pickles_as_its_file(models: Path) -> None:
         pickle.dumps(bare)
 
 
-def test_models_join_the_score(
-    models: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
+def test_models_join_the_score(models: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """Every model under ``--models`` gets a row (training spread, practical), its searches on the nominal and the
     held-out plant (each ending on a clean depth below a chattering one), a line naming its file."""
     _quick(monkeypatch)

@@ -122,7 +122,7 @@ def test_a_mapping_spread_from_a_yaml_file() -> None:
         RandomConditions(plant={"supports": ["clamped-clamped"]}).draw(default_params(2), np.random.default_rng(0))
 
 
-@pytest.mark.parametrize("conf", ["sac", "td3", "td3_residual_lqg"])
+@pytest.mark.parametrize("conf", ["sac", "td3", "td3_residual_lqg", "td3_residual_lqg_fast"])
 def test_the_robust_hyperparameters_draw_the_registered_spread(conf: str) -> None:
     """The training entries of ``lathe_env/TurningRobust-v2`` replace the id's draw (wider speeds and depths,
     the condition observed) but must draw the same plants as the id: the spread the held-out plants lie outside."""

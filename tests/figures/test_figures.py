@@ -163,3 +163,24 @@ def test_bar_groups_put_the_seeds_of_one_set_up_together(tmp_path: Path) -> None
     assert [r.name for r in bars[1][1]] == ["sac_X_seed0", "sac_X_seed1", "sac_X_seed2"]
     plot_bars(results, tmp_path / "bars.png", "grouped")
     assert_png(tmp_path / "bars.png")
+
+
+def test_a_run_selected_by_the_machinist_gets_the_selection_panel(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """With the machinist's columns, a second panel shows the removal rate, hollow where a constraint broke, and
+    the coil current; a resumed run's rows without them keep the one-panel figure."""
+    import lathe_env.figures.training as figures
+
+    saved: list[Any] = []
+    monkeypatch.setattr(figures, "save_png", lambda fig, path, **kw: saved.append(fig))
+    rows = [{"step": 1e4 * (k + 1), "rms_um": 5.0, "no_chatter": 1.0, "mrr": 7.0 + k, "i_rms_mA": 2.0 * k,
+             "feasible": float(k != 1)} for k in range(3)]  # fmt: skip
+    plot_learning_curve(rows, tmp_path / "curve.png", "t", selected=3e4)
+    lower = saved[0].axes[1]
+    hollow = [ln for ln in lower.get_lines() if ln.get_markerfacecolor() == "none"]
+    assert len(hollow) == 1 and list(hollow[0].get_ydata()) == [8.0]
+    assert lower.get_ylabel().startswith("selection set's MRR")
+    plot_learning_curve([{k: v for k, v in r.items() if k in ("step", "rms_um", "no_chatter")} for r in rows],
+                        tmp_path / "curve.png", "t")  # fmt: skip
+    assert len(saved[1].axes) == 2  # the RMS axis and its twin, no selection panel
