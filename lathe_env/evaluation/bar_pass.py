@@ -163,8 +163,8 @@ def simulate_passes(
     batch's. ``policy``: one for every pass, or one per parameter set (a benchmark of several controllers, or of
     controllers designed for each plant, in one batch: :class:`~lathe_env.evaluation.rollout.PolicyBatch`); the
     passes of policies on other env options (a learned model's observation history beside a baseline's) run as a
-    batch of their own, with the same results. ``segment_s`` [s]: instead of ``segments`` for every pass, as many segments
-    as make each one at most ``segment_s`` of cutting at its pass's feed (so that every segment of a batch of
+    batch of their own, with the same results. ``segment_s`` [s]: instead of ``segments`` for every pass, as many
+    segments as make each one at most ``segment_s`` of cutting at its pass's feed (so that every segment of a batch of
     speeds ends together: no run idles while the slowest feed finishes, and every position has the same time to
     grow chatter).
     """
