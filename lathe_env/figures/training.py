@@ -65,9 +65,11 @@ def _selection_panel(ax: Any, rows: Sequence[Mapping[str, float]], steps: NDArra
     ax.set_ylabel("selection set's MRR [cm^3/min]", color="C2")
     ax.set_xlabel("training steps")
     ax2 = ax.twinx()
-    ax2.plot(steps, [r.get("i_rms_mA", np.nan) for r in rows], "^--", color="C1", label="coil current")
+    current = np.array([r.get("i_rms_mA", np.nan) for r in rows])
+    ax2.plot(steps, current, "^--", color="C1", label="coil current")
     ax2.set_ylabel("coil current RMS [mA]", color="C1")
-    ax2.set_ylim(bottom=0.0)
+    top = np.nanmax(current) if np.isfinite(current).any() else 0.0
+    ax2.set_ylim(0.0, 1.15 * top if top > 0 else 1.0)  # a current at its maximum off the frame's edge
     if selected is not None:
         ax.axvline(selected, color="0.3", lw=1.0, ls=":")
     ax.legend(fontsize=8, loc="best")

@@ -24,11 +24,17 @@ MODELS = sorted((ROOT / "models").rglob("*.zip"))
 RIGS = {
     0: ("TurningRandom-v0", ROOT / "results" / "benchmark_runs.csv.gz", 60),
     1: ("TurningRandom-v1", ROOT / "results" / "v1" / "benchmark_runs.csv.gz", 180),
+    2: ("TurningRobust-v2", ROOT / "results" / "v2" / "benchmark_runs.csv.gz", 180),
 }
 
 
 def _version(path: Path) -> int:
-    return 1 if "_TurningRandom-v1_" in path.stem else 0
+    return 2 if "_TurningRobust-v2_" in path.stem else 1 if "_TurningRandom-v1_" in path.stem else 0
+
+
+#: The models whose benchmark rows are reproduced: all of v0 and v1, and of v2 (SBX's JAX models, whose load and
+#: first predict cost seconds each) the first seed of each set-up; the others' records are checked all the same.
+REPRODUCED = [m for m in MODELS if _version(m) < 2 or m.stem.endswith("_seed0")]
 
 
 def _name(path: Path) -> str:
@@ -59,6 +65,16 @@ def test_models_are_shipped() -> None:
     for m in residual:
         meta = json.loads(m.with_suffix(".json").read_text())
         assert meta["residual_on"] == "lqg" and meta["residual_volts"] > 0, m
+    # the real cut (docs/training.md): SAC and TD3 over three seeds, and TD3 as a residual on the practical LQG,
+    # each trained with SBX and chosen by the machinist's score
+    v2 = [m for m in MODELS if _version(m) == 2]
+    for algo, folder in (("sac", "v2"), ("td3", "v2"), ("td3", "td3_residual_lqg")):
+        mine = [m for m in v2 if m.parent.name == folder and m.stem.startswith(f"{algo}_")]
+        assert len(mine) >= 3, (algo, folder, mine)
+        for m in mine:
+            meta = json.loads(m.with_suffix(".json").read_text())
+            assert meta["backend"] == "sbx" and meta["train_config"]["selection"] == "machinist", m
+            assert (meta["residual_on"] == "lqg") == (folder == "td3_residual_lqg"), m
 
 
 @pytest.mark.parametrize("path", MODELS, ids=[_name(m) for m in MODELS])
@@ -72,10 +88,12 @@ def test_model_record_is_complete(path: Path) -> None:
     assert path.stem == f"{meta['algo']}_{env}_seed{meta['seed']}"
     assert meta["command"].startswith(("python train.py train", "python train.py sweep"))
     assert (path.parent / f"{path.stem}_curve.png").stat().st_size > 10_000
-    assert path.stat().st_size < 2_000_000  # small files
+    # small files: SBX stores its train states (parameters, Adam moments, target networks) pickled in the zip's
+    # data, 3.5 MB for SAC's two layers of 128
+    assert path.stat().st_size < (4_000_000 if meta.get("backend") == "sbx" else 2_000_000)
 
 
-@pytest.mark.parametrize("path", MODELS, ids=[_name(m) for m in MODELS])
+@pytest.mark.parametrize("path", REPRODUCED, ids=[_name(m) for m in REPRODUCED])
 def test_model_reproduces_its_benchmark_rows(path: Path) -> None:
     version = _version(path)
     _, runs_csv, n_rows = RIGS[version]
@@ -88,9 +106,9 @@ def test_model_reproduces_its_benchmark_rows(path: Path) -> None:
     # them), and on v1 its first seed's runs at every speed and position (30 runs; v0: every seed, 30 runs).
     # Every run is seeded by its own seed and condition, and the depths are multiples of the grid's passive floor
     # (over its speeds and positions, not its widths), so a subset of widths reproduces as the whole grid
-    half = MODELS.index(path) % 2
+    half = REPRODUCED.index(path) % 2
     ratios = protocol.b_ratios[half::2]
-    seeds = protocol.seeds[:1] if version == 1 else protocol.seeds
+    seeds = protocol.seeds[:1] if version >= 1 else protocol.seeds
     protocol = dataclasses.replace(protocol, seeds=seeds, b_ratios=ratios)
     recorded = [r for r in recorded if int(r["seed"]) in seeds and float(r["b_ratio"]) in ratios]
     policy = load_policy(path)
@@ -99,7 +117,7 @@ def test_model_reproduces_its_benchmark_rows(path: Path) -> None:
     reproduced = []
     for run, row in zip(result.runs, recorded, strict=True):
         assert (run["rpm"], run["b_ratio"], run["seed"]) == (float(row["rpm"]), float(row["b_ratio"]), int(row["seed"]))
-        if version == 1:
+        if version >= 1:
             assert run["position"] == float(row["position"])
         # Not bit for bit across machines: numba compiles the kernel for the host CPU (its vector width and fused
         # multiply-adds change the last bits) and the float32 policy networks pass such differences on. Most runs

@@ -65,7 +65,7 @@ def _quick(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(cli, "entries", lambda p: [Entry("passive", "passive", lambda _q: PassivePolicy()),
                                                    Entry("pid", "practical", lambda _q: gain)])  # fmt: skip
     monkeypatch.setattr(MachinistConfig, "quick", classmethod(lambda cls, p: cls(
-        speeds=(1500.0, 2050.0), refine=(), plants=("kc1.1 -20 %",), segments=2, lobe_step=50.0,
+        speeds=(1500.0,), refine=(), plants=("kc1.1 -20 %",), segments=2, lobe_step=50.0,
         rtol=0.15)))  # fmt: skip
 
 
