@@ -366,7 +366,7 @@ def load_sb3(path: Path, env_config: EnvConfig | None = None, vecnormalize: str 
     opts = f", env options {changed}" if changed else ""
     norm = ", observations normalised as in training" if pol.normalization is not None else ""
     residual = f", {pol.residual.describe()}" if pol.residual_volts else ""
-    desc = f"SB3 {pol.algo.upper()} model `{path}`{opts}{norm}{residual}"
+    desc = f"{pol.backend.upper()} {pol.algo.upper()} model `{path}`{opts}{norm}{residual}"
     if vecnormalize is not None:
         desc += f" (normaliser: {vecnormalize})"
     return LoadedPolicy(pol.name, pol, desc, pol.env_kwargs)

@@ -35,7 +35,7 @@ def test_an_sbx_run_records_its_backend_and_loads_back(tmp_path: Path) -> None:
     record = json.loads((run / "sac_TurningRandom-v0_seed0.json").read_text())
     assert record["backend"] == "sbx"
     pol = load_policy(run / "sac_TurningRandom-v0_seed0.zip")
-    assert type(pol.model).__module__.startswith("sbx")
+    assert type(pol.model).__module__.startswith("sbx") and pol.backend == "sbx"
     act, _ = pol.predict(np.zeros((3, pol.env_config.n_obs), dtype=np.float32))
     assert act.shape == (3, 1) and np.all(np.abs(act) <= 1.0)
 
