@@ -151,8 +151,11 @@ class SB3Policy:
         sent, base_state = self.residual.combine(base, act, base_state)
         return sent, (base_state, model_state)
 
-    #: the library of the model (:data:`agents.sb3.BACKENDS`: ``"sb3"`` or ``"sbx"``)
-    backend: str = "sb3"
+    @property
+    def backend(self) -> str:
+        """The library of the model (:data:`agents.sb3.BACKENDS`): ``"sbx"`` for SBX's JAX models, else ``"sb3"``."""
+        return "sbx" if type(self.model).__module__.startswith("sbx") else "sb3"
+
     #: where :func:`load_policy` read the model: (path, env_config, vecnormalize); None for one built in memory
     source: tuple[str, EnvConfig | None, str | None] | None = None
 
@@ -467,6 +470,5 @@ def load_policy(
         norm = check_normalization(meta.get("normalization"), cfg.n_obs, str(meta_path))
         pol = SB3Policy(model, norm, cfg, p.stem, name, residual_volts=residual, residual_on=residual_on)
         pol.source = (str(path), env_config, None if vecnormalize is None else str(vecnormalize))
-        pol.backend = backend
         return pol
     raise ValueError(f"{p}: cannot load as {' / '.join(candidates)}: " + "; ".join(errors))
